@@ -1,0 +1,80 @@
+"""Vectorized vs per-UAV-loop secrecy rates of one slot (issue: foundation, Performance).
+
+Evaluates all U UAVs' secrecy rates for one slot at N_ff realizations both ways on the same
+fast fading, checks that they agree, and prints the speed ratio measured in this run.
+Target: the vectorized path is >= 20x faster.
+
+    python benchmarks/bench_link.py [--uavs 20] [--realizations 100] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from sagin.channel import draw_fast_fading
+from sagin.config import load_config
+from sagin.link import slot_secrecy_rates
+from sagin.reference import slot_secrecy_rates_loop
+from sagin.scenario import build_scenario
+
+
+def _setup(num_uavs: int, num_realizations: int, seed: int = 0):
+    cfg = load_config(
+        "paper",
+        overrides=[
+            f"scenario.uav.count={num_uavs}",
+            f"scenario.channel.num_realizations={num_realizations}",
+        ],
+    ).scenario
+    sc = build_scenario(cfg)
+    rng = np.random.default_rng(seed)
+    fading = draw_fast_fading(rng, sc)
+    pos = sc.starts_m + np.array([200.0, 0.0])
+    # Fill the BSs up to capacity in turn: GBS, ABS, LEO1, LEO2, ...
+    caps = np.repeat(np.arange(sc.num_bs), sc.capacity)
+    links = caps[:num_uavs].astype(np.int64)
+    shifts = sc.ma_shifts_m[rng.integers(0, len(sc.ma_shifts_m), num_uavs)]
+    ma = sc.ma_nominal_m[None] + shifts[:, None, :]
+    return sc, pos, links, ma, fading
+
+
+def _best_time(fn, repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--uavs", type=int, default=20)
+    ap.add_argument("--realizations", type=int, default=100)
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    sc, pos, links, ma, fading = _setup(args.uavs, args.realizations)
+
+    vec = slot_secrecy_rates(sc, pos, links, ma, 0, fading).rate
+    ref = slot_secrecy_rates_loop(sc, pos, links, ma, 0, fading)
+    err = float(np.max(np.abs(vec - ref)))
+    if err > 1e-6:
+        raise SystemExit(f"vectorized and loop results differ by {err:.3g} bit/s/Hz")
+
+    t_vec = _best_time(lambda: slot_secrecy_rates(sc, pos, links, ma, 0, fading), args.repeats)
+    t_loop = _best_time(
+        lambda: slot_secrecy_rates_loop(sc, pos, links, ma, 0, fading), max(1, args.repeats // 3)
+    )
+    ratio = t_loop / t_vec
+    print(f"U={args.uavs} N_ff={args.realizations} links={np.bincount(links).tolist()}")
+    print(f"max |vectorized - loop| = {err:.2e} bit/s/Hz")
+    print(f"vectorized: {t_vec * 1e3:8.2f} ms/slot (best of {args.repeats})")
+    print(f"per-UAV loop: {t_loop * 1e3:8.2f} ms/slot")
+    print(f"speed-up: {ratio:.1f}x (target >= 20x): {'PASS' if ratio >= 20 else 'FAIL'}")
+
+
+if __name__ == "__main__":
+    main()

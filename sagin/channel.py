@@ -1,0 +1,348 @@
+"""A2G and A2S channel models, batched (Sec. II-B).
+
+Generating a channel is separate from using it (link layer: :mod:`sagin.link`).
+
+A2G (GBS/ABS -> UAV MA array, and GBS -> Eve)
+    ``H = sqrt(beta(d, theta)) sum_l alpha_l a_r(R_u, u_{r,l}) a_t^H(u_{t,l})`` (eq. H^A2G).
+    Path 1 is the direct path; paths 2..L bounce once off static scatterers of the scenario,
+    so every path's direction and length is a deterministic function of the UAV position
+    (the quasi-static world the CKM maps, Sec. III-A). The complex gain of path ``l`` is
+    ``alpha_l = sqrt(p_l) exp(-j 2 pi d_l / lambda) f_l``: a power fraction ``p_l`` (the direct
+    path carries ``P_LoS(theta)``, the scattered paths share ``1 - P_LoS`` equally, so
+    ``sum_l p_l = 1`` and ``beta`` keeps the paper's average path loss), the propagation phase of
+    the path length ``d_l``, and a per-path Rician fast-fading factor ``f_l`` with
+    ``E|f_l|^2 = 1`` drawn per realization (``docs/MODEL.md``).
+
+A2S (LEO -> UAV upper ULA)
+    ``H = sqrt(beta) exp(-j 2 pi d / lambda) a_u(u) a_s^H(u)`` (eq. H^A2S), a far-field single
+    LoS path, identical across fast-fading realizations.
+
+Shapes are batch-first: ``R`` realizations, ``U`` UAVs, ``L`` paths, ``M`` receive elements,
+``K`` transmit elements. Channel matrices map transmit to receive: ``y = H x``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from sagin import arrays
+from sagin.config import ChannelConfig
+from sagin.scenario import ABS, GBS, LEO0, Scenario
+from sagin.units import db_to_linear
+
+__all__ = [
+    "FastFading",
+    "PathGeometry",
+    "a2g_channel",
+    "a2g_channels",
+    "a2g_path_geometry",
+    "a2g_path_loss_db",
+    "a2s_channel",
+    "a2s_channels",
+    "a2s_path_loss_db",
+    "draw_fast_fading",
+    "elevation_angle_deg",
+    "eve_channel",
+    "free_space_path_loss_db",
+    "large_scale_gain",
+    "los_probability",
+    "path_power_fractions",
+    "rician_fading",
+    "static_path_gains",
+]
+
+
+# --------------------------------------------------------------------------------------
+# Large scale (Sec. II-B1)
+# --------------------------------------------------------------------------------------
+
+
+def elevation_angle_deg(rx_positions_m: ArrayLike, tx_position_m: ArrayLike) -> NDArray[np.float64]:
+    """Elevation ``theta_deg = (180/pi) arctan(|H_U - H_B| / d_h)`` of a link [deg].
+
+    ``arctan2`` keeps it finite (90 deg) when the UAV is directly above the BS. The absolute
+    height difference makes the GBS -> Eve link (Eve below the GBS) use the same model.
+
+    :param rx_positions_m: (..., 3) receiver positions [m].
+    :param tx_position_m: (..., 3) transmitter positions [m], broadcast.
+    :return: (...,) float64 in [0, 90].
+    """
+    d = np.asarray(rx_positions_m, np.float64) - np.asarray(tx_position_m, np.float64)
+    d_h = np.hypot(d[..., 0], d[..., 1])
+    return np.degrees(np.arctan2(np.abs(d[..., 2]), d_h))
+
+
+def los_probability(elevation_deg: ArrayLike, a: float, b: float) -> NDArray[np.float64]:
+    """LoS probability ``P_LoS = 1 / (1 + a exp(-b (theta_deg - a)))`` (Sec. II-B1).
+
+    :param elevation_deg: (...,) elevation [deg].
+    :return: (...,) float64 in (0, 1), increasing in elevation.
+    """
+    theta = np.asarray(elevation_deg, dtype=np.float64)
+    return 1.0 / (1.0 + a * np.exp(-b * (theta - a)))
+
+
+def free_space_path_loss_db(distance_m: ArrayLike, wavelength_m: ArrayLike) -> NDArray[np.float64]:
+    """Free-space path loss ``20 log10(4 pi d / lambda)`` [dB]."""
+    d = np.asarray(distance_m, dtype=np.float64)
+    return 20.0 * np.log10(4.0 * np.pi * d / np.asarray(wavelength_m, dtype=np.float64))
+
+
+def a2g_path_loss_db(
+    distance_m: ArrayLike, elevation_deg: ArrayLike, wavelength_m: float, ch: ChannelConfig
+) -> NDArray[np.float64]:
+    """Average A2G path loss ``PL(d, theta) = FSPL + P_LoS eta_LoS + P_NLoS eta_NLoS`` [dB]."""
+    p_los = los_probability(elevation_deg, ch.los_a, ch.los_b)
+    return (
+        free_space_path_loss_db(distance_m, wavelength_m)
+        + p_los * ch.eta_los_db
+        + (1.0 - p_los) * ch.eta_nlos_db
+    )
+
+
+def a2s_path_loss_db(
+    distance_m: ArrayLike, wavelength_m: float, eta_los_db: float
+) -> NDArray[np.float64]:
+    """A2S path loss ``PL = 20 log10(4 pi d / lambda) + eta_LoS`` [dB] (Sec. II-B2)."""
+    return free_space_path_loss_db(distance_m, wavelength_m) + eta_los_db
+
+
+def large_scale_gain(path_loss_db: ArrayLike) -> NDArray[np.float64]:
+    """Large-scale channel power gain ``beta = 10^(-PL/10)`` (linear)."""
+    return db_to_linear(-np.asarray(path_loss_db, dtype=np.float64))
+
+
+# --------------------------------------------------------------------------------------
+# Geometric multipath (Sec. II-B1)
+# --------------------------------------------------------------------------------------
+
+
+class PathGeometry(NamedTuple):
+    """Geometry of the ``L`` paths of an A2G link (batch dims ``...``)."""
+
+    distance_m: NDArray[np.float64]
+    """(...,) direct distance d [m]."""
+    elevation_deg: NDArray[np.float64]
+    """(...,) link elevation [deg]."""
+    path_length_m: NDArray[np.float64]
+    """(..., L) total length of each path [m]."""
+    tx_directions: NDArray[np.float64]
+    """(..., L, 3) departure directions u_{t,l} at the BS (unit)."""
+    rx_directions: NDArray[np.float64]
+    """(..., L, 3) arrival propagation directions u_{r,l} at the receiver (unit)."""
+
+
+def a2g_path_geometry(
+    rx_positions_m: ArrayLike, tx_position_m: ArrayLike, scatterers_m: ArrayLike
+) -> PathGeometry:
+    """Directions and lengths of the direct path and the single-bounce scattered paths.
+
+    :param rx_positions_m: (..., 3) receiver positions (UAVs or Eve) [m].
+    :param tx_position_m: (3,) BS array reference point [m].
+    :param scatterers_m: (L-1, 3) static scatterers of this BS [m].
+    """
+    rx = np.asarray(rx_positions_m, dtype=np.float64)
+    tx = np.asarray(tx_position_m, dtype=np.float64)
+    sc = np.asarray(scatterers_m, dtype=np.float64).reshape(-1, 3)
+    direct = rx - tx  # (..., 3)
+    d = np.linalg.norm(direct, axis=-1)
+    to_sc = sc - tx  # (L-1, 3) BS -> scatterer
+    d1 = np.linalg.norm(to_sc, axis=-1)  # (L-1,)
+    from_sc = rx[..., None, :] - sc  # (..., L-1, 3) scatterer -> rx
+    d2 = np.linalg.norm(from_sc, axis=-1)
+    tx_dirs = np.concatenate(
+        [
+            (direct / d[..., None])[..., None, :],
+            np.broadcast_to(to_sc / d1[:, None], from_sc.shape),
+        ],
+        axis=-2,
+    )
+    rx_dirs = np.concatenate([(direct / d[..., None])[..., None, :], from_sc / d2[..., None]], -2)
+    lengths = np.concatenate([d[..., None], d1 + d2], axis=-1)
+    return PathGeometry(d, elevation_angle_deg(rx, tx), lengths, tx_dirs, rx_dirs)
+
+
+def path_power_fractions(elevation_deg: ArrayLike, ch: ChannelConfig) -> NDArray[np.float64]:
+    """Power fractions ``p_l`` of the L paths: ``P_LoS`` on the direct path, the rest split.
+
+    :return: (..., L) float64 summing to 1 over the last axis.
+    """
+    p_los = los_probability(elevation_deg, ch.los_a, ch.los_b)
+    if ch.num_paths == 1:
+        return np.ones((*p_los.shape, 1))
+    rest = np.repeat(((1.0 - p_los) / (ch.num_paths - 1))[..., None], ch.num_paths - 1, -1)
+    return np.concatenate([p_los[..., None], rest], axis=-1)
+
+
+def static_path_gains(
+    geometry: PathGeometry, wavelength_m: float, ch: ChannelConfig
+) -> NDArray[np.complex128]:
+    """Static part of ``alpha_l``: ``sqrt(p_l) exp(-j 2 pi d_l / lambda)``; (..., L) complex."""
+    p = path_power_fractions(geometry.elevation_deg, ch)
+    return np.sqrt(p) * np.exp(-2j * np.pi / wavelength_m * geometry.path_length_m)
+
+
+def rician_fading(
+    rng: np.random.Generator, shape: tuple[int, ...], k_factor_db: float
+) -> NDArray[np.complex128]:
+    """Per-path Rician fast fading ``f = sqrt(K/(K+1)) + sqrt(1/(K+1)) g``, ``g ~ CN(0, 1)``.
+
+    :return: ``shape`` complex128 with ``E|f|^2 = 1``.
+    """
+    k = float(db_to_linear(k_factor_db))
+    g = (rng.standard_normal(shape) + 1j * rng.standard_normal(shape)) * np.sqrt(0.5)
+    return np.sqrt(k / (k + 1.0)) + np.sqrt(1.0 / (k + 1.0)) * g
+
+
+def a2g_channel(
+    beta: ArrayLike, path_gains: ArrayLike, a_r: ArrayLike, a_t: ArrayLike
+) -> NDArray[np.complex128]:
+    """MA-enabled A2G channel ``H = sqrt(beta) sum_l alpha_l a_r,l a_t,l^H`` (eq. H^A2G).
+
+    :param beta: (...,) large-scale gain.
+    :param path_gains: (..., L) complex ``alpha_l``.
+    :param a_r: (..., L, M) receive (MA) steering vectors.
+    :param a_t: (..., L, K) transmit steering vectors.
+    :return: (..., M, K) complex128.
+    """
+    alpha = np.asarray(path_gains)
+    h = np.einsum("...l,...lm,...lk->...mk", alpha, np.asarray(a_r), np.conj(np.asarray(a_t)))
+    return np.sqrt(np.asarray(beta, dtype=np.float64))[..., None, None] * h
+
+
+def a2s_channel(
+    sat_position_m: ArrayLike,
+    sat_elements_m: ArrayLike,
+    uav_positions_m: ArrayLike,
+    uav_elements_m: ArrayLike,
+    wavelength_m: float,
+    eta_los_db: float,
+) -> NDArray[np.complex128]:
+    """A2S channel ``sqrt(beta) exp(-j 2 pi d/lambda) a_u(u) a_s^H(u)`` (eq. H^A2S).
+
+    :param sat_position_m: (3,) satellite position [m].
+    :param sat_elements_m: (K_s, 3) satellite UPA element offsets [m].
+    :param uav_positions_m: (U, 3) UAV positions [m].
+    :param uav_elements_m: (K_u, 3) UAV ULA element offsets [m].
+    :return: (U, K_u, K_s) complex128.
+    """
+    diff = np.asarray(uav_positions_m, np.float64) - np.asarray(sat_position_m, np.float64)
+    d = np.linalg.norm(diff, axis=-1)
+    u = diff / d[..., None]
+    beta = large_scale_gain(a2s_path_loss_db(d, wavelength_m, eta_los_db))
+    a_s = arrays.steering_vector(u, sat_elements_m, wavelength_m)  # (U, K_s)
+    a_u = arrays.steering_vector(u, uav_elements_m, wavelength_m)  # (U, K_u)
+    phase = np.exp(-2j * np.pi * d / wavelength_m)
+    return (np.sqrt(beta) * phase)[:, None, None] * a_u[:, :, None] * np.conj(a_s)[:, None, :]
+
+
+# --------------------------------------------------------------------------------------
+# Scenario-level channels
+# --------------------------------------------------------------------------------------
+
+
+class FastFading(NamedTuple):
+    """Fast-fading factors of one slot, shared by every candidate evaluated in that slot."""
+
+    uav: NDArray[np.complex128]
+    """(2, R, U, L) Rician factors of the GBS and ABS links of every UAV."""
+    eve: NDArray[np.complex128]
+    """(R, L) Rician factors of the GBS -> Eve link."""
+
+    @property
+    def num_realizations(self) -> int:
+        """R."""
+        return self.eve.shape[0]
+
+
+def draw_fast_fading(
+    rng: np.random.Generator, scenario: Scenario, num_realizations: int | None = None
+) -> FastFading:
+    """Draw one slot's fast fading for all UAVs and Eve (``R = N_ff`` by default)."""
+    r = scenario.config.channel.num_realizations if num_realizations is None else num_realizations
+    ch = scenario.config.channel
+    u, L = scenario.num_uavs, ch.num_paths
+    return FastFading(
+        uav=rician_fading(rng, (2, r, u, L), ch.rician_k_db),
+        eve=rician_fading(rng, (r, L), ch.rician_k_db),
+    )
+
+
+def a2g_channels(
+    scenario: Scenario,
+    bs: int,
+    uav_positions_m: ArrayLike,
+    ma_positions_m: ArrayLike,
+    fading: ArrayLike,
+) -> NDArray[np.complex128]:
+    """True A2G channels from BS ``bs`` (GBS or ABS) to UAVs with MA arrays.
+
+    :param uav_positions_m: (n, 2) horizontal UAV positions [m].
+    :param ma_positions_m: (n, M, 2) MA positions of those UAVs [m].
+    :param fading: (R, n, L) fast-fading factors of those UAVs for this BS.
+    :return: (R, n, M, K_b) complex128.
+    """
+    if bs not in (GBS, ABS):
+        raise ValueError(f"bs={bs} is not an A2G base station (GBS={GBS}, ABS={ABS})")
+    ch = scenario.config.channel
+    wl = float(scenario.wavelength_m[bs])
+    rx = scenario.uav_positions_3d(np.asarray(uav_positions_m))
+    geo = a2g_path_geometry(rx, scenario.a2g_positions_m[bs], scenario.scatterers_m[bs])
+    beta = large_scale_gain(a2g_path_loss_db(geo.distance_m, geo.elevation_deg, wl, ch))
+    gains = static_path_gains(geo, wl, ch) * np.asarray(fading)  # (R, n, L)
+    a_t = arrays.steering_vector(geo.tx_directions, scenario.a2g_elements_m[bs], wl)  # (n, L, K)
+    a_r = arrays.ma_steering_vector(
+        geo.rx_directions, np.asarray(ma_positions_m)[:, None, :, :], wl
+    )  # (n, L, M)
+    return a2g_channel(beta, gains, a_r, a_t)
+
+
+def eve_channel(scenario: Scenario, fading: ArrayLike) -> NDArray[np.complex128]:
+    """GBS -> Eve channel as the row ``g_e = h_{e,b}^H`` (single antenna; Sec. II-C).
+
+    Eve's received signal is ``g_e x``; the same A2G model with Eve's single antenna at her
+    position (its steering vector is 1).
+
+    :param fading: (R, L) fast-fading factors of the Eve link.
+    :return: (R, K_GBS) complex128.
+    """
+    ch = scenario.config.channel
+    wl = float(scenario.wavelength_m[GBS])
+    geo = a2g_path_geometry(
+        scenario.eve_position_m, scenario.a2g_positions_m[GBS], scenario.scatterers_m[GBS]
+    )
+    beta = large_scale_gain(a2g_path_loss_db(geo.distance_m, geo.elevation_deg, wl, ch))
+    gains = static_path_gains(geo, wl, ch) * np.asarray(fading)  # (R, L)
+    a_t = arrays.steering_vector(geo.tx_directions, scenario.a2g_elements_m[GBS], wl)  # (L, K)
+    return np.sqrt(beta) * np.einsum("rl,lk->rk", gains, np.conj(a_t))
+
+
+def a2s_channels(
+    scenario: Scenario, bs: int, slot: int, uav_positions_m: ArrayLike
+) -> NDArray[np.complex128]:
+    """True A2S channels from satellite ``bs`` (index >= LEO0) at slot instant ``slot``.
+
+    :param uav_positions_m: (n, 2) horizontal UAV positions [m].
+    :return: (1, n, K_u, K_s) complex128; the leading 1 broadcasts over realizations.
+    """
+    s = bs - LEO0
+    if not 0 <= s < scenario.sat_positions_m.shape[0]:
+        raise ValueError(
+            f"bs={bs} is not a satellite (satellites are {LEO0}..{scenario.num_bs - 1})"
+        )
+    if not 0 <= slot < scenario.sat_positions_m.shape[1]:
+        raise ValueError(
+            f"slot={slot} outside the mission (0..{scenario.sat_positions_m.shape[1] - 1})"
+        )
+    h = a2s_channel(
+        scenario.sat_positions_m[s, slot],
+        scenario.sat_elements_m[s, slot],
+        scenario.uav_positions_3d(np.asarray(uav_positions_m)),
+        scenario.uav_ula_m,
+        float(scenario.wavelength_m[bs]),
+        scenario.config.channel.eta_los_db,
+    )
+    return h[None]

@@ -1,0 +1,773 @@
+"""Typed, frozen configuration of the scenario (Tables I-II, Sec. V-A) and of training (Table III).
+
+Every field has a unit in its name and a docstring. Configurations are built from nested
+dictionaries (YAML files) by :func:`from_dict`, which refuses unknown keys, wrong types and
+physically invalid values with a :class:`ConfigError` naming the dotted key. Nothing is clamped.
+
+The embedded profiles live in ``sagin/configs/``: ``paper.yaml`` (the paper's values) and
+``quick.yaml`` (a small instance for tests and laptops). Values the paper leaves open are
+listed, with reasons, in ``docs/MODEL.md``.
+
+Example::
+
+    cfg = load_config("paper", overrides=["scenario.uav.count=10"])
+    cfg.scenario.uav.count  # 10
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import types
+import typing
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal, TypeVar, Union, get_args, get_origin
+
+import yaml
+
+__all__ = [
+    "AreaConfig",
+    "ChannelConfig",
+    "Config",
+    "ConfigError",
+    "EveConfig",
+    "LeoConfig",
+    "LinkConfig",
+    "MAConfig",
+    "MissionConfig",
+    "PropulsionConfig",
+    "ScenarioConfig",
+    "TerrestrialBSConfig",
+    "TrainConfig",
+    "UAVConfig",
+    "apply_overrides",
+    "from_dict",
+    "load_config",
+    "to_dict",
+]
+
+
+class ConfigError(ValueError):
+    """An invalid configuration; the message names the dotted key and the reason."""
+
+
+def _require(cond: bool, key: str, reason: str) -> None:
+    if not cond:
+        raise ConfigError(f"{key}: {reason}")
+
+
+def _finite(key: str, value: float) -> None:
+    _require(math.isfinite(value), key, f"must be finite, got {value!r}")
+
+
+def _positive(key: str, value: float) -> None:
+    _finite(key, value)
+    _require(value > 0, key, f"must be > 0, got {value!r}")
+
+
+def _non_negative(key: str, value: float) -> None:
+    _finite(key, value)
+    _require(value >= 0, key, f"must be >= 0, got {value!r}")
+
+
+# --------------------------------------------------------------------------------------
+# Scenario
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class AreaConfig:
+    """The low-altitude service area (Sec. V-A) and its place on Earth."""
+
+    x_min_m: float = 0.0
+    """West edge of the area in the local ENU frame [m]."""
+    x_max_m: float = 500.0
+    """East edge [m]."""
+    y_min_m: float = 0.0
+    """South edge [m]."""
+    y_max_m: float = 500.0
+    """North edge [m]."""
+    latitude_deg: float = 32.06
+    """Geodetic latitude (WGS84) of the ENU origin [deg]; paper silent (MODEL.md)."""
+    longitude_deg: float = 118.79
+    """Geodetic longitude of the ENU origin [deg]."""
+    altitude_m: float = 0.0
+    """Height of the ENU origin above the WGS84 ellipsoid [m]."""
+
+    def _validate(self, key: str) -> None:
+        for name in ("x_min_m", "x_max_m", "y_min_m", "y_max_m", "altitude_m"):
+            _finite(f"{key}.{name}", getattr(self, name))
+        _require(self.x_max_m > self.x_min_m, f"{key}.x_max_m", "must exceed x_min_m")
+        _require(self.y_max_m > self.y_min_m, f"{key}.y_max_m", "must exceed y_min_m")
+        _require(-90 <= self.latitude_deg <= 90, f"{key}.latitude_deg", "must be in [-90, 90]")
+        _require(
+            -180 <= self.longitude_deg <= 180, f"{key}.longitude_deg", "must be in [-180, 180]"
+        )
+
+
+@dataclass(frozen=True)
+class TerrestrialBSConfig:
+    """A fixed-altitude A2G base station (GBS or ABS) with a UPA (Table I)."""
+
+    position_m: tuple[float, float, float] = (250.0, 250.0, 25.0)
+    """Array reference point (x, y, z) in the ENU frame [m]."""
+    carrier_hz: float = 6.7e9
+    """Carrier frequency [Hz]."""
+    tx_power_dbm: float = 46.0
+    """Total transmit power, split among the served UAVs [dBm]."""
+    array_shape: tuple[int, int] = (4, 4)
+    """UPA elements (rows along the tilted vertical axis, columns along the horizontal axis)."""
+    spacing_wavelengths: float = 0.5
+    """Element spacing in carrier wavelengths."""
+    boresight_azimuth_deg: float = 45.0
+    """Azimuth of the array normal, counter-clockwise from east (ENU x axis) [deg]."""
+    tilt_deg: float = -10.0
+    """Elevation of the array normal: negative = downtilt, positive = uptilt [deg]."""
+    capacity: int = 8
+    """Connectivity capacity C_b^max: most UAVs served at once (eq. association_capacity)."""
+
+    def _validate(self, key: str) -> None:
+        for i, v in enumerate(self.position_m):
+            _finite(f"{key}.position_m[{i}]", v)
+        _require(self.position_m[2] >= 0, f"{key}.position_m[2]", "height must be >= 0 m")
+        _positive(f"{key}.carrier_hz", self.carrier_hz)
+        _finite(f"{key}.tx_power_dbm", self.tx_power_dbm)
+        _require(all(n >= 1 for n in self.array_shape), f"{key}.array_shape", "must be >= 1")
+        _positive(f"{key}.spacing_wavelengths", self.spacing_wavelengths)
+        _require(-90 <= self.tilt_deg <= 90, f"{key}.tilt_deg", "must be in [-90, 90]")
+        _finite(f"{key}.boresight_azimuth_deg", self.boresight_azimuth_deg)
+        _require(self.capacity >= 1, f"{key}.capacity", f"must be >= 1, got {self.capacity}")
+
+
+@dataclass(frozen=True)
+class LeoConfig:
+    """LEO satellites (Table I) and their ephemerides."""
+
+    count: int = 2
+    """Number of satellites S."""
+    altitude_m: float = 550e3
+    """Altitude of the generated circular orbits [m] (ignored when ``tle_file`` is given)."""
+    inclination_deg: float = 53.0
+    """Inclination of the generated orbits [deg]; paper silent (MODEL.md)."""
+    pass_offsets_deg: tuple[float, ...] = (0.0, -5.2)
+    """Angle at the Earth's centre, along each generated orbit, from the point overhead the
+    service area to the satellite at the epoch [deg]: 0 = overhead, negative = still
+    approaching (-5.2 deg is about 40 deg elevation at 550 km)."""
+    carrier_hz: float = 2.185e9
+    """Carrier frequency [Hz]."""
+    tx_power_dbm: float = 64.0
+    """Total transmit power [dBm] (Table I: 34 dBW)."""
+    array_shape: tuple[int, int] = (8, 8)
+    """Nadir-pointing UPA K_x x K_y."""
+    spacing_wavelengths: float = 0.5
+    """Element spacing in carrier wavelengths."""
+    capacity: int = 8
+    """Connectivity capacity of each satellite."""
+    tle_file: str | None = None
+    """Optional file with ``count`` two-line element sets (name lines allowed)."""
+    min_elevation_deg: float = 10.0
+    """Elevation below which a satellite is not visible (its link is masked) [deg]."""
+
+    def _validate(self, key: str) -> None:
+        _require(self.count >= 1, f"{key}.count", f"must be >= 1, got {self.count}")
+        _positive(f"{key}.altitude_m", self.altitude_m)
+        _require(
+            0 <= self.inclination_deg <= 180, f"{key}.inclination_deg", "must be in [0, 180]"
+        )
+        _require(
+            self.tle_file is not None or len(self.pass_offsets_deg) == self.count,
+            f"{key}.pass_offsets_deg",
+            f"needs one entry per satellite ({self.count}), got {len(self.pass_offsets_deg)}",
+        )
+        _positive(f"{key}.carrier_hz", self.carrier_hz)
+        _finite(f"{key}.tx_power_dbm", self.tx_power_dbm)
+        _require(all(n >= 1 for n in self.array_shape), f"{key}.array_shape", "must be >= 1")
+        _positive(f"{key}.spacing_wavelengths", self.spacing_wavelengths)
+        _require(self.capacity >= 1, f"{key}.capacity", f"must be >= 1, got {self.capacity}")
+        _require(
+            -90 <= self.min_elevation_deg < 90, f"{key}.min_elevation_deg", "must be in [-90, 90)"
+        )
+
+
+@dataclass(frozen=True)
+class EveConfig:
+    """The single-antenna passive eavesdropper on the GBS band (Sec. II-C)."""
+
+    position_m: tuple[float, float, float] = (300.0, 300.0, 1.5)
+    """Known Eve position q_e in the ENU frame [m]; paper silent (MODEL.md)."""
+    noise_figure_db: float = 7.0
+    """Eve's receiver noise figure [dB]."""
+
+    def _validate(self, key: str) -> None:
+        for i, v in enumerate(self.position_m):
+            _finite(f"{key}.position_m[{i}]", v)
+        _require(self.position_m[2] >= 0, f"{key}.position_m[2]", "height must be >= 0 m")
+        _non_negative(f"{key}.noise_figure_db", self.noise_figure_db)
+
+
+@dataclass(frozen=True)
+class PropulsionConfig:
+    """Rotary-wing propulsion model of Zeng et al. (2019), Table II."""
+
+    blade_profile_power_w: float = 79.86
+    """P_0 [W]."""
+    induced_power_w: float = 88.63
+    """P_1 [W]."""
+    tip_speed_mps: float = 120.0
+    """U_tip [m/s]."""
+    induced_velocity_mps: float = 4.03
+    """v_0, mean rotor-induced velocity in hover [m/s]."""
+    fuselage_drag_ratio: float = 0.6
+    """d_0 (r_drag)."""
+    air_density_kgpm3: float = 1.225
+    """rho [kg/m^3]."""
+    rotor_solidity: float = 0.05
+    """s (S)."""
+    rotor_disk_area_m2: float = 0.503
+    """A [m^2]."""
+
+    def _validate(self, key: str) -> None:
+        for f in dataclasses.fields(self):
+            _positive(f"{key}.{f.name}", getattr(self, f.name))
+
+
+@dataclass(frozen=True)
+class UAVConfig:
+    """The swarm (Table II)."""
+
+    count: int = 20
+    """Number of UAVs U."""
+    altitude_m: float = 100.0
+    """Fixed flight altitude H [m]."""
+    speed_mps: float = 20.0
+    """Constant horizontal speed v [m/s]."""
+    bandwidth_hz: float = 1e6
+    """Bandwidth of each UAV's serving link [Hz]."""
+    min_separation_m: float = 3.0
+    """Collision distance d_min (eq. mobility_collision) [m]."""
+    noise_figure_db: float = 7.0
+    """UAV receiver noise figure [dB]; paper silent (MODEL.md)."""
+    ula_elements: int = 64
+    """Elements of the upper ULA for A2S links (paper: K, the satellite's element count)."""
+    ula_spacing_wavelengths: float = 0.5
+    """Upper-ULA spacing in LEO carrier wavelengths."""
+    communication_range_m: float = 100.0
+    """Range within which neighbours are observed (eq. uav_observation_feature) [m]."""
+    edge_margin_m: float = 25.0
+    """Distance of the start and goal lines from the area edges [m]."""
+    propulsion: PropulsionConfig = field(default_factory=PropulsionConfig)
+    """Propulsion power parameters."""
+
+    def _validate(self, key: str) -> None:
+        _require(self.count >= 1, f"{key}.count", f"must be >= 1, got {self.count}")
+        _positive(f"{key}.altitude_m", self.altitude_m)
+        _positive(f"{key}.speed_mps", self.speed_mps)
+        _positive(f"{key}.bandwidth_hz", self.bandwidth_hz)
+        _positive(f"{key}.min_separation_m", self.min_separation_m)
+        _non_negative(f"{key}.noise_figure_db", self.noise_figure_db)
+        _require(self.ula_elements >= 1, f"{key}.ula_elements", "must be >= 1")
+        _positive(f"{key}.ula_spacing_wavelengths", self.ula_spacing_wavelengths)
+        _positive(f"{key}.communication_range_m", self.communication_range_m)
+        _non_negative(f"{key}.edge_margin_m", self.edge_margin_m)
+        self.propulsion._validate(f"{key}.propulsion")
+
+
+@dataclass(frozen=True)
+class MAConfig:
+    """The movable-antenna array beneath each UAV (Sec. II-B1, eq. ma_shift_action)."""
+
+    nominal_shape: tuple[int, int] = (2, 2)
+    """Nominal layout (rows, cols) of the M = rows*cols antennas; the paper's 2x2 array."""
+    nominal_spacing_wavelengths: float = 0.5
+    """Spacing of the nominal layout, in reference wavelengths."""
+    min_spacing_wavelengths: float = 0.5
+    """Minimum inter-antenna spacing d~_min (eq. problem_c7), in reference wavelengths."""
+    region_half_width_wavelengths: float = 4.0
+    """Half-width D of the square movable region [-D, D]^2, in reference wavelengths."""
+    num_shifts: int = 9
+    """N_sh rigid-body shifts, a sqrt(N_sh) x sqrt(N_sh) grid (must be a perfect square)."""
+    max_shift_wavelengths: float = 3.75
+    """Largest shift along x or y, in reference wavelengths; 3.75 = D - half the nominal
+    aperture, so the outer shifts touch the region edge."""
+    grid_points_per_axis: int = 7
+    """Per-antenna candidate grid (HR ablation): n x n points over the region (paper: 49)."""
+    reference: Literal["longest_a2g", "gbs", "abs"] = "longest_a2g"
+    """Which carrier's wavelength sizes the region and spacings (paper ambiguous, MODEL.md)."""
+
+    @property
+    def num_antennas(self) -> int:
+        """M, the number of movable antennas."""
+        return self.nominal_shape[0] * self.nominal_shape[1]
+
+    def _validate(self, key: str) -> None:
+        _require(all(n >= 1 for n in self.nominal_shape), f"{key}.nominal_shape", "must be >= 1")
+        _positive(f"{key}.nominal_spacing_wavelengths", self.nominal_spacing_wavelengths)
+        _positive(f"{key}.min_spacing_wavelengths", self.min_spacing_wavelengths)
+        _positive(f"{key}.region_half_width_wavelengths", self.region_half_width_wavelengths)
+        _require(
+            self.nominal_spacing_wavelengths >= self.min_spacing_wavelengths,
+            f"{key}.nominal_spacing_wavelengths",
+            f"{self.nominal_spacing_wavelengths} is below the minimum MA spacing "
+            f"{self.min_spacing_wavelengths}",
+        )
+        d = self.region_half_width_wavelengths
+        rows, cols = self.nominal_shape
+        half_aperture = 0.5 * (max(rows, cols) - 1) * self.nominal_spacing_wavelengths
+        _require(
+            half_aperture <= d,
+            f"{key}.region_half_width_wavelengths",
+            f"region [-{d}, {d}]^2 is too small for {self.num_antennas} antennas at spacing "
+            f"{self.nominal_spacing_wavelengths} (needs half-width >= {half_aperture})",
+        )
+        root = math.isqrt(self.num_shifts) if self.num_shifts >= 1 else 0
+        _require(
+            self.num_shifts >= 1 and root * root == self.num_shifts,
+            f"{key}.num_shifts",
+            f"must be a perfect square (a k x k shift grid), got {self.num_shifts}",
+        )
+        _non_negative(f"{key}.max_shift_wavelengths", self.max_shift_wavelengths)
+        # The shift grid is k x k over [-S, S]^2; its innermost shift has |component|
+        # 0 (odd k) or S/(k-1) (even k). At least that one must keep the array inside.
+        inner = 0.0 if root % 2 == 1 else self.max_shift_wavelengths / (root - 1)
+        _require(
+            inner + half_aperture <= d + 1e-9,
+            f"{key}.max_shift_wavelengths",
+            "no rigid-body shift keeps the array inside the region (eq. mask_ma would be empty)",
+        )
+        n = self.grid_points_per_axis
+        _require(n >= 2, f"{key}.grid_points_per_axis", f"must be >= 2, got {n}")
+        pitch = 2 * d / (n - 1)
+        # Points of the candidate grid that are pairwise >= min spacing apart: a sub-lattice
+        # with stride ceil(min_spacing / pitch) along each axis.
+        stride = max(1, math.ceil(self.min_spacing_wavelengths / pitch - 1e-12))
+        usable = (1 + (n - 1) // stride) ** 2
+        _require(
+            usable >= self.num_antennas,
+            f"{key}.grid_points_per_axis",
+            f"a {n}x{n} grid over the region holds only {usable} points at the minimum "
+            f"spacing, fewer than M = {self.num_antennas}",
+        )
+
+
+@dataclass(frozen=True)
+class ChannelConfig:
+    """A2G channel parameters (Sec. II-B, V-A) and the fast-fading statistics."""
+
+    los_a: float = 9.61
+    """Urban LoS-probability constant a."""
+    los_b: float = 0.16
+    """Urban LoS-probability constant b."""
+    eta_los_db: float = 1.0
+    """Additional LoS loss eta_LoS [dB] (A2G and A2S)."""
+    eta_nlos_db: float = 20.0
+    """Additional NLoS loss eta_NLoS [dB]."""
+    num_paths: int = 3
+    """L geometric paths: one direct path and L-1 single-bounce paths via static scatterers."""
+    scatterer_height_m: tuple[float, float] = (5.0, 30.0)
+    """Height range of the static scatterers (building facades) [m]."""
+    rician_k_db: float = 10.0
+    """K-factor of the per-path fast fading around the static path gain [dB]; paper silent."""
+    num_realizations: int = 100
+    """N_ff fast-fading realizations per slot for ergodic averages (Fig. 5b: 100)."""
+    noise_psd_dbm_hz: float = -174.0
+    """Thermal noise power spectral density [dBm/Hz]."""
+
+    def _validate(self, key: str) -> None:
+        _positive(f"{key}.los_a", self.los_a)
+        _positive(f"{key}.los_b", self.los_b)
+        _finite(f"{key}.eta_los_db", self.eta_los_db)
+        _finite(f"{key}.eta_nlos_db", self.eta_nlos_db)
+        _require(self.num_paths >= 1, f"{key}.num_paths", f"must be >= 1, got {self.num_paths}")
+        lo, hi = self.scatterer_height_m
+        _require(0 <= lo <= hi, f"{key}.scatterer_height_m", "must satisfy 0 <= low <= high")
+        _finite(f"{key}.rician_k_db", self.rician_k_db)
+        _require(self.num_realizations >= 1, f"{key}.num_realizations", "must be >= 1")
+        _finite(f"{key}.noise_psd_dbm_hz", self.noise_psd_dbm_hz)
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """Transceiver processing (Sec. V-B: MMSE transmit beamforming and receive combining)."""
+
+    combining: Literal["mmse", "svd"] = "mmse"
+    """Receive combiner: MMSE given the precoders, or the dominant left singular vector."""
+    rzf_regularization: Literal["mmse", "zf"] = "mmse"
+    """RZF regularization: ``mmse`` (n sigma^2 / P, the MMSE precoder) or ``zf`` (none)."""
+
+    def _validate(self, key: str) -> None:  # Literal types are checked by from_dict
+        del key
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """Time slots and the UAVs' start/goal layout (Sec. II-C, Table III)."""
+
+    num_slots: int = 40
+    """N slots per mission (episode)."""
+    slot_s: float = 1.0
+    """delta_D, slot length [s]; paper silent (MODEL.md)."""
+    num_headings: int = 8
+    """K_dir discrete headings, uniformly spaced; paper silent (MODEL.md)."""
+    epoch_utc: str = "2026-03-20T04:00:00"
+    """Mission start (UTC, ISO 8601), the epoch of the generated satellite orbits."""
+
+    @property
+    def duration_s(self) -> float:
+        """T_s = N delta_D [s]."""
+        return self.num_slots * self.slot_s
+
+    def _validate(self, key: str) -> None:
+        _require(self.num_slots >= 1, f"{key}.num_slots", "must be >= 1")
+        _positive(f"{key}.slot_s", self.slot_s)
+        _require(self.num_headings >= 3, f"{key}.num_headings", "must be >= 3")
+        try:
+            parse_epoch_utc(self.epoch_utc)
+        except ValueError as exc:
+            raise ConfigError(f"{key}.epoch_utc: {exc}") from None
+
+
+def parse_epoch_utc(text: str) -> datetime:
+    """Parse an ISO 8601 UTC time (naive times are taken as UTC)."""
+
+    dt = datetime.fromisoformat(text.replace("Z", "+00:00"))
+    return dt.replace(tzinfo=timezone.utc) if dt.tzinfo is None else dt.astimezone(timezone.utc)
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """The whole physical scenario of Sec. II and V-A."""
+
+    area: AreaConfig = field(default_factory=AreaConfig)
+    gbs: TerrestrialBSConfig = field(default_factory=TerrestrialBSConfig)
+    abs: TerrestrialBSConfig = field(
+        default_factory=lambda: TerrestrialBSConfig(
+            position_m=(100.0, 400.0, 25.0), carrier_hz=4.7e9, tilt_deg=30.0,
+            boresight_azimuth_deg=-45.0,
+        )
+    )
+    leo: LeoConfig = field(default_factory=LeoConfig)
+    eve: EveConfig = field(default_factory=EveConfig)
+    uav: UAVConfig = field(default_factory=UAVConfig)
+    ma: MAConfig = field(default_factory=MAConfig)
+    channel: ChannelConfig = field(default_factory=ChannelConfig)
+    link: LinkConfig = field(default_factory=LinkConfig)
+    mission: MissionConfig = field(default_factory=MissionConfig)
+    seed: int = 0
+    """Seed of the static world: scatterer positions (fast fading is seeded per episode)."""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            sub = getattr(self, f.name)
+            if dataclasses.is_dataclass(sub):
+                sub._validate(f"scenario.{f.name}")  # type: ignore[union-attr]
+        self._validate_cross()
+
+    def _validate_cross(self) -> None:
+        a, u, m = self.area, self.uav, self.mission
+        for name, bs in (("gbs", self.gbs), ("abs", self.abs)):
+            _x, _y, z = bs.position_m
+            _require(
+                z < u.altitude_m,
+                f"scenario.{name}.position_m[2]",
+                f"BS height {z} m must be below the UAV altitude {u.altitude_m} m (A2G link)",
+            )
+        # Start line: the UAVs start on the west edge and finish on the east edge (MODEL.md).
+        line = (a.y_max_m - a.y_min_m) - 2 * u.edge_margin_m
+        _require(
+            line >= 0 and a.x_max_m - a.x_min_m > 2 * u.edge_margin_m,
+            "scenario.uav.edge_margin_m",
+            f"{u.edge_margin_m} m leaves no room inside the area",
+        )
+        max_uavs = 1 if line <= 0 else math.floor(line / u.min_separation_m + 1e-9) + 1
+        _require(
+            u.count <= max_uavs,
+            "scenario.uav.count",
+            f"{u.count} UAVs do not fit: the {line:g} m start line holds at most {max_uavs} "
+            f"UAVs at d_min = {u.min_separation_m} m",
+        )
+        # Every UAV must be able to reach its goal at the constant speed within N slots.
+        # Each UAV flies west to east at its own y (MODEL.md), a distance of ``width``.
+        longest = (a.x_max_m - a.x_min_m) - 2 * u.edge_margin_m
+        reach = u.speed_mps * m.duration_s
+        _require(
+            longest <= reach,
+            "scenario.mission.num_slots",
+            f"the longest start-goal distance {longest:.1f} m exceeds v*N*delta_D = {reach:.1f} m",
+        )
+        ex, ey, _ = self.eve.position_m
+        _require(
+            a.x_min_m <= ex <= a.x_max_m and a.y_min_m <= ey <= a.y_max_m,
+            "scenario.eve.position_m",
+            "Eve must lie inside the service area",
+        )
+
+
+# --------------------------------------------------------------------------------------
+# Training (Table III)
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """MAPPO-RBHR hyperparameters (Table III)."""
+
+    actor_hidden: tuple[int, ...] = (128, 128)
+    """Actor hidden layer widths."""
+    critic_hidden: tuple[int, ...] = (256, 256, 256)
+    """Centralized critic hidden layer widths."""
+    activation: Literal["tanh", "relu"] = "tanh"
+    """Hidden activation."""
+    learning_rate: float = 1e-4
+    """Adam learning rate (actor and critic)."""
+    gamma: float = 0.99
+    """Discount factor."""
+    gae_lambda: float = 0.95
+    """GAE parameter lambda."""
+    clip_range: float = 0.2
+    """PPO clipping epsilon."""
+    clip_range_vf: float = 0.2
+    """Value clipping xi (eq. vf)."""
+    n_epochs: int = 10
+    """E_ppo epochs per update."""
+    batch_size: int = 256
+    """Mini-batch size."""
+    ent_coef: float = 0.01
+    """Entropy weight c_2."""
+    vf_coef: float = 0.5
+    """Value-loss weight c_1."""
+    target_kl: float = 0.015
+    """KL early-stop threshold kappa."""
+    reward_beta: float = 0.5
+    """Hybrid-reward weight beta (individual vs team)."""
+    episodes: int = 10000
+    """Training episodes E."""
+    episodes_per_update: int = 1
+    """Episodes collected per PPO update (Algorithm 1: one)."""
+    num_seeds: int = 10
+    """Independent seeds for the experiments."""
+
+    def __post_init__(self) -> None:
+        _require(all(w >= 1 for w in self.actor_hidden), "train.actor_hidden", "widths >= 1")
+        _require(all(w >= 1 for w in self.critic_hidden), "train.critic_hidden", "widths >= 1")
+        _positive("train.learning_rate", self.learning_rate)
+        for name in ("gamma", "gae_lambda", "reward_beta"):
+            v = getattr(self, name)
+            _require(0 <= v <= 1, f"train.{name}", f"must be in [0, 1], got {v}")
+        _positive("train.clip_range", self.clip_range)
+        _positive("train.clip_range_vf", self.clip_range_vf)
+        _require(self.n_epochs >= 1, "train.n_epochs", "must be >= 1")
+        _require(self.batch_size >= 2, "train.batch_size", "must be >= 2")
+        _non_negative("train.ent_coef", self.ent_coef)
+        _non_negative("train.vf_coef", self.vf_coef)
+        _positive("train.target_kl", self.target_kl)
+        _require(self.episodes >= 1, "train.episodes", "must be >= 1")
+        _require(self.episodes_per_update >= 1, "train.episodes_per_update", "must be >= 1")
+        _require(self.num_seeds >= 1, "train.num_seeds", "must be >= 1")
+
+
+@dataclass(frozen=True)
+class Config:
+    """A whole run: the scenario and the training hyperparameters."""
+
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+
+# --------------------------------------------------------------------------------------
+# Dict / YAML conversion with strict checking
+# --------------------------------------------------------------------------------------
+
+T = TypeVar("T")
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
+
+
+def _convert(tp: Any, value: Any, key: str) -> Any:
+    """Check ``value`` against the type hint ``tp`` and convert lists to tuples."""
+    origin = get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{key}: expected a mapping, got {type(value).__name__}")
+        return _build(tp, value, key)
+    if origin in (Union, types.UnionType):
+        args = get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _convert(arg, value, key)
+            except ConfigError as exc:
+                errors.append(str(exc))
+        raise ConfigError(errors[0] if len(errors) == 1 else f"{key}: {'; '.join(errors)}")
+    if origin is Literal:
+        allowed = get_args(tp)
+        if value not in allowed:
+            raise ConfigError(f"{key}: must be one of {list(allowed)}, got {value!r}")
+        return value
+    if origin is tuple:
+        args = get_args(tp)
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{key}: expected a list, got {type(value).__name__}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{key}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"{key}: expected {len(args)} values, got {len(value)}")
+        pairs = enumerate(zip(args, value, strict=True))
+        return tuple(_convert(a, v, f"{key}[{i}]") for i, (a, v) in pairs)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key}: expected a bool, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key}: expected an int, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{key}: expected a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key}: expected a string, got {value!r}")
+        return value
+    raise ConfigError(f"{key}: unsupported field type {_type_name(tp)}")  # pragma: no cover
+
+
+def _build(cls: type[T], data: dict[str, Any], prefix: str) -> T:
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(data) - names)
+    if unknown:
+        where = f"{prefix}." if prefix else ""
+        raise ConfigError(
+            f"{where}{unknown[0]}: unknown key (valid keys: {', '.join(sorted(names))})"
+        )
+    kwargs = {}
+    for name, value in data.items():
+        key = f"{prefix}.{name}" if prefix else name
+        kwargs[name] = _convert(hints[name], value, key)
+    return cls(**kwargs)
+
+
+def from_dict(cls: type[T], data: dict[str, Any]) -> T:
+    """Build the dataclass ``cls`` from a nested mapping, checking keys, types and values.
+
+    Missing keys take their defaults. Raises :class:`ConfigError` naming the dotted key.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(f"top level: expected a mapping, got {type(data).__name__}")
+    return _build(cls, data, "")
+
+
+def to_dict(obj: Any) -> Any:
+    """The nested plain-Python form (lists, not tuples) of a config, ready for YAML."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple):
+        return [to_dict(v) for v in obj]
+    return obj
+
+
+def _deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in extra.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _deep_merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Apply ``key.sub=value`` strings (values parsed as YAML) to a nested mapping."""
+    out = dict(data)
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r}: expected key=value")
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        if not key or any(not part for part in key.split(".")):
+            raise ConfigError(f"override {item!r}: empty key")
+        try:
+            value = _safe_load(raw)
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{key}: cannot parse value {raw!r}: {exc}") from None
+        nested: Any = value
+        for part in reversed(key.split(".")):
+            nested = {part: nested}
+        out = _deep_merge(out, nested)
+    return out
+
+
+PROFILES = ("paper", "quick")
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also reads ``6.7e9`` (YAML 1.2 floats) as a float, not a string."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"^(?:[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)"
+        r"|[-+]?(?:[0-9][0-9_]*)\.[0-9_]*"
+        r"|[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?"
+        r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"
+    ),
+    list("-+0123456789."),
+)
+
+
+def _safe_load(text: str) -> Any:
+    return yaml.load(text, Loader=_Loader)
+
+
+def _read_yaml(text: str, source: str) -> dict[str, Any]:
+    try:
+        data = _safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{source}: not valid YAML: {exc}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: top level must be a mapping")
+    return data
+
+
+def profile_dict(name: str) -> dict[str, Any]:
+    """The nested mapping of an embedded profile (``paper`` or ``quick``)."""
+    if name not in PROFILES:
+        raise ConfigError(f"profile: unknown profile {name!r} (choose from {list(PROFILES)})")
+    text = resources.files("sagin.configs").joinpath(f"{name}.yaml").read_text()
+    return _read_yaml(text, f"profile {name}")
+
+
+def load_config(
+    profile: str = "paper",
+    config_file: str | Path | None = None,
+    overrides: list[str] | None = None,
+) -> Config:
+    """Resolve a run's configuration: embedded profile, then a YAML file, then ``key=value``s.
+
+    :param profile: embedded profile, ``paper`` or ``quick``.
+    :param config_file: optional YAML file whose keys override the profile's.
+    :param overrides: optional ``dotted.key=value`` strings applied last.
+    """
+    data = profile_dict(profile)
+    if config_file is not None:
+        path = Path(config_file)
+        if not path.is_file():
+            raise ConfigError(f"config file {str(path)!r}: no such file")
+        data = _deep_merge(data, _read_yaml(path.read_text(), str(path)))
+    if overrides:
+        data = apply_overrides(data, overrides)
+    return from_dict(Config, data)

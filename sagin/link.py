@@ -1,0 +1,326 @@
+"""Link layer: receive combining, RZF/MMSE precoding, SINR, Eve's SINR, secrecy rate (Sec. II-C).
+
+Per base station ``b`` serving the set ``U_b`` of ``n`` UAVs with channels ``H_u`` (M x K):
+
+1. Each UAV's *effective channel* ``h_u = v0_u^H H_u`` uses the dominant left singular vector
+   ``v0_u`` (the SVD step of the paper's complexity analysis, Sec. V-E).
+2. The BS precodes with RZF over the effective channels, ``W = Heff^H (Heff Heff^H + alpha I)^-1``
+   with ``alpha = n sigma^2 / P_b`` (the MMSE precoder) and unit-norm columns, and splits its
+   power equally, ``P_{b,u} = P_b / n`` (``docs/MODEL.md``).
+3. Each UAV combines with the MMSE receiver given all precoders (Sec. V-B: MMSE transmit and
+   receive processing), or with ``v0_u`` (``combining: svd``).
+4. SINR (eq. received_sinr), Eve's SINR (eq. for gamma_e), rate ``log2(1 + gamma)`` and, on GBS
+   links, secrecy rate ``[log2(1+gamma) - log2(1+gamma_e)]^+`` (eq. r_sec,G), per realization;
+   ergodic values are means over realizations.
+
+Rates are spectral efficiencies in bit/s/Hz; multiply by the bandwidth for bit/s.
+Shapes are batch-first: ``...`` (typically realizations ``R``), ``n`` served UAVs.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from sagin import channel
+from sagin.channel import FastFading
+from sagin.config import LinkConfig
+from sagin.scenario import ABS, GBS, LEO0, Scenario
+
+__all__ = [
+    "BSLinkResult",
+    "SlotRates",
+    "achievable_rate",
+    "beamformed_channels",
+    "dominant_left_singular_vectors",
+    "effective_channels",
+    "eve_sinr",
+    "mmse_combiners",
+    "mmse_sinr",
+    "received_sinr",
+    "rzf_precoders",
+    "secrecy_rate",
+    "serve_users",
+    "slot_secrecy_rates",
+]
+
+
+def dominant_left_singular_vectors(h: ArrayLike) -> NDArray[np.complex128]:
+    """Unit dominant left singular vector ``v0`` of each channel matrix.
+
+    :param h: (..., M, K) channels.
+    :return: (..., M) complex128 with ``||v0|| = 1``; ``|v0^H H|`` equals the largest
+        singular value.
+    """
+    h = np.asarray(h)
+    m, k = h.shape[-2:]
+    if m <= k:
+        _, vecs = np.linalg.eigh(h @ np.conj(np.swapaxes(h, -1, -2)))  # (..., M, M)
+        return vecs[..., :, -1]
+    _, vecs = np.linalg.eigh(np.conj(np.swapaxes(h, -1, -2)) @ h)  # (..., K, K)
+    v = h @ vecs[..., :, -1:]  # (..., M, 1)
+    return v[..., 0] / np.linalg.norm(v[..., 0], axis=-1, keepdims=True)
+
+
+def effective_channels(h: ArrayLike, v: ArrayLike) -> NDArray[np.complex128]:
+    """Effective (combined) channel rows ``v^H H``.
+
+    :param h: (..., M, K); :param v: (..., M). :return: (..., K) complex128.
+    """
+    return np.einsum("...m,...mk->...k", np.conj(np.asarray(v)), np.asarray(h))
+
+
+def rzf_precoders(
+    h_eff: ArrayLike, noise_w: float, total_power_w: float, regularization: str = "mmse"
+) -> NDArray[np.complex128]:
+    """RZF / MMSE transmit precoders with unit-norm columns.
+
+    ``W = Heff^H (Heff Heff^H + alpha I)^-1``, ``alpha = n sigma^2 / P`` (``mmse``) or 0 (``zf``).
+    For one user this is maximum-ratio transmission, ``w = h^H / ||h||``.
+
+    :param h_eff: (..., n, K) effective channel rows of the served UAVs.
+    :return: (..., K, n) complex128; column ``k`` is ``w_k``.
+    """
+    h = np.asarray(h_eff)
+    n = h.shape[-2]
+    if regularization == "mmse":
+        alpha = n * noise_w / total_power_w
+    elif regularization == "zf":
+        alpha = 0.0
+    else:
+        raise ValueError(f"regularization must be 'mmse' or 'zf', got {regularization!r}")
+    h_herm = np.conj(np.swapaxes(h, -1, -2))  # (..., K, n)
+    gram = h @ h_herm + alpha * np.eye(n)
+    w = h_herm @ np.linalg.inv(gram)
+    return w / np.linalg.norm(w, axis=-2, keepdims=True)
+
+
+def beamformed_channels(h: ArrayLike, w: ArrayLike) -> NDArray[np.complex128]:
+    """``T[u, :, k] = H_u w_k``: every served UAV's view of every precoder.
+
+    :param h: (..., n, M, K); :param w: (..., K, n). :return: (..., n, M, n) complex128.
+    """
+    return np.asarray(h) @ np.asarray(w)[..., None, :, :]
+
+
+def received_sinr(
+    t: ArrayLike, v: ArrayLike, power_w: ArrayLike, noise_w: float
+) -> NDArray[np.float64]:
+    """SINR of eq. (received_sinr) for given unit-norm combiners.
+
+    ``gamma_u = P_u |v_u^H H_u w_u|^2 / (sum_{k != u} P_k |v_u^H H_u w_k|^2 + sigma^2)``.
+
+    :param t: (..., n, M, n) from :func:`beamformed_channels`.
+    :param v: (..., n, M) combiners. :param power_w: (n,) per-UAV powers [W].
+    :return: (..., n) float64.
+    """
+    g = np.abs(np.einsum("...um,...umk->...uk", np.conj(np.asarray(v)), np.asarray(t))) ** 2
+    rx = g * np.asarray(power_w, dtype=np.float64)  # (..., n, n) received powers
+    desired = np.diagonal(rx, axis1=-2, axis2=-1)
+    return desired / (rx.sum(-1) - desired + noise_w)
+
+
+def mmse_combiners(t: ArrayLike, power_w: ArrayLike, noise_w: float) -> NDArray[np.complex128]:
+    """Unit-norm MMSE (max-SINR) combiners ``v_u ∝ Q_u^-1 H_u w_u``.
+
+    ``Q_u = sum_{k != u} P_k H_u w_k w_k^H H_u^H + sigma^2 I`` (explicit M x M solve; the
+    closed-form SINR is :func:`mmse_sinr`).
+
+    :return: (..., n, M) complex128.
+    """
+    t = np.asarray(t)
+    p = np.asarray(power_w, dtype=np.float64)
+    n, m = t.shape[-1], t.shape[-2]
+    desired = np.diagonal(t, axis1=-3, axis2=-1)  # (..., M, n)
+    desired = np.swapaxes(desired, -1, -2)  # (..., n, M)
+    full = np.einsum("...umk,k,...ulk->...uml", t, p, np.conj(t))  # (..., n, M, M)
+    own = p[:, None, None] * desired[..., :, None] * np.conj(desired)[..., None, :]
+    q = full - own + noise_w * np.eye(m)
+    v = np.linalg.solve(q, desired[..., None])[..., 0]
+    del n
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def mmse_sinr(t: ArrayLike, power_w: ArrayLike, noise_w: float) -> NDArray[np.float64]:
+    """SINR with MMSE combining, ``gamma_u = P_u g_u^H Q_u^-1 g_u``, in closed form.
+
+    With ``T_u = H_u W`` and the SNR-normalized Gram ``C_u = P^1/2 T_u^H T_u P^1/2 / sigma^2``
+    (n x n, whatever M), ``gamma_u = [C_u (I + C_u)^-1]_uu / [(I + C_u)^-1]_uu``
+    (matrix inversion lemma). Equals :func:`received_sinr` with :func:`mmse_combiners`.
+
+    :return: (..., n) float64.
+    """
+    t = np.asarray(t)
+    sp = np.sqrt(np.asarray(power_w, dtype=np.float64) / noise_w)
+    ts = t * sp  # scale columns k by sqrt(P_k / sigma^2)
+    c = np.conj(np.swapaxes(ts, -1, -2)) @ ts  # (..., n, n, n) per UAV u
+    n = t.shape[-1]
+    inv = np.linalg.inv(np.eye(n) + c)
+    num = np.einsum("...ij,...ji->...i", c, inv)  # diag of C (I+C)^-1, per (u, i)
+    idx = np.arange(n)
+    num_uu = num[..., idx, idx].real
+    den_uu = inv[..., idx, idx, idx].real
+    return num_uu / den_uu
+
+
+def eve_sinr(
+    g_eve: ArrayLike, w: ArrayLike, power_w: ArrayLike, noise_w: float
+) -> NDArray[np.float64]:
+    """Eve's SINR for each served UAV's message (eq. for gamma_{e,u,b}).
+
+    ``gamma_e,u = P_u |g_e w_u|^2 / (sum_{k != u} P_k |g_e w_k|^2 + sigma_e^2)``.
+
+    :param g_eve: (..., K) row channel to Eve. :param w: (..., K, n).
+    :return: (..., n) float64.
+    """
+    rx = np.abs(np.einsum("...k,...kn->...n", np.asarray(g_eve), np.asarray(w))) ** 2
+    rx = rx * np.asarray(power_w, dtype=np.float64)
+    return rx / (rx.sum(-1, keepdims=True) - rx + noise_w)
+
+
+def achievable_rate(sinr: ArrayLike) -> NDArray[np.float64]:
+    """``log2(1 + gamma)`` [bit/s/Hz]."""
+    return np.log2(1.0 + np.asarray(sinr, dtype=np.float64))
+
+
+def secrecy_rate(sinr: ArrayLike, sinr_eve: ArrayLike) -> NDArray[np.float64]:
+    """``[log2(1 + gamma) - log2(1 + gamma_e)]^+`` (eq. r_sec,G) [bit/s/Hz]."""
+    return np.maximum(achievable_rate(sinr) - achievable_rate(sinr_eve), 0.0)
+
+
+class BSLinkResult(NamedTuple):
+    """One base station's downlink to its served UAVs, per realization."""
+
+    sinr: NDArray[np.float64]
+    """(R, n) legitimate SINR."""
+    eve_sinr: NDArray[np.float64] | None
+    """(R, n) Eve's SINR, or None on links without an eavesdropper."""
+    rate: NDArray[np.float64]
+    """(R, n) secrecy rate (GBS) or rate (ABS, LEO) [bit/s/Hz]."""
+
+
+def serve_users(
+    h: ArrayLike,
+    total_power_w: float,
+    noise_w: float,
+    link: LinkConfig,
+    g_eve: ArrayLike | None = None,
+    eve_noise_w: float | None = None,
+) -> BSLinkResult:
+    """Precoding, combining and rates of one BS serving ``n`` UAVs with equal power split.
+
+    :param h: (R, n, M, K) channels of the served UAVs (R may be 1 and broadcasts).
+    :param g_eve: (R, K) row channel to Eve, or None if the link has no eavesdropper.
+    """
+    h = np.asarray(h)
+    n = h.shape[-3]
+    power = np.full(n, total_power_w / n)
+    v0 = dominant_left_singular_vectors(h)
+    w = rzf_precoders(effective_channels(h, v0), noise_w, total_power_w, link.rzf_regularization)
+    t = beamformed_channels(h, w)
+    if link.combining == "mmse":
+        sinr = mmse_sinr(t, power, noise_w)
+    else:
+        sinr = received_sinr(t, v0, power, noise_w)
+    if g_eve is None:
+        return BSLinkResult(sinr, None, achievable_rate(sinr))
+    if eve_noise_w is None:
+        raise ValueError("eve_noise_w is required with g_eve")
+    ge = eve_sinr(g_eve, w, power, eve_noise_w)
+    return BSLinkResult(sinr, ge, secrecy_rate(sinr, ge))
+
+
+class SlotRates(NamedTuple):
+    """Rates of the whole swarm in one slot, per realization (zeros where unserved)."""
+
+    rate: NDArray[np.float64]
+    """(R, U) achieved secrecy rate R_u^sec (eq. actual_secrecy_rate) [bit/s/Hz]."""
+    sinr: NDArray[np.float64]
+    """(R, U) legitimate SINR (0 where unserved)."""
+    eve_sinr: NDArray[np.float64]
+    """(R, U) Eve's SINR on GBS links (0 elsewhere)."""
+
+    def ergodic_rate(self) -> NDArray[np.float64]:
+        """(U,) mean secrecy rate over realizations [bit/s/Hz]."""
+        return self.rate.mean(axis=0)
+
+
+def satellite_elevations_deg(
+    scenario: Scenario, slot: int, uav_positions_m: ArrayLike
+) -> NDArray[np.float64]:
+    """(S, U) elevation of each satellite seen from each UAV at slot instant ``slot`` [deg]."""
+    rx = scenario.uav_positions_3d(np.asarray(uav_positions_m))
+    d = scenario.sat_positions_m[:, slot, None, :] - rx[None]
+    return np.degrees(np.arcsin(d[..., 2] / np.linalg.norm(d, axis=-1)))
+
+
+def slot_secrecy_rates(
+    scenario: Scenario,
+    uav_positions_m: ArrayLike,
+    links: ArrayLike,
+    ma_positions_m: ArrayLike,
+    slot: int,
+    fading: FastFading,
+) -> SlotRates:
+    """Every UAV's achieved secrecy rate in one slot on the true channel (eq. actual_secrecy_rate).
+
+    Loops over the ``B`` base stations only; everything per UAV and realization is batched.
+
+    :param uav_positions_m: (U, 2) horizontal positions [m].
+    :param links: (U,) int serving BS per UAV, ``-1`` for none.
+    :param ma_positions_m: (U, M, 2) MA positions [m].
+    :param slot: slot instant index (satellite positions).
+    :param fading: this slot's :class:`~sagin.channel.FastFading`.
+    :raises ValueError: a link index out of range or a BS over its capacity (the environment's
+        resolver must prevent both).
+    """
+    pos = np.asarray(uav_positions_m, dtype=np.float64)
+    links = np.asarray(links)
+    ma = np.asarray(ma_positions_m, dtype=np.float64)
+    u = pos.shape[0]
+    r = fading.num_realizations
+    if links.shape != (u,) or not np.issubdtype(links.dtype, np.integer):
+        raise ValueError(f"links must be an integer array of shape ({u},), got {links.shape}")
+    if np.any((links < -1) | (links >= scenario.num_bs)):
+        raise ValueError(f"link indices must be in -1..{scenario.num_bs - 1}, got {links}")
+    cfg = scenario.config
+    rate = np.zeros((r, u))
+    sinr = np.zeros((r, u))
+    esinr = np.zeros((r, u))
+    elev = None
+    for b in range(scenario.num_bs):
+        served = np.flatnonzero(links == b)
+        if served.size == 0:
+            continue
+        if served.size > scenario.capacity[b]:
+            raise ValueError(
+                f"{scenario.names[b]} serves {served.size} UAVs, over its capacity "
+                f"{scenario.capacity[b]} (eq. association_capacity)"
+            )
+        if b in (GBS, ABS):
+            h = channel.a2g_channels(scenario, b, pos[served], ma[served], fading.uav[b][:, served])
+        else:
+            if elev is None:
+                elev = satellite_elevations_deg(scenario, slot, pos)
+            h = channel.a2s_channels(scenario, b, slot, pos[served])
+        g_eve = channel.eve_channel(scenario, fading.eve) if b == GBS else None
+        res = serve_users(
+            h,
+            float(scenario.tx_power_w[b]),
+            scenario.uav_noise_w,
+            cfg.link,
+            g_eve,
+            scenario.eve_noise_w,
+        )
+        out_rate = np.broadcast_to(res.rate, (r, served.size))
+        if b >= LEO0:
+            # Below the horizon the Earth blocks the satellite: no service (docs/MODEL.md).
+            assert elev is not None
+            out_rate = out_rate * (elev[b - LEO0, served] > 0.0)
+        rate[:, served] = out_rate
+        sinr[:, served] = np.broadcast_to(res.sinr, (r, served.size))
+        if res.eve_sinr is not None:
+            esinr[:, served] = res.eve_sinr
+    return SlotRates(rate, sinr, esinr)

@@ -1,0 +1,220 @@
+"""The static world of one scenario (Sec. II-A, V-A): base stations, Eve, scatterers, satellites.
+
+A :class:`Scenario` is built once from a :class:`~sagin.config.ScenarioConfig` and holds every
+array the channel model needs, batch-first, in SI units. Base stations are indexed
+``b = 0`` (GBS), ``b = 1`` (ABS), ``b = 2 .. 1+S`` (LEO satellites); a link choice of ``-1``
+means "no BS" (eq. association_unique allows a zero sum).
+
+UAV start and goal layout (paper silent, ``docs/MODEL.md``): the UAVs start on a north-south
+line ``edge_margin_m`` inside the west edge, evenly spaced, and each flies to the point at the
+same ``y`` on the matching line inside the east edge.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sagin import arrays
+from sagin.config import ScenarioConfig, to_dict
+from sagin.ephemeris import ecef_to_enu_m, scenario_ephemeris_enu_m
+from sagin.units import dbm_to_w, linear_to_db, wavelength_m
+
+__all__ = ["ABS", "GBS", "LEO0", "Scenario", "build_scenario", "scenario_hash"]
+
+GBS = 0
+"""Index of the ground base station."""
+ABS = 1
+"""Index of the aerial base station."""
+LEO0 = 2
+"""Index of the first LEO satellite."""
+
+
+def scenario_hash(cfg: ScenarioConfig) -> str:
+    """A stable SHA-256 (hex, 16 chars) of the scenario configuration, for caches and files."""
+    text = json.dumps(to_dict(cfg), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def noise_power_w(psd_dbm_hz: float, bandwidth_hz: float, noise_figure_db: float) -> float:
+    """Receiver noise power ``sigma^2 = N0 B NF`` [W]."""
+    return float(dbm_to_w(psd_dbm_hz + float(linear_to_db(bandwidth_hz)) + noise_figure_db))
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """Everything static about one scenario; arrays are read-only.
+
+    Shapes: ``B = 2 + S`` base stations, ``L`` paths, ``K_b`` BS elements, ``K_u`` UAV ULA
+    elements, ``M`` movable antennas, ``N`` slots, ``U`` UAVs.
+    """
+
+    config: ScenarioConfig
+    names: tuple[str, ...]
+    """(B,) display names: GBS, ABS, LEO1, ..."""
+    carrier_hz: NDArray[np.float64]
+    """(B,) carrier frequencies [Hz]."""
+    wavelength_m: NDArray[np.float64]
+    """(B,) carrier wavelengths [m]."""
+    tx_power_w: NDArray[np.float64]
+    """(B,) total transmit powers [W]."""
+    capacity: NDArray[np.int64]
+    """(B,) connectivity capacities C_b^max."""
+    a2g_positions_m: NDArray[np.float64]
+    """(2, 3) GBS and ABS array reference points [m]."""
+    a2g_elements_m: tuple[NDArray[np.float64], NDArray[np.float64]]
+    """GBS and ABS element offsets, each (K_b, 3) [m]."""
+    scatterers_m: NDArray[np.float64]
+    """(2, L-1, 3) static scatterers of the GBS and ABS links [m]."""
+    sat_positions_m: NDArray[np.float64]
+    """(S, N+1, 3) satellite positions at the slot instants, local ENU [m]."""
+    sat_elements_m: NDArray[np.float64]
+    """(S, N+1, K_s, 3) nadir-pointing satellite UPA element offsets [m]."""
+    eve_position_m: NDArray[np.float64]
+    """(3,) Eve's known position q_e [m]."""
+    uav_ula_m: NDArray[np.float64]
+    """(K_u, 3) upper ULA element offsets (A2S links) [m]."""
+    ma_wavelength_m: float
+    """Reference wavelength that sizes the MA region and spacings [m]."""
+    ma_nominal_m: NDArray[np.float64]
+    """(M, 2) nominal MA positions r_bar_m [m]."""
+    ma_shifts_m: NDArray[np.float64]
+    """(N_sh, 2) rigid-body shifts Delta r_i [m]."""
+    ma_grid_m: NDArray[np.float64]
+    """(n^2, 2) per-antenna candidate grid [m]."""
+    ma_region_half_width_m: float
+    """D, half-width of the movable region [m]."""
+    ma_min_spacing_m: float
+    """d~_min, minimum MA spacing [m]."""
+    starts_m: NDArray[np.float64]
+    """(U, 2) initial horizontal positions q_u^ini [m]."""
+    goals_m: NDArray[np.float64]
+    """(U, 2) final horizontal positions q_u^fin [m]."""
+    uav_noise_w: float
+    """sigma^2 at a UAV receiver over its bandwidth [W]."""
+    eve_noise_w: float
+    """sigma_e^2 at Eve over the same bandwidth [W]."""
+    hash: str
+    """:func:`scenario_hash` of ``config``."""
+
+    @property
+    def num_bs(self) -> int:
+        """B, the number of base stations (GBS, ABS and the satellites)."""
+        return len(self.names)
+
+    @property
+    def num_uavs(self) -> int:
+        """U."""
+        return self.config.uav.count
+
+    @property
+    def uav_altitude_m(self) -> float:
+        """H, the common flight altitude [m]."""
+        return self.config.uav.altitude_m
+
+    def uav_positions_3d(self, positions_2d_m: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Lift (..., 2) horizontal positions to (..., 3) at the flight altitude [m]."""
+        p = np.asarray(positions_2d_m, dtype=np.float64)
+        return np.concatenate([p, np.full((*p.shape[:-1], 1), self.uav_altitude_m)], -1)
+
+
+def _ma_reference_wavelength_m(cfg: ScenarioConfig) -> float:
+    wl_gbs = float(wavelength_m(cfg.gbs.carrier_hz))
+    wl_abs = float(wavelength_m(cfg.abs.carrier_hz))
+    return {"gbs": wl_gbs, "abs": wl_abs, "longest_a2g": max(wl_gbs, wl_abs)}[cfg.ma.reference]
+
+
+def _start_goal_layout(cfg: ScenarioConfig) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    a, u = cfg.area, cfg.uav
+    lo, hi = a.y_min_m + u.edge_margin_m, a.y_max_m - u.edge_margin_m
+    y = np.linspace(lo, hi, u.count) if u.count > 1 else np.array([(lo + hi) / 2])
+    starts = np.stack([np.full(u.count, a.x_min_m + u.edge_margin_m), y], -1)
+    goals = np.stack([np.full(u.count, a.x_max_m - u.edge_margin_m), y], -1)
+    return starts, goals
+
+
+def _scatterers_m(cfg: ScenarioConfig) -> NDArray[np.float64]:
+    """Static single-bounce scatterers, seeded by ``cfg.seed`` (paper silent, MODEL.md)."""
+    rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 0x5CA7]))
+    n = cfg.channel.num_paths - 1
+    a = cfg.area
+    lo, hi = cfg.channel.scatterer_height_m
+    xy = rng.uniform([a.x_min_m, a.y_min_m], [a.x_max_m, a.y_max_m], size=(2, n, 2))
+    z = rng.uniform(lo, hi, size=(2, n, 1))
+    return np.concatenate([xy, z], -1)
+
+
+def build_scenario(cfg: ScenarioConfig) -> Scenario:
+    """Build the static world of ``cfg`` (propagates the satellites, draws the scatterers)."""
+    s = cfg.leo.count
+    names = ("GBS", "ABS", *(f"LEO{i + 1}" for i in range(s)))
+    carrier = np.array([cfg.gbs.carrier_hz, cfg.abs.carrier_hz] + [cfg.leo.carrier_hz] * s)
+    wl = wavelength_m(carrier)
+    power = dbm_to_w(
+        np.array([cfg.gbs.tx_power_dbm, cfg.abs.tx_power_dbm] + [cfg.leo.tx_power_dbm] * s)
+    )
+    capacity = np.array([cfg.gbs.capacity, cfg.abs.capacity] + [cfg.leo.capacity] * s, np.int64)
+
+    a2g_elements = tuple(
+        arrays.tilted_upa_positions_m(
+            bs.array_shape,
+            bs.spacing_wavelengths * wl[i],
+            math.radians(bs.boresight_azimuth_deg),
+            math.radians(bs.tilt_deg),
+        )
+        for i, bs in enumerate((cfg.gbs, cfg.abs))
+    )
+    sat_pos = scenario_ephemeris_enu_m(cfg)
+    earth_centre = ecef_to_enu_m(
+        np.zeros(3), cfg.area.latitude_deg, cfg.area.longitude_deg, cfg.area.altitude_m
+    )
+    nadir = arrays.unit(earth_centre - sat_pos)
+    sat_elements = arrays.nadir_upa_positions_m(
+        cfg.leo.array_shape, cfg.leo.spacing_wavelengths * float(wl[LEO0]), nadir
+    )
+    ula = arrays.ula_positions_m(
+        cfg.uav.ula_elements, cfg.uav.ula_spacing_wavelengths * float(wl[LEO0])
+    )
+
+    ma_wl = _ma_reference_wavelength_m(cfg)
+    starts, goals = _start_goal_layout(cfg)
+    psd = cfg.channel.noise_psd_dbm_hz
+    scen = Scenario(
+        config=cfg,
+        names=names,
+        carrier_hz=carrier,
+        wavelength_m=wl,
+        tx_power_w=power,
+        capacity=capacity,
+        a2g_positions_m=np.array([cfg.gbs.position_m, cfg.abs.position_m], dtype=np.float64),
+        a2g_elements_m=a2g_elements,  # type: ignore[arg-type]
+        scatterers_m=_scatterers_m(cfg),
+        sat_positions_m=sat_pos,
+        sat_elements_m=sat_elements,
+        eve_position_m=np.array(cfg.eve.position_m, dtype=np.float64),
+        uav_ula_m=ula,
+        ma_wavelength_m=ma_wl,
+        ma_nominal_m=arrays.nominal_ma_positions_m(cfg.ma, ma_wl),
+        ma_shifts_m=arrays.rigid_body_shifts_m(cfg.ma, ma_wl),
+        ma_grid_m=arrays.ma_candidate_grid_m(cfg.ma, ma_wl),
+        ma_region_half_width_m=cfg.ma.region_half_width_wavelengths * ma_wl,
+        ma_min_spacing_m=cfg.ma.min_spacing_wavelengths * ma_wl,
+        starts_m=starts,
+        goals_m=goals,
+        uav_noise_w=noise_power_w(psd, cfg.uav.bandwidth_hz, cfg.uav.noise_figure_db),
+        eve_noise_w=noise_power_w(psd, cfg.uav.bandwidth_hz, cfg.eve.noise_figure_db),
+        hash=scenario_hash(cfg),
+    )
+    for value in vars(scen).values():
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
+        elif isinstance(value, tuple):
+            for v in value:
+                if isinstance(v, np.ndarray):
+                    v.setflags(write=False)
+    return scen
