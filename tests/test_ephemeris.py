@@ -12,7 +12,7 @@ import pytest
 from sgp4.api import Satrec
 from sgp4.propagation import gstime
 
-from sagin.config import ScenarioConfig, parse_epoch_utc, load_config
+from sagin.config import ScenarioConfig, load_config, parse_epoch_utc
 from sagin.ephemeris import (
     circular_orbit_tle,
     ecef_to_enu_m,
