@@ -34,12 +34,15 @@ from sagin.scenario import ABS, GBS, LEO0, Scenario
 from sagin.units import db_to_linear
 
 __all__ = [
+    "A2GPaths",
     "FastFading",
     "PathGeometry",
     "a2g_channel",
     "a2g_channels",
+    "a2g_channels_from_paths",
     "a2g_path_geometry",
     "a2g_path_loss_db",
+    "a2g_paths",
     "a2s_channel",
     "a2s_channels",
     "a2s_path_loss_db",
@@ -51,6 +54,7 @@ __all__ = [
     "los_probability",
     "path_power_fractions",
     "rician_fading",
+    "static_channel_gain",
     "static_path_gains",
 ]
 
@@ -271,6 +275,93 @@ def draw_fast_fading(
     )
 
 
+class A2GPaths(NamedTuple):
+    """Parameters of the ``L`` paths of A2G links: all a channel needs besides the MA positions.
+
+    This is what the channel knowledge map stores (:mod:`sagin.ckm`): the channel follows
+    analytically for any MA configuration.
+    """
+
+    power: NDArray[np.float64]
+    """(..., L) path power ``beta p_l`` (linear)."""
+    phase_length_m: NDArray[np.float64]
+    """(..., L) length that sets each path's phase ``exp(-j 2 pi d_l / lambda)`` [m]; a common
+    offset across paths (e.g. excess lengths ``d_l - d_1``) changes no rate."""
+    tx_directions: NDArray[np.float64]
+    """(..., L, 3) departure directions u_{t,l} at the BS (unit)."""
+    rx_directions: NDArray[np.float64]
+    """(..., L, 3) arrival directions u_{r,l}; only the horizontal components act on the MA."""
+
+
+def a2g_paths(scenario: Scenario, bs: int, uav_positions_m: ArrayLike) -> A2GPaths:
+    """True path parameters of the links from A2G BS ``bs`` to UAVs at ``uav_positions_m``.
+
+    :param uav_positions_m: (..., 2) horizontal UAV positions [m].
+    """
+    if bs not in (GBS, ABS):
+        raise ValueError(f"bs={bs} is not an A2G base station (GBS={GBS}, ABS={ABS})")
+    ch = scenario.config.channel
+    wl = float(scenario.wavelength_m[bs])
+    rx = scenario.uav_positions_3d(np.asarray(uav_positions_m))
+    geo = a2g_path_geometry(rx, scenario.a2g_positions_m[bs], scenario.scatterers_m[bs])
+    beta = large_scale_gain(a2g_path_loss_db(geo.distance_m, geo.elevation_deg, wl, ch))
+    power = beta[..., None] * path_power_fractions(geo.elevation_deg, ch)
+    return A2GPaths(power, geo.path_length_m, geo.tx_directions, geo.rx_directions)
+
+
+def _steering_from_paths(
+    paths: A2GPaths, ma_positions_m: ArrayLike, tx_elements_m: ArrayLike, wavelength_m: float
+) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """a_r (..., [S,] L, M) and a_t (..., L, K); ``ma_positions_m`` is (..., [S,] M, 2)."""
+    ma = np.asarray(ma_positions_m, dtype=np.float64)
+    a_t = arrays.steering_vector(paths.tx_directions, tx_elements_m, wavelength_m)
+    extra = ma.ndim - 2 - (paths.rx_directions.ndim - 2)  # candidate axes, e.g. shifts
+    rx = paths.rx_directions.reshape(
+        paths.rx_directions.shape[:-2] + (1,) * extra + paths.rx_directions.shape[-2:]
+    )
+    a_r = arrays.ma_steering_vector(rx, ma[..., None, :, :], wavelength_m)
+    return a_r, a_t
+
+
+def a2g_channels_from_paths(
+    paths: A2GPaths,
+    ma_positions_m: ArrayLike,
+    tx_elements_m: ArrayLike,
+    wavelength_m: float,
+    fading: ArrayLike,
+) -> NDArray[np.complex128]:
+    """A2G channels (eq. H^A2G) from path parameters, MA positions and fast fading.
+
+    :param paths: parameters with batch shape (n,).
+    :param ma_positions_m: (n, M, 2) MA positions [m].
+    :param tx_elements_m: (K, 3) BS element offsets [m].
+    :param fading: (R, n, L) fast-fading factors.
+    :return: (R, n, M, K) complex128.
+    """
+    a_r, a_t = _steering_from_paths(paths, ma_positions_m, tx_elements_m, wavelength_m)
+    static = np.sqrt(paths.power) * np.exp(-2j * np.pi / wavelength_m * paths.phase_length_m)
+    return a2g_channel(1.0, static * np.asarray(fading), a_r, a_t)
+
+
+def static_channel_gain(
+    paths: A2GPaths, ma_positions_m: ArrayLike, tx_elements_m: ArrayLike, wavelength_m: float
+) -> NDArray[np.float64]:
+    """Beamforming gain ``sigma_max^2`` of the static channel (fast fading set to 1).
+
+    The per-candidate channel feature of the observations: what the best transmit and receive
+    beams would get from the quasi-static multipath for each MA configuration.
+
+    :param paths: parameters with batch shape (n,).
+    :param ma_positions_m: (n, S, M, 2) candidate MA configurations [m].
+    :return: (n, S) float64 (linear power gain).
+    """
+    a_r, a_t = _steering_from_paths(paths, ma_positions_m, tx_elements_m, wavelength_m)
+    static = np.sqrt(paths.power) * np.exp(-2j * np.pi / wavelength_m * paths.phase_length_m)
+    h = a2g_channel(1.0, static[:, None, :], a_r, a_t[:, None])  # (n, S, M, K)
+    gram = h @ np.conj(np.swapaxes(h, -1, -2))  # (n, S, M, M)
+    return np.linalg.eigvalsh(gram)[..., -1]
+
+
 def a2g_channels(
     scenario: Scenario,
     bs: int,
@@ -285,19 +376,10 @@ def a2g_channels(
     :param fading: (R, n, L) fast-fading factors of those UAVs for this BS.
     :return: (R, n, M, K_b) complex128.
     """
-    if bs not in (GBS, ABS):
-        raise ValueError(f"bs={bs} is not an A2G base station (GBS={GBS}, ABS={ABS})")
-    ch = scenario.config.channel
-    wl = float(scenario.wavelength_m[bs])
-    rx = scenario.uav_positions_3d(np.asarray(uav_positions_m))
-    geo = a2g_path_geometry(rx, scenario.a2g_positions_m[bs], scenario.scatterers_m[bs])
-    beta = large_scale_gain(a2g_path_loss_db(geo.distance_m, geo.elevation_deg, wl, ch))
-    gains = static_path_gains(geo, wl, ch) * np.asarray(fading)  # (R, n, L)
-    a_t = arrays.steering_vector(geo.tx_directions, scenario.a2g_elements_m[bs], wl)  # (n, L, K)
-    a_r = arrays.ma_steering_vector(
-        geo.rx_directions, np.asarray(ma_positions_m)[:, None, :, :], wl
-    )  # (n, L, M)
-    return a2g_channel(beta, gains, a_r, a_t)
+    paths = a2g_paths(scenario, bs, uav_positions_m)
+    return a2g_channels_from_paths(
+        paths, ma_positions_m, scenario.a2g_elements_m[bs], float(scenario.wavelength_m[bs]), fading
+    )
 
 
 def eve_channel(scenario: Scenario, fading: ArrayLike) -> NDArray[np.complex128]:

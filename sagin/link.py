@@ -315,12 +315,14 @@ def slot_secrecy_rates(
             scenario.eve_noise_w,
         )
         out_rate = np.broadcast_to(res.rate, (r, served.size))
+        out_sinr = np.broadcast_to(res.sinr, (r, served.size))
         if b >= LEO0:
             # Below the horizon the Earth blocks the satellite: no service (docs/MODEL.md).
             assert elev is not None
-            out_rate = out_rate * (elev[b - LEO0, served] > 0.0)
+            visible = elev[b - LEO0, served] > 0.0
+            out_rate, out_sinr = out_rate * visible, out_sinr * visible
         rate[:, served] = out_rate
-        sinr[:, served] = np.broadcast_to(res.sinr, (r, served.size))
+        sinr[:, served] = out_sinr
         if res.eve_sinr is not None:
             esinr[:, served] = res.eve_sinr
     return SlotRates(rate, sinr, esinr)
