@@ -45,6 +45,7 @@ __all__ = [
     "a2g_paths",
     "a2s_channel",
     "a2s_channels",
+    "a2s_gain",
     "a2s_path_loss_db",
     "draw_fast_fading",
     "elevation_angle_deg",
@@ -400,6 +401,19 @@ def eve_channel(scenario: Scenario, fading: ArrayLike) -> NDArray[np.complex128]
     gains = static_path_gains(geo, wl, ch) * np.asarray(fading)  # (R, L)
     a_t = arrays.steering_vector(geo.tx_directions, scenario.a2g_elements_m[GBS], wl)  # (L, K)
     return np.sqrt(beta) * np.einsum("rl,lk->rk", gains, np.conj(a_t))
+
+
+def a2s_gain(
+    scenario: Scenario, bs: int, slot: int, uav_positions_m: ArrayLike
+) -> NDArray[np.float64]:
+    """``||H^A2S||_F^2 = beta K_u K_s`` of satellite ``bs`` at slot ``slot``; (n,) linear."""
+    s = bs - LEO0
+    rx = scenario.uav_positions_3d(np.asarray(uav_positions_m))
+    d = np.linalg.norm(rx - scenario.sat_positions_m[s, slot], axis=-1)
+    beta = large_scale_gain(
+        a2s_path_loss_db(d, float(scenario.wavelength_m[bs]), scenario.config.channel.eta_los_db)
+    )
+    return beta * scenario.uav_ula_m.shape[0] * scenario.sat_elements_m.shape[2]
 
 
 def a2s_channels(

@@ -31,6 +31,7 @@ import yaml
 
 __all__ = [
     "AreaConfig",
+    "CKMConfig",
     "ChannelConfig",
     "Config",
     "ConfigError",
@@ -170,14 +171,13 @@ class LeoConfig:
     tle_file: str | None = None
     """Optional file with ``count`` two-line element sets (name lines allowed)."""
     min_elevation_deg: float = 10.0
-    """Elevation below which a satellite is not visible (its link is masked) [deg]."""
+    """Elevation below which a satellite counts as not visible: the environment masks its link
+    (the link layer itself cuts service only below the horizon, 0 deg) [deg]."""
 
     def _validate(self, key: str) -> None:
         _require(self.count >= 1, f"{key}.count", f"must be >= 1, got {self.count}")
         _positive(f"{key}.altitude_m", self.altitude_m)
-        _require(
-            0 <= self.inclination_deg <= 180, f"{key}.inclination_deg", "must be in [0, 180]"
-        )
+        _require(0 <= self.inclination_deg <= 180, f"{key}.inclination_deg", "must be in [0, 180]")
         _require(
             self.tle_file is not None or len(self.pass_offsets_deg) == self.count,
             f"{key}.pass_offsets_deg",
@@ -445,7 +445,9 @@ class ScenarioConfig:
     gbs: TerrestrialBSConfig = field(default_factory=TerrestrialBSConfig)
     abs: TerrestrialBSConfig = field(
         default_factory=lambda: TerrestrialBSConfig(
-            position_m=(100.0, 400.0, 25.0), carrier_hz=4.7e9, tilt_deg=30.0,
+            position_m=(100.0, 400.0, 25.0),
+            carrier_hz=4.7e9,
+            tilt_deg=30.0,
             boresight_azimuth_deg=-45.0,
         )
     )
@@ -570,10 +572,52 @@ class TrainConfig:
 
 
 @dataclass(frozen=True)
+class CKMConfig:
+    """The channel knowledge map (Sec. III-A): measurement campaign, Kriging, stored grid."""
+
+    layout: Literal["grid", "random"] = "grid"
+    """Measurement locations: a regular grid over the area or uniform random points."""
+    spacing_m: float = 12.5
+    """Measurement grid spacing (``layout: grid``) [m]; 12.5 m gives 41 x 41 = 1681 points."""
+    num_random_points: int = 1681
+    """Number of measurement points for ``layout: random``."""
+    gain_noise_db: float = 0.5
+    """Std of the measurement noise on each path's power [dB]."""
+    fraction_noise: float = 0.01
+    """Std of the measurement noise on each path's power fraction."""
+    length_noise_m: float = 1e-3
+    """Std of the measurement noise on each path's excess length [m]."""
+    direction_noise: float = 1e-3
+    """Std of the noise on each component of the measured path directions."""
+    variogram_model: Literal["gaussian", "spherical", "exponential", "linear", "power"] = "gaussian"
+    """pykrige variogram model fitted to each feature; a failed fit falls back to spherical."""
+    n_closest_points: int = 49
+    """Neighbours used by each local ordinary-Kriging prediction."""
+    map_spacing_m: float = 5.0
+    """Spacing of the stored dense map; queries interpolate it (cubic spline) [m]."""
+    cache_dir: str = "logs/ckm"
+    """Folder of cached maps, keyed by the scenario and CKM hashes."""
+    seed: int = 0
+    """Seed of the measurement noise and random layouts."""
+
+    def __post_init__(self) -> None:
+        _positive("ckm.spacing_m", self.spacing_m)
+        _require(self.num_random_points >= 4, "ckm.num_random_points", "must be >= 4")
+        _non_negative("ckm.gain_noise_db", self.gain_noise_db)
+        _non_negative("ckm.fraction_noise", self.fraction_noise)
+        _non_negative("ckm.length_noise_m", self.length_noise_m)
+        _non_negative("ckm.direction_noise", self.direction_noise)
+        _require(self.n_closest_points >= 3, "ckm.n_closest_points", "must be >= 3")
+        _positive("ckm.map_spacing_m", self.map_spacing_m)
+        _require(bool(self.cache_dir), "ckm.cache_dir", "must not be empty")
+
+
+@dataclass(frozen=True)
 class Config:
-    """A whole run: the scenario and the training hyperparameters."""
+    """A whole run: the scenario, its channel knowledge map and the training hyperparameters."""
 
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    ckm: CKMConfig = field(default_factory=CKMConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
 
 

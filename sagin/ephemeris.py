@@ -41,10 +41,21 @@ from sgp4.earth_gravity import wgs72
 from sagin.config import ScenarioConfig, parse_epoch_utc
 
 __all__ = [
-    "WGS84_A_M", "WGS84_F", "circular_orbit_tle", "ecef_to_enu_m", "elevation_deg",
-    "geodetic_to_ecef_m", "gmst_rad", "julian_date", "load_tle_file", "parse_tle_lines",
-    "satellite_positions_enu_m", "scenario_ephemeris_enu_m", "scenario_tles",
-    "teme_to_ecef_m", "tle_checksum",
+    "WGS84_A_M",
+    "WGS84_F",
+    "circular_orbit_tle",
+    "ecef_to_enu_m",
+    "elevation_deg",
+    "geodetic_to_ecef_m",
+    "gmst_rad",
+    "julian_date",
+    "load_tle_file",
+    "parse_tle_lines",
+    "satellite_positions_enu_m",
+    "scenario_ephemeris_enu_m",
+    "scenario_tles",
+    "teme_to_ecef_m",
+    "tle_checksum",
 ]
 
 WGS84_A_M = 6378137.0  # WGS84 semi-major axis [m]
@@ -401,8 +412,15 @@ def scenario_tles(cfg: ScenarioConfig) -> list[TlePair]:
         return tles
     epoch = parse_epoch_utc(cfg.mission.epoch_utc)
     return [
-        circular_orbit_tle(epoch, leo.altitude_m, leo.inclination_deg, area.latitude_deg,
-                           area.longitude_deg, offset, catalog_number=90001 + k)
+        circular_orbit_tle(
+            epoch,
+            leo.altitude_m,
+            leo.inclination_deg,
+            area.latitude_deg,
+            area.longitude_deg,
+            offset,
+            catalog_number=90001 + k,
+        )
         for k, offset in enumerate(leo.pass_offsets_deg)
     ]
 
@@ -419,5 +437,6 @@ def scenario_ephemeris_enu_m(cfg: ScenarioConfig) -> NDArray[np.float64]:
     times_s = np.arange(m.num_slots + 1, dtype=np.float64) * m.slot_s
     epoch = parse_epoch_utc(m.epoch_utc)
     tles = scenario_tles(cfg)
-    return satellite_positions_enu_m(tles, epoch, times_s, a.latitude_deg, a.longitude_deg,
-                                     a.altitude_m)
+    return satellite_positions_enu_m(
+        tles, epoch, times_s, a.latitude_deg, a.longitude_deg, a.altitude_m
+    )

@@ -19,7 +19,8 @@ Shapes are batch-first: ``...`` (typically realizations ``R``), ``n`` served UAV
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from functools import partial
+from typing import NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -31,6 +32,7 @@ from sagin.scenario import ABS, GBS, LEO0, Scenario
 
 __all__ = [
     "BSLinkResult",
+    "ChannelSource",
     "SlotRates",
     "achievable_rate",
     "beamformed_channels",
@@ -45,6 +47,20 @@ __all__ = [
     "serve_users",
     "slot_secrecy_rates",
 ]
+
+
+class ChannelSource(Protocol):
+    """Anything that supplies channels to the link layer (see :mod:`sagin.csi`)."""
+
+    def a2g_channels(
+        self, bs: int, uav_positions_m: ArrayLike, ma_positions_m: ArrayLike, fading: ArrayLike
+    ) -> NDArray[np.complex128]: ...
+
+    def a2s_channels(
+        self, bs: int, slot: int, uav_positions_m: ArrayLike
+    ) -> NDArray[np.complex128]: ...
+
+    def eve_channel(self, fading: ArrayLike) -> NDArray[np.complex128]: ...
 
 
 def dominant_left_singular_vectors(h: ArrayLike) -> NDArray[np.complex128]:
@@ -263,8 +279,9 @@ def slot_secrecy_rates(
     ma_positions_m: ArrayLike,
     slot: int,
     fading: FastFading,
+    source: ChannelSource | None = None,
 ) -> SlotRates:
-    """Every UAV's achieved secrecy rate in one slot on the true channel (eq. actual_secrecy_rate).
+    """Every UAV's achieved secrecy rate in one slot (eq. actual_secrecy_rate).
 
     Loops over the ``B`` base stations only; everything per UAV and realization is batched.
 
@@ -273,6 +290,8 @@ def slot_secrecy_rates(
     :param ma_positions_m: (U, M, 2) MA positions [m].
     :param slot: slot instant index (satellite positions).
     :param fading: this slot's :class:`~sagin.channel.FastFading`.
+    :param source: where the channels come from (a :class:`~sagin.csi.CSISource`); the true
+        channel of :mod:`sagin.channel` when None.
     :raises ValueError: a link index out of range or a BS over its capacity (the environment's
         resolver must prevent both).
     """
@@ -300,12 +319,25 @@ def slot_secrecy_rates(
                 f"{scenario.capacity[b]} (eq. association_capacity)"
             )
         if b in (GBS, ABS):
-            h = channel.a2g_channels(scenario, b, pos[served], ma[served], fading.uav[b][:, served])
+            f = fading.uav[b][:, served]
+            if source is None:
+                h = channel.a2g_channels(scenario, b, pos[served], ma[served], f)
+            else:
+                h = source.a2g_channels(b, pos[served], ma[served], f)
         else:
             if elev is None:
                 elev = satellite_elevations_deg(scenario, slot, pos)
-            h = channel.a2s_channels(scenario, b, slot, pos[served])
-        g_eve = channel.eve_channel(scenario, fading.eve) if b == GBS else None
+            src = (
+                source.a2s_channels
+                if source is not None
+                else partial(channel.a2s_channels, scenario)
+            )
+            h = src(b, slot, pos[served])
+        g_eve = None
+        if b == GBS:
+            g_eve = (
+                source.eve_channel if source is not None else partial(channel.eve_channel, scenario)
+            )(fading.eve)
         res = serve_users(
             h,
             float(scenario.tx_power_w[b]),

@@ -90,6 +90,19 @@ scenario:
     slot_s: 1.0                        # (open)
     num_headings: 8                    # (open)
     epoch_utc: "2026-03-20T04:00:00"   # (open)
+ckm:
+  layout: grid
+  spacing_m: 12.5                      # (open) 41 x 41 = 1681 measurement points
+  num_random_points: 1681
+  gain_noise_db: 0.5                   # (open)
+  fraction_noise: 0.01                 # (open)
+  length_noise_m: 1.0e-3               # (open)
+  direction_noise: 1.0e-3              # (open)
+  variogram_model: gaussian            # (open)
+  n_closest_points: 49
+  map_spacing_m: 5.0
+  cache_dir: logs/ckm
+  seed: 0
 train:
   actor_hidden: [128, 128]
   critic_hidden: [256, 256, 256]

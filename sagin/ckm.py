@@ -1,0 +1,560 @@
+"""Channel knowledge map (CKM) by ordinary Kriging (Sec. III-A, eq. kriging_final).
+
+Offline: a measurement campaign samples the true channel of each A2G base station (GBS, ABS) at
+``N_CKM`` locations at the flight altitude; each measurement is a real feature vector of path
+parameters (below). Each feature is interpolated by ordinary Kriging (``pykrige``, variogram
+fitted from the data and checked) onto a dense grid; the grid is the stored map.
+
+Online: a query interpolates the stored grid (cubic spline) at the UAV's location; no Kriging runs.
+The paper keys the map by (location, MA configuration); here the MA configuration enters
+analytically: the map returns the paths, and :func:`sagin.channel.a2g_channels_from_paths`
+builds the channel for any MA positions (``docs/MODEL.md`` explains why: the per-shift channel
+gain varies on the scale of a wavelength, the path parameters on the scale of metres).
+
+Features per A2G BS and path ``l`` (``L`` paths):
+
+============== ===================================================== ======
+name           meaning                                               unit
+============== ===================================================== ======
+gain_db        total channel gain ``10 log10(beta sum_l p_l)``       dB
+fraction[l]    share ``p_l`` of path ``l`` in the total power        --
+excess_m[l]    excess length ``d_l - d_1`` (l >= 2; sets the phases)  m
+aod_{x,y,z}[l] departure direction at the BS                         --
+aoa_{x,y}[l]   horizontal components of the arrival direction       --
+============== ===================================================== ======
+
+File format (``.npz``, read with ``allow_pickle=False``): ``format`` (the string
+``"sagin-ckm"``), ``version`` (int), ``scenario_hash`` and ``ckm_hash`` (str), ``grid_x_m`` (W,)
+and ``grid_y_m`` (H,) [m], ``features`` (2, F, H, W) float64, ``feature_names`` (F,) str,
+``num_paths`` (int), ``variogram_models`` (2, F) str and ``variogram_params`` (2, F, 3) float64
+(pykrige's parameters, NaN-padded).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+import warnings
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import interpolate
+from tqdm import tqdm
+
+from sagin.channel import A2GPaths, a2g_paths
+from sagin.config import CKMConfig, to_dict
+from sagin.scenario import ABS, GBS, Scenario
+
+__all__ = [
+    "FORMAT_VERSION",
+    "CKMError",
+    "ChannelKnowledgeMap",
+    "VariogramFit",
+    "build_map",
+    "ckm_hash",
+    "feature_names",
+    "load_or_build",
+    "measure_features",
+    "measurement_locations",
+    "path_features",
+    "paths_from_features",
+]
+
+FORMAT = "sagin-ckm"
+FORMAT_VERSION = 1
+A2G_BS = (GBS, ABS)
+
+
+class CKMError(ValueError):
+    """A map that cannot be built, read or used as asked; the message says why."""
+
+
+def ckm_hash(cfg: CKMConfig) -> str:
+    """SHA-256 (16 hex chars) of the CKM settings that change the map (not ``cache_dir``)."""
+    data = {k: v for k, v in to_dict(cfg).items() if k != "cache_dir"}
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+# --------------------------------------------------------------------------------------
+# Features
+# --------------------------------------------------------------------------------------
+
+
+def feature_names(num_paths: int) -> tuple[str, ...]:
+    """Names of the F features for ``L = num_paths`` (see the module table)."""
+    names = ["gain_db"]
+    names += [f"fraction[{i}]" for i in range(num_paths)]
+    names += [f"excess_m[{i}]" for i in range(1, num_paths)]
+    for c in "xyz":
+        names += [f"aod_{c}[{i}]" for i in range(num_paths)]
+    for c in "xy":
+        names += [f"aoa_{c}[{i}]" for i in range(num_paths)]
+    return tuple(names)
+
+
+def path_features(paths: A2GPaths) -> NDArray[np.float64]:
+    """Feature vectors of true (or any) path parameters; (..., F) float64."""
+    total = paths.power.sum(axis=-1, keepdims=True)
+    gain_db = 10.0 * np.log10(total)
+    fraction = paths.power / total
+    excess = paths.phase_length_m[..., 1:] - paths.phase_length_m[..., :1]
+    batch = paths.power.shape[:-1]
+    aod = np.moveaxis(paths.tx_directions, -1, -2).reshape((*batch, -1))
+    aoa = np.moveaxis(paths.rx_directions[..., :2], -1, -2).reshape((*batch, -1))
+    return np.concatenate([gain_db, fraction, excess, aod, aoa], axis=-1)
+
+
+def paths_from_features(features: ArrayLike, num_paths: int) -> A2GPaths:
+    """Inverse of :func:`path_features`, for Kriged (inexact) features.
+
+    Power fractions are projected onto the simplex (negative Kriged values set to 0, then
+    renormalized), directions renormalized, phases taken relative to path 1.
+    """
+    f = np.asarray(features, dtype=np.float64)
+    L = num_paths
+    frac = np.maximum(f[..., 1 : 1 + L], 0.0)
+    frac = frac / np.maximum(frac.sum(axis=-1, keepdims=True), 1e-300)
+    power = 10.0 ** (f[..., :1] / 10.0) * frac
+    o = 1 + L
+    length = np.concatenate([np.zeros((*f.shape[:-1], 1)), f[..., o : o + L - 1]], axis=-1)
+    o += L - 1
+    aod = np.stack([f[..., o + c * L : o + (c + 1) * L] for c in range(3)], axis=-1)
+    aod = aod / np.linalg.norm(aod, axis=-1, keepdims=True)
+    o += 3 * L
+    aoa_h = np.stack([f[..., o + c * L : o + (c + 1) * L] for c in range(2)], axis=-1)
+    aoa = np.concatenate([aoa_h, np.zeros((*aoa_h.shape[:-1], 1))], axis=-1)
+    return A2GPaths(power, length, aod, aoa)
+
+
+def measurement_locations(scenario: Scenario, cfg: CKMConfig) -> NDArray[np.float64]:
+    """(N_CKM, 2) measurement locations over the service area [m]."""
+    a = scenario.config.area
+    if cfg.layout == "grid":
+        xs = _axis(a.x_min_m, a.x_max_m, cfg.spacing_m)
+        ys = _axis(a.y_min_m, a.y_max_m, cfg.spacing_m)
+        xx, yy = np.meshgrid(xs, ys)
+        return np.stack([xx.ravel(), yy.ravel()], -1)
+    rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 0xC3A]))
+    return rng.uniform([a.x_min_m, a.y_min_m], [a.x_max_m, a.y_max_m], (cfg.num_random_points, 2))
+
+
+def _axis(lo: float, hi: float, step: float) -> NDArray[np.float64]:
+    n = max(2, math.floor((hi - lo) / step + 1e-9) + 1)
+    ax = lo + step * np.arange(n)
+    return ax if math.isclose(ax[-1], hi) else np.append(ax, hi)
+
+
+def _noise_std(names: tuple[str, ...], cfg: CKMConfig) -> NDArray[np.float64]:
+    std = {
+        "gain_db": cfg.gain_noise_db,
+        "fraction": cfg.fraction_noise,
+        "excess_m": cfg.length_noise_m,
+    }
+    return np.array([std.get(n.split("[")[0], cfg.direction_noise) for n in names])
+
+
+def measure_features(
+    scenario: Scenario, bs: int, locations_m: ArrayLike, cfg: CKMConfig
+) -> NDArray[np.float64]:
+    """Noisy measured features (N, F) at ``locations_m`` of A2G BS ``bs`` (the campaign)."""
+    truth = path_features(a2g_paths(scenario, bs, locations_m))
+    rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 0x3EA5, bs]))
+    std = _noise_std(feature_names(scenario.config.channel.num_paths), cfg)
+    return truth + rng.standard_normal(truth.shape) * std
+
+
+# --------------------------------------------------------------------------------------
+# Kriging
+# --------------------------------------------------------------------------------------
+
+
+class VariogramFit(NamedTuple):
+    """The variogram used for one feature and its hold-out check."""
+
+    model: str
+    """pykrige model name, or ``constant`` for a feature with no spatial variation."""
+    params: tuple[float, ...]
+    """pykrige's fitted parameters."""
+    holdout_nrmse: float
+    """RMSE on 10 % held-out measurements / std of the data (must be < 1)."""
+
+
+def _fit_ordinary_kriging(x, y, z, model: str, noise_var: float):
+    from pykrige.ok import OrdinaryKriging
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ok = OrdinaryKriging(x, y, z, variogram_model=model, nlags=30)
+        params = [float(p) for p in ok.variogram_model_parameters]
+        if not all(math.isfinite(p) for p in params) or params[0] <= 0:
+            raise CKMError(f"degenerate {model} variogram fit {params}")
+        if model in ("gaussian", "spherical", "exponential"):
+            # A nugget at least the measurement noise variance (and a hair of the sill) keeps
+            # the Kriging system well conditioned for smooth fields.
+            nugget = max(params[2], noise_var, 1e-10 * params[0])
+            if nugget != params[2]:
+                ok = OrdinaryKriging(
+                    x,
+                    y,
+                    z,
+                    variogram_model=model,
+                    variogram_parameters={"psill": params[0], "range": params[1], "nugget": nugget},
+                )
+    return ok
+
+
+def _krige(ok, xq, yq, n_closest: int, style: str) -> NDArray[np.float64]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        z, _ = ok.execute(style, xq, yq, n_closest_points=n_closest, backend="C")
+    return np.asarray(z, dtype=np.float64)
+
+
+def krige_feature(
+    locations_m: NDArray[np.float64],
+    values: NDArray[np.float64],
+    grid_x_m: NDArray[np.float64],
+    grid_y_m: NDArray[np.float64],
+    cfg: CKMConfig,
+    noise_std: float,
+) -> tuple[NDArray[np.float64], VariogramFit]:
+    """Ordinary Kriging of one feature onto the grid; (H, W) prediction and its fit.
+
+    The variogram is fitted to the data; a fit that fails or is degenerate, or whose
+    predictions on 10 % held-out measurements are no better than the mean, falls back to the
+    spherical model, and :class:`CKMError` is raised if that fails too.
+    """
+    z = np.asarray(values, dtype=np.float64)
+    spread = float(np.std(z))
+    # No spatial structure above the measurement noise (e.g. the departure direction towards a
+    # fixed scatterer): the best map is the mean (documented edge rule).
+    if spread <= max(1e-12, 1e-9 * float(np.max(np.abs(z))), 1.5 * noise_std):
+        return np.full((grid_y_m.size, grid_x_m.size), float(np.mean(z))), VariogramFit(
+            "constant", (float(np.mean(z)),), 0.0
+        )
+    rng = np.random.default_rng(0)
+    hold = np.zeros(z.size, bool)
+    hold[rng.choice(z.size, max(10, z.size // 10), replace=False)] = True
+    x, y = locations_m[:, 0], locations_m[:, 1]
+    errors = []
+    for model in dict.fromkeys((cfg.variogram_model, "spherical")):
+        try:
+            ok = _fit_ordinary_kriging(x[~hold], y[~hold], z[~hold], model, noise_std**2)
+            pred = _krige(ok, x[hold], y[hold], cfg.n_closest_points, "points")
+            nrmse = float(np.sqrt(np.mean((pred - z[hold]) ** 2)) / spread)
+            if not math.isfinite(nrmse) or nrmse >= 1.0:
+                raise CKMError(f"{model} variogram predicts held-out data with NRMSE {nrmse:.3g}")
+            ok = _fit_ordinary_kriging(x, y, z, model, noise_std**2)
+            grid = _krige(ok, grid_x_m, grid_y_m, cfg.n_closest_points, "grid")
+            if not np.all(np.isfinite(grid)):
+                raise CKMError(f"{model} Kriging produced non-finite map values")
+            params = tuple(float(p) for p in ok.variogram_model_parameters)
+            return grid, VariogramFit(model, params, nrmse)
+        except (CKMError, np.linalg.LinAlgError, ValueError) as exc:
+            errors.append(f"{model}: {exc}")
+    raise CKMError("Kriging failed for every variogram model: " + "; ".join(errors))
+
+
+# --------------------------------------------------------------------------------------
+# The stored map
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class ChannelKnowledgeMap:
+    """A built CKM: path features of the GBS and ABS on a dense grid at the flight altitude."""
+
+    grid_x_m: NDArray[np.float64]
+    """(W,) grid abscissae [m], uniformly spaced."""
+    grid_y_m: NDArray[np.float64]
+    """(H,) grid ordinates [m], uniformly spaced."""
+    features: NDArray[np.float64]
+    """(2, F, H, W) Kriged features of the GBS (0) and ABS (1)."""
+    num_paths: int
+    """L."""
+    scenario_hash: str
+    """Hash of the scenario the map was built for."""
+    ckm_hash: str
+    """Hash of the CKM settings."""
+    variograms: tuple[tuple[VariogramFit, ...], ...]
+    """(2, F) variogram fits."""
+    build_seconds: float = float("nan")
+    """Wall time of the build (NaN when loaded)."""
+
+    def __post_init__(self) -> None:
+        # Interpolating bicubic splines of every feature grid (FITPACK, not-a-knot ends, so
+        # no artefacts at the area's edges), built once; error O(h^4) for smooth features.
+        splines = tuple(
+            tuple(
+                interpolate.RectBivariateSpline(self.grid_y_m, self.grid_x_m, g, kx=3, ky=3, s=0)
+                for g in grids
+            )
+            for grids in self.features
+        )
+        object.__setattr__(self, "_splines", splines)
+
+    @property
+    def feature_names(self) -> tuple[str, ...]:
+        """Names of the F features."""
+        return feature_names(self.num_paths)
+
+    def check_scenario(self, scenario: Scenario) -> None:
+        """Raise :class:`CKMError` unless the map was built for ``scenario``."""
+        if self.scenario_hash != scenario.hash:
+            raise CKMError(
+                f"map built for scenario {self.scenario_hash}, not for {scenario.hash}: "
+                "rebuild it (python -m sagin.ckm build) or load the matching file"
+            )
+
+    def query_features(self, bs: int, positions_m: ArrayLike) -> NDArray[np.float64]:
+        """Cubic-spline interpolation of the stored grid at (..., 2) positions; (..., F).
+
+        Positions must lie in the mapped area (its edges included); outside raises
+        :class:`CKMError`. Beyond the last nodes the spline mirrors the grid.
+        """
+        if bs not in A2G_BS:
+            raise CKMError(f"bs={bs}: the map covers the GBS ({GBS}) and ABS ({ABS}) only")
+        p = np.asarray(positions_m, dtype=np.float64)
+        gx, gy = self.grid_x_m, self.grid_y_m
+        eps = 1e-9 * max(1.0, abs(gx[-1]), abs(gy[-1]))
+        outside = (
+            ~np.isfinite(p).all(-1)
+            | (p[..., 0] < gx[0] - eps)
+            | (p[..., 0] > gx[-1] + eps)
+            | (p[..., 1] < gy[0] - eps)
+            | (p[..., 1] > gy[-1] + eps)
+        )
+        if np.any(outside):
+            bad = p[outside][0]
+            raise CKMError(
+                f"query at ({bad[0]:.3f}, {bad[1]:.3f}) m is outside the mapped area "
+                f"[{gx[0]:g}, {gx[-1]:g}] x [{gy[0]:g}, {gy[-1]:g}] m"
+            )
+        splines = self._splines[A2G_BS.index(bs)]
+        out = np.stack([spl.ev(p[..., 1], p[..., 0]) for spl in splines], axis=-1)
+        return out
+
+    def paths(self, bs: int, positions_m: ArrayLike) -> A2GPaths:
+        """Path parameters predicted by the map at (..., 2) positions."""
+        return paths_from_features(self.query_features(bs, positions_m), self.num_paths)
+
+    def save(self, path: str | os.PathLike[str], overwrite: bool = False) -> Path:
+        """Write the map as ``.npz`` (no pickle); refuses to replace a file unless ``overwrite``."""
+        path = Path(path)
+        if path.exists() and not overwrite:
+            raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        f = len(self.feature_names)
+        params = np.full((2, f, 3), np.nan)
+        for b, fits in enumerate(self.variograms):
+            for i, fit in enumerate(fits):
+                params[b, i, : len(fit.params)] = fit.params[:3]
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez(
+            tmp,
+            format=np.array(FORMAT),
+            version=np.array(FORMAT_VERSION),
+            scenario_hash=np.array(self.scenario_hash),
+            ckm_hash=np.array(self.ckm_hash),
+            grid_x_m=self.grid_x_m,
+            grid_y_m=self.grid_y_m,
+            features=self.features,
+            feature_names=np.array(self.feature_names),
+            num_paths=np.array(self.num_paths),
+            variogram_models=np.array([[v.model for v in fits] for fits in self.variograms]),
+            variogram_params=params,
+            holdout_nrmse=np.array([[v.holdout_nrmse for v in fits] for fits in self.variograms]),
+        )
+        os.replace(tmp, path)
+        return path
+
+    @classmethod
+    def load(
+        cls, path: str | os.PathLike[str], scenario: Scenario | None = None
+    ) -> ChannelKnowledgeMap:
+        """Read a map written by :meth:`save`, checking format, version, shapes and values.
+
+        :param scenario: if given, the map must have been built for it.
+        :raises CKMError: a missing, truncated, corrupt or foreign file, or another scenario's map.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise CKMError(f"{path}: no such map file")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
+        except (zipfile.BadZipFile, OSError, EOFError, ValueError, KeyError) as exc:
+            raise CKMError(f"{path}: not a readable CKM file ({exc})") from None
+        need = (
+            "format",
+            "version",
+            "scenario_hash",
+            "ckm_hash",
+            "grid_x_m",
+            "grid_y_m",
+            "features",
+            "feature_names",
+            "num_paths",
+            "variogram_models",
+            "variogram_params",
+            "holdout_nrmse",
+        )
+        missing = [k for k in need if k not in arrays]
+        if missing:
+            raise CKMError(f"{path}: missing entries {missing}")
+        if str(arrays["format"]) != FORMAT:
+            raise CKMError(f"{path}: format {str(arrays['format'])!r} is not {FORMAT!r}")
+        if int(arrays["version"]) != FORMAT_VERSION:
+            raise CKMError(
+                f"{path}: format version {int(arrays['version'])}, this code reads {FORMAT_VERSION}"
+            )
+        num_paths = int(arrays["num_paths"])
+        names = tuple(str(n) for n in arrays["feature_names"])
+        gx, gy, feats = arrays["grid_x_m"], arrays["grid_y_m"], arrays["features"]
+        if names != feature_names(num_paths):
+            raise CKMError(f"{path}: feature names do not match L = {num_paths}")
+        if feats.shape != (2, len(names), gy.size, gx.size) or gx.size < 2 or gy.size < 2:
+            raise CKMError(f"{path}: features shape {feats.shape} does not match the grid")
+        if not (np.all(np.isfinite(feats)) and np.all(np.diff(gx) > 0) and np.all(np.diff(gy) > 0)):
+            raise CKMError(f"{path}: non-finite features or a non-increasing grid")
+        models, params, nrmse = (
+            arrays["variogram_models"],
+            arrays["variogram_params"],
+            arrays["holdout_nrmse"],
+        )
+        fits = tuple(
+            tuple(
+                VariogramFit(
+                    str(models[b, i]),
+                    tuple(float(v) for v in params[b, i] if np.isfinite(v)),
+                    float(nrmse[b, i]),
+                )
+                for i in range(len(names))
+            )
+            for b in range(2)
+        )
+        ckm = cls(
+            gx, gy, feats, num_paths, str(arrays["scenario_hash"]), str(arrays["ckm_hash"]), fits
+        )
+        if scenario is not None:
+            ckm.check_scenario(scenario)
+        return ckm
+
+
+def build_map(scenario: Scenario, cfg: CKMConfig, progress: bool = True) -> ChannelKnowledgeMap:
+    """Run the measurement campaign and Krige every feature of the GBS and ABS."""
+    t0 = time.perf_counter()
+    a = scenario.config.area
+    gx = _axis(a.x_min_m, a.x_max_m, cfg.map_spacing_m)
+    gy = _axis(a.y_min_m, a.y_max_m, cfg.map_spacing_m)
+    if not (np.allclose(np.diff(gx), np.diff(gx)[0]) and np.allclose(np.diff(gy), np.diff(gy)[0])):
+        raise CKMError(
+            f"ckm.map_spacing_m={cfg.map_spacing_m} does not divide the area into a uniform grid"
+        )
+    locs = measurement_locations(scenario, cfg)
+    names = feature_names(scenario.config.channel.num_paths)
+    std = _noise_std(names, cfg)
+    feats = np.empty((2, len(names), gy.size, gx.size))
+    fits: list[list[VariogramFit]] = [[], []]
+    bar = tqdm(total=2 * len(names), desc="Kriging CKM", unit="feature", disable=not progress)
+    for b_i, bs in enumerate(A2G_BS):
+        meas = measure_features(scenario, bs, locs, cfg)
+        for f_i, name in enumerate(names):
+            try:
+                feats[b_i, f_i], fit = krige_feature(
+                    locs, meas[:, f_i], gx, gy, cfg, float(std[f_i])
+                )
+            except CKMError as exc:
+                raise CKMError(f"{scenario.names[bs]} feature {name}: {exc}") from None
+            fits[b_i].append(fit)
+            bar.update()
+    bar.close()
+    return ChannelKnowledgeMap(
+        gx,
+        gy,
+        feats,
+        scenario.config.channel.num_paths,
+        scenario.hash,
+        ckm_hash(cfg),
+        (tuple(fits[0]), tuple(fits[1])),
+        time.perf_counter() - t0,
+    )
+
+
+def cache_path(scenario: Scenario, cfg: CKMConfig) -> Path:
+    """Where the map of (scenario, CKM settings) is cached."""
+    return Path(cfg.cache_dir) / f"ckm-{scenario.hash}-{ckm_hash(cfg)}.npz"
+
+
+def load_or_build(scenario: Scenario, cfg: CKMConfig, progress: bool = True) -> ChannelKnowledgeMap:
+    """The cached map of this scenario and CKM settings, built and cached on first use.
+
+    A cached file that is corrupt raises :class:`CKMError` (it is not silently rebuilt over).
+    """
+    path = cache_path(scenario, cfg)
+    if path.exists():
+        ckm = ChannelKnowledgeMap.load(path, scenario)
+        if ckm.ckm_hash != ckm_hash(cfg):
+            raise CKMError(f"{path}: CKM settings hash {ckm.ckm_hash} != {ckm_hash(cfg)}")
+        return ckm
+    ckm = build_map(scenario, cfg, progress=progress)
+    ckm.save(path)
+    return ckm
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m sagin.ckm {build,report}``: build/cache a map, or the accuracy report."""
+    import argparse
+    import sys
+
+    from sagin.config import ConfigError, load_config
+    from sagin.scenario import build_scenario
+
+    ap = argparse.ArgumentParser(prog="python -m sagin.ckm", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+    for name in ("build", "report"):
+        p = sub.add_parser(name)
+        p.add_argument("--profile", default="paper", choices=["paper", "quick"])
+        p.add_argument("--config", default=None, help="YAML file overriding the profile")
+        p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+        if name == "report":
+            p.add_argument(
+                "--spacings",
+                type=float,
+                nargs="+",
+                default=[50.0, 25.0, 12.5],
+                help="measurement grid spacings [m] to compare",
+            )
+            p.add_argument("--out", default="logs/ckm-report", help="output folder")
+    args = ap.parse_args(argv)
+    try:
+        cfg = load_config(args.profile, args.config, args.overrides)
+    except ConfigError as exc:
+        print(f"invalid configuration: {exc}", file=sys.stderr)
+        return 2
+    scenario = build_scenario(cfg.scenario)
+    if args.command == "build":
+        path = cache_path(scenario, cfg.ckm)
+        ckm = load_or_build(scenario, cfg.ckm)
+        took = "cached" if math.isnan(ckm.build_seconds) else f"built in {ckm.build_seconds:.1f} s"
+        print(f"{path} ({took})")
+        return 0
+    from sagin.ckm_report import format_rows, run_report
+
+    out = Path(args.out)
+    rows = run_report(scenario, cfg.ckm, args.spacings, out)
+    print(format_rows(rows))
+    print(f"default spacing {cfg.ckm.spacing_m:g} m; tables and PNGs in {out}/")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,185 @@
+"""CSI sources: what the environment and every baseline know about the channel (Sec. III-A, V-E).
+
+One interface, two sources:
+
+``PerfectCSI``
+    The true channel (the physical world of :mod:`sagin.channel`). Every acquisition is
+    counted per agent: one acquisition is one agent obtaining instantaneous CSI for one
+    interaction (Sec. V-E, Table csi_overhead2). :meth:`CSISource.candidate_gains` counts one
+    per agent it is asked about; a baseline that probes more (AO's candidate headings and
+    restarts) calls :meth:`CSISource.acquire` for each probe.
+``CKMCSI``
+    The channel knowledge map for the GBS and ABS links plus the satellite ephemerides for the
+    LEO links; zero acquisitions. Callers pass fast fading drawn independently of the true
+    channel's: the map knows the quasi-static multipath, not this slot's fading.
+
+Both give (a) channels for the link layer (:meth:`CSISource.slot_rates`), and (b) the
+per-candidate (link, MA configuration) channel gains that go into observations
+(:meth:`CSISource.candidate_gains`). Eve's channel is known to the GBS in both (Sec. II-C).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from sagin import channel, link
+from sagin.channel import A2GPaths, FastFading
+from sagin.ckm import ChannelKnowledgeMap
+from sagin.scenario import ABS, GBS, LEO0, Scenario
+
+__all__ = ["CKMCSI", "CSISource", "PerfectCSI"]
+
+
+class CSISource(ABC):
+    """Channel state information as one party of the system sees it.
+
+    :param scenario: the static world.
+    """
+
+    name: ClassVar[str]
+    counts_acquisitions: ClassVar[bool]
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.acquisitions = np.zeros(scenario.num_uavs, dtype=np.int64)
+        """(U,) CSI acquisitions per agent since the last :meth:`reset_counters`."""
+
+    # -- what differs between sources ------------------------------------------------------
+
+    @abstractmethod
+    def a2g_paths(self, bs: int, uav_positions_m: ArrayLike) -> A2GPaths:
+        """Path parameters of A2G BS ``bs`` at (n, 2) UAV positions."""
+
+    # -- shared ----------------------------------------------------------------------------
+
+    def acquire(self, agents: ArrayLike | None = None, count: int = 1) -> None:
+        """Record ``count`` acquisitions for each of ``agents`` (all UAVs if None)."""
+        if not self.counts_acquisitions:
+            return
+        if count < 0:
+            raise ValueError(f"count must be >= 0, got {count}")
+        idx = np.arange(self.scenario.num_uavs) if agents is None else np.asarray(agents, np.int64)
+        np.add.at(self.acquisitions, idx, count)
+
+    def reset_counters(self) -> None:
+        """Zero the acquisition counters."""
+        self.acquisitions[:] = 0
+
+    @property
+    def total_acquisitions(self) -> int:
+        """Sum of the per-agent counters."""
+        return int(self.acquisitions.sum())
+
+    def a2g_channels(
+        self, bs: int, uav_positions_m: ArrayLike, ma_positions_m: ArrayLike, fading: ArrayLike
+    ) -> NDArray[np.complex128]:
+        """(R, n, M, K) A2G channels; see :func:`sagin.channel.a2g_channels`."""
+        sc = self.scenario
+        return channel.a2g_channels_from_paths(
+            self.a2g_paths(bs, uav_positions_m),
+            ma_positions_m,
+            sc.a2g_elements_m[bs],
+            float(sc.wavelength_m[bs]),
+            fading,
+        )
+
+    def a2s_channels(
+        self, bs: int, slot: int, uav_positions_m: ArrayLike
+    ) -> NDArray[np.complex128]:
+        """(1, n, K_u, K_s) A2S channels from the ephemerides (geometry only)."""
+        return channel.a2s_channels(self.scenario, bs, slot, uav_positions_m)
+
+    def eve_channel(self, fading: ArrayLike) -> NDArray[np.complex128]:
+        """(R, K) GBS -> Eve channel, known to the GBS (Sec. II-C)."""
+        return channel.eve_channel(self.scenario, fading)
+
+    def slot_rates(
+        self,
+        uav_positions_m: ArrayLike,
+        links: ArrayLike,
+        ma_positions_m: ArrayLike,
+        slot: int,
+        fading: FastFading,
+    ) -> link.SlotRates:
+        """Secrecy rates of one slot computed from this source's channels."""
+        return link.slot_secrecy_rates(
+            self.scenario, uav_positions_m, links, ma_positions_m, slot, fading, source=self
+        )
+
+    def candidate_gains(
+        self,
+        uav_positions_m: ArrayLike,
+        slot: int,
+        ma_candidates_m: ArrayLike,
+        agents: ArrayLike | None = None,
+    ) -> NDArray[np.float64]:
+        """Channel gain of every candidate (link, MA configuration) of every UAV.
+
+        A2G links: the static beamforming gain ``sigma_max^2`` of each candidate MA
+        configuration (:func:`sagin.channel.static_channel_gain`); LEO links: ``beta K_u K_s``
+        of the LoS channel (the upper ULA does not move), zero below the horizon.
+        Counts one acquisition per agent asked about (PerfectCSI).
+
+        :param uav_positions_m: (U, 2) positions [m].
+        :param ma_candidates_m: (U, S, M, 2) or (S, M, 2) candidate MA positions [m].
+        :param agents: indices of the agents that acquire CSI by this call (default: all U,
+            when ``uav_positions_m`` is the swarm); ``[]`` counts nothing.
+        :return: (U, B, S) float64 linear gains.
+        """
+        sc = self.scenario
+        pos = np.asarray(uav_positions_m, dtype=np.float64)
+        u = pos.shape[0]
+        cand = np.asarray(ma_candidates_m, dtype=np.float64)
+        if cand.ndim == 3:
+            cand = np.broadcast_to(cand, (u, *cand.shape))
+        s = cand.shape[1]
+        out = np.empty((u, sc.num_bs, s))
+        for bs in (GBS, ABS):
+            out[:, bs] = channel.static_channel_gain(
+                self.a2g_paths(bs, pos), cand, sc.a2g_elements_m[bs], float(sc.wavelength_m[bs])
+            )
+        elev = link.satellite_elevations_deg(sc, slot, pos)  # (S_sat, U)
+        for b in range(LEO0, sc.num_bs):
+            gain = channel.a2s_gain(sc, b, slot, pos) * (elev[b - LEO0] > 0.0)
+            out[:, b] = gain[:, None]
+        if agents is None:
+            if u != sc.num_uavs:
+                raise ValueError(
+                    f"{u} positions for {sc.num_uavs} agents: pass agents= (the indices of the UAVs"
+                    " that acquire CSI, or [] for an evaluation that is no agent's acquisition)"
+                )
+            agents = np.arange(u)
+        self.acquire(agents)
+        return out
+
+
+class PerfectCSI(CSISource):
+    """The true instantaneous channel; every acquisition is counted."""
+
+    name = "csi"
+    counts_acquisitions = True
+
+    def a2g_paths(self, bs: int, uav_positions_m: ArrayLike) -> A2GPaths:
+        return channel.a2g_paths(self.scenario, bs, uav_positions_m)
+
+
+class CKMCSI(CSISource):
+    """The channel knowledge map plus ephemerides; no acquisitions.
+
+    :param ckm: a map built for ``scenario`` (checked).
+    """
+
+    name = "ckm"
+    counts_acquisitions = False
+
+    def __init__(self, scenario: Scenario, ckm: ChannelKnowledgeMap) -> None:
+        ckm.check_scenario(scenario)
+        super().__init__(scenario)
+        self.ckm = ckm
+
+    def a2g_paths(self, bs: int, uav_positions_m: ArrayLike) -> A2GPaths:
+        return self.ckm.paths(bs, uav_positions_m)
