@@ -174,7 +174,7 @@ def _table(rows: list[AccuracyRow]) -> tuple[list[str], list[list[str]]]:
         "N_CKM",
         "build_s",
         *(f"nmse_{g}_db" for g in GROUPS),
-        "gain_nmse_db",
+        "gain_rmse_db",
         "best_shift_agree",
         "rate_rel_err",
         "see_rel_err",
