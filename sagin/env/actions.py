@@ -1,0 +1,349 @@
+"""Hybrid actions, per-UAV masks and the joint feasibility resolver (Sec. IV-B3).
+
+Action of UAV ``u`` (eq. joint_action), as a MultiDiscrete vector:
+
+* ``shift`` MA mode (MAPPO-RB...): ``[heading, link, shift]`` with ``nvec = [K_dir, B, N_sh]``
+  (eq. ma_shift_action);
+* ``antenna`` MA mode (MAPPO-HR, the "full" actors): ``[heading, link, g_1, ..., g_M]`` with
+  each ``g_m`` one of the ``n x n`` candidate grid points, ``nvec = [K_dir, B, G, ..., G]``.
+
+Masks (eqs. mask_dir, mask_link, mask_ma) are what one UAV can know alone, in sb3-contrib's
+flattened MultiDiscrete form (the per-dimension masks concatenated); no dimension's mask is
+ever all false:
+
+* heading ``k`` is allowed iff the move stays in the area and the goal stays reachable at the
+  constant speed with a small reserve, ``||q + s h_k - q_fin|| <= (N - n - 1) s - r``
+  (``s = v delta_D``, reserve ``r = 2 m``). The slack ``(N - n) s - ||q - q_fin||`` can only
+  shrink, so the reserve is what lets the resolver steer around a collision late in the
+  mission (a 26 deg turn costs 2 m of slack). If no discrete heading qualifies, the heading
+  nearest the goal direction is allowed and the resolver flies the exact goal direction, which
+  always qualifies (the area is convex). In the last slot the move lands on the goal (only the
+  nearest heading is allowed; the flight is shorter than ``s`` when the UAV is closer than ``s``);
+* link ``b`` is allowed iff the BS is visible (satellites above ``leo.min_elevation_deg``) and
+  it was not full in the previous slot, or the UAV was already served by it (incumbents keep
+  their place; the paper's eq. mask_link would evict them). If every visible BS is full, all
+  visible BSs are allowed and the capacity resolver decides;
+* MA shift ``i`` is allowed iff every shifted antenna lies in the region (eq. mask_ma); grid
+  points likewise in ``antenna`` mode.
+
+The joint resolver handles what needs all UAVs, deterministically:
+
+1. collisions (eq. mobility_collision): UAVs are placed in order of least slack
+   ``(N - n - 1) s - ||q^+ - q_fin||`` (ties by index); a UAV whose move comes closer than
+   ``d_min`` to an already placed UAV takes the nearest alternative (its other allowed
+   headings by angular distance, the exact goal direction,
+   then 360 evenly spaced directions), among those that stay in the area and keep the goal
+   reachable (using the reserve);
+2. capacity (eq. association_capacity): a BS asked by more UAVs than it can serve keeps its
+   incumbents, then the UAVs with the largest channel gain; the others move to their best
+   allowed BS with room left, or stay unserved (``-1``) when none has room (always, in the
+   NoLink ablation);
+3. MA spacing (eq. problem_c7, ``antenna`` mode): an antenna closer than ``d~_min`` to an
+   earlier antenna of the same UAV moves to the nearest grid point that respects the spacing.
+
+Every override is counted and reported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "ActionLayout",
+    "InfeasibleStepError",
+    "InvalidActionError",
+    "Overrides",
+    "heading_masks",
+    "heading_vectors",
+    "link_masks",
+    "resolve_capacity",
+    "resolve_collisions",
+    "resolve_ma_spacing",
+]
+
+TOL_M = 1e-6
+"""Geometric tolerance of the constraint checks [m]."""
+SLACK_RESERVE_M = 2.0
+"""Slack the heading masks keep for the collision resolver [m] (module docstring)."""
+
+
+class InvalidActionError(ValueError):
+    """An action outside the action space or forbidden by the current mask."""
+
+
+class InfeasibleStepError(RuntimeError):
+    """The resolver found no move that keeps every constraint (not observed in testing)."""
+
+
+@dataclass(frozen=True)
+class ActionLayout:
+    """Sizes of the hybrid action of one UAV."""
+
+    num_headings: int
+    num_links: int
+    ma_mode: str
+    """``shift`` or ``antenna``."""
+    num_shifts: int
+    num_grid_points: int
+    num_antennas: int
+
+    @property
+    def nvec(self) -> NDArray[np.int64]:
+        """MultiDiscrete sizes."""
+        if self.ma_mode == "shift":
+            return np.array([self.num_headings, self.num_links, self.num_shifts], np.int64)
+        return np.array(
+            [self.num_headings, self.num_links] + [self.num_grid_points] * self.num_antennas,
+            np.int64,
+        )
+
+    @property
+    def mask_width(self) -> int:
+        """Length of the flattened mask, ``sum(nvec)``."""
+        return int(self.nvec.sum())
+
+    def check(self, actions: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Validate (U, len(nvec)) integer actions, or raise :class:`InvalidActionError`."""
+        a = np.asarray(actions)
+        nvec = self.nvec
+        if a.ndim != 2 or a.shape[1] != nvec.size:
+            raise InvalidActionError(f"actions must have shape (U, {nvec.size}), got {a.shape}")
+        if not np.issubdtype(a.dtype, np.integer):
+            if not np.all(np.isfinite(a)) or np.any(a != np.round(a)):
+                raise InvalidActionError("actions must be integers")
+            a = a.astype(np.int64)
+        bad = (a < 0) | (a >= nvec)
+        if np.any(bad):
+            u, d = np.argwhere(bad)[0]
+            raise InvalidActionError(f"UAV {u}: action[{d}] = {a[u, d]} outside 0..{nvec[d] - 1}")
+        return a.astype(np.int64)
+
+
+def heading_vectors(num_headings: int) -> NDArray[np.float64]:
+    """(K, 2) unit headings ``theta_k = 2 pi k / K`` (k = 0 is east, counter-clockwise)."""
+    theta = 2 * np.pi * np.arange(num_headings) / num_headings
+    return np.stack([np.cos(theta), np.sin(theta)], -1)
+
+
+def _inside(p: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]):
+    return np.all((p >= lo - TOL_M) & (p <= hi + TOL_M), axis=-1)
+
+
+def _nearest_heading(
+    directions: NDArray[np.float64], vec: NDArray[np.float64]
+) -> NDArray[np.int64]:
+    """Index of the heading closest in angle to each (U, 2) vector (0 for a zero vector)."""
+    return np.argmax(vec @ directions.T, axis=-1)
+
+
+def heading_masks(
+    positions_m: NDArray[np.float64],
+    goals_m: NDArray[np.float64],
+    slot: int,
+    num_slots: int,
+    step_m: float,
+    area_lo: NDArray[np.float64],
+    area_hi: NDArray[np.float64],
+    directions: NDArray[np.float64],
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Heading masks (eq. mask_dir) for the move from slot ``slot`` to ``slot + 1``.
+
+    :return: ``(mask (U, K), fallback (U,))``; ``fallback`` marks UAVs whose only allowed
+        heading stands for the exact goal direction (or the landing).
+    """
+    to_goal = goals_m - positions_m
+    nearest = _nearest_heading(directions, to_goal)
+    u = positions_m.shape[0]
+    if slot + 1 >= num_slots:  # last move: land on the goal
+        mask = np.zeros((u, directions.shape[0]), bool)
+        mask[np.arange(u), nearest] = True
+        return mask, np.ones(u, bool)
+    nxt = positions_m[:, None, :] + step_m * directions[None]  # (U, K, 2)
+    reach = (num_slots - slot - 1) * step_m
+    ok = _inside(nxt, area_lo, area_hi)
+    ok &= np.linalg.norm(nxt - goals_m[:, None, :], axis=-1) <= reach - SLACK_RESERVE_M + TOL_M
+    fallback = ~ok.any(axis=1)
+    ok[fallback, nearest[fallback]] = True
+    return ok, fallback
+
+
+def link_masks(
+    prev_links: NDArray[np.int64],
+    prev_load: NDArray[np.int64],
+    capacity: NDArray[np.int64],
+    visible: NDArray[np.bool_],
+) -> NDArray[np.bool_]:
+    """Link masks (eq. mask_link, with incumbents kept); (U, B) bool."""
+    b = np.arange(capacity.size)
+    room = (prev_load < capacity)[None, :] | (prev_links[:, None] == b[None, :])
+    mask = visible & room
+    empty = ~mask.any(axis=1)
+    mask[empty] = visible[empty]
+    return mask
+
+
+class Overrides(NamedTuple):
+    """How many sub-actions the resolver changed in one slot."""
+
+    heading: int
+    """Headings replaced (collision, fallback goal direction, landing)."""
+    collision: int
+    """Of which because of a collision."""
+    link: int
+    """Link requests moved to another BS or left unserved by capacity."""
+    unserved: int
+    """UAVs left without a BS."""
+    ma_spacing: int
+    """Antennas moved to respect the minimum spacing."""
+
+
+def resolve_collisions(
+    positions_m: NDArray[np.float64],
+    proposed_m: NDArray[np.float64],
+    goals_m: NDArray[np.float64],
+    slot: int,
+    num_slots: int,
+    step_m: float,
+    min_separation_m: float,
+    area_lo: NDArray[np.float64],
+    area_hi: NDArray[np.float64],
+    allowed_dirs: list[NDArray[np.float64]] | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Joint collision resolution of the proposed next positions (eq. mobility_collision).
+
+    :param proposed_m: (U, 2) positions after each UAV's own (masked) move.
+    :param allowed_dirs: per UAV, (k, 2) unit directions of its other allowed headings, nearest
+        to its chosen one first (computed lazily when None).
+    :return: ``(next positions (U, 2), changed (U,))``.
+    """
+    nxt = proposed_m.copy()
+    d = np.linalg.norm(nxt[:, None] - nxt[None], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    if d.min(initial=np.inf) >= min_separation_m - TOL_M:
+        return nxt, np.zeros(len(nxt), bool)  # the common case: no conflict, nothing to do
+    u = len(nxt)
+    reach = (num_slots - slot - 1) * step_m
+    slack = reach - np.linalg.norm(proposed_m - goals_m, axis=-1)
+    order = np.lexsort((np.arange(u), slack))
+    placed = np.zeros(u, bool)
+    changed = np.zeros(u, bool)
+    sweep = np.stack(
+        [
+            np.cos(np.linspace(0, 2 * np.pi, 72, endpoint=False)),
+            np.sin(np.linspace(0, 2 * np.pi, 72, endpoint=False)),
+        ],
+        -1,
+    )
+    for i in order:
+        others = nxt[placed]
+
+        def clear(p: NDArray[np.float64], others=others) -> NDArray[np.bool_]:
+            if len(others) == 0:
+                return np.ones(len(p), bool)
+            return np.min(np.linalg.norm(p[:, None] - others[None], axis=-1), axis=1) >= (
+                min_separation_m - TOL_M
+            )
+
+        if clear(nxt[i : i + 1])[0]:
+            placed[i] = True
+            continue
+        if slot + 1 >= num_slots:
+            raise InfeasibleStepError(
+                f"UAV {i} cannot land on its goal {goals_m[i]}: another UAV is within d_min"
+            )
+        chosen = (proposed_m[i] - positions_m[i]) / step_m
+        to_goal = goals_m[i] - positions_m[i]
+        dist = np.linalg.norm(to_goal)
+        cands = [] if allowed_dirs is None else [allowed_dirs[i]]
+        if dist > 0:
+            cands.append((to_goal / dist)[None])
+        cands.append(sweep[np.argsort(-(sweep @ chosen), kind="stable")])
+        dirs = np.concatenate(cands)
+        pts = positions_m[i] + step_m * dirs
+        ok = _inside(pts, area_lo, area_hi)
+        ok &= np.linalg.norm(pts - goals_m[i], axis=-1) <= reach + TOL_M
+        ok &= clear(pts)
+        if not ok.any():
+            raise InfeasibleStepError(
+                f"UAV {i} at {positions_m[i]} has no move that stays in the area, keeps its goal "
+                f"reachable and keeps d_min from the UAVs already placed"
+            )
+        nxt[i] = pts[np.argmax(ok)]
+        changed[i] = True
+        placed[i] = True
+    return nxt, changed
+
+
+def resolve_capacity(
+    requested: NDArray[np.int64],
+    prev_links: NDArray[np.int64],
+    gains: NDArray[np.float64],
+    capacity: NDArray[np.int64],
+    allowed: NDArray[np.bool_],
+    reassign: bool = True,
+) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    """Capacity resolution (eq. association_capacity).
+
+    :param requested: (U,) requested BS per UAV.
+    :param gains: (U, B) channel gain of each UAV's chosen MA configuration per BS (priority).
+    :param allowed: (U, B) link masks (reassignment only to allowed BSs).
+    :param reassign: move overflow to the next best BS with room (False: leave it unserved).
+    :return: ``(links (U,) with -1 for unserved, changed (U,))``.
+    """
+    links = requested.copy()
+    load = np.bincount(links[links >= 0], minlength=capacity.size)
+    if np.all(load <= capacity):
+        return links, np.zeros(len(links), bool)
+    u_idx = np.arange(len(links))
+    overflow: list[int] = []
+    for b in np.flatnonzero(load > capacity):
+        asked = u_idx[links == b]
+        incumbent = prev_links[asked] == b
+        # Incumbents first, then larger gain, then lower index.
+        order = np.lexsort((asked, -gains[asked, b], ~incumbent))
+        overflow.extend(asked[order[capacity[b] :]].tolist())
+        links[asked[order[capacity[b] :]]] = -1
+    load = np.bincount(links[links >= 0], minlength=capacity.size)
+    for i in sorted(overflow, key=lambda i: (-gains[i].max(), i)) if reassign else []:
+        options = np.flatnonzero(allowed[i] & (load < capacity))
+        if options.size:
+            b = options[np.argmax(gains[i, options])]
+            links[i] = b
+            load[b] += 1
+    changed = links != requested
+    return links, changed
+
+
+def resolve_ma_spacing(
+    grid_index: NDArray[np.int64], grid_m: NDArray[np.float64], min_spacing_m: float
+) -> tuple[NDArray[np.int64], int]:
+    """Per-antenna mode: enforce the minimum MA spacing (eq. problem_c7) within each UAV.
+
+    :param grid_index: (U, M) chosen grid points.
+    :return: ``(resolved indices (U, M), number of antennas moved)``.
+    """
+    idx = grid_index.copy()
+    pos = grid_m[idx]  # (U, M, 2)
+    d = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)
+    m = idx.shape[1]
+    conflict = (d < min_spacing_m - TOL_M) & np.triu(np.ones((m, m), bool), 1)[None]
+    moved = 0
+    for u in np.flatnonzero(conflict.any(axis=(1, 2))):
+        for j in range(1, m):
+            earlier = grid_m[idx[u, :j]]
+            if (
+                np.min(np.linalg.norm(earlier - grid_m[idx[u, j]], axis=-1))
+                >= min_spacing_m - TOL_M
+            ):
+                continue
+            free = np.min(np.linalg.norm(grid_m[:, None] - earlier[None], axis=-1), axis=1)
+            ok = free >= min_spacing_m - TOL_M
+            dist = np.linalg.norm(grid_m - grid_m[idx[u, j]], axis=-1)
+            dist[~ok] = np.inf
+            idx[u, j] = int(np.argmin(dist))
+            moved += 1
+    return idx, moved

@@ -1,0 +1,542 @@
+"""SwarmEnv: the whole UAV swarm as arrays (Sec. IV-B, Algorithm 1 lines 4-13).
+
+==================== ===================================================================
+agents               ``U`` UAVs (``scenario.uav.count``), homogeneous
+action (per UAV)     MultiDiscrete ``[K_dir, B, N_sh]`` (``shift`` mode) or
+                     ``[K_dir, B, G, ..., G]`` (``antenna`` mode); see :mod:`sagin.env.actions`
+masks                ``action_masks()``: (U, sum(nvec)) bool, sb3-contrib's flattened form
+local observation    (U, D_local) float32, eq. uav_observation_feature: own state ``x_u``
+                     (position, goal, slack, remaining slots, last link, candidate channel
+                     gains of every (link, shift), last MA configuration), the ``K_nb`` nearest
+                     neighbours within range (relative position, present flag), BS loads
+global state         (U, D_global) float32, eq. uav_state_feature: every UAV's ``x_v``
+                     (same order for all agents) and the BS loads; for the centralized critic
+reward               ``beta r_ind + (1 - beta) mean_v r_ind`` (eq. reward_sec and the hybrid
+                     reward), ``r_ind = SEE_u / SEE_ref`` with ``SEE_ref = B / P(v)``: the SEE of
+                     1 bit/s/Hz at cruise power, so a reward is a power-weighted spectral
+                     efficiency of O(1-20)
+episode              ``N`` slots; the last step lands every UAV on its goal; it ends with
+                     ``truncated=True`` (a time limit), ``terminated=False``
+==================== ===================================================================
+
+Observations and rewards come from the configured CSI source (``ckm`` or ``perfect``); the
+metrics in ``info`` are always computed on the true channel (``true_metrics=True``), so CKM
+error shows up as lost SEE. ``reset(seed=s)`` makes the whole episode a function of ``s`` and
+the actions.
+
+Version history: v0 (this), first release.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from sagin import channel
+from sagin.ckm import ChannelKnowledgeMap, load_or_build
+from sagin.config import Config, ConfigError
+from sagin.csi import CKMCSI, CSISource, PerfectCSI
+from sagin.energy import propulsion_power_w
+from sagin.env import actions as act
+from sagin.link import satellite_elevations_deg, slot_secrecy_rates
+from sagin.scenario import GBS, LEO0, Scenario, build_scenario
+
+__all__ = ["EnvOptions", "SwarmEnv"]
+
+
+@dataclass(frozen=True)
+class EnvOptions:
+    """What varies between the paper's method, its ablations and baselines."""
+
+    csi: Literal["ckm", "perfect"] = "ckm"
+    """Source of observations and rewards: the CKM (+ ephemerides) or the true channel."""
+    ma_mode: Literal["shift", "antenna"] = "shift"
+    """Rigid-body shifts (RB) or per-antenna grid positions (HR ablation, "full" actors)."""
+    trajectory: Literal["learned", "straight"] = "learned"
+    """``straight`` (NoTra): every UAV flies towards its goal at the constant speed."""
+    ma: Literal["learned", "fixed"] = "learned"
+    """``fixed`` (NoMA): the MA array stays at its nominal position."""
+    link: Literal["learned", "gbs"] = "learned"
+    """``gbs`` (NoLink): every UAV requests the GBS; capacity holds, the overflow is unserved."""
+    reward_beta: float = 0.5
+    """Hybrid-reward weight beta; 1.0 is the individual-only reward (RB ablation)."""
+    num_neighbors: int = 4
+    """Neighbours in the local observation (nearest first, zero-padded)."""
+    true_metrics: bool = True
+    """Compute ``info`` metrics on the true channel every step (costs a second link-layer
+    evaluation under the CKM; training may switch it off, evaluation must not)."""
+    invalid_action: Literal["raise", "resolve"] = "raise"
+    """A masked-out sub-action raises :class:`~sagin.env.actions.InvalidActionError`, or is
+    replaced by the allowed one nearest to it (counted in ``info``)."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.reward_beta <= 1.0:
+            raise ConfigError(f"env.reward_beta: must be in [0, 1], got {self.reward_beta}")
+        if self.num_neighbors < 0:
+            raise ConfigError(f"env.num_neighbors: must be >= 0, got {self.num_neighbors}")
+
+
+class SwarmEnv:
+    """The swarm POMDP of Sec. IV-B stepped for all UAVs at once.
+
+    :param config: the run's configuration (scenario, CKM settings).
+    :param options: the variant (CSI source, ablations).
+    :param scenario: a prebuilt scenario of ``config.scenario`` (built if None).
+    :param ckm: a prebuilt map (loaded from the cache or built if None and ``csi == "ckm"``).
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+
+    def __init__(
+        self,
+        config: Config,
+        options: EnvOptions | None = None,
+        scenario: Scenario | None = None,
+        ckm: ChannelKnowledgeMap | None = None,
+    ) -> None:
+        self.config = config
+        self.options = options or EnvOptions()
+        sc = scenario or build_scenario(config.scenario)
+        self.scenario = sc
+        opt = self.options
+        s_cfg = sc.config
+        self.csi: CSISource
+        if opt.csi == "ckm":
+            self.ckm = ckm or load_or_build(sc, config.ckm, progress=False)
+            self.csi = CKMCSI(sc, self.ckm)
+        else:
+            self.ckm = ckm
+            self.csi = PerfectCSI(sc)
+        self.num_agents = sc.num_uavs
+        self.num_slots = s_cfg.mission.num_slots
+        self.step_m = s_cfg.uav.speed_mps * s_cfg.mission.slot_s
+        if opt.trajectory == "straight" and s_cfg.uav.edge_margin_m < self.step_m:
+            raise ConfigError(
+                f"scenario.uav.edge_margin_m: straight trajectories overshoot the goal by up to "
+                f"v*delta_D = {self.step_m} m, more than the margin {s_cfg.uav.edge_margin_m} m"
+            )
+        a = s_cfg.area
+        self.area_lo = np.array([a.x_min_m, a.y_min_m])
+        self.area_hi = np.array([a.x_max_m, a.y_max_m])
+        self.directions = act.heading_vectors(s_cfg.mission.num_headings)
+        self.layout = act.ActionLayout(
+            num_headings=s_cfg.mission.num_headings,
+            num_links=sc.num_bs,
+            ma_mode=opt.ma_mode,
+            num_shifts=len(sc.ma_shifts_m),
+            num_grid_points=len(sc.ma_grid_m),
+            num_antennas=sc.config.ma.num_antennas,
+        )
+        half = sc.ma_region_half_width_m + act.TOL_M
+        shifted = sc.ma_nominal_m[None] + sc.ma_shifts_m[:, None, :]
+        self._shift_ok = np.all(np.abs(shifted) <= half, axis=(1, 2))  # eq. mask_ma
+        self._grid_ok = np.all(np.abs(sc.ma_grid_m) <= half, axis=1)
+        self._zero_shift = int(np.argmin(np.linalg.norm(sc.ma_shifts_m, axis=1)))
+        self._nominal_grid = np.argmin(
+            np.linalg.norm(sc.ma_grid_m[None] - sc.ma_nominal_m[:, None], axis=-1), axis=1
+        )
+        self._probe_configs = shifted  # (S, M, 2): candidate configurations for features
+        self._snr_scale = sc.tx_power_w / sc.uav_noise_w  # (B,)
+        cruise = float(propulsion_power_w(s_cfg.uav.speed_mps, s_cfg.uav.propulsion))
+        self.see_ref_bpj = s_cfg.uav.bandwidth_hz / cruise
+        # Spaces, built once and returned as the same objects.
+        self.action_space = spaces.MultiDiscrete(self.layout.nvec)
+        d_state = self._state_dim()
+        d_local = d_state + 3 * opt.num_neighbors + sc.num_bs
+        d_global = self.num_agents * d_state + sc.num_bs
+        self.observation_space = spaces.Dict(
+            {
+                "local": spaces.Box(-np.inf, np.inf, (d_local,), np.float32),
+                "global": spaces.Box(-np.inf, np.inf, (d_global,), np.float32),
+            }
+        )
+        self._rng = np.random.default_rng()
+        self._started = False
+
+    # ------------------------------------------------------------------ state features
+
+    def _ma_dim(self) -> int:
+        return (
+            self.layout.num_shifts
+            if self.options.ma_mode == "shift"
+            else 2 * self.layout.num_antennas
+        )
+
+    def _state_dim(self) -> int:
+        sc = self.scenario
+        return 2 + 2 + 2 + (sc.num_bs + 1) + sc.num_bs * len(sc.ma_shifts_m) + self._ma_dim()
+
+    # ------------------------------------------------------------------ gym-like API
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, NDArray[np.float32]], dict[str, Any]]:
+        """Start a mission at the start positions; fast fading seeded by ``seed``."""
+        del options
+        if seed is not None or not self._started:
+            ss = np.random.SeedSequence(seed)
+            true_ss, ckm_ss = ss.spawn(2)
+            self._rng = np.random.default_rng(true_ss)
+            self._rng_csi = np.random.default_rng(ckm_ss)
+        sc = self.scenario
+        u = self.num_agents
+        self.slot = 0
+        self.positions = sc.starts_m.copy()
+        self.links = np.full(u, -1, np.int64)
+        self.load = np.zeros(sc.num_bs, np.int64)
+        if self.options.ma_mode == "shift":
+            self.ma_index = np.full((u, 1), self._zero_shift, np.int64)
+        else:
+            self.ma_index = np.broadcast_to(
+                self._nominal_grid, (u, self.layout.num_antennas)
+            ).copy()
+        self.ma_positions = np.broadcast_to(sc.ma_nominal_m, (u, *sc.ma_nominal_m.shape)).copy()
+        self.csi.reset_counters()
+        self._episode = {
+            "bits": np.zeros(u),
+            "joules": np.zeros(u),
+            "overrides": np.zeros(5, np.int64),
+        }
+        self._observe()
+        self._started = True
+        return self._obs(), {"slot": 0}
+
+    def action_masks(self) -> NDArray[np.bool_]:
+        """(U, sum(nvec)) masks of the current slot (eqs. mask_dir, mask_link, mask_ma)."""
+        return self._masks
+
+    def step(
+        self, actions: NDArray[np.int64]
+    ) -> tuple[dict[str, NDArray[np.float32]], NDArray[np.float64], bool, bool, dict[str, Any]]:
+        """Execute one slot for all UAVs: ``(obs, rewards (U,), terminated, truncated, info)``."""
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        if self.slot >= self.num_slots:
+            raise RuntimeError("the mission is over: call reset()")
+        sc, opt = self.scenario, self.options
+        a = self._check_masked(self.layout.check(actions))
+        n_next = self.slot + 1
+
+        # Trajectory: masked heading -> proposed move -> joint collision resolution.
+        to_goal = sc.goals_m - self.positions
+        dist = np.linalg.norm(to_goal, axis=-1)
+        goal_dir = np.where(dist[:, None] > 0, to_goal / np.maximum(dist, 1e-300)[:, None], 0.0)
+        if opt.trajectory == "straight":
+            dirs = goal_dir
+            forced = np.ones(self.num_agents, bool)
+        else:
+            dirs = self.directions[a[:, 0]]
+            forced = self._heading_fallback.copy()
+            dirs = np.where(forced[:, None], goal_dir, dirs)
+        if n_next >= self.num_slots:  # the last move lands on the goal
+            proposed = sc.goals_m.copy()
+        else:
+            proposed = self.positions + self.step_m * dirs
+        allowed_dirs = None
+        if opt.trajectory == "learned" and n_next < self.num_slots:
+            allowed_dirs = self._ranked_allowed_dirs(a[:, 0])
+        nxt, moved = act.resolve_collisions(
+            self.positions,
+            proposed,
+            sc.goals_m,
+            self.slot,
+            self.num_slots,
+            self.step_m,
+            sc.config.uav.min_separation_m,
+            self.area_lo,
+            self.area_hi,
+            allowed_dirs,
+        )
+        flown = np.linalg.norm(nxt - self.positions, axis=-1)
+        heading_overrides = int(np.sum((forced & (opt.trajectory == "learned")) | moved))
+
+        # MA configuration.
+        ma_moved = 0
+        if opt.ma == "fixed":
+            ma_index = self.ma_index.copy()
+            ma_pos = np.broadcast_to(sc.ma_nominal_m, self.ma_positions.shape).copy()
+        elif opt.ma_mode == "shift":
+            ma_index = a[:, 2:3].copy()
+            ma_pos = sc.ma_nominal_m[None] + sc.ma_shifts_m[ma_index[:, 0]][:, None, :]
+        else:
+            ma_index, ma_moved = act.resolve_ma_spacing(a[:, 2:], sc.ma_grid_m, sc.ma_min_spacing_m)
+            ma_pos = sc.ma_grid_m[ma_index]
+
+        # Links: requests -> capacity resolution, by the chosen configuration's channel gain.
+        feats_next = self.csi.candidate_gains(nxt, n_next, self._probe_configs)  # (U, B, S)
+        chosen_gain = self._config_gains(nxt, n_next, ma_index, ma_pos, feats_next)
+        visible = self._visible(nxt, n_next)
+        requested = np.full(self.num_agents, GBS, np.int64) if opt.link == "gbs" else a[:, 1]
+        links, link_changed = act.resolve_capacity(
+            requested,
+            self.links,
+            chosen_gain,
+            sc.capacity,
+            self._link_mask & visible,
+            reassign=opt.link == "learned",
+        )
+
+        # Rates: reward from the CSI source, metrics on the true channel.
+        fading = channel.draw_fast_fading(self._rng, sc)
+        if isinstance(self.csi, PerfectCSI):
+            true_rates = self.csi.slot_rates(nxt, links, ma_pos, n_next, fading)
+            reward_rates = true_rates
+        else:
+            fading_csi = channel.draw_fast_fading(self._rng_csi, sc)
+            reward_rates = self.csi.slot_rates(nxt, links, ma_pos, n_next, fading_csi)
+            true_rates = (
+                slot_secrecy_rates(sc, nxt, links, ma_pos, n_next, fading)
+                if opt.true_metrics
+                else reward_rates
+            )
+        speed = flown / sc.config.mission.slot_s
+        power = propulsion_power_w(speed, sc.config.uav.propulsion)
+        bw, dt = sc.config.uav.bandwidth_hz, sc.config.mission.slot_s
+        r_reward = reward_rates.ergodic_rate()
+        r_true = true_rates.ergodic_rate()
+        ind = bw * r_reward / power / self.see_ref_bpj
+        beta = opt.reward_beta
+        rewards = beta * ind + (1.0 - beta) * ind.mean()
+
+        # Commit the new state.
+        self.positions, self.links, self.slot = nxt, links, n_next
+        self.load = np.bincount(links[links >= 0], minlength=sc.num_bs)
+        self.ma_index, self.ma_positions = ma_index, ma_pos
+        self._feats = feats_next
+        bits, joules = bw * r_true * dt, power * dt
+        ep = self._episode
+        ep["bits"] += bits
+        ep["joules"] += joules
+        overrides = act.Overrides(
+            heading_overrides,
+            int(moved.sum()),
+            int(link_changed.sum()),
+            int(np.sum(links < 0)),
+            ma_moved,
+        )
+        ep["overrides"] += np.array(overrides)
+        truncated = self.slot >= self.num_slots
+        if not truncated:
+            self._observe(feats=feats_next)
+        info = self._info(bits, joules, power, links, overrides, true_rates.ergodic_rate())
+        if truncated:
+            info["episode"] = self._episode_info()
+        return self._obs(), rewards, False, truncated, info
+
+    # ------------------------------------------------------------------ internals
+
+    def _visible(self, positions: NDArray[np.float64], slot: int) -> NDArray[np.bool_]:
+        sc = self.scenario
+        vis = np.ones((self.num_agents, sc.num_bs), bool)
+        elev = satellite_elevations_deg(sc, slot, positions)  # (S, U)
+        vis[:, LEO0:] = (elev >= sc.config.leo.min_elevation_deg).T
+        return vis
+
+    def _observe(self, feats: NDArray[np.float64] | None = None) -> None:
+        """Masks and features of the current slot (CKM/CSI features at the current position)."""
+        sc = self.scenario
+        if feats is None:
+            feats = self.csi.candidate_gains(self.positions, self.slot, self._probe_configs)
+        self._feats = feats
+        h_mask, self._heading_fallback = act.heading_masks(
+            self.positions,
+            sc.goals_m,
+            self.slot,
+            self.num_slots,
+            self.step_m,
+            self.area_lo,
+            self.area_hi,
+            self.directions,
+        )
+        if self.options.trajectory == "straight":
+            h_mask = np.zeros_like(h_mask)
+            h_mask[:, 0] = True  # the heading is ignored: one valid placeholder
+        self._link_mask = act.link_masks(
+            self.links, self.load, sc.capacity, self._visible(self.positions, self.slot)
+        )
+        l_mask = self._link_mask.copy()
+        if self.options.link == "gbs":
+            l_mask[:] = False
+            l_mask[:, GBS] = True
+        u = self.num_agents
+        if self.options.ma_mode == "shift":
+            m_mask = np.broadcast_to(self._shift_ok, (u, self.layout.num_shifts))
+            if self.options.ma == "fixed":
+                m_mask = np.zeros_like(m_mask)
+                m_mask[:, self._zero_shift] = True
+            parts = [h_mask, l_mask, m_mask]
+        else:
+            g = np.broadcast_to(self._grid_ok, (u, self.layout.num_grid_points))
+            parts = [h_mask, l_mask]
+            for m in range(self.layout.num_antennas):
+                gm = g.copy()
+                if self.options.ma == "fixed":
+                    gm[:] = False
+                    gm[:, self._nominal_grid[m]] = True
+                parts.append(gm)
+        self._masks = np.concatenate(parts, axis=1)
+
+    def _check_masked(self, a: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Refuse (or resolve) sub-actions the current masks forbid."""
+        offsets = np.concatenate([[0], np.cumsum(self.layout.nvec)[:-1]])
+        allowed = self._masks[np.arange(len(a))[:, None], offsets[None] + a]
+        if np.all(allowed):
+            return a
+        if self.options.invalid_action == "raise":
+            u, d = np.argwhere(~allowed)[0]
+            raise act.InvalidActionError(
+                f"UAV {u}: action[{d}] = {a[u, d]} is masked out in slot {self.slot}"
+            )
+        a = a.copy()
+        for u, d in np.argwhere(~allowed):
+            seg = self._masks[u, offsets[d] : offsets[d] + self.layout.nvec[d]]
+            ok = np.flatnonzero(seg)
+            a[u, d] = ok[np.argmin(np.abs(ok - a[u, d]))]
+        return a
+
+    def _ranked_allowed_dirs(self, chosen: NDArray[np.int64]) -> list[NDArray[np.float64]]:
+        k = self.layout.num_headings
+        mask = self._masks[:, :k]
+        out = []
+        for i, c in enumerate(chosen):
+            ok = np.flatnonzero(mask[i])
+            gap = np.minimum((ok - c) % k, (c - ok) % k)
+            out.append(self.directions[ok[np.argsort(gap, kind="stable")]])
+        return out
+
+    def _config_gains(self, positions, slot, ma_index, ma_pos, feats) -> NDArray[np.float64]:
+        """(U, B) gain of each UAV's executed MA configuration on every BS."""
+        if self.options.ma_mode == "shift":
+            return feats[np.arange(self.num_agents), :, ma_index[:, 0]]
+        return self.csi.candidate_gains(positions, slot, ma_pos[:, None], agents=[])[:, :, 0]
+
+    def _state_features(self) -> NDArray[np.float32]:
+        """(U, D_state) ``x_u`` of eq. uav_state_feature, normalized to O(1)."""
+        sc = self.scenario
+        span = self.area_hi - self.area_lo
+        remaining = self.num_slots - self.slot
+        reach = max(remaining * self.step_m, self.step_m)
+        pos = (self.positions - self.area_lo) / span
+        goal = (sc.goals_m - self.area_lo) / span
+        slack = (reach - np.linalg.norm(sc.goals_m - self.positions, axis=-1)) / reach
+        link = np.zeros((self.num_agents, sc.num_bs + 1))
+        link[np.arange(self.num_agents), self.links + 1] = 1.0
+        snr_db = 10 * np.log10(np.maximum(self._feats * self._snr_scale[None, :, None], 1e-30))
+        feats = ((snr_db - 50.0) / 30.0).reshape(self.num_agents, -1)
+        if self.options.ma_mode == "shift":
+            ma = np.zeros((self.num_agents, self.layout.num_shifts))
+            ma[np.arange(self.num_agents), self.ma_index[:, 0]] = 1.0
+        else:
+            ma = (self.ma_positions / sc.ma_region_half_width_m).reshape(self.num_agents, -1)
+        rem = np.full((self.num_agents, 1), remaining / self.num_slots)
+        x = np.concatenate([pos, goal, slack[:, None], rem, link, feats, ma], axis=1)
+        return x.astype(np.float32)
+
+    def _neighbours(self) -> NDArray[np.float32]:
+        k = self.options.num_neighbors
+        u = self.num_agents
+        out = np.zeros((u, k, 3), np.float32)
+        if k == 0 or u == 1:
+            return out.reshape(u, 0)
+        rng_m = self.scenario.config.uav.communication_range_m
+        rel = self.positions[None] - self.positions[:, None]  # (U, U, 2): j relative to i
+        d = np.linalg.norm(rel, axis=-1)
+        np.fill_diagonal(d, np.inf)
+        order = np.argsort(d, axis=1, kind="stable")[:, :k]
+        dd = np.take_along_axis(d, order, 1)
+        rr = rel[np.arange(u)[:, None], order] / rng_m
+        present = dd <= rng_m
+        n = min(k, u - 1)
+        out[:, :n, :2] = np.where(present[..., None], rr, 0.0)[:, :n]
+        out[:, :n, 2] = present[:, :n]
+        return out.reshape(u, -1)
+
+    def _obs(self) -> dict[str, NDArray[np.float32]]:
+        x = self._state_features()
+        load = (self.load / self.scenario.capacity).astype(np.float32)
+        local = np.concatenate(
+            [x, self._neighbours(), np.broadcast_to(load, (self.num_agents, load.size))], 1
+        )
+        glob = np.concatenate([x.ravel(), load])
+        return {
+            "local": local,
+            "global": np.broadcast_to(glob, (self.num_agents, glob.size)).copy(),
+        }
+
+    def _info(self, bits, joules, power, links, overrides, rate_true) -> dict[str, Any]:
+        sc = self.scenario
+        shares = np.bincount(links + 1, minlength=sc.num_bs + 1) / self.num_agents
+        return {
+            "slot": self.slot,
+            "see_per_uav_bpj": bits / joules,
+            "see_swarm_bpj": float(bits.sum() / joules.sum()),
+            "secrecy_rate_bps_hz": rate_true,
+            "secrecy_bits": bits,
+            "energy_j": joules,
+            "power_w": power,
+            "link_shares": dict(zip(("none", *sc.names), shares.tolist(), strict=True)),
+            "overrides": overrides._asdict(),
+            "violations": self.constraint_violations(),
+            "csi_acquisitions": self.csi.total_acquisitions,
+        }
+
+    def _episode_info(self) -> dict[str, Any]:
+        ep = self._episode
+        return {
+            "see_swarm_bpj": float(ep["bits"].sum() / ep["joules"].sum()),
+            "see_per_uav_bpj": ep["bits"] / ep["joules"],
+            "secrecy_bits": float(ep["bits"].sum()),
+            "energy_j": float(ep["joules"].sum()),
+            "arrival_error_m": float(
+                np.max(np.linalg.norm(self.positions - self.scenario.goals_m, axis=-1))
+            ),
+            "overrides": dict(zip(act.Overrides._fields, ep["overrides"].tolist(), strict=True)),
+            "csi_acquisitions": self.csi.total_acquisitions,
+            "length": self.slot,
+        }
+
+    def constraint_violations(self) -> dict[str, int]:
+        """Constraint checks on the current state, independent of the resolver (all must be 0)."""
+        sc = self.scenario
+        p = self.positions
+        tol = act.TOL_M
+        out_of_area = ~np.all((p >= self.area_lo - tol) & (p <= self.area_hi + tol), axis=1)
+        d = np.linalg.norm(p[:, None] - p[None], axis=-1)
+        iu = np.triu_indices(self.num_agents, 1)
+        collisions = int(np.sum(d[iu] < sc.config.uav.min_separation_m - tol))
+        load = np.bincount(self.links[self.links >= 0], minlength=sc.num_bs)
+        region = np.any(np.abs(self.ma_positions) > sc.ma_region_half_width_m + tol, axis=(1, 2))
+        m = self.ma_positions
+        dm = np.linalg.norm(m[:, :, None] - m[:, None], axis=-1)
+        im = np.triu_indices(m.shape[1], 1)
+        spacing = np.sum(dm[:, im[0], im[1]] < sc.ma_min_spacing_m - tol)
+        remaining = (self.num_slots - self.slot) * self.step_m
+        unreachable = np.linalg.norm(p - sc.goals_m, axis=-1) > remaining + tol
+        return {
+            "boundary": int(out_of_area.sum()),
+            "collision": collisions,
+            "capacity": int(np.sum(np.maximum(load - sc.capacity, 0))),
+            "ma_region": int(region.sum()),
+            "ma_spacing": int(spacing),
+            "arrival": int(unreachable.sum()),
+        }
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    @property
+    def speed_mps(self) -> float:
+        """Cruise speed v."""
+        return self.step_m / self.scenario.config.mission.slot_s
+
+    def __repr__(self) -> str:
+        o = self.options
+        return (
+            f"SwarmEnv(U={self.num_agents}, N={self.num_slots}, csi={o.csi}, "
+            f"ma={o.ma_mode}/{o.ma}, trajectory={o.trajectory}, link={o.link}, "
+            f"beta={o.reward_beta})"
+        )
