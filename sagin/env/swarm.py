@@ -196,6 +196,12 @@ class SwarmEnv:
             ).copy()
         self.ma_positions = np.broadcast_to(sc.ma_nominal_m, (u, *sc.ma_nominal_m.shape)).copy()
         self.csi.reset_counters()
+        self._history: dict[str, list[NDArray[Any]]] = {
+            "positions_m": [self.positions.copy()],
+            "ma_positions_m": [self.ma_positions.copy()],
+            "links": [],
+            "secrecy_rate_bps_hz": [],
+        }
         self._episode = {
             "bits": np.zeros(u),
             "joules": np.zeros(u),
@@ -319,6 +325,11 @@ class SwarmEnv:
             ma_moved,
         )
         ep["overrides"] += np.array(overrides)
+        hist = self._history
+        hist["positions_m"].append(nxt.copy())
+        hist["ma_positions_m"].append(ma_pos.copy())
+        hist["links"].append(links.copy())
+        hist["secrecy_rate_bps_hz"].append(r_true.copy())
         truncated = self.slot >= self.num_slots
         if not truncated:
             self._observe(feats=feats_next)
@@ -498,6 +509,11 @@ class SwarmEnv:
             "csi_acquisitions": self.csi.total_acquisitions,
             "length": self.slot,
         }
+
+    def history(self) -> dict[str, NDArray[Any]]:
+        """The episode so far: ``positions_m`` (n+1, U, 2), ``ma_positions_m`` (n+1, U, M, 2),
+        ``links`` (n, U) and true ``secrecy_rate_bps_hz`` (n, U), slot instants 0..n."""
+        return {k: np.array(v) for k, v in self._history.items()}
 
     def constraint_violations(self) -> dict[str, int]:
         """Constraint checks on the current state, independent of the resolver (all must be 0)."""
