@@ -67,6 +67,9 @@ __all__ = [
     "paths_from_features",
 ]
 
+HOLDOUT_NRMSE_MAX = 0.5
+"""A fit must predict held-out measurements with RMSE below this fraction of the data's
+spread: spatially white data (no structure beyond noise) scores about 1 and fails."""
 FORMAT = "sagin-ckm"
 FORMAT_VERSION = 1
 A2G_BS = (GBS, ABS)
@@ -184,7 +187,7 @@ class VariogramFit(NamedTuple):
     params: tuple[float, ...]
     """pykrige's fitted parameters."""
     holdout_nrmse: float
-    """RMSE on 10 % held-out measurements / std of the data (must be < 1)."""
+    """RMSE on 10 % held-out measurements / std of the data (must be < HOLDOUT_NRMSE_MAX)."""
 
 
 def _fit_ordinary_kriging(x, y, z, model: str, noise_var: float):
@@ -229,8 +232,9 @@ def krige_feature(
     """Ordinary Kriging of one feature onto the grid; (H, W) prediction and its fit.
 
     The variogram is fitted to the data; a fit that fails or is degenerate, or whose
-    predictions on 10 % held-out measurements are no better than the mean, falls back to the
-    spherical model, and :class:`CKMError` is raised if that fails too.
+    predictions on 10 % held-out measurements have an RMSE of at least
+    ``HOLDOUT_NRMSE_MAX`` times the data's spread, falls back to the spherical model, and
+    :class:`CKMError` is raised if that fails too.
     """
     z = np.asarray(values, dtype=np.float64)
     spread = float(np.std(z))
@@ -250,7 +254,7 @@ def krige_feature(
             ok = _fit_ordinary_kriging(x[~hold], y[~hold], z[~hold], model, noise_std**2)
             pred = _krige(ok, x[hold], y[hold], cfg.n_closest_points, "points")
             nrmse = float(np.sqrt(np.mean((pred - z[hold]) ** 2)) / spread)
-            if not math.isfinite(nrmse) or nrmse >= 1.0:
+            if not math.isfinite(nrmse) or nrmse >= HOLDOUT_NRMSE_MAX:
                 raise CKMError(f"{model} variogram predicts held-out data with NRMSE {nrmse:.3g}")
             ok = _fit_ordinary_kriging(x, y, z, model, noise_std**2)
             grid = _krige(ok, grid_x_m, grid_y_m, cfg.n_closest_points, "grid")
@@ -323,6 +327,8 @@ class ChannelKnowledgeMap:
         if bs not in A2G_BS:
             raise CKMError(f"bs={bs}: the map covers the GBS ({GBS}) and ABS ({ABS}) only")
         p = np.asarray(positions_m, dtype=np.float64)
+        if p.ndim == 0 or p.shape[-1] != 2:
+            raise CKMError(f"positions must have shape (..., 2) [x, y], got {p.shape}")
         gx, gy = self.grid_x_m, self.grid_y_m
         eps = 1e-9 * max(1.0, abs(gx[-1]), abs(gy[-1]))
         outside = (
@@ -352,12 +358,20 @@ class ChannelKnowledgeMap:
         if path.exists() and not overwrite:
             raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
         path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        try:
+            self._write(tmp)
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+        return path
+
+    def _write(self, tmp: Path) -> None:
         f = len(self.feature_names)
         params = np.full((2, f, 3), np.nan)
         for b, fits in enumerate(self.variograms):
             for i, fit in enumerate(fits):
                 params[b, i, : len(fit.params)] = fit.params[:3]
-        tmp = path.with_name(path.name + ".tmp.npz")
         np.savez(
             tmp,
             format=np.array(FORMAT),
@@ -373,8 +387,56 @@ class ChannelKnowledgeMap:
             variogram_params=params,
             holdout_nrmse=np.array([[v.holdout_nrmse for v in fits] for fits in self.variograms]),
         )
-        os.replace(tmp, path)
-        return path
+
+    @classmethod
+    def _from_arrays(cls, arrays: dict[str, NDArray], path: Path) -> ChannelKnowledgeMap:
+        """Validate the members of a map file and build the map (see :meth:`load`)."""
+        if arrays["format"].shape != () or str(arrays["format"]) != FORMAT:
+            raise CKMError(f"{path}: format {str(arrays['format'])!r} is not {FORMAT!r}")
+        version = arrays["version"]
+        if version.shape != () or version.dtype.kind not in "iu":
+            raise CKMError(f"{path}: version must be an integer, got {version!r}")
+        if int(version) != FORMAT_VERSION:
+            raise CKMError(
+                f"{path}: format version {int(version)}, this code reads {FORMAT_VERSION}"
+            )
+        num_paths = int(arrays["num_paths"])
+        if num_paths < 1:
+            raise CKMError(f"{path}: num_paths must be >= 1, got {num_paths}")
+        names = tuple(str(n) for n in arrays["feature_names"])
+        if names != feature_names(num_paths):
+            raise CKMError(f"{path}: feature names do not match L = {num_paths}")
+        gx, gy, feats = arrays["grid_x_m"], arrays["grid_y_m"], arrays["features"]
+        if gx.ndim != 1 or gy.ndim != 1 or gx.size < 4 or gy.size < 4:
+            raise CKMError(f"{path}: grids must be 1-D with >= 4 nodes, got {gx.shape}, {gy.shape}")
+        f = len(names)
+        _check_array(path, "features", feats, (2, f, gy.size, gx.size), "f")
+        if not (np.all(np.isfinite(feats)) and np.all(np.isfinite(gx)) and np.all(np.isfinite(gy))):
+            raise CKMError(f"{path}: non-finite features or grid")
+        if not (np.all(np.diff(gx) > 0) and np.all(np.diff(gy) > 0)):
+            raise CKMError(f"{path}: the grid is not strictly increasing")
+        models, params, nrmse = (
+            arrays["variogram_models"],
+            arrays["variogram_params"],
+            arrays["holdout_nrmse"],
+        )
+        _check_array(path, "variogram_models", models, (2, f), "U")
+        _check_array(path, "variogram_params", params, (2, f, 3), "f")
+        _check_array(path, "holdout_nrmse", nrmse, (2, f), "f")
+        fits = tuple(
+            tuple(
+                VariogramFit(
+                    str(models[b, i]),
+                    tuple(float(v) for v in params[b, i] if np.isfinite(v)),
+                    float(nrmse[b, i]),
+                )
+                for i in range(f)
+            )
+            for b in range(2)
+        )
+        return cls(
+            gx, gy, feats, num_paths, str(arrays["scenario_hash"]), str(arrays["ckm_hash"]), fits
+        )
 
     @classmethod
     def load(
@@ -410,43 +472,23 @@ class ChannelKnowledgeMap:
         missing = [k for k in need if k not in arrays]
         if missing:
             raise CKMError(f"{path}: missing entries {missing}")
-        if str(arrays["format"]) != FORMAT:
-            raise CKMError(f"{path}: format {str(arrays['format'])!r} is not {FORMAT!r}")
-        if int(arrays["version"]) != FORMAT_VERSION:
-            raise CKMError(
-                f"{path}: format version {int(arrays['version'])}, this code reads {FORMAT_VERSION}"
-            )
-        num_paths = int(arrays["num_paths"])
-        names = tuple(str(n) for n in arrays["feature_names"])
-        gx, gy, feats = arrays["grid_x_m"], arrays["grid_y_m"], arrays["features"]
-        if names != feature_names(num_paths):
-            raise CKMError(f"{path}: feature names do not match L = {num_paths}")
-        if feats.shape != (2, len(names), gy.size, gx.size) or gx.size < 2 or gy.size < 2:
-            raise CKMError(f"{path}: features shape {feats.shape} does not match the grid")
-        if not (np.all(np.isfinite(feats)) and np.all(np.diff(gx) > 0) and np.all(np.diff(gy) > 0)):
-            raise CKMError(f"{path}: non-finite features or a non-increasing grid")
-        models, params, nrmse = (
-            arrays["variogram_models"],
-            arrays["variogram_params"],
-            arrays["holdout_nrmse"],
-        )
-        fits = tuple(
-            tuple(
-                VariogramFit(
-                    str(models[b, i]),
-                    tuple(float(v) for v in params[b, i] if np.isfinite(v)),
-                    float(nrmse[b, i]),
-                )
-                for i in range(len(names))
-            )
-            for b in range(2)
-        )
-        ckm = cls(
-            gx, gy, feats, num_paths, str(arrays["scenario_hash"]), str(arrays["ckm_hash"]), fits
-        )
+        try:
+            ckm = cls._from_arrays(arrays, path)
+        except CKMError:
+            raise
+        except (TypeError, ValueError, IndexError, KeyError, OverflowError) as exc:
+            raise CKMError(f"{path}: malformed entry ({type(exc).__name__}: {exc})") from None
         if scenario is not None:
             ckm.check_scenario(scenario)
         return ckm
+
+
+def _check_array(path: Path, name: str, a: NDArray, shape: tuple[int, ...], kind: str) -> None:
+    if a.shape != shape or a.dtype.kind not in kind:
+        raise CKMError(
+            f"{path}: {name} has shape {a.shape} and dtype {a.dtype}, "
+            f"expected {shape} of dtype kind {kind!r}"
+        )
 
 
 def build_map(scenario: Scenario, cfg: CKMConfig, progress: bool = True) -> ChannelKnowledgeMap:

@@ -58,12 +58,14 @@ class CSISource(ABC):
 
     def acquire(self, agents: ArrayLike | None = None, count: int = 1) -> None:
         """Record ``count`` acquisitions for each of ``agents`` (all UAVs if None)."""
-        if not self.counts_acquisitions:
-            return
         if count < 0:
             raise ValueError(f"count must be >= 0, got {count}")
-        idx = np.arange(self.scenario.num_uavs) if agents is None else np.asarray(agents, np.int64)
-        np.add.at(self.acquisitions, idx, count)
+        u = self.scenario.num_uavs
+        idx = np.arange(u) if agents is None else np.asarray(agents, np.int64).reshape(-1)
+        if np.any((idx < 0) | (idx >= u)):
+            raise ValueError(f"agent indices must be in 0..{u - 1}, got {idx}")
+        if self.counts_acquisitions:
+            np.add.at(self.acquisitions, idx, count)
 
     def reset_counters(self) -> None:
         """Zero the acquisition counters."""

@@ -63,21 +63,53 @@ class ChannelSource(Protocol):
     def eve_channel(self, fading: ArrayLike) -> NDArray[np.complex128]: ...
 
 
-def dominant_left_singular_vectors(h: ArrayLike) -> NDArray[np.complex128]:
+def dominant_left_singular_vectors(
+    h: ArrayLike, power_iterations: int = 8, min_power_dim: int = 16
+) -> NDArray[np.complex128]:
     """Unit dominant left singular vector ``v0`` of each channel matrix.
+
+    The eigenvector of the smaller Gram matrix (``H H^H`` or ``H^H H``) with the largest
+    eigenvalue. Small Grams (``d < min_power_dim``, the A2G links) go to ``numpy.linalg.eigh``;
+    large ones (the 64-element A2S links) first try a few batched power iterations from the
+    Gram's largest column, which settle at once on rank-1 channels, where a 64 x 64 ``eigh`` per
+    UAV costs milliseconds; whatever has not converged to 1e-10 is finished by ``eigh``.
 
     :param h: (..., M, K) channels.
     :return: (..., M) complex128 with ``||v0|| = 1``; ``|v0^H H|`` equals the largest
         singular value.
     """
-    h = np.asarray(h)
+    # Contiguous operands keep numpy's matmul on BLAS (a broadcast or transposed operand
+    # drops complex128 matmul to a slow generic loop: 185 ms instead of 0.5 ms for 8 x 64 x 64).
+    h = np.ascontiguousarray(h)
     m, k = h.shape[-2:]
-    if m <= k:
-        _, vecs = np.linalg.eigh(h @ np.conj(np.swapaxes(h, -1, -2)))  # (..., M, M)
-        return vecs[..., :, -1]
-    _, vecs = np.linalg.eigh(np.conj(np.swapaxes(h, -1, -2)) @ h)  # (..., K, K)
-    v = h @ vecs[..., :, -1:]  # (..., M, 1)
-    return v[..., 0] / np.linalg.norm(v[..., 0], axis=-1, keepdims=True)
+    left = m <= k
+    hh = np.ascontiguousarray(np.conj(np.swapaxes(h, -1, -2)))
+    g = h @ hh if left else hh @ h  # (..., d, d) Hermitian PSD
+    batch, d = g.shape[:-2], g.shape[-1]
+    g2 = g.reshape(-1, d, d)
+    if d < min_power_dim:
+        v = np.linalg.eigh(g2)[1][..., :, -1]
+    else:
+        start = np.argmax(np.linalg.norm(g2, axis=-2), axis=-1)
+        v = g2[np.arange(len(g2)), :, start]
+        v = v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
+        converged = np.zeros(len(g2), bool)
+        for _ in range(power_iterations):
+            w = np.einsum("pij,pj->pi", g2, v)
+            w /= np.maximum(np.linalg.norm(w, axis=-1, keepdims=True), 1e-300)
+            inner = np.sum(np.conj(v) * w, axis=-1, keepdims=True)
+            phase = inner / np.maximum(np.abs(inner), 1e-300)
+            converged = np.linalg.norm(w - phase * v, axis=-1) < 1e-10
+            v = w
+            if converged.all():
+                break
+        if not converged.all():
+            v[~converged] = np.linalg.eigh(g2[~converged])[1][..., :, -1]
+    v = v.reshape((*batch, d))
+    if left:
+        return v
+    u = np.einsum("...mk,...k->...m", h, v)
+    return u / np.linalg.norm(u, axis=-1, keepdims=True)
 
 
 def effective_channels(h: ArrayLike, v: ArrayLike) -> NDArray[np.complex128]:
@@ -230,7 +262,7 @@ def serve_users(
     :param h: (R, n, M, K) channels of the served UAVs (R may be 1 and broadcasts).
     :param g_eve: (R, K) row channel to Eve, or None if the link has no eavesdropper.
     """
-    h = np.asarray(h)
+    h = np.ascontiguousarray(h)  # see dominant_left_singular_vectors
     n = h.shape[-3]
     power = np.full(n, total_power_w / n)
     v0 = dominant_left_singular_vectors(h)

@@ -90,6 +90,8 @@ class SwarmEnv:
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    render_mode: str | None = None
+    """No interactive rendering; PNG plots are in :mod:`sagin.env.render`."""
 
     def __init__(
         self,
@@ -175,7 +177,10 @@ class SwarmEnv:
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, NDArray[np.float32]], dict[str, Any]]:
-        """Start a mission at the start positions; fast fading seeded by ``seed``."""
+        """Start a mission at the start positions; fast fading seeded by ``seed``.
+
+        ``options`` is accepted for the Gymnasium/PettingZoo signature and not used.
+        """
         del options
         if seed is not None or not self._started:
             ss = np.random.SeedSequence(seed)
@@ -212,7 +217,10 @@ class SwarmEnv:
         return self._obs(), {"slot": 0}
 
     def action_masks(self) -> NDArray[np.bool_]:
-        """(U, sum(nvec)) masks of the current slot (eqs. mask_dir, mask_link, mask_ma)."""
+        """(U, sum(nvec)) masks of the current slot (eqs. mask_dir, mask_link, mask_ma).
+
+        After the mission's last slot no action follows; the last slot's masks stay.
+        """
         return self._masks
 
     def step(
@@ -500,8 +508,8 @@ class SwarmEnv:
         return {
             "see_swarm_bpj": float(ep["bits"].sum() / ep["joules"].sum()),
             "see_per_uav_bpj": ep["bits"] / ep["joules"],
-            "secrecy_bits": float(ep["bits"].sum()),
-            "energy_j": float(ep["joules"].sum()),
+            "secrecy_bits_total": float(ep["bits"].sum()),
+            "energy_j_total": float(ep["joules"].sum()),
             "arrival_error_m": float(
                 np.max(np.linalg.norm(self.positions - self.scenario.goals_m, axis=-1))
             ),

@@ -1,0 +1,197 @@
+"""MAPPO's actor-critic policy: shared masked actor on the local observation, centralized critic.
+
+Departures from sb3-contrib's :class:`MaskableActorCriticPolicy`, each marked in the code:
+
+1. the critic has its own features extractor *class* (the parent's
+   ``share_features_extractor=False`` builds two instances of one class);
+2. the actor and critic MLPs take inputs of different sizes (:class:`SplitMlpExtractor`);
+3. optionally the value head predicts a normalized value and outputs it denormalized by a
+   running :class:`ValueNormalizer` (as in the reference MAPPO implementation), whose
+   statistics are buffers saved with the model.
+
+The action distribution is the parent's masked MultiCategorical: one masked categorical per
+head (heading, link, MA shift — or per antenna), so the joint log-probability and entropy are
+sums over heads (eqs. policy_factorize, masked_softmax).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch as th
+from gymnasium import spaces
+from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.type_aliases import Schedule
+from torch import nn
+
+from policies.extractors import CentralCriticExtractor, LocalExtractor
+
+__all__ = ["MAPPOPolicy", "SplitMlpExtractor", "ValueNormalizer"]
+
+
+def _mlp(in_dim: int, widths: list[int], activation_fn: type[nn.Module]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for w in widths:
+        layers += [nn.Linear(in_dim, w), activation_fn()]
+        in_dim = w
+    return nn.Sequential(*layers)
+
+
+class SplitMlpExtractor(nn.Module):
+    """Actor and critic MLPs on inputs of different sizes (SB3's MlpExtractor needs one size).
+
+    :param pi_dim: actor input size. :param vf_dim: critic input size.
+    :param net_arch: ``dict(pi=[...], vf=[...])``.
+    """
+
+    def __init__(
+        self,
+        pi_dim: int,
+        vf_dim: int,
+        net_arch: dict[str, list[int]],
+        activation_fn: type[nn.Module],
+    ) -> None:
+        super().__init__()
+        self.policy_net = _mlp(pi_dim, list(net_arch["pi"]), activation_fn)
+        self.value_net = _mlp(vf_dim, list(net_arch["vf"]), activation_fn)
+        self.latent_dim_pi = net_arch["pi"][-1] if net_arch["pi"] else pi_dim
+        self.latent_dim_vf = net_arch["vf"][-1] if net_arch["vf"] else vf_dim
+
+    def forward(self, features: tuple[th.Tensor, th.Tensor]) -> tuple[th.Tensor, th.Tensor]:
+        pi, vf = features
+        return self.forward_actor(pi), self.forward_critic(vf)
+
+    def forward_actor(self, features: th.Tensor) -> th.Tensor:
+        return self.policy_net(features)
+
+    def forward_critic(self, features: th.Tensor) -> th.Tensor:
+        return self.value_net(features)
+
+
+class ValueNormalizer(nn.Module):
+    """Running mean/std of value targets with debiased exponential averages (MAPPO's ValueNorm).
+
+    :param beta: averaging weight of the past (0.99999 in the reference implementation).
+    :param min_var: floor of the variance estimate.
+    """
+
+    def __init__(self, beta: float = 0.99999, min_var: float = 1e-2) -> None:
+        super().__init__()
+        self.beta, self.min_var = beta, min_var
+        self.register_buffer("running_mean", th.zeros(()))
+        self.register_buffer("running_mean_sq", th.zeros(()))
+        self.register_buffer("debiasing", th.zeros(()))
+
+    def stats(self) -> tuple[th.Tensor, th.Tensor]:
+        """Current (mean, std); (0, 1) before the first update."""
+        if float(self.debiasing) == 0.0:
+            return th.zeros(()), th.ones(())
+        d = self.debiasing.clamp(min=1e-5)
+        mean = self.running_mean / d
+        var = (self.running_mean_sq / d - mean**2).clamp(min=self.min_var)
+        return mean, var.sqrt()
+
+    @th.no_grad()
+    def update(self, targets: th.Tensor) -> None:
+        """Fold a batch of value targets into the running statistics."""
+        x = targets.detach().to(self.running_mean.dtype).flatten()
+        w = self.beta
+        self.running_mean.mul_(w).add_((1 - w) * x.mean())
+        self.running_mean_sq.mul_(w).add_((1 - w) * (x**2).mean())
+        self.debiasing.mul_(w).add_(1 - w)
+
+    def normalize(self, x: th.Tensor) -> th.Tensor:
+        mean, std = self.stats()
+        return (x - mean.to(x)) / std.to(x)
+
+    def denormalize(self, x: th.Tensor) -> th.Tensor:
+        mean, std = self.stats()
+        return x * std.to(x) + mean.to(x)
+
+
+class _DenormalizedValueHead(nn.Module):
+    """Linear value head whose output is denormalized (departure 3)."""
+
+    def __init__(self, linear: nn.Linear, normalizer: ValueNormalizer) -> None:
+        super().__init__()
+        self.linear = linear
+        self.normalizer = normalizer
+
+    def forward(self, latent: th.Tensor) -> th.Tensor:
+        return self.normalizer.denormalize(self.linear(latent))
+
+
+class MAPPOPolicy(MaskableActorCriticPolicy):
+    """Masked MultiDiscrete actor on ``obs["local"]``, critic on ``obs["global"]``.
+
+    :param critic_extractor_class: features extractor of the critic
+        (:class:`CentralCriticExtractor` for MAPPO, :class:`LocalExtractor` for IPPO).
+    :param critic_extractor_kwargs: its keyword arguments (e.g. ``num_agents``, ``num_bs``).
+    :param value_normalization: predict normalized values (:class:`ValueNormalizer`).
+    Other parameters as :class:`MaskableActorCriticPolicy`; ``net_arch`` defaults to the
+    paper's ``dict(pi=[128, 128], vf=[256, 256, 256])`` and ``activation_fn`` to Tanh.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        action_space: spaces.Space,
+        lr_schedule: Schedule,
+        net_arch: dict[str, list[int]] | None = None,
+        activation_fn: type[nn.Module] = nn.Tanh,
+        *args: Any,
+        critic_extractor_class: type[BaseFeaturesExtractor] = CentralCriticExtractor,
+        critic_extractor_kwargs: dict[str, Any] | None = None,
+        value_normalization: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        self.critic_extractor_class = critic_extractor_class
+        self.critic_extractor_kwargs = critic_extractor_kwargs or {}
+        self.value_normalization = value_normalization
+        kwargs.setdefault("features_extractor_class", LocalExtractor)
+        # Departure 1: actor and critic never share an extractor.
+        kwargs["share_features_extractor"] = False
+        super().__init__(
+            observation_space,
+            action_space,
+            lr_schedule,
+            net_arch or {"pi": [128, 128], "vf": [256, 256, 256]},
+            activation_fn,
+            *args,
+            **kwargs,
+        )
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        # Departure 1: replace the parent's second actor-class extractor by the critic's.
+        self.vf_features_extractor = self.critic_extractor_class(
+            self.observation_space, **self.critic_extractor_kwargs
+        )
+        super()._build(lr_schedule)
+        if self.value_normalization:
+            # Departure 3: wrap the value head (after the parent's orthogonal init).
+            self.value_normalizer: ValueNormalizer | None = ValueNormalizer()
+            # Same parameters (the normalizer holds buffers only): the optimizer is unchanged.
+            self.value_net = _DenormalizedValueHead(self.value_net, self.value_normalizer)
+        else:
+            self.value_normalizer = None
+
+    def _build_mlp_extractor(self) -> None:
+        # Departure 2: the two MLPs have different input sizes.
+        if not isinstance(self.net_arch, dict):
+            raise ValueError("MAPPOPolicy needs net_arch=dict(pi=[...], vf=[...])")
+        self.mlp_extractor = SplitMlpExtractor(  # type: ignore[assignment]
+            self.pi_features_extractor.features_dim,
+            self.vf_features_extractor.features_dim,
+            self.net_arch,
+            self.activation_fn,
+        )
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            critic_extractor_class=self.critic_extractor_class,
+            critic_extractor_kwargs=self.critic_extractor_kwargs,
+            value_normalization=self.value_normalization,
+        )
+        return data

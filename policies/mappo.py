@@ -1,0 +1,158 @@
+"""MAPPO (Sec. IV-B, Algorithm 1) and IPPO on sb3-contrib's MaskablePPO.
+
+``MAPPO`` is :class:`sb3_contrib.MaskablePPO` with :class:`~policies.actor_critic.MAPPOPolicy`
+(shared masked actor on the local observation, permutation-invariant centralized critic) and
+one overridden hook, :meth:`MAPPO.train`, copied from MaskablePPO 2.x because no smaller hook
+exposes the value loss. Its departures, each marked ``# MAPPO:`` in the code:
+
+1. clipped value loss ``max((V - V^)^2, (V_clip - V^)^2)`` (eq. vf), where SB3 uses the
+   clipped prediction alone;
+2. with value normalization, the value loss (and its clipping) in normalized units, the
+   running statistics updated once per rollout with its returns;
+3. KL early stop after an epoch whose mean approximate KL exceeds ``target_kl`` (Algorithm 1),
+   where SB3 stops inside an epoch at ``1.5 * target_kl``;
+4. SB3's guard against normalizing a single-sample advantage batch (lost in sb3-contrib).
+
+``IPPO`` is MAPPO with a decentralized critic on the local observation.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from sb3_contrib import MaskablePPO
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.utils import explained_variance
+
+from policies.actor_critic import MAPPOPolicy
+from policies.extractors import LocalExtractor
+
+__all__ = ["IPPO", "MAPPO"]
+
+
+class MAPPO(MaskablePPO):
+    """Multi-agent PPO with centralized training and decentralized execution.
+
+    Parameters are those of :class:`sb3_contrib.MaskablePPO`. ``policy="MultiInputPolicy"``
+    is :class:`~policies.actor_critic.MAPPOPolicy`; pass the critic's layout through
+    ``policy_kwargs=dict(critic_extractor_kwargs=dict(num_agents=U, num_bs=B))``.
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": MAPPOPolicy,
+        "MultiInputPolicy": MAPPOPolicy,
+    }
+
+    def train(self) -> None:
+        """Update policy using the currently gathered rollout buffer."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        clip_range = self.clip_range(self._current_progress_remaining)  # type: ignore[operator]
+        clip_range_vf = None
+        if self.clip_range_vf is not None:
+            clip_range_vf = self.clip_range_vf(self._current_progress_remaining)  # type: ignore[operator]
+
+        # MAPPO (2): value targets in normalized units; statistics updated once per rollout.
+        normalizer = getattr(self.policy, "value_normalizer", None)
+        if normalizer is not None:
+            normalizer.update(th.as_tensor(self.rollout_buffer.returns, device=self.device))
+
+        def norm(x: th.Tensor) -> th.Tensor:
+            return normalizer.normalize(x) if normalizer is not None else x
+
+        entropy_losses, pg_losses, value_losses, clip_fractions = [], [], [], []
+        approx_kl_divs: list[float] = []
+        continue_training = True
+        loss = th.zeros(())
+        for epoch in range(self.n_epochs):
+            approx_kl_divs = []
+            for rollout_data in self.rollout_buffer.get(self.batch_size):
+                actions = rollout_data.actions
+                if isinstance(self.action_space, spaces.Discrete):
+                    actions = rollout_data.actions.long().flatten()
+                values, log_prob, entropy = self.policy.evaluate_actions(
+                    rollout_data.observations, actions, action_masks=rollout_data.action_masks
+                )
+                values = values.flatten()
+                advantages = rollout_data.advantages
+                # MAPPO (4): normalization does not make sense if the batch has one sample.
+                if self.normalize_advantage and len(advantages) > 1:
+                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+
+                ratio = th.exp(log_prob - rollout_data.old_log_prob)
+                policy_loss_1 = advantages * ratio
+                policy_loss_2 = advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)
+                policy_loss = -th.min(policy_loss_1, policy_loss_2).mean()
+                pg_losses.append(policy_loss.item())
+                clip_fractions.append(th.mean((th.abs(ratio - 1) > clip_range).float()).item())
+
+                # MAPPO (1) + (2): eq. vf, max of unclipped and clipped squared errors.
+                v, v_old, target = (
+                    norm(values),
+                    norm(rollout_data.old_values),
+                    norm(rollout_data.returns),
+                )
+                loss_unclipped = (v - target) ** 2
+                if clip_range_vf is None:
+                    value_loss = loss_unclipped.mean()
+                else:
+                    v_clipped = v_old + th.clamp(v - v_old, -clip_range_vf, clip_range_vf)
+                    value_loss = th.max(loss_unclipped, (v_clipped - target) ** 2).mean()
+                value_losses.append(value_loss.item())
+
+                entropy_loss = -th.mean(-log_prob) if entropy is None else -th.mean(entropy)
+                entropy_losses.append(entropy_loss.item())
+                loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+
+                with th.no_grad():
+                    log_ratio = log_prob - rollout_data.old_log_prob
+                    approx_kl_divs.append(float(th.mean((th.exp(log_ratio) - 1) - log_ratio)))
+
+                self.policy.optimizer.zero_grad()
+                loss.backward()
+                th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+                self.policy.optimizer.step()
+
+            self._n_updates += 1
+            # MAPPO (3): stop after an epoch whose mean KL exceeds kappa (Algorithm 1).
+            if self.target_kl is not None and np.mean(approx_kl_divs) > self.target_kl:
+                continue_training = False
+                if self.verbose >= 1:
+                    print(f"Early stopping after epoch {epoch}: KL {np.mean(approx_kl_divs):.4f}")
+            if not continue_training:
+                break
+
+        explained_var = explained_variance(
+            self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten()
+        )
+        self.logger.record("train/entropy_loss", np.mean(entropy_losses))
+        self.logger.record("train/policy_gradient_loss", np.mean(pg_losses))
+        self.logger.record("train/value_loss", np.mean(value_losses))
+        self.logger.record("train/approx_kl", np.mean(approx_kl_divs))
+        self.logger.record("train/clip_fraction", np.mean(clip_fractions))
+        self.logger.record("train/loss", loss.item())
+        self.logger.record("train/explained_variance", explained_var)
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/clip_range", clip_range)
+        self.logger.record("train/epochs", epoch + 1)
+        if clip_range_vf is not None:
+            self.logger.record("train/clip_range_vf", clip_range_vf)
+        if normalizer is not None:
+            mean, std = normalizer.stats()
+            self.logger.record("train/value_norm_mean", float(mean))
+            self.logger.record("train/value_norm_std", float(std))
+
+
+class IPPO(MAPPO):
+    """Independent PPO: MAPPO with a decentralized critic on the local observation."""
+
+    def __init__(
+        self, *args: Any, policy_kwargs: dict[str, Any] | None = None, **kwargs: Any
+    ) -> None:
+        policy_kwargs = dict(policy_kwargs or {})
+        policy_kwargs.setdefault("critic_extractor_class", LocalExtractor)
+        policy_kwargs.setdefault("critic_extractor_kwargs", {})
+        super().__init__(*args, policy_kwargs=policy_kwargs, **kwargs)

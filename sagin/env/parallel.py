@@ -1,0 +1,273 @@
+"""SwarmParallelEnv: the swarm POMDP (Sec. IV-B) as a PettingZoo ``ParallelEnv``.
+
+==================== ===================================================================
+import               ``from sagin.env.parallel import parallel_env``
+agents               ``possible_agents = ["uav_0", ..., "uav_{U-1}"]``, ``U =
+                     scenario.uav.count`` (5 in ``quick``), homogeneous; all act in every slot
+action (per agent)   MultiDiscrete ``nvec = [K_dir, B, N_sh]`` (``shift`` MA mode: heading
+                     index, requested BS index, rigid-body shift index) or ``[K_dir, B, G,
+                     ..., G]`` (``antenna`` mode: one grid point per antenna); int64, shape
+                     ``(len(nvec),)``; see :mod:`sagin.env.actions`
+observation          Dict ``{"observation": {"local", "global"}, "action_mask": (...)}``:
+(per agent)          ``observation["local"]``: (D_local,) float32, eq. uav_observation_feature
+                     (normalized, dimensionless: area-normalized positions, slack and
+                     remaining-time fractions, one-hot link and MA shift, candidate SNRs as
+                     ``(SNR_dB - 50) / 30``, neighbours' offsets / communication range, BS
+                     loads / capacity); ``observation["global"]``: (D_global,) float32, eq.
+                     uav_state_feature (every UAV's state, the same for all agents);
+                     ``action_mask``: Tuple of ``len(nvec)`` MultiBinary(``nvec[d]``) int8
+                     arrays, 1 = allowed (eqs. mask_dir, mask_link, mask_ma)
+state                ``state()``: (D_global,) float32, the global state (``state_space``)
+reward (per agent)   ``beta SEE_u / SEE_ref + (1 - beta) mean_v SEE_v / SEE_ref``
+                     (dimensionless; eq. reward_sec and the hybrid reward, see
+                     :class:`~sagin.env.swarm.SwarmEnv`)
+termination          never; ``truncations`` are all True after the N-th slot, and then
+                     every agent leaves (``agents == []``)
+infos (per agent)    the slot's metrics of :class:`~sagin.env.swarm.SwarmEnv`, per-UAV arrays
+                     replaced by the agent's entry (:func:`split_info`): ``see_per_uav_bpj``
+                     [bit/J], ``secrecy_rate_bps_hz`` [bit/s/Hz], ``secrecy_bits`` [bit],
+                     ``energy_j`` [J], ``power_w`` [W]; swarm-wide: ``see_swarm_bpj``,
+                     ``link_shares``, ``overrides``, ``violations``, ``csi_acquisitions``; at
+                     the end also ``episode`` (the mission's totals, split the same way)
+==================== ===================================================================
+
+Where the mask lives. PettingZoo's convention is ``obs[agent]["action_mask"]``, and its own
+checker :func:`pettingzoo.test.parallel_api_test` draws actions with
+``action_space(agent).sample(mask=obs[agent]["action_mask"])``. Gymnasium's
+``MultiDiscrete.sample`` takes a mask only as a tuple of per-dimension ``int8`` arrays, so that
+is the form used here: the checker then samples only allowed actions, and the simulator can
+keep refusing masked-out ones (``EnvOptions.invalid_action="raise"``). sb3-contrib's flattened
+form, ``(sum(nvec),)`` bool, is :meth:`SwarmParallelEnv.action_masks`.
+
+Arguments: ``config`` (:class:`~sagin.config.Config`), ``options``
+(:class:`~sagin.env.swarm.EnvOptions`: CSI source, ablations, reward weight), ``scenario`` and
+``ckm`` (prebuilt, to share between environments), ``render_mode`` (only ``None``: the
+environment does not render).
+
+Seeding: ``reset(seed=s)`` makes the mission a function of ``s`` and the actions; ``reset()``
+without a seed continues the previous generator.
+
+Version history: v0 (this), first release.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+from pettingzoo import ParallelEnv
+
+from sagin.ckm import ChannelKnowledgeMap
+from sagin.config import Config
+from sagin.env.actions import InvalidActionError
+from sagin.env.swarm import EnvOptions, SwarmEnv
+from sagin.scenario import Scenario
+
+__all__ = ["PER_UAV_INFO_KEYS", "SwarmParallelEnv", "parallel_env", "split_info"]
+
+PER_UAV_INFO_KEYS = frozenset(
+    {"see_per_uav_bpj", "secrecy_rate_bps_hz", "secrecy_bits", "energy_j", "power_w"}
+)
+"""Entries of :class:`~sagin.env.swarm.SwarmEnv`'s ``info`` (and ``info["episode"]``) that are
+(U,) arrays, one value per UAV; every other entry is swarm-wide. An explicit list, not "any
+array of length U", because an array over the B base stations would match when B == U."""
+
+
+def split_info(info: dict[str, Any], num_agents: int) -> list[dict[str, Any]]:
+    """One info dict per UAV from :class:`~sagin.env.swarm.SwarmEnv`'s swarm info.
+
+    (U,) arrays under :data:`PER_UAV_INFO_KEYS` become the UAV's float; ``episode`` is split
+    the same way; swarm-wide entries are shared (the same objects in every agent's dict: read
+    them, do not modify them).
+
+    :param info: the dict returned by ``SwarmEnv.reset`` or ``SwarmEnv.step``.
+    :param num_agents: U.
+    :return: U dicts.
+    """
+    episode = split_info(info["episode"], num_agents) if "episode" in info else None
+    out: list[dict[str, Any]] = []
+    for u in range(num_agents):
+        agent = {
+            k: (float(v[u]) if k in PER_UAV_INFO_KEYS and isinstance(v, np.ndarray) else v)
+            for k, v in info.items()
+            if k != "episode"
+        }
+        if episode is not None:
+            agent["episode"] = episode[u]
+        out.append(agent)
+    return out
+
+
+class SwarmParallelEnv(ParallelEnv):
+    """The swarm POMDP as a PettingZoo ParallelEnv (see the module docstring).
+
+    :param config: the run's configuration (scenario, CKM settings).
+    :param options: the variant (CSI source, ablations); :class:`EnvOptions` defaults if None.
+    :param scenario: a prebuilt scenario of ``config.scenario`` (built if None).
+    :param ckm: a prebuilt map (loaded from the cache or built if None and ``csi == "ckm"``).
+    :param render_mode: must be None; the environment does not render.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "name": "sagin_swarm_v0"}
+
+    def __init__(
+        self,
+        config: Config,
+        options: EnvOptions | None = None,
+        scenario: Scenario | None = None,
+        ckm: ChannelKnowledgeMap | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode {render_mode!r} is not supported: "
+                f"{self.metadata['render_modes']} or None"
+            )
+        self.render_mode = render_mode
+        self.swarm = SwarmEnv(config, options, scenario, ckm)
+        sw = self.swarm
+        self.possible_agents = [f"uav_{u}" for u in range(sw.num_agents)]
+        self.agents: list[str] = []
+        self._index = {agent: u for u, agent in enumerate(self.possible_agents)}
+        nvec = sw.action_space.nvec
+        self._mask_split = np.cumsum(nvec)[:-1]
+        # Spaces, built once per agent and returned as the same objects (PettingZoo's checker
+        # tests identity; one object per agent so that seeding one agent's space leaves the
+        # others alone).
+        self.action_spaces = {
+            agent: spaces.MultiDiscrete(nvec.copy()) for agent in self.possible_agents
+        }
+        self.observation_spaces = {
+            agent: spaces.Dict(
+                {
+                    "observation": spaces.Dict(
+                        {k: _copy_box(s) for k, s in sw.observation_space.spaces.items()}
+                    ),
+                    "action_mask": spaces.Tuple([spaces.MultiBinary(int(n)) for n in nvec]),
+                }
+            )
+            for agent in self.possible_agents
+        }
+        self.state_space = _copy_box(sw.observation_space["global"])
+        self._obs: dict[str, NDArray[np.float32]] | None = None
+
+    # ------------------------------------------------------------------ PettingZoo API
+
+    def observation_space(self, agent: str) -> spaces.Dict:
+        """The agent's observation space (the same object on every call)."""
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.MultiDiscrete:
+        """The agent's action space (the same object on every call)."""
+        return self.action_spaces[agent]
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
+        """Start a mission; ``seed`` seeds the fast fading (None: continue the generator)."""
+        obs, info = self.swarm.reset(seed=seed, options=options)
+        self.agents = self.possible_agents[:]
+        self._obs = obs
+        return self._agent_obs(obs), self._agent_infos(info)
+
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[
+        dict[str, dict[str, Any]],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        """Execute one slot; ``actions`` must hold an action for every live agent."""
+        if not self.agents:
+            raise RuntimeError("no live agents: the mission is over, call reset()")
+        obs, rewards, terminated, truncated, info = self.swarm.step(self._joint_action(actions))
+        self._obs = obs
+        agents = self.agents
+        out = (
+            self._agent_obs(obs),
+            {a: float(rewards[self._index[a]]) for a in agents},
+            dict.fromkeys(agents, bool(terminated)),
+            dict.fromkeys(agents, bool(truncated)),
+            self._agent_infos(info),
+        )
+        if terminated or truncated:
+            self.agents = []  # the mission is over for the whole swarm
+        return out
+
+    def state(self) -> NDArray[np.float32]:
+        """(D_global,) float32 global state (eq. uav_state_feature) of the current slot."""
+        if self._obs is None:
+            raise RuntimeError("call reset() before state()")
+        return self._obs["global"][0].copy()
+
+    def action_masks(self) -> dict[str, NDArray[np.bool_]]:
+        """Each live agent's (sum(nvec),) bool mask, sb3-contrib's flattened form."""
+        masks = self.swarm.action_masks()
+        return {a: masks[self._index[a]].copy() for a in self.agents}
+
+    def render(self) -> None:
+        """The environment does not render (``metadata["render_modes"] == []``)."""
+        gymnasium.logger.warn(
+            "You are calling render method without specifying any render mode."
+            if self.render_mode is None
+            else f"render_mode {self.render_mode!r} is not supported"
+        )
+
+    def close(self) -> None:
+        """Release the simulator."""
+        self.swarm.close()
+
+    # ------------------------------------------------------------------ internals
+
+    def _joint_action(self, actions: dict[str, Any]) -> NDArray[np.int64]:
+        """``{agent: (len(nvec),)}`` -> the (U, len(nvec)) array of ``SwarmEnv.step``."""
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise KeyError(f"no action for agent(s) {', '.join(missing)}")
+        unknown = sorted(set(actions) - set(self.agents), key=str)
+        if unknown:
+            raise KeyError(f"actions for unknown or finished agent(s) {unknown}")
+        k = len(self._mask_split) + 1
+        rows = []
+        for agent in self.possible_agents:
+            a = np.asarray(actions[agent])
+            if a.shape != (k,):
+                raise InvalidActionError(f"{agent}: action must have shape ({k},), got {a.shape}")
+            rows.append(a)
+        return np.stack(rows)
+
+    def _agent_obs(self, obs: dict[str, NDArray[np.float32]]) -> dict[str, dict[str, Any]]:
+        masks = self.swarm.action_masks().astype(np.int8)
+        out = {}
+        for agent, u in self._index.items():
+            out[agent] = {
+                "observation": {k: v[u] for k, v in obs.items()},
+                "action_mask": tuple(np.split(masks[u], self._mask_split)),
+            }
+        return out
+
+    def _agent_infos(self, info: dict[str, Any]) -> dict[str, dict[str, Any]]:
+        per_agent = split_info(info, len(self.possible_agents))
+        return dict(zip(self.possible_agents, per_agent, strict=True))
+
+
+def parallel_env(
+    config: Config,
+    options: EnvOptions | None = None,
+    scenario: Scenario | None = None,
+    ckm: ChannelKnowledgeMap | None = None,
+    render_mode: str | None = None,
+) -> SwarmParallelEnv:
+    """PettingZoo-style factory: ``parallel_env(config, ...)`` is ``SwarmParallelEnv(...)``."""
+    return SwarmParallelEnv(config, options, scenario, ckm, render_mode)
+
+
+def _copy_box(box: spaces.Space) -> spaces.Box:
+    """A new Box equal to ``box`` (per-agent spaces must not share an RNG)."""
+    assert isinstance(box, spaces.Box)
+    return spaces.Box(box.low, box.high, box.shape, box.dtype)  # type: ignore[arg-type]
