@@ -1,26 +1,37 @@
-"""Train the paper's default (MAPPO-RBHR-CKM) — one line: ``python train.py``.
+"""Train the swarm: ``python train.py`` trains the paper's MAPPO-RBHR-CKM on the paper profile.
 
-Training lands with the MAPPO issue. Until then this entry point resolves the configuration
-exactly as training will (profile, ``--config`` file, ``--set key=value``) and runs the
-physical model end to end with the scripted mission of :mod:`sagin.scripted`, printing the
-swarm's secrecy energy efficiency.
+    python train.py                                   # MAPPO-RBHR-CKM, 20 UAVs, Table III
+    python train.py --profile quick                   # 5 UAVs, a few minutes on 2 cores
+    python train.py --algo mappo-rbhr-csi --seed 3 --episodes 500
+    python train.py --set scenario.uav.count=10 --set train.learning_rate=3e-4
+    python train.py --resume logs/<run>               # continue a run where it stopped
+
+Each run writes ``logs/<algo>__<profile>__s<seed>__<time>/``: ``config.yaml`` (the resolved
+configuration), ``run.json``, TensorBoard events in ``tb/`` (``tensorboard --logdir logs``),
+``checkpoints/`` (SB3 CheckpointCallback every ``--checkpoint-every`` missions, and
+``latest.zip`` at every update for ``--resume``), ``best_model.zip`` (best evaluation SEE on
+the true channel) and ``final_model.zip``. Evaluate with ``python -m sagin.evaluate RUN``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
+from datetime import datetime
+from pathlib import Path
+from typing import Any
 
-import numpy as np
+import yaml
 
-from sagin.config import ConfigError, load_config
-from sagin.scenario import build_scenario
-from sagin.scripted import run_scripted_mission
+from sagin.config import Config, ConfigError, from_dict, load_config, to_dict
+from sagin.variants import VARIANTS, get_variant
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(description="Train MAPPO-RBHR-CKM (scripted mission for now)")
+    ap = argparse.ArgumentParser(description="Train the paper's learned variants on SB3")
+    ap.add_argument("--algo", default="mappo-rbhr-ckm", choices=list(VARIANTS))
     ap.add_argument("--profile", default="paper", choices=["paper", "quick"])
     ap.add_argument("--config", default=None, help="YAML file overriding the profile")
     ap.add_argument(
@@ -29,38 +40,170 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override one key, e.g. scenario.uav.count=10",
+        help="override one key, e.g. train.learning_rate=3e-4 (repeatable)",
     )
-    ap.add_argument("--seed", type=int, default=0, help="fast-fading seed")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the networks and the missions")
+    ap.add_argument("--episodes", type=int, default=None, help="training missions (train.episodes)")
+    ap.add_argument("--resume", default=None, metavar="RUN", help="continue this run folder")
+    ap.add_argument("--device", default="auto", help="torch device: auto, cpu, cuda, ...")
+    ap.add_argument("--logdir", default="logs", help="parent folder of the run folders")
+    ap.add_argument("--eval-every", type=int, default=None, help="missions between evaluations")
+    ap.add_argument("--eval-episodes", type=int, default=3, help="missions per evaluation")
+    ap.add_argument(
+        "--checkpoint-every", type=int, default=None, help="missions between checkpoints"
+    )
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     return ap.parse_args(argv)
+
+
+def _new_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
+    overrides = list(args.overrides)
+    if args.episodes is not None:
+        overrides.append(f"train.episodes={args.episodes}")
+    cfg = load_config(args.profile, args.config, overrides)
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(args.logdir) / f"{args.algo}__{args.profile}__s{args.seed}__{stamp}"
+    if run_dir.exists():
+        raise FileExistsError(f"{run_dir} exists")
+    run_dir.mkdir(parents=True)
+    meta = {
+        "algo": args.algo,
+        "profile": args.profile,
+        "seed": args.seed,
+        "overrides": overrides,
+        "config_file": args.config,
+        "created": stamp,
+    }
+    (run_dir / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
+    (run_dir / "run.json").write_text(json.dumps(meta, indent=2))
+    return run_dir, cfg, meta
+
+
+def _resumed_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
+    if args.overrides or args.config or args.profile != "paper" or args.algo != "mappo-rbhr-ckm":
+        raise ConfigError(
+            "--resume takes the run's own configuration: drop --set/--config/--profile/--algo"
+        )
+    run_dir = Path(args.resume)
+    meta = json.loads((run_dir / "run.json").read_text())
+    cfg = from_dict(Config, yaml.safe_load((run_dir / "config.yaml").read_text()))
+    if args.episodes is not None:
+        cfg = from_dict(
+            Config, {**to_dict(cfg), "train": {**to_dict(cfg.train), "episodes": args.episodes}}
+        )
+    return run_dir, cfg, meta
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     try:
-        cfg = load_config(args.profile, args.config, args.overrides)
-    except ConfigError as exc:
+        run_dir, cfg, meta = _resumed_run(args) if args.resume else _new_run(args)
+    except (ConfigError, FileNotFoundError, FileExistsError) as exc:
         print(f"invalid configuration: {exc}", file=sys.stderr)
         return 2
+    # Heavy imports after argument checks, so `--help` and config errors are instant.
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+
+    from policies import IPPO, MAPPO
+    from policies.callbacks import LatestCheckpointCallback, SEEEvalCallback, SwarmMetricsCallback
+    from sagin.ckm import load_or_build
+    from sagin.env.swarm import SwarmEnv
+    from sagin.env.vec import SwarmVecEnv
+    from sagin.evaluate import model_policy, run_missions
+    from sagin.scenario import build_scenario
+
+    variant = get_variant(meta["algo"])
     t0 = time.perf_counter()
     scenario = build_scenario(cfg.scenario)
-    res = run_scripted_mission(scenario, seed=args.seed)
-    shares = np.bincount(res.links.ravel() + 1, minlength=scenario.num_bs + 1) / res.links.size
-    print(
-        f"scenario {scenario.hash}: U={scenario.num_uavs}, N={cfg.scenario.mission.num_slots}, "
-        f"N_ff={cfg.scenario.channel.num_realizations}"
+    ckm = load_or_build(scenario, cfg.ckm) if variant.options.csi == "ckm" else None
+    options = variant.env_options(cfg)
+    vec = SwarmVecEnv(cfg, options, scenario=scenario, ckm=ckm)
+    eval_env = SwarmEnv(
+        cfg, variant.env_options(cfg, true_metrics=True), scenario=scenario, ckm=ckm
     )
-    print(
-        "link shares: "
-        + ", ".join(
-            f"{name} {s:.2f}" for name, s in zip(("none", *scenario.names), shares, strict=True)
+    u, n_slots, tr = scenario.num_uavs, cfg.scenario.mission.num_slots, cfg.train
+    steps_per_mission = n_slots  # VecEnv steps (each is U agent-steps)
+    total = tr.episodes * n_slots * u
+    cls = IPPO if variant.algorithm == "ippo" else MAPPO
+    tb = str(run_dir / "tb")
+    latest = run_dir / "checkpoints" / "latest.zip"
+    if args.resume:
+        if not latest.is_file():
+            print(f"error: {latest} not found: nothing to resume", file=sys.stderr)
+            return 2
+        model = cls.load(latest, env=vec, device=args.device, tensorboard_log=tb)
+        print(f"resuming {run_dir} at {model.num_timesteps} of {total} agent-steps")
+    else:
+        vec.seed(meta["seed"])
+        policy_kwargs: dict[str, Any] = {
+            "net_arch": {"pi": list(tr.actor_hidden), "vf": list(tr.critic_hidden)},
+            "activation_fn": _activation(tr.activation),
+        }
+        if variant.algorithm == "mappo":
+            policy_kwargs["critic_extractor_kwargs"] = {"num_agents": u, "num_bs": scenario.num_bs}
+        model = cls(
+            "MultiInputPolicy",
+            vec,
+            learning_rate=tr.learning_rate,
+            n_steps=steps_per_mission * tr.episodes_per_update,
+            batch_size=tr.batch_size,
+            n_epochs=tr.n_epochs,
+            gamma=tr.gamma,
+            gae_lambda=tr.gae_lambda,
+            clip_range=tr.clip_range,
+            clip_range_vf=tr.clip_range_vf,
+            ent_coef=tr.ent_coef,
+            vf_coef=tr.vf_coef,
+            target_kl=tr.target_kl,
+            policy_kwargs=policy_kwargs,
+            tensorboard_log=tb,
+            seed=meta["seed"],
+            device=args.device,
+            verbose=0,
         )
+    eval_seeds = list(range(10_000, 10_000 + args.eval_episodes))
+
+    def evaluate(m: Any) -> tuple[float, float]:
+        return run_missions(eval_env, model_policy(m), eval_seeds).mean_ci
+
+    every = args.eval_every or max(1, tr.episodes // 20)
+    ckpt_every = args.checkpoint_every or max(1, tr.episodes // 10)
+    callbacks = CallbackList(
+        [
+            SwarmMetricsCallback(),
+            CheckpointCallback(
+                ckpt_every * steps_per_mission, str(run_dir / "checkpoints"), "model"
+            ),
+            LatestCheckpointCallback(latest),
+            SEEEvalCallback(evaluate, every * steps_per_mission, run_dir / "best_model.zip"),
+        ]
     )
+    remaining = total - model.num_timesteps
     print(
-        f"mean secrecy rate {res.rate.mean():.3f} bit/s/Hz, propulsion {res.power_w.mean():.1f} W"
+        f"{meta['algo']} on {cfg.scenario.uav.count} UAVs: {tr.episodes} missions = {total} "
+        f"agent-steps; run folder {run_dir}"
     )
-    print(f"swarm SEE (P1) = {res.see_bpj:.1f} bit/J  [{time.perf_counter() - t0:.1f} s]")
+    if remaining > 0:
+        model.learn(
+            remaining,
+            callback=callbacks,
+            tb_log_name="train",
+            reset_num_timesteps=not args.resume,
+            progress_bar=not args.no_progress,
+        )
+    model.save(run_dir / "final_model.zip")
+    mean, ci = evaluate(model)
+    print(
+        f"final model: SEE {mean:.1f} ± {ci:.1f} bit/J on {len(eval_seeds)} evaluation missions "
+        f"[{time.perf_counter() - t0:.0f} s]; evaluate: python -m sagin.evaluate {run_dir}"
+    )
     return 0
+
+
+def _activation(name: str):
+    from torch import nn
+
+    return {"tanh": nn.Tanh, "relu": nn.ReLU}[name]
 
 
 if __name__ == "__main__":

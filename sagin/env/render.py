@@ -29,7 +29,7 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -43,6 +43,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from sagin.csi import PerfectCSI
 from sagin.scenario import ABS, GBS, LEO0, Scenario
+
+if TYPE_CHECKING:
+    from sagin.env.swarm import SwarmEnv
 
 __all__ = [
     "CoverageMap",
@@ -484,7 +487,7 @@ def plot_ma_positions(
 
 
 def render_episode(
-    env: Any,
+    env: SwarmEnv,
     out_dir: str | os.PathLike[str],
     uav: int = 0,
     num_ma_slots: int = 4,
@@ -499,7 +502,7 @@ def render_episode(
 
     :param slot: slot instant of the coverage map.
     """
-    scenario: Scenario = env.scenario
+    scenario = env.scenario
     try:
         history = env.history()
     except AttributeError:

@@ -1,0 +1,120 @@
+"""SB3 callbacks: swarm metrics to TensorBoard, SEE-based evaluation with the best model saved."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+__all__ = ["LatestCheckpointCallback", "SEEEvalCallback", "SwarmMetricsCallback"]
+
+
+class SwarmMetricsCallback(BaseCallback):
+    """Logs the swarm's metrics (from the SwarmVecEnv infos) once per finished mission.
+
+    Scalars under ``swarm/``: SEE of the swarm (P1) and the per-UAV mean [bit/J], mean
+    secrecy rate [bit/s/Hz], energy [J], episode return (mean over UAVs), the share of UAV-slots
+    on each BS, resolver overrides and constraint violations (always 0).
+    """
+
+    def __init__(self, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self._rates: list[float] = []
+        self._shares: dict[str, list[float]] = {}
+
+    def _on_step(self) -> bool:
+        infos: list[dict[str, Any]] = self.locals.get("infos", [])
+        if not infos:
+            return True
+        first = infos[0]
+        if "secrecy_rate_bps_hz" in first:
+            self._rates.append(float(np.mean([i["secrecy_rate_bps_hz"] for i in infos])))
+        for name, share in first.get("link_shares", {}).items():
+            self._shares.setdefault(name, []).append(share)
+        ep = first.get("episode")
+        if ep is not None and "see_swarm_bpj" in ep:
+            log = self.logger.record
+            log("swarm/see_bpj", ep["see_swarm_bpj"])
+            log(
+                "swarm/see_per_uav_mean_bpj",
+                float(np.mean([i["episode"]["see_per_uav_bpj"] for i in infos])),
+            )
+            log("swarm/episode_return", float(np.mean([i["episode"]["r"] for i in infos])))
+            log("swarm/energy_j", ep.get("energy_j_total", float("nan")))
+            if self._rates:
+                log("swarm/secrecy_rate_bps_hz", float(np.mean(self._rates)))
+            for name, values in self._shares.items():
+                log(f"swarm/link_share_{name}", float(np.mean(values)))
+            for name, value in ep.get("overrides", {}).items():
+                log(f"resolver/{name}", value)
+            violations = first.get("violations", {})
+            log("swarm/constraint_violations", int(sum(violations.values())))
+            self._rates, self._shares = [], {}
+        return True
+
+
+class SEEEvalCallback(BaseCallback):
+    """Every ``eval_freq`` calls, evaluates the policy on the true channel and keeps the best.
+
+    :param evaluate: ``evaluate(model) -> (mean SEE [bit/J], half-width of its 95 % CI)``.
+    :param eval_freq: in calls of the callback (each call is one slot of the whole swarm).
+    :param best_model_path: where the best model is saved (``.zip``).
+    """
+
+    def __init__(
+        self,
+        evaluate: Callable[[Any], tuple[float, float]],
+        eval_freq: int,
+        best_model_path: str | Path,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        self.evaluate = evaluate
+        self.eval_freq = eval_freq
+        self.best_model_path = Path(best_model_path)
+        self.best_see = -np.inf
+
+    def _on_step(self) -> bool:
+        if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            mean, ci = self.evaluate(self.model)
+            self.logger.record("eval/see_bpj", mean)
+            self.logger.record("eval/see_ci95_bpj", ci)
+            if mean > self.best_see:
+                self.best_see = mean
+                self.model.save(self.best_model_path)
+                if self.verbose:
+                    print(f"new best SEE {mean:.1f} bit/J -> {self.best_model_path}")
+            self.logger.record("eval/best_see_bpj", self.best_see)
+        return True
+
+
+class LatestCheckpointCallback(BaseCallback):
+    """Saves the model to one file at the start of every rollout, for ``train.py --resume``.
+
+    At that moment the previous update is complete, so a run killed during a rollout loses
+    only that partial rollout; the end of training is saved too. The file is written to a temporary name and then renamed, so a
+    kill during the save leaves the previous checkpoint intact.
+    """
+
+    def __init__(self, path: str | Path, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.path = Path(path)
+
+    def _save(self) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(self.path.stem + ".tmp.zip")
+        self.model.save(tmp)
+        os.replace(tmp, self.path)
+
+    def _on_rollout_start(self) -> None:
+        self._save()
+
+    def _on_training_end(self) -> None:
+        self._save()
+
+    def _on_step(self) -> bool:
+        return True

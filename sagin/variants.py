@@ -1,0 +1,67 @@
+"""The learned variants of the paper (Sec. V-B, V-D) as (algorithm, environment options).
+
+=====================  =========  =====================================================
+name                   algorithm  environment
+=====================  =========  =====================================================
+mappo-rbhr-ckm         MAPPO      CKM source, rigid-body shifts, hybrid reward (proposed)
+mappo-rbhr-csi         MAPPO      perfect CSI, otherwise as proposed
+ippo-csi               IPPO       perfect CSI, per-antenna ("full") MA actor, hybrid reward
+mappo-hr-csi           MAPPO      per-antenna MA actions (no rigid-body shifts)
+mappo-rb-csi           MAPPO      individual reward only (beta = 1)
+mappo-rbhr-csi-notra   MAPPO      straight-line trajectories
+mappo-rbhr-csi-noma    MAPPO      fixed MA positions
+mappo-rbhr-csi-nolink  MAPPO      every UAV requests the GBS (capacity enforced)
+=====================  =========  =====================================================
+
+``beta`` is taken from ``train.reward_beta`` except where the variant fixes it (RB).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+from sagin.config import Config, ConfigError
+from sagin.env.swarm import EnvOptions
+
+__all__ = ["VARIANTS", "Variant", "get_variant"]
+
+
+class Variant(NamedTuple):
+    """One learned method of the paper."""
+
+    name: str
+    algorithm: str
+    """``mappo`` or ``ippo`` (classes in :mod:`policies`)."""
+    options: EnvOptions
+    fixed_beta: float | None = None
+    """A reward weight the variant imposes (RB: individual only)."""
+
+    def env_options(self, config: Config, **overrides: object) -> EnvOptions:
+        """The environment options for ``config`` (beta from the config unless fixed)."""
+        beta = self.fixed_beta if self.fixed_beta is not None else config.train.reward_beta
+        return dataclasses.replace(self.options, reward_beta=beta, **overrides)  # type: ignore[arg-type]
+
+
+_CSI = EnvOptions(csi="perfect")
+VARIANTS: dict[str, Variant] = {
+    v.name: v
+    for v in (
+        Variant("mappo-rbhr-ckm", "mappo", EnvOptions(csi="ckm")),
+        Variant("mappo-rbhr-csi", "mappo", _CSI),
+        Variant("ippo-csi", "ippo", EnvOptions(csi="perfect", ma_mode="antenna")),
+        Variant("mappo-hr-csi", "mappo", EnvOptions(csi="perfect", ma_mode="antenna")),
+        Variant("mappo-rb-csi", "mappo", _CSI, fixed_beta=1.0),
+        Variant("mappo-rbhr-csi-notra", "mappo", EnvOptions(csi="perfect", trajectory="straight")),
+        Variant("mappo-rbhr-csi-noma", "mappo", EnvOptions(csi="perfect", ma="fixed")),
+        Variant("mappo-rbhr-csi-nolink", "mappo", EnvOptions(csi="perfect", link="gbs")),
+    )
+}
+
+
+def get_variant(name: str) -> Variant:
+    """The variant called ``name``; a clear error lists the valid names."""
+    try:
+        return VARIANTS[name]
+    except KeyError:
+        raise ConfigError(f"--algo {name!r}: unknown (choose from {', '.join(VARIANTS)})") from None
