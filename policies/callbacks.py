@@ -96,8 +96,8 @@ class LatestCheckpointCallback(BaseCallback):
     """Saves the model to one file at the start of every rollout, for ``train.py --resume``.
 
     At that moment the previous update is complete, so a run killed during a rollout loses
-    only that partial rollout; the end of training is saved too. The file is written to a temporary name and then renamed, so a
-    kill during the save leaves the previous checkpoint intact.
+    only that partial rollout; the end of training is saved too. The file is written to a
+    temporary name and then renamed, so a kill during the save keeps the previous one intact.
     """
 
     def __init__(self, path: str | Path, verbose: int = 0) -> None:

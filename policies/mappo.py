@@ -30,7 +30,21 @@ from stable_baselines3.common.utils import explained_variance
 from policies.actor_critic import MAPPOPolicy
 from policies.extractors import LocalExtractor
 
-__all__ = ["IPPO", "MAPPO"]
+__all__ = ["IPPO", "MAPPO", "clipped_value_loss"]
+
+
+def clipped_value_loss(
+    values: th.Tensor, old_values: th.Tensor, targets: th.Tensor, clip_range_vf: float | None
+) -> th.Tensor:
+    """eq. vf: ``E[max((V - V^)^2, (V_old + clip(V - V_old, -xi, xi) - V^)^2)]``.
+
+    With ``clip_range_vf=None`` the plain squared error.
+    """
+    unclipped = (values - targets) ** 2
+    if clip_range_vf is None:
+        return unclipped.mean()
+    clipped = old_values + th.clamp(values - old_values, -clip_range_vf, clip_range_vf)
+    return th.max(unclipped, (clipped - targets) ** 2).mean()
 
 
 class MAPPO(MaskablePPO):

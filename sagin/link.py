@@ -63,16 +63,44 @@ class ChannelSource(Protocol):
     def eve_channel(self, fading: ArrayLike) -> NDArray[np.complex128]: ...
 
 
-def dominant_left_singular_vectors(
-    h: ArrayLike, power_iterations: int = 8, min_power_dim: int = 16
-) -> NDArray[np.complex128]:
+def _dominant_eigenvectors(g: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    """Unit eigenvector of the largest eigenvalue of each (P, d, d) Hermitian PSD matrix.
+
+    Small matrices (the 4 x 4 A2G Grams): repeated squaring, ``G^(2^7)`` with traces
+    normalized, whose largest column is the dominant direction up to ``(l2/l1)^128``. Large ones
+    (the 64 x 64 A2S Grams, rank 1): power iteration from the largest column, exact at once for
+    rank 1. Entries whose residual ``||G v - (v^H G v) v||`` is not below 1e-10 of ``l1`` (near
+    degenerate eigenvalues) are finished by ``numpy.linalg.eigh``; both paths are several times
+    cheaper than a batched ``eigh``.
+    """
+    p, d = g.shape[0], g.shape[-1]
+    rows = np.arange(p)
+    if d < 16:
+        a = g / np.maximum(np.einsum("pii->p", g).real, 1e-300)[:, None, None]
+        for _ in range(7):  # G^128
+            a = a @ a
+            a /= np.maximum(np.einsum("pii->p", a).real, 1e-300)[:, None, None]
+        v = a[rows, :, np.argmax(np.linalg.norm(a, axis=-2), axis=-1)]
+    else:
+        v = g[rows, :, np.argmax(np.linalg.norm(g, axis=-2), axis=-1)]
+        for _ in range(3):
+            v = v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
+            v = np.einsum("pij,pj->pi", g, v)
+    v = v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
+    gv = np.einsum("pij,pj->pi", g, v)
+    lam = np.sum(np.conj(v) * gv, axis=-1, keepdims=True)
+    residual = np.linalg.norm(gv - lam * v, axis=-1)
+    bad = ~(residual <= 1e-10 * np.maximum(np.abs(lam[:, 0]), 1e-300))
+    if bad.any():
+        v[bad] = np.linalg.eigh(g[bad])[1][..., :, -1]
+    return v
+
+
+def dominant_left_singular_vectors(h: ArrayLike) -> NDArray[np.complex128]:
     """Unit dominant left singular vector ``v0`` of each channel matrix.
 
-    The eigenvector of the smaller Gram matrix (``H H^H`` or ``H^H H``) with the largest
-    eigenvalue. Small Grams (``d < min_power_dim``, the A2G links) go to ``numpy.linalg.eigh``;
-    large ones (the 64-element A2S links) first try a few batched power iterations from the
-    Gram's largest column, which settle at once on rank-1 channels, where a 64 x 64 ``eigh`` per
-    UAV costs milliseconds; whatever has not converged to 1e-10 is finished by ``eigh``.
+    The dominant eigenvector of the smaller Gram matrix (``H H^H`` or ``H^H H``), computed by
+    :func:`_dominant_eigenvectors` (exact to ~1e-10, ``eigh`` where eigenvalues are close).
 
     :param h: (..., M, K) channels.
     :return: (..., M) complex128 with ``||v0|| = 1``; ``|v0^H H|`` equals the largest
@@ -86,26 +114,7 @@ def dominant_left_singular_vectors(
     hh = np.ascontiguousarray(np.conj(np.swapaxes(h, -1, -2)))
     g = h @ hh if left else hh @ h  # (..., d, d) Hermitian PSD
     batch, d = g.shape[:-2], g.shape[-1]
-    g2 = g.reshape(-1, d, d)
-    if d < min_power_dim:
-        v = np.linalg.eigh(g2)[1][..., :, -1]
-    else:
-        start = np.argmax(np.linalg.norm(g2, axis=-2), axis=-1)
-        v = g2[np.arange(len(g2)), :, start]
-        v = v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
-        converged = np.zeros(len(g2), bool)
-        for _ in range(power_iterations):
-            w = np.einsum("pij,pj->pi", g2, v)
-            w /= np.maximum(np.linalg.norm(w, axis=-1, keepdims=True), 1e-300)
-            inner = np.sum(np.conj(v) * w, axis=-1, keepdims=True)
-            phase = inner / np.maximum(np.abs(inner), 1e-300)
-            converged = np.linalg.norm(w - phase * v, axis=-1) < 1e-10
-            v = w
-            if converged.all():
-                break
-        if not converged.all():
-            v[~converged] = np.linalg.eigh(g2[~converged])[1][..., :, -1]
-    v = v.reshape((*batch, d))
+    v = _dominant_eigenvectors(g.reshape(-1, d, d)).reshape((*batch, d))
     if left:
         return v
     u = np.einsum("...mk,...k->...m", h, v)
@@ -194,23 +203,34 @@ def mmse_combiners(t: ArrayLike, power_w: ArrayLike, noise_w: float) -> NDArray[
 def mmse_sinr(t: ArrayLike, power_w: ArrayLike, noise_w: float) -> NDArray[np.float64]:
     """SINR with MMSE combining, ``gamma_u = P_u g_u^H Q_u^-1 g_u``, in closed form.
 
-    With ``T_u = H_u W`` and the SNR-normalized Gram ``C_u = P^1/2 T_u^H T_u P^1/2 / sigma^2``
-    (n x n, whatever M), ``gamma_u = [C_u (I + C_u)^-1]_uu / [(I + C_u)^-1]_uu``
-    (matrix inversion lemma). Equals :func:`received_sinr` with :func:`mmse_combiners`.
+    With the SNR-scaled views ``t_k = sqrt(P_k / sigma^2) H_u w_k`` of UAV ``u``,
+    ``gamma_u = t_u^H (I_M + sum_{k != u} t_k t_k^H)^-1 t_u`` (an M x M solve per UAV; the
+    interference-plus-noise matrix is built without UAV u's term, so nothing cancels at high
+    SNR). When ``M > n`` (A2S links) the same
+    quantity comes from the n x n Gram ``C_u = T_u^H T_u``:
+    ``gamma_u = [C_u (I + C_u)^-1]_uu / [(I + C_u)^-1]_uu``. Equals :func:`received_sinr` with
+    :func:`mmse_combiners`.
 
+    :param t: (..., n, M, n) from :func:`beamformed_channels`.
     :return: (..., n) float64.
     """
     t = np.asarray(t)
     sp = np.sqrt(np.asarray(power_w, dtype=np.float64) / noise_w)
-    ts = t * sp  # scale columns k by sqrt(P_k / sigma^2)
-    c = np.conj(np.swapaxes(ts, -1, -2)) @ ts  # (..., n, n, n) per UAV u
-    n = t.shape[-1]
-    inv = np.linalg.inv(np.eye(n) + c)
-    num = np.einsum("...ij,...ji->...i", c, inv)  # diag of C (I+C)^-1, per (u, i)
+    ts = t * sp  # column k scaled by sqrt(P_k / sigma^2): (..., n_u, M, n)
+    n, m = t.shape[-1], t.shape[-2]
     idx = np.arange(n)
-    num_uu = num[..., idx, idx].real
-    den_uu = inv[..., idx, idx, idx].real
-    return num_uu / den_uu
+    own = ts[..., idx, :, idx]  # (n, ..., M): t_u of each UAV u
+    own = np.moveaxis(own, 0, -2)  # (..., n, M)
+    if m <= n:
+        interferers = ts * (1.0 - np.eye(n))[:, None, :]  # UAV u's own column removed
+        q_u = np.eye(m) + interferers @ np.conj(np.swapaxes(interferers, -1, -2))  # (..., n, M, M)
+        x = np.linalg.solve(q_u, own[..., None])[..., 0]
+        return np.sum(np.conj(own) * x, axis=-1).real  # t_u^H Q_u^-1 t_u
+    c = np.conj(np.swapaxes(ts, -1, -2)) @ ts  # (..., n, n, n) per UAV u
+    inv = np.linalg.inv(np.eye(n) + c)
+    num = np.einsum("...ij,...ji->...i", c, inv)[..., idx, idx].real
+    den = inv[..., idx, idx, idx].real
+    return num / den
 
 
 def eve_sinr(

@@ -1,0 +1,222 @@
+"""MAPPO/IPPO on SB3: CTDE structure, masked factorized heads, value loss, save/load, learning."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch as th
+from sb3_contrib.common.maskable.utils import get_action_masks
+
+from policies import IPPO, MAPPO, CentralCriticExtractor, LocalExtractor, ValueNormalizer
+from policies.mappo import clipped_value_loss
+from sagin.config import load_config
+from sagin.env import EnvOptions
+from sagin.env.vec import SwarmVecEnv
+
+SMALL = [
+    "scenario.uav.count=3",
+    "scenario.channel.num_realizations=2",
+]
+
+
+def _vec(overrides=(), **options):
+    cfg = load_config("quick", overrides=[*SMALL, *overrides])
+    return cfg, SwarmVecEnv(cfg, EnvOptions(csi="perfect", **options))
+
+
+def _model(vec, cls=MAPPO, **kwargs):
+    u = vec.num_envs
+    policy_kwargs = {}
+    if cls is MAPPO:
+        policy_kwargs["critic_extractor_kwargs"] = {"num_agents": u, "num_bs": 4}
+    return cls(
+        "MultiInputPolicy",
+        vec,
+        n_steps=40,
+        batch_size=60,
+        n_epochs=2,
+        learning_rate=3e-4,
+        clip_range_vf=0.2,
+        target_kl=0.015,
+        ent_coef=0.01,
+        seed=0,
+        device="cpu",
+        policy_kwargs=policy_kwargs,
+        **kwargs,
+    )
+
+
+@pytest.fixture(scope="module")
+def vec():
+    return _vec()[1]
+
+
+@pytest.fixture(scope="module")
+def model(vec):
+    return _model(vec)
+
+
+def _obs_tensor(model, obs):
+    t, _ = model.policy.obs_to_tensor(obs)
+    return t
+
+
+def test_paper_network_sizes(model, vec):
+    p = model.policy
+    widths = [m.out_features for m in p.mlp_extractor.policy_net if isinstance(m, th.nn.Linear)]
+    assert widths == [128, 128]
+    widths = [m.out_features for m in p.mlp_extractor.value_net if isinstance(m, th.nn.Linear)]
+    assert widths == [256, 256, 256]
+    assert all(isinstance(m, th.nn.Tanh) for m in p.mlp_extractor.policy_net[1::2])
+    assert isinstance(p.pi_features_extractor, LocalExtractor)
+    assert isinstance(p.vf_features_extractor, CentralCriticExtractor)
+    # three heads: heading, link, shift
+    assert p.action_net.out_features == int(vec.action_space.nvec.sum())
+
+
+def test_actor_never_sees_global_state(model, vec):
+    """Decentralized execution: the action distribution ignores obs['global'] entirely."""
+    obs = vec.reset()
+    masks = get_action_masks(vec)
+    t = _obs_tensor(model, obs)
+    t2 = {k: v.clone() for k, v in t.items()}
+    t2["global"] = t2["global"] + 100.0 * th.randn_like(t2["global"])
+    d1 = model.policy.get_distribution(t, masks)
+    d2 = model.policy.get_distribution(t2, masks)
+    for a, b in zip(d1.distributions, d2.distributions, strict=True):
+        assert th.equal(a.logits, b.logits)
+    # and no gradient path: d logits / d global == 0, while the critic does depend on it
+    g = {k: v.clone().requires_grad_(True) for k, v in t.items()}
+    logits = model.policy.action_net(
+        model.policy.mlp_extractor.forward_actor(model.policy.pi_features_extractor(g))
+    )
+    logits.sum().backward()
+    assert g["global"].grad is None or th.count_nonzero(g["global"].grad) == 0
+    v1, v2 = model.policy.predict_values(t), model.policy.predict_values(t2)
+    assert not th.allclose(v1, v2)
+
+
+def test_critic_is_permutation_invariant(model, vec):
+    obs = vec.reset()
+    t = _obs_tensor(model, obs)
+    ext = model.policy.vf_features_extractor
+    u, d = ext.num_agents, ext.state_dim
+    g = t["global"].clone()
+    blocks = g[:, : u * d].reshape(-1, u, d)
+    perm = th.tensor([2, 0, 1])
+    g_perm = th.cat([blocks[:, perm].reshape(-1, u * d), g[:, u * d :]], dim=1)
+    v1 = model.policy.predict_values(t)
+    v2 = model.policy.predict_values({**t, "global": g_perm})
+    th.testing.assert_close(v1, v2, rtol=1e-5, atol=1e-5)
+    # agent-specific: agents see the same global state but get different values
+    assert th.unique(v1).numel() > 1
+
+
+def test_factorized_masked_log_prob_and_entropy(model, vec):
+    obs = vec.reset()
+    masks = get_action_masks(vec)
+    t = _obs_tensor(model, obs)
+    dist = model.policy.get_distribution(t, masks)
+    actions = dist.get_actions(deterministic=False)
+    heads = dist.distributions
+    split = th.split(actions, 1, dim=1)
+    per_head = sum(h.log_prob(a.squeeze(1)) for h, a in zip(heads, split, strict=True))
+    th.testing.assert_close(dist.log_prob(actions), per_head)
+    th.testing.assert_close(dist.entropy(), sum(h.entropy() for h in heads))
+    # masked-out values have zero probability (eq. masked_softmax)
+    m = th.as_tensor(masks)
+    offsets = np.concatenate([[0], np.cumsum(vec.action_space.nvec)[:-1]])
+    for h, o, n in zip(heads, offsets, vec.action_space.nvec, strict=True):
+        probs = h.probs
+        assert th.all(probs[~m[:, o : o + n]] == 0)
+        th.testing.assert_close(probs.sum(1), th.ones(len(probs)))
+
+
+def test_value_normalizer_round_trip_and_stats():
+    vn = ValueNormalizer(beta=0.9)
+    x = th.tensor([10.0, 20.0, 30.0])
+    mean, std = vn.stats()
+    assert float(mean) == 0.0 and float(std) == 1.0  # identity before any data
+    vn.update(x)
+    mean, std = vn.stats()
+    assert float(mean) == pytest.approx(20.0)  # debiased after one update
+    assert float(std) == pytest.approx(np.std([10.0, 20.0, 30.0]), rel=1e-5)
+    th.testing.assert_close(vn.denormalize(vn.normalize(x)), x)
+
+
+def test_clipped_value_loss_is_the_max_of_both():
+    """eq. vf: max((V - R)^2, (V_clip - R)^2), not SB3's clipped prediction alone."""
+    v, v_old, r = (
+        th.tensor([1.0, -1.0, 0.1]),
+        th.tensor([0.0, 0.0, 0.0]),
+        th.tensor([0.5, 0.0, 2.0]),
+    )
+    # UAV 0: unclipped 0.25, clipped (0.2-0.5)^2 = 0.09 -> 0.25 (SB3 would take 0.09)
+    # UAV 1: unclipped 1.0, clipped 0.04 -> 1.0;  UAV 2: unclipped 3.61, clipped (0.1-2)^2 -> 3.61
+    expected = (0.25 + 1.0 + 3.61) / 3
+    assert float(clipped_value_loss(v, v_old, r, 0.2)) == pytest.approx(expected)
+    assert float(clipped_value_loss(v, v_old, r, None)) == pytest.approx(expected)
+    # a case where the clipped error dominates: V moved away from the target beyond xi
+    v, v_old, r = th.tensor([0.3]), th.tensor([1.0]), th.tensor([1.2])
+    assert float(clipped_value_loss(v, v_old, r, 0.2)) == pytest.approx(max(0.81, 0.16))
+    v, v_old, r = th.tensor([1.5]), th.tensor([1.0]), th.tensor([0.0])
+    assert float(clipped_value_loss(v, v_old, r, 0.2)) == pytest.approx(2.25)  # max(2.25, 1.44)
+
+
+def test_training_logs_losses(vec):
+    model = _model(vec)
+    model.learn(40 * vec.num_envs)
+    logged = model.logger.name_to_value
+    for key in ("train/value_loss", "train/approx_kl", "train/clip_fraction", "train/entropy_loss"):
+        assert np.isfinite(logged[key]), key
+    assert logged["train/value_loss"] > 0
+
+
+def test_train_save_load_identical_deterministic_actions(tmp_path, vec):
+    model = _model(vec)
+    model.learn(80 * vec.num_envs)
+    obs = vec.reset()
+    masks = get_action_masks(vec)
+    a1, _ = model.predict(obs, action_masks=masks, deterministic=True)
+    model.save(tmp_path / "m.zip")
+    loaded = MAPPO.load(tmp_path / "m.zip", device="cpu")
+    a2, _ = loaded.predict(obs, action_masks=masks, deterministic=True)
+    np.testing.assert_array_equal(a1, a2)
+    # masks respected
+    offsets = np.concatenate([[0], np.cumsum(vec.action_space.nvec)[:-1]])
+    assert np.all(masks[np.arange(len(a2))[:, None], offsets + a2])
+    # value normalization statistics travel with the model
+    m1, s1 = model.policy.value_normalizer.stats()
+    m2, s2 = loaded.policy.value_normalizer.stats()
+    assert float(m1) == float(m2) and float(s1) == float(s2) and float(s1) != 1.0
+
+
+def test_ippo_has_a_decentralized_critic(vec):
+    model = _model(vec, cls=IPPO)
+    assert isinstance(model.policy.vf_features_extractor, LocalExtractor)
+    obs = vec.reset()
+    t = _obs_tensor(model, obs)
+    t2 = {**t, "global": t["global"] + 5.0}
+    th.testing.assert_close(model.policy.predict_values(t), model.policy.predict_values(t2))
+
+
+def test_per_antenna_heads():
+    _, vec = _vec(ma_mode="antenna")
+    model = _model(vec)
+    assert len(vec.action_space.nvec) == 2 + 4
+    obs = vec.reset()
+    a, _ = model.predict(obs, action_masks=get_action_masks(vec), deterministic=True)
+    assert a.shape == (vec.num_envs, 6)
+
+
+@pytest.mark.slow
+def test_mappo_learns_link_selection_on_a_tiny_instance():
+    """A cheap learning check: mean reward rises well above the untrained policy's."""
+    _, vec = _vec()
+    model = _model(vec)
+    model.learn(40 * vec.num_envs)
+    start = np.mean(model.ep_info_buffer[-1]["r"]) if model.ep_info_buffer else None
+    model.learn(40 * vec.num_envs * 30, reset_num_timesteps=False)
+    rets = [e["r"] for e in list(model.ep_info_buffer)[-5:]]
+    assert start is not None
+    assert np.mean(rets) > 1.1 * start, (start, rets)
