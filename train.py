@@ -15,6 +15,13 @@ the true channel) and ``final_model.zip``. Evaluate with ``python -m sagin.evalu
 
 from __future__ import annotations
 
+import os
+
+# One BLAS thread unless the user says otherwise: the simulator's linear algebra is many small
+# batched problems, 4-5x slower with two contending BLAS threads on a 2-core machine (README).
+# It has to be set before numpy is first imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import json
 import sys
@@ -53,6 +60,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--checkpoint-every", type=int, default=None, help="missions between checkpoints"
     )
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--torch-threads", type=int, default=1,
+                    help="torch intra-op threads (1 is fastest on 2 cores for these networks)")
     return ap.parse_args(argv)
 
 
@@ -102,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"invalid configuration: {exc}", file=sys.stderr)
         return 2
     # Heavy imports after argument checks, so `--help` and config errors are instant.
+    import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 
     from policies import IPPO, MAPPO
@@ -112,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     from sagin.evaluate import model_policy, run_missions
     from sagin.scenario import build_scenario
 
+    torch.set_num_threads(max(1, args.torch_threads))
     variant = get_variant(meta["algo"])
     t0 = time.perf_counter()
     scenario = build_scenario(cfg.scenario)

@@ -1,0 +1,101 @@
+"""Full MAPPO training throughput against MaskablePPO on a zero-cost env (issue: MAPPO).
+
+Measures, in one run: agent-steps per second of ``MAPPO.learn`` on the real ``SwarmVecEnv``
+(environment, rollouts and updates, Algorithm 1's one mission per update, Table III), and of
+sb3-contrib ``MaskablePPO.learn`` on ``ZeroCostVecEnv`` (same spaces and masks, free steps, the
+paper's network sizes; from ``bench_env.py``). Prints their ratio (target >= 0.8) and the
+paper profile's expected wall time (10 000 missions) estimated from the measured fraction.
+
+    python benchmarks/bench_train.py [--algo mappo-rbhr-csi] [--updates 3] [--profile paper]
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as train.py does
+
+import argparse
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_env import time_training
+
+from policies import IPPO, MAPPO
+from sagin.ckm import load_or_build
+from sagin.config import load_config
+from sagin.env.vec import SwarmVecEnv
+from sagin.scenario import build_scenario
+from sagin.variants import get_variant
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--algo", default="mappo-rbhr-csi")
+    ap.add_argument("--profile", default="paper", choices=["paper", "quick"])
+    ap.add_argument("--updates", type=int, default=3, help="timed updates (one mission each)")
+    ap.add_argument("--torch-threads", type=int, default=1)
+    args = ap.parse_args()
+    torch.set_num_threads(args.torch_threads)
+    cfg = load_config(args.profile)
+    variant = get_variant(args.algo)
+    sc = build_scenario(cfg.scenario)
+    ckm = load_or_build(sc, cfg.ckm, progress=False) if variant.options.csi == "ckm" else None
+    vec = SwarmVecEnv(cfg, variant.env_options(cfg), scenario=sc, ckm=ckm)
+    tr, u, n = cfg.train, sc.num_uavs, cfg.scenario.mission.num_slots
+    cls = IPPO if variant.algorithm == "ippo" else MAPPO
+    kwargs = (
+        {"critic_extractor_kwargs": {"num_agents": u, "num_bs": sc.num_bs}} if cls is MAPPO else {}
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # 800 samples / batch 256: last batch short
+        model = cls(
+            "MultiInputPolicy",
+            vec,
+            n_steps=n,
+            batch_size=tr.batch_size,
+            n_epochs=tr.n_epochs,
+            learning_rate=tr.learning_rate,
+            clip_range_vf=tr.clip_range_vf,
+            target_kl=tr.target_kl,
+            ent_coef=tr.ent_coef,
+            seed=0,
+            device="cpu",
+            policy_kwargs=kwargs,
+        )
+        per_update = n * u
+        model.learn(per_update)  # warm-up
+        times = []
+        for _ in range(args.updates):
+            t0 = time.perf_counter()
+            model.learn(per_update, reset_num_timesteps=False)
+            times.append(time.perf_counter() - t0)
+    t_full = float(np.median(times))
+    zero = time_training(vec.observation_space, vec.action_space, u, args.updates)
+    t_zero = zero.median_s
+    thr_full, thr_zero = per_update / t_full, per_update / t_zero
+    print(
+        f"{args.algo}, {args.profile} profile: U={u}, "
+        f"N_ff={cfg.scenario.channel.num_realizations}, "
+        f"{per_update} agent-steps per update; torch threads {torch.get_num_threads()}, "
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}"
+    )
+    print(f"MAPPO on SwarmVecEnv:        {t_full:7.2f} s/update  {thr_full:8.1f} agent-steps/s")
+    print(f"MaskablePPO on zero-cost env: {t_zero:7.2f} s/update  {thr_zero:8.1f} agent-steps/s")
+    ratio = thr_full / thr_zero
+    print(f"ratio = {ratio:.2f} (target >= 0.8): {'PASS' if ratio >= 0.8 else 'FAIL'}")
+    hours = tr.episodes * t_full / 3600
+    print(
+        f"expected wall time of {tr.episodes} missions: {hours:.1f} h "
+        f"(+ evaluations and checkpoints), from {args.updates} measured updates"
+    )
+
+
+if __name__ == "__main__":
+    main()
