@@ -149,6 +149,7 @@ def main(argv: list[str] | None = None) -> int:
         policy_kwargs: dict[str, Any] = {
             "net_arch": {"pi": list(tr.actor_hidden), "vf": list(tr.critic_hidden)},
             "activation_fn": _activation(tr.activation),
+            "value_normalization": tr.value_normalization,
         }
         if variant.algorithm == "mappo":
             policy_kwargs["critic_extractor_kwargs"] = {"num_agents": u, "num_bs": scenario.num_bs}

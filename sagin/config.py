@@ -545,6 +545,9 @@ class TrainConfig:
     """KL early-stop threshold kappa."""
     reward_beta: float = 0.5
     """Hybrid-reward weight beta (individual vs team)."""
+    value_normalization: bool = True
+    """Critic predicts normalized values (running mean/std of the returns, as the reference
+    MAPPO implementation's ValueNorm); paper silent (MODEL.md)."""
     episodes: int = 10000
     """Training episodes E."""
     episodes_per_update: int = 1

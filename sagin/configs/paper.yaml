@@ -118,6 +118,7 @@ train:
   vf_coef: 0.5
   target_kl: 0.015
   reward_beta: 0.5
+  value_normalization: true            # (open)
   episodes: 10000
   episodes_per_update: 1
   num_seeds: 10

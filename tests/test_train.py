@@ -1,0 +1,131 @@
+"""train.py and sagin.evaluate end to end, in subprocesses with a tiny budget (CleanRL style)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = [
+    "--profile",
+    "quick",
+    "--set",
+    "scenario.uav.count=2",
+    "--set",
+    "scenario.channel.num_realizations=2",
+    "--set",
+    "train.batch_size=40",
+    "--set",
+    "train.n_epochs=2",
+]
+
+
+def _run(args: list[str], cwd: Path, timeout: int = 600) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+@pytest.mark.slow
+def test_train_resume_and_evaluate(tmp_path):
+    logdir = tmp_path / "logs"
+    proc = _run(
+        [
+            str(ROOT / "train.py"),
+            "--algo",
+            "mappo-rbhr-csi",
+            *TINY,
+            "--episodes",
+            "2",
+            "--eval-every",
+            "1",
+            "--eval-episodes",
+            "1",
+            "--checkpoint-every",
+            "1",
+            "--logdir",
+            str(logdir),
+            "--no-progress",
+        ],
+        tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr
+    (run,) = logdir.iterdir()
+    for name in (
+        "config.yaml",
+        "run.json",
+        "best_model.zip",
+        "final_model.zip",
+        "checkpoints/latest.zip",
+        "checkpoints/model_80_steps.zip",
+    ):
+        assert (run / name).is_file(), name
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    assert cfg["scenario"]["uav"]["count"] == 2 and cfg["train"]["episodes"] == 2
+    assert json.loads((run / "run.json").read_text())["algo"] == "mappo-rbhr-csi"
+    tb_runs = sorted(p.name for p in (run / "tb").iterdir())
+    assert tb_runs == ["train_1"]
+
+    from policies import MAPPO
+
+    model = MAPPO.load(run / "checkpoints" / "latest.zip", device="cpu")
+    assert model.num_timesteps == 2 * 40 * 2
+
+    # Resume: the step counter continues and TensorBoard keeps one curve.
+    proc = _run(
+        [
+            str(ROOT / "train.py"),
+            "--resume",
+            str(run),
+            "--episodes",
+            "3",
+            "--no-progress",
+            "--eval-every",
+            "1",
+            "--eval-episodes",
+            "1",
+        ],
+        tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "resuming" in proc.stdout and "at 160 of 240" in proc.stdout
+    model = MAPPO.load(run / "final_model.zip", device="cpu")
+    assert model.num_timesteps == 3 * 40 * 2
+    assert sorted(p.name for p in (run / "tb").iterdir()) == ["train_1"]
+
+    # Evaluation on the true channel, with the random masked policy on the same seeds.
+    out = tmp_path / "eval"
+    proc = _run(
+        ["-m", "sagin.evaluate", str(run), "--episodes", "2", "--random", "--out", str(out)], ROOT
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "ratio mappo-rbhr-csi / random" in proc.stdout
+    rows = (out / "evaluation.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 2 * 2
+    see = np.array([float(r.split(",")[2]) for r in rows[1:]])
+    assert np.all(np.isfinite(see)) and np.all(see > 0)
+    for png in ("trajectories_mappo-rbhr-csi.png", "ma_random-masked.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_train_rejects_bad_input(tmp_path):
+    proc = _run(
+        [str(ROOT / "train.py"), "--set", "train.gamma=2", "--logdir", str(tmp_path)], tmp_path
+    )
+    assert proc.returncode == 2 and "train.gamma" in proc.stderr and "Traceback" not in proc.stderr
+    proc = _run(
+        [str(ROOT / "train.py"), "--resume", str(tmp_path), "--set", "train.gamma=0.9"], tmp_path
+    )
+    assert proc.returncode == 2 and "--resume" in proc.stderr
+    proc = _run(["-m", "sagin.evaluate", str(tmp_path / "nothing")], ROOT)
+    assert proc.returncode == 2 and "neither a run folder" in proc.stderr
