@@ -13,12 +13,13 @@ ever all false:
 
 * heading ``k`` is allowed iff the move stays in the area and the goal stays reachable at the
   constant speed with a small reserve, ``||q + s h_k - q_fin|| <= (N - n - 1) s - r``
-  (``s = v delta_D``, reserve ``r = 2 m``). The slack ``(N - n) s - ||q - q_fin||`` can only
-  shrink, so the reserve is what lets the resolver steer around a collision late in the
-  mission (a 26 deg turn costs 2 m of slack). If no discrete heading qualifies, the heading
-  nearest the goal direction is allowed and the resolver flies the exact goal direction, which
-  always qualifies (the area is convex). In the last slot the move lands on the goal (only the
-  nearest heading is allowed; the flight is shorter than ``s`` when the UAV is closer than ``s``);
+  (``s = v delta_D``, reserve ``r = 2 m + d_min``). The slack ``(N - n) s - ||q - q_fin||`` can
+  only shrink, so the reserve is what lets the resolver steer around a collision late in the
+  mission (a 40 deg turn costs 5 m of slack at s = 20 m). If no discrete heading qualifies,
+  the heading nearest the goal direction is allowed and the resolver flies the exact goal
+  direction, which always qualifies (the area is convex). In the last slot the move lands on
+  the goal (only the nearest heading is allowed; the flight is shorter than ``s`` when the UAV
+  is closer than ``s``);
 * link ``b`` is allowed iff the BS is visible (satellites above ``leo.min_elevation_deg``) and
   it was not full in the previous slot, or the UAV was already served by it (incumbents keep
   their place; the paper's eq. mask_link would evict them). If every visible BS is full, all
@@ -29,7 +30,8 @@ ever all false:
 The joint resolver handles what needs all UAVs, deterministically:
 
 1. collisions (eq. mobility_collision): UAVs are placed in order of least slack
-   ``(N - n - 1) s - ||q^+ - q_fin||`` (ties by index); a UAV whose move comes closer than
+   ``(N - n - 1) s - ||q^+ - q_fin||`` (ties by index; a UAV that finds no move is moved to the
+   front and the pass repeated, so the others dodge it); a UAV whose move comes closer than
    ``d_min`` to an already placed UAV takes the nearest alternative (its other allowed
    headings by angular distance, the exact goal direction,
    then 360 evenly spaced directions), among those that stay in the area and keep the goal
@@ -46,11 +48,12 @@ Every override is counted and reported.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "ActionLayout",
@@ -63,12 +66,20 @@ __all__ = [
     "resolve_capacity",
     "resolve_collisions",
     "resolve_ma_spacing",
+    "slack_reserve_m",
 ]
 
 TOL_M = 1e-6
 """Geometric tolerance of the constraint checks [m]."""
-SLACK_RESERVE_M = 2.0
-"""Slack the heading masks keep for the collision resolver [m] (module docstring)."""
+
+
+def slack_reserve_m(min_separation_m: float) -> float:
+    """Slack the heading masks keep for the collision resolver: ``2 m + d_min`` [m].
+
+    Turning by theta costs ``s (1 - cos theta)`` of slack; with 2 m + d_min a UAV late in the
+    mission can still swing at least ``d_min`` sideways around a crossing neighbour.
+    """
+    return 2.0 + min_separation_m
 
 
 class InvalidActionError(ValueError):
@@ -106,16 +117,25 @@ class ActionLayout:
         """Length of the flattened mask, ``sum(nvec)``."""
         return int(self.nvec.sum())
 
-    def check(self, actions: NDArray[np.int64]) -> NDArray[np.int64]:
-        """Validate (U, len(nvec)) integer actions, or raise :class:`InvalidActionError`."""
-        a = np.asarray(actions)
+    def check(self, actions: ArrayLike, num_agents: int) -> NDArray[np.int64]:
+        """Validate (U, len(nvec)) integer actions, or raise :class:`InvalidActionError`.
+
+        Integral floats are accepted; NaN, non-integral, complex or non-numeric values are not,
+        and the range is checked before any cast.
+        """
+        try:
+            a = np.asarray(actions)
+        except (TypeError, ValueError) as exc:
+            raise InvalidActionError(f"actions are not an array: {exc}") from None
         nvec = self.nvec
-        if a.ndim != 2 or a.shape[1] != nvec.size:
-            raise InvalidActionError(f"actions must have shape (U, {nvec.size}), got {a.shape}")
-        if not np.issubdtype(a.dtype, np.integer):
-            if not np.all(np.isfinite(a)) or np.any(a != np.round(a)):
-                raise InvalidActionError("actions must be integers")
-            a = a.astype(np.int64)
+        if a.shape != (num_agents, nvec.size):
+            raise InvalidActionError(
+                f"actions must have shape ({num_agents}, {nvec.size}), got {a.shape}"
+            )
+        if a.dtype.kind not in "iuf":
+            raise InvalidActionError(f"actions must be integers, got dtype {a.dtype}")
+        if a.dtype.kind == "f" and (not np.all(np.isfinite(a)) or np.any(a != np.round(a))):
+            raise InvalidActionError("actions must be integers (no NaN or fractions)")
         bad = (a < 0) | (a >= nvec)
         if np.any(bad):
             u, d = np.argwhere(bad)[0]
@@ -149,8 +169,11 @@ def heading_masks(
     area_lo: NDArray[np.float64],
     area_hi: NDArray[np.float64],
     directions: NDArray[np.float64],
+    reserve_m: float = 2.0,
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """Heading masks (eq. mask_dir) for the move from slot ``slot`` to ``slot + 1``.
+
+    :param reserve_m: slack kept for the collision resolver [m] (:func:`slack_reserve_m`).
 
     :return: ``(mask (U, K), fallback (U,))``; ``fallback`` marks UAVs whose only allowed
         heading stands for the exact goal direction (or the landing).
@@ -165,7 +188,7 @@ def heading_masks(
     nxt = positions_m[:, None, :] + step_m * directions[None]  # (U, K, 2)
     reach = (num_slots - slot - 1) * step_m
     ok = _inside(nxt, area_lo, area_hi)
-    ok &= np.linalg.norm(nxt - goals_m[:, None, :], axis=-1) <= reach - SLACK_RESERVE_M + TOL_M
+    ok &= np.linalg.norm(nxt - goals_m[:, None, :], axis=-1) <= reach - reserve_m + TOL_M
     fallback = ~ok.any(axis=1)
     ok[fallback, nearest[fallback]] = True
     return ok, fallback
@@ -199,6 +222,8 @@ class Overrides(NamedTuple):
     """UAVs left without a BS."""
     ma_spacing: int
     """Antennas moved to respect the minimum spacing."""
+    invalid: int
+    """Masked-out sub-actions replaced (``invalid_action="resolve"``)."""
 
 
 def resolve_collisions(
@@ -228,16 +253,58 @@ def resolve_collisions(
     u = len(nxt)
     reach = (num_slots - slot - 1) * step_m
     slack = reach - np.linalg.norm(proposed_m - goals_m, axis=-1)
-    order = np.lexsort((np.arange(u), slack))
-    placed = np.zeros(u, bool)
-    changed = np.zeros(u, bool)
-    sweep = np.stack(
-        [
-            np.cos(np.linspace(0, 2 * np.pi, 72, endpoint=False)),
-            np.sin(np.linspace(0, 2 * np.pi, 72, endpoint=False)),
-        ],
-        -1,
-    )
+    order = list(np.lexsort((np.arange(u), slack)))
+    theta = np.linspace(0, 2 * np.pi, 360, endpoint=False)
+    sweep = np.stack([np.cos(theta), np.sin(theta)], -1)
+    promoted: set[int] = set()
+    while True:
+        failed, nxt, changed = _place_in_order(
+            order,
+            positions_m,
+            proposed_m,
+            goals_m,
+            slot,
+            num_slots,
+            step_m,
+            min_separation_m,
+            area_lo,
+            area_hi,
+            allowed_dirs,
+            sweep,
+            reach,
+        )
+        if failed is None:
+            return nxt, changed
+        if failed in promoted:
+            raise InfeasibleStepError(
+                f"UAV {failed} at {positions_m[failed]} has no move that stays in the area, keeps "
+                f"its goal reachable and keeps d_min from the other UAVs, in any order tried"
+            )
+        # Let the stuck UAV choose first; the others, placed after it, dodge instead.
+        promoted.add(failed)
+        order.remove(failed)
+        order.insert(0, failed)
+
+
+def _place_in_order(
+    order,
+    positions_m,
+    proposed_m,
+    goals_m,
+    slot,
+    num_slots,
+    step_m,
+    min_separation_m,
+    area_lo,
+    area_hi,
+    allowed_dirs,
+    sweep,
+    reach,
+) -> tuple[int | None, NDArray[np.float64], NDArray[np.bool_]]:
+    """One sequential pass of :func:`resolve_collisions`; returns the first UAV that is stuck."""
+    nxt = proposed_m.copy()
+    placed = np.zeros(len(nxt), bool)
+    changed = np.zeros(len(nxt), bool)
     for i in order:
         others = nxt[placed]
 
@@ -268,14 +335,11 @@ def resolve_collisions(
         ok &= np.linalg.norm(pts - goals_m[i], axis=-1) <= reach + TOL_M
         ok &= clear(pts)
         if not ok.any():
-            raise InfeasibleStepError(
-                f"UAV {i} at {positions_m[i]} has no move that stays in the area, keeps its goal "
-                f"reachable and keeps d_min from the UAVs already placed"
-            )
+            return int(i), nxt, changed
         nxt[i] = pts[np.argmax(ok)]
         changed[i] = True
         placed[i] = True
-    return nxt, changed
+    return None, nxt, changed
 
 
 def resolve_capacity(
@@ -323,7 +387,12 @@ def resolve_ma_spacing(
 ) -> tuple[NDArray[np.int64], int]:
     """Per-antenna mode: enforce the minimum MA spacing (eq. problem_c7) within each UAV.
 
-    :param grid_index: (U, M) chosen grid points.
+    Antennas are placed in order; one closer than ``d~_min`` to an earlier antenna moves to
+    the nearest grid point that respects the spacing. If a UAV's earlier antennas leave no such
+    point, all its antennas move to the nearest points of the sub-lattice whose stride keeps
+    the spacing (its existence is checked by the configuration).
+
+    :param grid_index: (U, M) chosen grid points of an ``n x n`` grid (row-major).
     :return: ``(resolved indices (U, M), number of antennas moved)``.
     """
     idx = grid_index.copy()
@@ -331,19 +400,40 @@ def resolve_ma_spacing(
     d = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)
     m = idx.shape[1]
     conflict = (d < min_spacing_m - TOL_M) & np.triu(np.ones((m, m), bool), 1)[None]
-    moved = 0
     for u in np.flatnonzero(conflict.any(axis=(1, 2))):
+        ok_all = True
         for j in range(1, m):
             earlier = grid_m[idx[u, :j]]
-            if (
-                np.min(np.linalg.norm(earlier - grid_m[idx[u, j]], axis=-1))
-                >= min_spacing_m - TOL_M
-            ):
+            gap = np.min(np.linalg.norm(earlier - grid_m[idx[u, j]], axis=-1))
+            if gap >= min_spacing_m - TOL_M:
                 continue
             free = np.min(np.linalg.norm(grid_m[:, None] - earlier[None], axis=-1), axis=1)
-            ok = free >= min_spacing_m - TOL_M
             dist = np.linalg.norm(grid_m - grid_m[idx[u, j]], axis=-1)
-            dist[~ok] = np.inf
+            dist[free < min_spacing_m - TOL_M] = np.inf
+            if not np.isfinite(dist).any():
+                ok_all = False
+                break
             idx[u, j] = int(np.argmin(dist))
-            moved += 1
-    return idx, moved
+        if not ok_all:
+            idx[u] = _sublattice_layout(grid_index[u], grid_m, min_spacing_m)
+    return idx, int(np.sum(idx != grid_index))
+
+
+def _sublattice_layout(
+    wanted: NDArray[np.int64], grid_m: NDArray[np.float64], min_spacing_m: float
+) -> NDArray[np.int64]:
+    """M distinct points of the spacing-preserving sub-lattice, each nearest its wanted point."""
+    n = math.isqrt(len(grid_m))
+    pitch = float(np.linalg.norm(grid_m[1] - grid_m[0]))
+    stride = max(1, int(np.ceil(min_spacing_m / pitch - 1e-12)))
+    rows = np.arange(0, n, stride)
+    lattice = (rows[:, None] * n + rows[None, :]).ravel()
+    out = np.empty_like(wanted)
+    taken = np.zeros(len(lattice), bool)
+    for j, w in enumerate(wanted):
+        dist = np.linalg.norm(grid_m[lattice] - grid_m[w], axis=-1)
+        dist[taken] = np.inf
+        k = int(np.argmin(dist))
+        taken[k] = True
+        out[j] = lattice[k]
+    return out

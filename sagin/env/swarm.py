@@ -138,6 +138,10 @@ class SwarmEnv:
         self._shift_ok = np.all(np.abs(shifted) <= half, axis=(1, 2))  # eq. mask_ma
         self._grid_ok = np.all(np.abs(sc.ma_grid_m) <= half, axis=1)
         self._zero_shift = int(np.argmin(np.linalg.norm(sc.ma_shifts_m, axis=1)))
+        line = sc.goals_m - sc.starts_m
+        norm = np.linalg.norm(line, axis=1, keepdims=True)
+        self._line_dir = np.where(norm > 0, line / np.maximum(norm, 1e-300), [1.0, 0.0])
+        self._reserve_m = act.slack_reserve_m(s_cfg.uav.min_separation_m)
         self._nominal_grid = np.argmin(
             np.linalg.norm(sc.ma_grid_m[None] - sc.ma_nominal_m[:, None], axis=-1), axis=1
         )
@@ -210,7 +214,7 @@ class SwarmEnv:
         self._episode = {
             "bits": np.zeros(u),
             "joules": np.zeros(u),
-            "overrides": np.zeros(5, np.int64),
+            "overrides": np.zeros(len(act.Overrides._fields), np.int64),
         }
         self._observe()
         self._started = True
@@ -219,9 +223,12 @@ class SwarmEnv:
     def action_masks(self) -> NDArray[np.bool_]:
         """(U, sum(nvec)) masks of the current slot (eqs. mask_dir, mask_link, mask_ma).
 
-        After the mission's last slot no action follows; the last slot's masks stay.
+        After the mission's last slot no action follows; the last slot's masks stay. The array
+        is a read-only view.
         """
-        return self._masks
+        view = self._masks.view()
+        view.flags.writeable = False
+        return view
 
     def step(
         self, actions: NDArray[np.int64]
@@ -232,13 +239,17 @@ class SwarmEnv:
         if self.slot >= self.num_slots:
             raise RuntimeError("the mission is over: call reset()")
         sc, opt = self.scenario, self.options
-        a = self._check_masked(self.layout.check(actions))
+        a, invalid = self._check_masked(self.layout.check(actions, self.num_agents))
         n_next = self.slot + 1
 
         # Trajectory: masked heading -> proposed move -> joint collision resolution.
         to_goal = sc.goals_m - self.positions
         dist = np.linalg.norm(to_goal, axis=-1)
-        goal_dir = np.where(dist[:, None] > 0, to_goal / np.maximum(dist, 1e-300)[:, None], 0.0)
+        # On the goal the goal direction is undefined: keep the constant speed along the
+        # start-goal line (away and back; the edge margin covers one step, checked for NoTra).
+        goal_dir = np.where(
+            dist[:, None] > act.TOL_M, to_goal / np.maximum(dist, 1e-300)[:, None], self._line_dir
+        )
         if opt.trajectory == "straight":
             dirs = goal_dir
             forced = np.ones(self.num_agents, bool)
@@ -331,6 +342,7 @@ class SwarmEnv:
             int(link_changed.sum()),
             int(np.sum(links < 0)),
             ma_moved,
+            invalid,
         )
         ep["overrides"] += np.array(overrides)
         hist = self._history
@@ -370,6 +382,7 @@ class SwarmEnv:
             self.area_lo,
             self.area_hi,
             self.directions,
+            self._reserve_m,
         )
         if self.options.trajectory == "straight":
             h_mask = np.zeros_like(h_mask)
@@ -399,23 +412,31 @@ class SwarmEnv:
                 parts.append(gm)
         self._masks = np.concatenate(parts, axis=1)
 
-    def _check_masked(self, a: NDArray[np.int64]) -> NDArray[np.int64]:
-        """Refuse (or resolve) sub-actions the current masks forbid."""
+    def _check_masked(self, a: NDArray[np.int64]) -> tuple[NDArray[np.int64], int]:
+        """Refuse (or resolve) sub-actions the current masks forbid; ``(actions, replaced)``.
+
+        Resolution takes the allowed value nearest to the requested one: by angle for the
+        heading, by index for the other dimensions.
+        """
         offsets = np.concatenate([[0], np.cumsum(self.layout.nvec)[:-1]])
         allowed = self._masks[np.arange(len(a))[:, None], offsets[None] + a]
         if np.all(allowed):
-            return a
+            return a, 0
         if self.options.invalid_action == "raise":
             u, d = np.argwhere(~allowed)[0]
             raise act.InvalidActionError(
                 f"UAV {u}: action[{d}] = {a[u, d]} is masked out in slot {self.slot}"
             )
         a = a.copy()
-        for u, d in np.argwhere(~allowed):
-            seg = self._masks[u, offsets[d] : offsets[d] + self.layout.nvec[d]]
-            ok = np.flatnonzero(seg)
-            a[u, d] = ok[np.argmin(np.abs(ok - a[u, d]))]
-        return a
+        bad = np.argwhere(~allowed)
+        for u, d in bad:
+            n = self.layout.nvec[d]
+            ok = np.flatnonzero(self._masks[u, offsets[d] : offsets[d] + n])
+            gap = np.abs(ok - a[u, d])
+            if d == 0:  # headings are on a circle
+                gap = np.minimum(gap, n - gap)
+            a[u, d] = ok[np.argmin(gap)]
+        return a, len(bad)
 
     def _ranked_allowed_dirs(self, chosen: NDArray[np.int64]) -> list[NDArray[np.float64]]:
         k = self.layout.num_headings
@@ -460,7 +481,7 @@ class SwarmEnv:
         u = self.num_agents
         out = np.zeros((u, k, 3), np.float32)
         if k == 0 or u == 1:
-            return out.reshape(u, 0)
+            return out.reshape(u, -1)
         rng_m = self.scenario.config.uav.communication_range_m
         rel = self.positions[None] - self.positions[:, None]  # (U, U, 2): j relative to i
         d = np.linalg.norm(rel, axis=-1)
