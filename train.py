@@ -127,7 +127,9 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     scenario = build_scenario(cfg.scenario)
     ckm = load_or_build(scenario, cfg.ckm) if variant.options.csi == "ckm" else None
-    options = variant.env_options(cfg)
+    # Training scalars under the CKM come from the map (the agents' view, and half the cost);
+    # eval/* is always on the true channel.
+    options = variant.env_options(cfg, true_metrics=variant.options.csi != "ckm")
     vec = SwarmVecEnv(cfg, options, scenario=scenario, ckm=ckm)
     eval_env = SwarmEnv(
         cfg, variant.env_options(cfg, true_metrics=True), scenario=scenario, ckm=ckm

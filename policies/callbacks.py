@@ -18,7 +18,9 @@ class SwarmMetricsCallback(BaseCallback):
 
     Scalars under ``swarm/``: SEE of the swarm (P1) and the per-UAV mean [bit/J], mean
     secrecy rate [bit/s/Hz], energy [J], episode return (mean over UAVs), the share of UAV-slots
-    on each BS, resolver overrides and constraint violations (always 0).
+    on each BS, resolver overrides and constraint violations (always 0). They are computed on
+    the channel the environment's ``info`` reports: the true channel, or the map's estimate when
+    the training env runs with ``true_metrics=False`` (CKM variants in ``train.py``).
     """
 
     def __init__(self, verbose: int = 0) -> None:
