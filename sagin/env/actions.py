@@ -256,23 +256,51 @@ def resolve_collisions(
     order = list(np.lexsort((np.arange(u), slack)))
     theta = np.linspace(0, 2 * np.pi, 360, endpoint=False)
     sweep = np.stack([np.cos(theta), np.sin(theta)], -1)
+
+    def place(order: list[int]) -> tuple[int | None, NDArray[np.float64], NDArray[np.bool_]]:
+        """One sequential pass in ``order``; returns the first UAV that is stuck (or None)."""
+        nxt = proposed_m.copy()
+        placed = np.zeros(len(nxt), bool)
+        changed = np.zeros(len(nxt), bool)
+        for i in order:
+            others = nxt[placed]
+
+            def clear(p: NDArray[np.float64], others=others) -> NDArray[np.bool_]:
+                if len(others) == 0:
+                    return np.ones(len(p), bool)
+                return np.min(np.linalg.norm(p[:, None] - others[None], axis=-1), axis=1) >= (
+                    min_separation_m - TOL_M
+                )
+
+            if clear(nxt[i : i + 1])[0]:
+                placed[i] = True
+                continue
+            if slot + 1 >= num_slots:
+                raise InfeasibleStepError(
+                    f"UAV {i} cannot land on its goal {goals_m[i]}: another UAV is within d_min"
+                )
+            chosen = (proposed_m[i] - positions_m[i]) / step_m
+            to_goal = goals_m[i] - positions_m[i]
+            dist = np.linalg.norm(to_goal)
+            cands = [] if allowed_dirs is None else [allowed_dirs[i]]
+            if dist > 0:
+                cands.append((to_goal / dist)[None])
+            cands.append(sweep[np.argsort(-(sweep @ chosen), kind="stable")])
+            dirs = np.concatenate(cands)
+            pts = positions_m[i] + step_m * dirs
+            ok = _inside(pts, area_lo, area_hi)
+            ok &= np.linalg.norm(pts - goals_m[i], axis=-1) <= reach + TOL_M
+            ok &= clear(pts)
+            if not ok.any():
+                return int(i), nxt, changed
+            nxt[i] = pts[np.argmax(ok)]
+            changed[i] = True
+            placed[i] = True
+        return None, nxt, changed
+
     promoted: set[int] = set()
     while True:
-        failed, nxt, changed = _place_in_order(
-            order,
-            positions_m,
-            proposed_m,
-            goals_m,
-            slot,
-            num_slots,
-            step_m,
-            min_separation_m,
-            area_lo,
-            area_hi,
-            allowed_dirs,
-            sweep,
-            reach,
-        )
+        failed, nxt, changed = place(order)
         if failed is None:
             return nxt, changed
         if failed in promoted:
@@ -284,62 +312,6 @@ def resolve_collisions(
         promoted.add(failed)
         order.remove(failed)
         order.insert(0, failed)
-
-
-def _place_in_order(
-    order,
-    positions_m,
-    proposed_m,
-    goals_m,
-    slot,
-    num_slots,
-    step_m,
-    min_separation_m,
-    area_lo,
-    area_hi,
-    allowed_dirs,
-    sweep,
-    reach,
-) -> tuple[int | None, NDArray[np.float64], NDArray[np.bool_]]:
-    """One sequential pass of :func:`resolve_collisions`; returns the first UAV that is stuck."""
-    nxt = proposed_m.copy()
-    placed = np.zeros(len(nxt), bool)
-    changed = np.zeros(len(nxt), bool)
-    for i in order:
-        others = nxt[placed]
-
-        def clear(p: NDArray[np.float64], others=others) -> NDArray[np.bool_]:
-            if len(others) == 0:
-                return np.ones(len(p), bool)
-            return np.min(np.linalg.norm(p[:, None] - others[None], axis=-1), axis=1) >= (
-                min_separation_m - TOL_M
-            )
-
-        if clear(nxt[i : i + 1])[0]:
-            placed[i] = True
-            continue
-        if slot + 1 >= num_slots:
-            raise InfeasibleStepError(
-                f"UAV {i} cannot land on its goal {goals_m[i]}: another UAV is within d_min"
-            )
-        chosen = (proposed_m[i] - positions_m[i]) / step_m
-        to_goal = goals_m[i] - positions_m[i]
-        dist = np.linalg.norm(to_goal)
-        cands = [] if allowed_dirs is None else [allowed_dirs[i]]
-        if dist > 0:
-            cands.append((to_goal / dist)[None])
-        cands.append(sweep[np.argsort(-(sweep @ chosen), kind="stable")])
-        dirs = np.concatenate(cands)
-        pts = positions_m[i] + step_m * dirs
-        ok = _inside(pts, area_lo, area_hi)
-        ok &= np.linalg.norm(pts - goals_m[i], axis=-1) <= reach + TOL_M
-        ok &= clear(pts)
-        if not ok.any():
-            return int(i), nxt, changed
-        nxt[i] = pts[np.argmax(ok)]
-        changed[i] = True
-        placed[i] = True
-    return None, nxt, changed
 
 
 def resolve_capacity(
