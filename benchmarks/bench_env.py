@@ -46,6 +46,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sagin.ckm import ChannelKnowledgeMap, load_or_build
 from sagin.config import Config, load_config
 from sagin.env import EnvOptions, SwarmEnv
+from sagin.env.actions import random_masked_actions
 from sagin.scenario import Scenario, build_scenario
 
 EPISODE_SLOTS = 40
@@ -150,13 +151,7 @@ def _config(uavs: int, realizations: int, quick: bool) -> Config:
 
 def masked_random_actions(env: SwarmEnv, rng: np.random.Generator) -> np.ndarray:
     """(U, len(nvec)) uniform random actions among each dimension's allowed values."""
-    mask = env.action_masks()
-    out, off = [], 0
-    for n in env.layout.nvec:
-        seg = mask[:, off : off + n]
-        out.append(np.argmax(rng.random(seg.shape) * seg, axis=1))
-        off += n
-    return np.stack(out, axis=1)
+    return random_masked_actions(env.action_masks(), env.layout.nvec, rng)
 
 
 class Timing(NamedTuple):

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from scipy import stats
 
 from sagin.config import Config, ConfigError, from_dict
+from sagin.env.actions import random_masked_actions
 from sagin.env.swarm import SwarmEnv
 
 __all__ = [
@@ -79,16 +80,10 @@ def model_policy(model: Any, deterministic: bool = True) -> Policy:
 def random_policy(nvec: NDArray[np.int64], seed: int = 0) -> Policy:
     """Uniformly random among the allowed values of every action dimension."""
     rng = np.random.default_rng(seed)
-    offsets = np.concatenate([[0], np.cumsum(nvec)[:-1]])
 
     def act(obs: dict[str, NDArray[np.float32]], masks: NDArray[np.bool_]) -> NDArray[np.int64]:
         del obs
-        out = np.empty((masks.shape[0], len(nvec)), np.int64)
-        for d, (o, n) in enumerate(zip(offsets, nvec, strict=True)):
-            seg = masks[:, o : o + n].astype(np.float64)
-            u = rng.random((masks.shape[0], 1)) * seg.sum(1, keepdims=True)
-            out[:, d] = np.argmax(np.cumsum(seg, 1) > u, axis=1)
-        return out
+        return random_masked_actions(masks, nvec, rng)
 
     return act
 

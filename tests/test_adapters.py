@@ -22,7 +22,7 @@ from stable_baselines3.common.vec_env import VecMonitor
 
 from sagin.config import Config, load_config
 from sagin.env import EnvOptions, SwarmEnv
-from sagin.env.actions import InvalidActionError
+from sagin.env.actions import InvalidActionError, random_masked_actions
 from sagin.env.parallel import PER_UAV_INFO_KEYS, SwarmParallelEnv, parallel_env, split_info
 from sagin.env.vec import SwarmVecEnv
 from sagin.scenario import Scenario, build_scenario
@@ -43,16 +43,6 @@ def quick_scenario(cfg: Config) -> Scenario:
 @pytest.fixture
 def vec(cfg: Config, quick_scenario: Scenario) -> SwarmVecEnv:
     return SwarmVecEnv(cfg, PERFECT, scenario=quick_scenario)
-
-
-def masked_random_actions(
-    masks: np.ndarray, nvec: np.ndarray, rng: np.random.Generator
-) -> np.ndarray:
-    """(U, len(nvec)) actions drawn uniformly among the allowed sub-actions of each UAV."""
-    segments = np.split(masks, np.cumsum(nvec)[:-1], axis=1)
-    return np.array(
-        [[rng.choice(np.flatnonzero(seg[u])) for seg in segments] for u in range(len(masks))]
-    )
 
 
 def assert_obs_equal(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> None:
@@ -121,7 +111,7 @@ def test_parallel_spaces_obs_and_masks(cfg, quick_scenario):
             for agent in env.agents
         }
         if rng.random() < 0.5:  # sb3-contrib's flattened masks describe the same set
-            joint = masked_random_actions(env.swarm.action_masks(), nvec, rng)
+            joint = random_masked_actions(env.swarm.action_masks(), nvec, rng)
             actions = dict(zip(env.agents, joint, strict=True))
         obs, rewards, terminations, truncations, infos = env.step(actions)
         assert all(isinstance(r, float) for r in rewards.values())
@@ -154,7 +144,7 @@ def test_split_info(cfg, quick_scenario):
     swarm.reset(seed=0)
     rng = np.random.default_rng(0)
     _, _, _, _, info = swarm.step(
-        masked_random_actions(swarm.action_masks(), swarm.action_space.nvec, rng)
+        random_masked_actions(swarm.action_masks(), swarm.action_space.nvec, rng)
     )
     # Every (U,) array of the simulator's info is split: a new one must join the list.
     per_uav = {k for k, v in info.items() if isinstance(v, np.ndarray) and v.shape == (u,)}
@@ -230,7 +220,7 @@ def test_vec_episode(vec, cfg, quick_scenario):
     for step in range(n):
         masks = get_action_masks(vec)
         np.testing.assert_array_equal(masks, ref.action_masks())
-        actions = masked_random_actions(masks, nvec, rng)
+        actions = random_masked_actions(masks, nvec, rng)
         obs, rewards, dones, infos = vec.step(actions)
         ref_obs, ref_rewards, _, truncated, ref_info = ref.step(actions)
         assert rewards.shape == (u,) and rewards.dtype == np.float32
@@ -266,7 +256,7 @@ def test_vec_episode(vec, cfg, quick_scenario):
     ref_obs, _ = ref.reset(seed=22)
     assert_obs_equal(obs, ref_obs)
     for _ in range(3):  # the fading follows seed 22 too, not the old generator
-        actions = masked_random_actions(get_action_masks(vec), nvec, rng)
+        actions = random_masked_actions(get_action_masks(vec), nvec, rng)
         obs, rewards, _, _ = vec.step(actions)
         ref_obs, ref_rewards, *_ = ref.step(actions)
         np.testing.assert_allclose(rewards, ref_rewards, rtol=1e-6)
@@ -279,7 +269,7 @@ def _rollout(vec: SwarmVecEnv, seed: int, steps: int) -> tuple[list[Any], np.nda
     obs = [vec.reset()]
     rewards = []
     for _ in range(steps):
-        actions = masked_random_actions(vec.action_masks(), vec.action_space.nvec, rng)
+        actions = random_masked_actions(vec.action_masks(), vec.action_space.nvec, rng)
         o, r, _, _ = vec.step(actions)
         obs.append(o)
         rewards.append(r)
@@ -307,7 +297,7 @@ def test_vec_ckm(cfg, tmp_path):
     obs = vec.reset()
     rng = np.random.default_rng(0)
     for _ in range(3):
-        actions = masked_random_actions(vec.action_masks(), vec.action_space.nvec, rng)
+        actions = random_masked_actions(vec.action_masks(), vec.action_space.nvec, rng)
         obs, rewards, dones, infos = vec.step(actions)
         assert np.all(np.isfinite(rewards)) and not dones.any()
     for k, space in vec.observation_space.spaces.items():

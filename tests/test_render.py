@@ -9,6 +9,7 @@ import pytest
 
 from sagin.config import load_config
 from sagin.env import EnvOptions, SwarmEnv
+from sagin.env.actions import random_masked_actions
 from sagin.env.render import (
     coverage_map,
     plot_ma_positions,
@@ -25,17 +26,6 @@ GRID = 21  # coverage grid points per axis: enough to draw, cheap to compute
 NUM_STEPS = 8
 
 
-def _masked_random_actions(env: SwarmEnv, rng: np.random.Generator) -> np.ndarray:
-    """(U, len(nvec)) uniform random actions among the allowed ones of each dimension."""
-    mask = env.action_masks()
-    out, off = [], 0
-    for n in env.layout.nvec:
-        seg = mask[:, off : off + n]
-        out.append(np.argmax(rng.random(seg.shape) * seg, axis=1))
-        off += n
-    return np.stack(out, axis=1)
-
-
 @pytest.fixture(scope="module")
 def env() -> SwarmEnv:
     """Quick profile, 3 UAVs, 2 fast-fading realizations, after a short random masked episode."""
@@ -46,7 +36,7 @@ def env() -> SwarmEnv:
     e.reset(seed=0)
     rng = np.random.default_rng(0)
     for _ in range(NUM_STEPS):
-        e.step(_masked_random_actions(e, rng))
+        e.step(random_masked_actions(e.action_masks(), e.layout.nvec, rng))
     return e
 
 

@@ -63,6 +63,7 @@ __all__ = [
     "heading_masks",
     "heading_vectors",
     "link_masks",
+    "random_masked_actions",
     "resolve_capacity",
     "resolve_collisions",
     "resolve_ma_spacing",
@@ -141,6 +142,22 @@ class ActionLayout:
             u, d = np.argwhere(bad)[0]
             raise InvalidActionError(f"UAV {u}: action[{d}] = {a[u, d]} outside 0..{nvec[d] - 1}")
         return a.astype(np.int64)
+
+
+def random_masked_actions(
+    masks: NDArray[np.bool_], nvec: NDArray[np.int64], rng: np.random.Generator
+) -> NDArray[np.int64]:
+    """(U, len(nvec)) actions uniform among the allowed values of every dimension.
+
+    The random masked policy of the evaluations; ``masks`` in the flattened layout.
+    """
+    out = np.empty((masks.shape[0], len(nvec)), np.int64)
+    off = 0
+    for d, n in enumerate(nvec):
+        seg = masks[:, off : off + n]
+        out[:, d] = np.argmax(rng.random(seg.shape) * seg, axis=1)  # max of U(0,1) over allowed
+        off += n
+    return out
 
 
 def heading_vectors(num_headings: int) -> NDArray[np.float64]:
