@@ -49,6 +49,7 @@ Every override is counted and reported.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -253,13 +254,13 @@ def resolve_collisions(
     min_separation_m: float,
     area_lo: NDArray[np.float64],
     area_hi: NDArray[np.float64],
-    allowed_dirs: list[NDArray[np.float64]] | None = None,
+    allowed_dirs: Callable[[int], NDArray[np.float64]] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Joint collision resolution of the proposed next positions (eq. mobility_collision).
 
     :param proposed_m: (U, 2) positions after each UAV's own (masked) move.
-    :param allowed_dirs: per UAV, (k, 2) unit directions of its other allowed headings, nearest
-        to its chosen one first (computed lazily when None).
+    :param allowed_dirs: ``allowed_dirs(i)`` gives UAV i's (k, 2) unit directions of its allowed
+        headings, nearest to its chosen one first; called only for UAVs in a conflict.
     :return: ``(next positions (U, 2), changed (U,))``.
     """
     nxt = proposed_m.copy()
@@ -299,7 +300,7 @@ def resolve_collisions(
             chosen = (proposed_m[i] - positions_m[i]) / step_m
             to_goal = goals_m[i] - positions_m[i]
             dist = np.linalg.norm(to_goal)
-            cands = [] if allowed_dirs is None else [allowed_dirs[i]]
+            cands = [] if allowed_dirs is None else [allowed_dirs(i)]
             if dist > 0:
                 cands.append((to_goal / dist)[None])
             cands.append(sweep[np.argsort(-(sweep @ chosen), kind="stable")])

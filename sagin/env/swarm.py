@@ -263,7 +263,11 @@ class SwarmEnv:
             proposed = self.positions + self.step_m * dirs
         allowed_dirs = None
         if opt.trajectory == "learned" and n_next < self.num_slots:
-            allowed_dirs = self._ranked_allowed_dirs(a[:, 0])
+            chosen = a[:, 0]
+
+            def allowed_dirs(i: int) -> NDArray[np.float64]:
+                return self._ranked_allowed_dirs(i, int(chosen[i]))
+
         nxt, moved = act.resolve_collisions(
             self.positions,
             proposed,
@@ -438,15 +442,12 @@ class SwarmEnv:
             a[u, d] = ok[np.argmin(gap)]
         return a, len(bad)
 
-    def _ranked_allowed_dirs(self, chosen: NDArray[np.int64]) -> list[NDArray[np.float64]]:
+    def _ranked_allowed_dirs(self, i: int, chosen: int) -> NDArray[np.float64]:
+        """UAV i's allowed headings, nearest in angle to its chosen one first; (k, 2)."""
         k = self.layout.num_headings
-        mask = self._masks[:, :k]
-        out = []
-        for i, c in enumerate(chosen):
-            ok = np.flatnonzero(mask[i])
-            gap = np.minimum((ok - c) % k, (c - ok) % k)
-            out.append(self.directions[ok[np.argsort(gap, kind="stable")]])
-        return out
+        ok = np.flatnonzero(self._masks[i, :k])
+        gap = np.minimum((ok - chosen) % k, (chosen - ok) % k)
+        return self.directions[ok[np.argsort(gap, kind="stable")]]
 
     def _config_gains(self, positions, slot, ma_index, ma_pos, feats) -> NDArray[np.float64]:
         """(U, B) gain of each UAV's executed MA configuration on every BS."""
