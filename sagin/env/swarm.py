@@ -223,12 +223,10 @@ class SwarmEnv:
     def action_masks(self) -> NDArray[np.bool_]:
         """(U, sum(nvec)) masks of the current slot (eqs. mask_dir, mask_link, mask_ma).
 
-        After the mission's last slot no action follows; the last slot's masks stay. The array
-        is a read-only view.
+        After the mission's last slot no action follows; the last slot's masks stay. Returns a
+        copy: editing it cannot change what the environment accepts.
         """
-        view = self._masks.view()
-        view.flags.writeable = False
-        return view
+        return self._masks.copy()
 
     def step(
         self, actions: NDArray[np.int64]
