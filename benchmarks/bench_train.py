@@ -47,7 +47,9 @@ def main() -> None:
     variant = get_variant(args.algo)
     sc = build_scenario(cfg.scenario)
     ckm = load_or_build(sc, cfg.ckm, progress=False) if variant.options.csi == "ckm" else None
-    vec = SwarmVecEnv(cfg, variant.env_options(cfg), scenario=sc, ckm=ckm)
+    # As train.py: CKM variants train without the true-channel metrics.
+    options = variant.env_options(cfg, true_metrics=variant.options.csi != "ckm")
+    vec = SwarmVecEnv(cfg, options, scenario=sc, ckm=ckm)
     tr, u, n = cfg.train, sc.num_uavs, cfg.scenario.mission.num_slots
     cls = IPPO if variant.algorithm == "ippo" else MAPPO
     kwargs = (
