@@ -497,9 +497,10 @@ def build_map(scenario: Scenario, cfg: CKMConfig, progress: bool = True) -> Chan
     a = scenario.config.area
     gx = _axis(a.x_min_m, a.x_max_m, cfg.map_spacing_m)
     gy = _axis(a.y_min_m, a.y_max_m, cfg.map_spacing_m)
-    if not (np.allclose(np.diff(gx), np.diff(gx)[0]) and np.allclose(np.diff(gy), np.diff(gy)[0])):
+    if min(gx.size, gy.size) < 4:
         raise CKMError(
-            f"ckm.map_spacing_m={cfg.map_spacing_m} does not divide the area into a uniform grid"
+            f"ckm.map_spacing_m={cfg.map_spacing_m}: the map needs >= 4 nodes per axis for its "
+            f"cubic splines, got {gx.size} x {gy.size}"
         )
     locs = measurement_locations(scenario, cfg)
     names = feature_names(scenario.config.channel.num_paths)

@@ -189,14 +189,13 @@ def mmse_combiners(t: ArrayLike, power_w: ArrayLike, noise_w: float) -> NDArray[
     """
     t = np.asarray(t)
     p = np.asarray(power_w, dtype=np.float64)
-    n, m = t.shape[-1], t.shape[-2]
+    m = t.shape[-2]
     desired = np.diagonal(t, axis1=-3, axis2=-1)  # (..., M, n)
     desired = np.swapaxes(desired, -1, -2)  # (..., n, M)
     full = np.einsum("...umk,k,...ulk->...uml", t, p, np.conj(t))  # (..., n, M, M)
     own = p[:, None, None] * desired[..., :, None] * np.conj(desired)[..., None, :]
     q = full - own + noise_w * np.eye(m)
     v = np.linalg.solve(q, desired[..., None])[..., 0]
-    del n
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 

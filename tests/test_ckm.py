@@ -660,3 +660,14 @@ def test_plot_map_error_writes_png(scenario, map50, tmp_path):
         assert path.is_file() and path.stat().st_size > 1000
         with open(path, "rb") as fh:
             assert fh.read(8) == PNG_MAGIC
+
+
+def test_map_spacing_that_does_not_divide_the_area(scenario, base_cfg):
+    """A last, shorter cell is fine for the splines; fewer than 4 nodes per axis is refused."""
+    cfg = dataclasses.replace(base_cfg, spacing_m=50.0, map_spacing_m=30.0)
+    ckm = build_map(scenario, cfg, progress=False)
+    assert ckm.grid_x_m[-1] == 500.0 and ckm.grid_x_m[-1] - ckm.grid_x_m[-2] == 20.0
+    q = ckm.query_features(GBS, [[490.0, 495.0], [500.0, 500.0]])
+    assert np.all(np.isfinite(q))
+    with pytest.raises(CKMError, match="needs >= 4 nodes per axis"):
+        build_map(scenario, dataclasses.replace(cfg, map_spacing_m=300.0), progress=False)
