@@ -60,8 +60,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--checkpoint-every", type=int, default=None, help="missions between checkpoints"
     )
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
-    ap.add_argument("--torch-threads", type=int, default=1,
-                    help="torch intra-op threads (1 is fastest on 2 cores for these networks)")
+    ap.add_argument(
+        "--torch-threads",
+        type=int,
+        default=1,
+        help="torch intra-op threads (1 is fastest on 2 cores for these networks)",
+    )
     return ap.parse_args(argv)
 
 
@@ -114,8 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 
-    from policies import IPPO, MAPPO
     from policies.callbacks import LatestCheckpointCallback, SEEEvalCallback, SwarmMetricsCallback
+    from policies.factory import algorithm_class, make_model
     from sagin.ckm import load_or_build
     from sagin.env.swarm import SwarmEnv
     from sagin.env.vec import SwarmVecEnv
@@ -137,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     u, n_slots, tr = scenario.num_uavs, cfg.scenario.mission.num_slots, cfg.train
     steps_per_mission = n_slots  # VecEnv steps (each is U agent-steps)
     total = tr.episodes * n_slots * u
-    cls = IPPO if variant.algorithm == "ippo" else MAPPO
+    cls = algorithm_class(variant.algorithm)
     tb = str(run_dir / "tb")
     latest = run_dir / "checkpoints" / "latest.zip"
     if args.resume:
@@ -148,32 +152,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"resuming {run_dir} at {model.num_timesteps} of {total} agent-steps")
     else:
         vec.seed(meta["seed"])
-        policy_kwargs: dict[str, Any] = {
-            "net_arch": {"pi": list(tr.actor_hidden), "vf": list(tr.critic_hidden)},
-            "activation_fn": _activation(tr.activation),
-            "value_normalization": tr.value_normalization,
-        }
-        if variant.algorithm == "mappo":
-            policy_kwargs["critic_extractor_kwargs"] = {"num_agents": u, "num_bs": scenario.num_bs}
-        model = cls(
-            "MultiInputPolicy",
+        model = make_model(
+            variant.algorithm,
             vec,
-            learning_rate=tr.learning_rate,
-            n_steps=steps_per_mission * tr.episodes_per_update,
-            batch_size=tr.batch_size,
-            n_epochs=tr.n_epochs,
-            gamma=tr.gamma,
-            gae_lambda=tr.gae_lambda,
-            clip_range=tr.clip_range,
-            clip_range_vf=tr.clip_range_vf,
-            ent_coef=tr.ent_coef,
-            vf_coef=tr.vf_coef,
-            target_kl=tr.target_kl,
-            policy_kwargs=policy_kwargs,
-            tensorboard_log=tb,
+            tr,
+            scenario.num_bs,
+            steps_per_mission,
             seed=meta["seed"],
             device=args.device,
-            verbose=0,
+            tensorboard_log=tb,
         )
     eval_seeds = list(range(10_000, 10_000 + args.eval_episodes))
 
@@ -212,12 +199,6 @@ def main(argv: list[str] | None = None) -> int:
         f"[{time.perf_counter() - t0:.0f} s]; evaluate: python -m sagin.evaluate {run_dir}"
     )
     return 0
-
-
-def _activation(name: str):
-    from torch import nn
-
-    return {"tanh": nn.Tanh, "relu": nn.ReLU}[name]
 
 
 if __name__ == "__main__":

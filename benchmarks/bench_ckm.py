@@ -12,10 +12,15 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_link import _best_time
 
 from sagin.channel import draw_fast_fading
 from sagin.ckm import load_or_build
@@ -23,15 +28,6 @@ from sagin.config import load_config
 from sagin.csi import CKMCSI, PerfectCSI
 from sagin.link import slot_secrecy_rates
 from sagin.scenario import ABS, GBS, build_scenario
-
-
-def _best(fn, repeats: int) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def main() -> None:
@@ -65,10 +61,10 @@ def main() -> None:
     fading = draw_fast_fading(rng, sc)
     mapped, perfect = CKMCSI(sc, ckm), PerfectCSI(sc)
 
-    t_query = _best(lambda: [ckm.paths(b, pos) for b in (GBS, ABS)], args.repeats)
-    t_feat_ckm = _best(lambda: mapped.candidate_gains(pos, 0, cand), args.repeats)
-    t_feat_true = _best(lambda: perfect.candidate_gains(pos, 0, cand), args.repeats)
-    t_slot = _best(
+    t_query = _best_time(lambda: [ckm.paths(b, pos) for b in (GBS, ABS)], args.repeats)
+    t_feat_ckm = _best_time(lambda: mapped.candidate_gains(pos, 0, cand), args.repeats)
+    t_feat_true = _best_time(lambda: perfect.candidate_gains(pos, 0, cand), args.repeats)
+    t_slot = _best_time(
         lambda: slot_secrecy_rates(sc, pos, links, ma, 0, fading), max(3, args.repeats // 4)
     )
     print(

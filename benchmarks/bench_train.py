@@ -27,7 +27,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_env import time_training
 
-from policies import IPPO, MAPPO
+from policies.factory import make_model
 from sagin.ckm import load_or_build
 from sagin.config import load_config
 from sagin.env.vec import SwarmVecEnv
@@ -51,26 +51,10 @@ def main() -> None:
     options = variant.env_options(cfg, true_metrics=variant.options.csi != "ckm")
     vec = SwarmVecEnv(cfg, options, scenario=sc, ckm=ckm)
     tr, u, n = cfg.train, sc.num_uavs, cfg.scenario.mission.num_slots
-    cls = IPPO if variant.algorithm == "ippo" else MAPPO
-    kwargs = (
-        {"critic_extractor_kwargs": {"num_agents": u, "num_bs": sc.num_bs}} if cls is MAPPO else {}
-    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # 800 samples / batch 256: last batch short
-        model = cls(
-            "MultiInputPolicy",
-            vec,
-            n_steps=n,
-            batch_size=tr.batch_size,
-            n_epochs=tr.n_epochs,
-            learning_rate=tr.learning_rate,
-            clip_range_vf=tr.clip_range_vf,
-            target_kl=tr.target_kl,
-            ent_coef=tr.ent_coef,
-            seed=0,
-            device="cpu",
-            policy_kwargs=kwargs,
-        )
+        # The model train.py builds (Table III); only the device is fixed to the CPU.
+        model = make_model(variant.algorithm, vec, tr, sc.num_bs, n, seed=0, device="cpu")
         per_update = n * u
         model.learn(per_update)  # warm-up
         times = []

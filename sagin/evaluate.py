@@ -194,10 +194,9 @@ def main(argv: list[str] | None = None) -> int:
         if run.model_path is None:
             print(f"error: {run.run_dir} holds no model", file=sys.stderr)
             return 2
-        from policies import IPPO, MAPPO
+        from policies.factory import algorithm_class
 
-        cls = IPPO if variant.algorithm == "ippo" else MAPPO
-        model = cls.load(run.model_path, device="cpu")
+        model = algorithm_class(variant.algorithm).load(run.model_path, device="cpu")
         rows.append(
             (run.variant, run_missions(env, model_policy(model, not args.stochastic), seeds))
         )

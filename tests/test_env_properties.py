@@ -21,38 +21,23 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-try:
-    from test_env import (
-        CHEAP,
-        FAST,
-        Checker,
-        area_centre,
-        assert_same_state,
-        make_env,
-        outward_targets,
-        random_actions,
-        random_policy,
-        run_episode,
-        segments,
-        snapshot,
-        steer,
-    )
-except ImportError:  # pragma: no cover - rootdir on sys.path instead of tests/
-    from tests.test_env import (
-        CHEAP,
-        FAST,
-        Checker,
-        area_centre,
-        assert_same_state,
-        make_env,
-        outward_targets,
-        random_actions,
-        random_policy,
-        run_episode,
-        segments,
-        snapshot,
-        steer,
-    )
+# pytest puts tests/ on sys.path (rootdir conftest, no package), so test_env imports directly.
+from test_env import (
+    CHEAP,
+    FAST,
+    Checker,
+    area_centre,
+    assert_same_state,
+    make_env,
+    outward_targets,
+    random_actions,
+    random_policy,
+    run_episode,
+    segments,
+    snapshot,
+    steer,
+)
+
 from sagin.env.actions import InvalidActionError
 from sagin.env.swarm import SwarmEnv
 
@@ -95,8 +80,11 @@ seeds = st.integers(0, 2**31 - 1)
 )
 def test_random_masked_policy_keeps_every_constraint(u, k, n_slots, ma_mode, seed, policy_seed):
     env = env_for(
-        (f"scenario.uav.count={u}", f"scenario.mission.num_headings={k}",
-         f"scenario.mission.num_slots={n_slots}"),
+        (
+            f"scenario.uav.count={u}",
+            f"scenario.mission.num_headings={k}",
+            f"scenario.mission.num_slots={n_slots}",
+        ),
         (("ma_mode", ma_mode),),
     )
     run_episode(env, random_policy(policy_seed), seed=seed)
@@ -145,8 +133,12 @@ def test_adversarial_policies_keep_every_constraint(u, target, link, caps, seed)
     point) or towards its nearest edge, and asks one common BS whenever allowed; capacities
     are small (possibly fewer places than UAVs)."""
     env = env_for(
-        (f"scenario.uav.count={u}", f"scenario.gbs.capacity={caps[0]}",
-         f"scenario.abs.capacity={caps[1]}", f"scenario.leo.capacity={caps[2]}"),
+        (
+            f"scenario.uav.count={u}",
+            f"scenario.gbs.capacity={caps[0]}",
+            f"scenario.abs.capacity={caps[1]}",
+            f"scenario.leo.capacity={caps[2]}",
+        ),
     )
     chk = run_episode(env, steer(_target_fn(target), random_policy(seed), link=link), seed=seed)
     places = caps[0] + caps[1] + 2 * caps[2]
@@ -175,8 +167,13 @@ def test_resolve_mode_turns_any_in_range_action_into_a_feasible_one(
 ):
     env = env_for(
         (f"scenario.uav.count={u}",),
-        (("ma_mode", ma_mode), ("trajectory", trajectory), ("ma", ma), ("link", link),
-         ("invalid_action", "resolve")),
+        (
+            ("ma_mode", ma_mode),
+            ("trajectory", trajectory),
+            ("ma", ma),
+            ("link", link),
+            ("invalid_action", "resolve"),
+        ),
     )
     rng = np.random.default_rng(seed)
     nvec = env.action_space.nvec
@@ -243,9 +240,16 @@ def _episode(env: SwarmEnv, seed: int, action_seed: int, slots: int):
     out = [obs["local"], obs["global"]]
     for _ in range(slots):
         obs, r, _, _, info = env.step(policy(env))
-        out += [obs["local"], obs["global"], r, info["secrecy_rate_bps_hz"], info["energy_j"],
-                info["see_swarm_bpj"], info["csi_acquisitions"],
-                np.array(list(info["overrides"].values()))]
+        out += [
+            obs["local"],
+            obs["global"],
+            r,
+            info["secrecy_rate_bps_hz"],
+            info["energy_j"],
+            info["see_swarm_bpj"],
+            info["csi_acquisitions"],
+            np.array(list(info["overrides"].values())),
+        ]
     return out, env.history()
 
 
@@ -291,8 +295,9 @@ bad_values = st.one_of(
 @hyp(80)
 @given(
     u=st.sampled_from([2, 3, 5]),
-    options=st.sampled_from([(), (("link", "gbs"),), (("ma", "fixed"),),
-                             (("ma_mode", "antenna"),)]),
+    options=st.sampled_from(
+        [(), (("link", "gbs"),), (("ma", "fixed"),), (("ma_mode", "antenna"),)]
+    ),
     steps=st.integers(0, 4),
     where=st.tuples(st.integers(0, 7), st.integers(0, 7)),
     bad=bad_values,
