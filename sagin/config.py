@@ -30,6 +30,7 @@ from typing import Any, Literal, TypeVar, Union, get_args, get_origin
 import yaml
 
 __all__ = [
+    "AOConfig",
     "AreaConfig",
     "CKMConfig",
     "ChannelConfig",
@@ -38,6 +39,7 @@ __all__ = [
     "EveConfig",
     "LeoConfig",
     "LinkConfig",
+    "MADDPGConfig",
     "MAConfig",
     "MissionConfig",
     "PropulsionConfig",
@@ -616,12 +618,83 @@ class CKMConfig:
 
 
 @dataclass(frozen=True)
+class AOConfig:
+    """The AO baselines (Sec. V-B): per-slot alternating optimization with perfect CSI.
+
+    The paper gives neither ``I_ao`` nor ``R``; the defaults are what fits 2 cores (MODEL.md).
+    """
+
+    iterations: int = 3
+    """I_ao outer iterations per slot (heading, link and MA blocks in turn)."""
+    restarts: int = 2
+    """R restarts per slot: the first from the previous slot's decision, the rest random."""
+    tolerance: float = 1e-6
+    """Relative objective gain below which the outer iterations stop early."""
+    seed: int = 0
+    """Seed of the random restarts and of AO's own fast-fading draws."""
+
+    def __post_init__(self) -> None:
+        _require(self.iterations >= 1, "ao.iterations", "must be >= 1")
+        _require(self.restarts >= 1, "ao.restarts", "must be >= 1")
+        _non_negative("ao.tolerance", self.tolerance)
+
+
+@dataclass(frozen=True)
+class MADDPGConfig:
+    """MADDPG-CSI (Sec. V-B, Lowe et al. 2017); the paper gives no hyperparameters (MODEL.md)."""
+
+    actor_hidden: tuple[int, ...] = (128, 128)
+    """Shared actor hidden layer widths (as the PPO actors)."""
+    critic_hidden: tuple[int, ...] = (256, 256, 256)
+    """Centralized Q-critic hidden layer widths (as the MAPPO critic)."""
+    actor_learning_rate: float = 1e-4
+    """Adam learning rate of the actor."""
+    critic_learning_rate: float = 1e-3
+    """Adam learning rate of the critic."""
+    gamma: float = 0.99
+    """Discount factor."""
+    tau: float = 0.01
+    """Soft target-update rate."""
+    buffer_size: int = 100_000
+    """Replay capacity in swarm transitions (one slot of all UAVs each)."""
+    batch_size: int = 256
+    """B_batch transitions per gradient step."""
+    learning_starts: int = 400
+    """Swarm transitions collected before the first update."""
+    train_freq: int = 1
+    """Slots between updates."""
+    gradient_steps: int = 1
+    """Gradient steps per update."""
+    gumbel_temperature: float = 1.0
+    """Temperature of the Gumbel-softmax relaxation of every discrete head."""
+    max_grad_norm: float = 0.5
+    """Gradient clipping of actor and critic."""
+
+    def __post_init__(self) -> None:
+        _require(all(w >= 1 for w in self.actor_hidden), "maddpg.actor_hidden", "widths >= 1")
+        _require(all(w >= 1 for w in self.critic_hidden), "maddpg.critic_hidden", "widths >= 1")
+        _positive("maddpg.actor_learning_rate", self.actor_learning_rate)
+        _positive("maddpg.critic_learning_rate", self.critic_learning_rate)
+        _require(0 <= self.gamma <= 1, "maddpg.gamma", f"must be in [0, 1], got {self.gamma}")
+        _require(0 < self.tau <= 1, "maddpg.tau", f"must be in (0, 1], got {self.tau}")
+        _require(self.buffer_size >= 1, "maddpg.buffer_size", "must be >= 1")
+        _require(self.batch_size >= 1, "maddpg.batch_size", "must be >= 1")
+        _require(self.learning_starts >= 0, "maddpg.learning_starts", "must be >= 0")
+        _require(self.train_freq >= 1, "maddpg.train_freq", "must be >= 1")
+        _require(self.gradient_steps >= 1, "maddpg.gradient_steps", "must be >= 1")
+        _positive("maddpg.gumbel_temperature", self.gumbel_temperature)
+        _positive("maddpg.max_grad_norm", self.max_grad_norm)
+
+
+@dataclass(frozen=True)
 class Config:
-    """A whole run: the scenario, its channel knowledge map and the training hyperparameters."""
+    """A whole run: the scenario, its channel knowledge map, training and baseline settings."""
 
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     ckm: CKMConfig = field(default_factory=CKMConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    ao: AOConfig = field(default_factory=AOConfig)
+    maddpg: MADDPGConfig = field(default_factory=MADDPGConfig)
 
 
 # --------------------------------------------------------------------------------------

@@ -36,6 +36,7 @@ __all__ = [
     "random_policy",
     "resolve_run",
     "run_missions",
+    "write_results",
 ]
 
 Policy = Callable[[dict[str, NDArray[np.float32]], NDArray[np.bool_]], NDArray[np.int64]]
@@ -89,12 +90,19 @@ def random_policy(nvec: NDArray[np.int64], seed: int = 0) -> Policy:
 
 
 def run_missions(env: SwarmEnv, policy: Policy, seeds: Sequence[int]) -> EvalResult:
-    """Fly one mission per seed with ``policy``; metrics on the true channel."""
+    """Fly one mission per seed with ``policy``; metrics on the true channel.
+
+    A policy with a ``reset(seed)`` method (a stateful optimizer such as the AO baselines) is
+    told each mission's seed before its first slot.
+    """
     if not env.options.true_metrics:
         raise ValueError("evaluation needs EnvOptions(true_metrics=True)")
     see, episodes, first = [], [], {}
     for k, seed in enumerate(seeds):
         obs, _ = env.reset(seed=int(seed))
+        reset = getattr(policy, "reset", None)
+        if callable(reset):
+            reset(int(seed))
         while True:
             obs, _, _, truncated, info = env.step(policy(obs, env.action_masks()))
             if truncated:
@@ -142,7 +150,8 @@ def resolve_run(path: str | Path) -> RunFiles:
     return RunFiles(run_dir, model, config, variant)
 
 
-def _write_results(out_dir: Path, rows: list[tuple[str, EvalResult]]) -> None:
+def write_results(out_dir: Path, rows: list[tuple[str, EvalResult]]) -> None:
+    """``evaluation.csv`` (one row per mission) and ``evaluation.md`` (mean and 95 % CI)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / "evaluation.csv", "w", newline="") as fh:
         w = csv.writer(fh)
@@ -203,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.random or args.random_only:
         rows.append(("random-masked", run_missions(env, random_policy(env.layout.nvec), seeds)))
     out = Path(args.out) if args.out else run.run_dir / "evaluation"
-    _write_results(out, rows)
+    write_results(out, rows)
     for name, res in rows:
         m, h = res.mean_ci
         print(f"{name:>24}: SEE {m:10.1f} ± {h:.1f} bit/J over {len(res.seeds)} missions (95 % CI)")

@@ -122,3 +122,22 @@ train:
   episodes: 10000
   episodes_per_update: 1
   num_seeds: 10
+ao:
+  iterations: 3                        # (open) I_ao
+  restarts: 2                          # (open) R
+  tolerance: 1.0e-6
+  seed: 0
+maddpg:                                # (open) the paper gives no MADDPG hyperparameters
+  actor_hidden: [128, 128]
+  critic_hidden: [256, 256, 256]
+  actor_learning_rate: 1.0e-4
+  critic_learning_rate: 1.0e-3
+  gamma: 0.99
+  tau: 0.01
+  buffer_size: 100000
+  batch_size: 256
+  learning_starts: 400
+  train_freq: 1
+  gradient_steps: 1
+  gumbel_temperature: 1.0
+  max_grad_norm: 0.5
