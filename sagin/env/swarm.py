@@ -30,7 +30,7 @@ Version history: v0 (this), first release.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Literal, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
@@ -45,7 +45,26 @@ from sagin.env import actions as act
 from sagin.link import satellite_elevations_deg, slot_secrecy_rates
 from sagin.scenario import GBS, LEO0, Scenario, build_scenario
 
-__all__ = ["EnvOptions", "SwarmEnv"]
+__all__ = ["EnvOptions", "SlotPlan", "SwarmEnv"]
+
+
+class SlotPlan(NamedTuple):
+    """What one slot executes after the masks and the joint resolver (:meth:`SwarmEnv.preview`)."""
+
+    positions_m: NDArray[np.float64]
+    """(U, 2) positions at the next slot instant [m]."""
+    flown_m: NDArray[np.float64]
+    """(U,) distance flown in the slot [m]."""
+    links: NDArray[np.int64]
+    """(U,) serving BS, -1 for unserved."""
+    ma_index: NDArray[np.int64]
+    """(U, 1) shift index or (U, M) grid indices of the MA configuration."""
+    ma_positions_m: NDArray[np.float64]
+    """(U, M, 2) MA positions [m]."""
+    overrides: act.Overrides
+    """What the resolver changed."""
+    features: NDArray[np.float64] | None
+    """(U, B, N_sh) candidate gains at the new positions (None when not needed)."""
 
 
 @dataclass(frozen=True)
@@ -239,8 +258,86 @@ class SwarmEnv:
         sc, opt = self.scenario, self.options
         a, invalid = self._check_masked(self.layout.check(actions, self.num_agents))
         n_next = self.slot + 1
+        plan = self._plan(a, acquire=True)
+        nxt, links, ma_pos, flown = plan.positions_m, plan.links, plan.ma_positions_m, plan.flown_m
+        feats_next = plan.features
+        assert feats_next is not None
 
-        # Trajectory: masked heading -> proposed move -> joint collision resolution.
+        # Rates: reward from the CSI source, metrics on the true channel.
+        fading = channel.draw_fast_fading(self._rng, sc)
+        if isinstance(self.csi, PerfectCSI):
+            true_rates = self.csi.slot_rates(nxt, links, ma_pos, n_next, fading)
+            reward_rates = true_rates
+        else:
+            fading_csi = channel.draw_fast_fading(self._rng_csi, sc)
+            reward_rates = self.csi.slot_rates(nxt, links, ma_pos, n_next, fading_csi)
+            true_rates = (
+                slot_secrecy_rates(sc, nxt, links, ma_pos, n_next, fading)
+                if opt.true_metrics
+                else reward_rates
+            )
+        speed = flown / sc.config.mission.slot_s
+        power = propulsion_power_w(speed, sc.config.uav.propulsion)
+        bw, dt = sc.config.uav.bandwidth_hz, sc.config.mission.slot_s
+        r_reward = reward_rates.ergodic_rate()
+        r_true = true_rates.ergodic_rate()
+        ind = bw * r_reward / power / self.see_ref_bpj
+        beta = opt.reward_beta
+        rewards = beta * ind + (1.0 - beta) * ind.mean()
+
+        # Commit the new state.
+        self.positions, self.links, self.slot = nxt, links, n_next
+        self.load = np.bincount(links[links >= 0], minlength=sc.num_bs)
+        self.ma_index, self.ma_positions = plan.ma_index, ma_pos
+        self._feats = feats_next
+        bits, joules = bw * r_true * dt, power * dt
+        ep = self._episode
+        ep["bits"] += bits
+        ep["joules"] += joules
+        overrides = plan.overrides._replace(invalid=invalid)
+        ep["overrides"] += np.array(overrides)
+        hist = self._history
+        hist["positions_m"].append(nxt.copy())
+        hist["ma_positions_m"].append(ma_pos.copy())
+        hist["links"].append(links.copy())
+        hist["secrecy_rate_bps_hz"].append(r_true.copy())
+        truncated = self.slot >= self.num_slots
+        if not truncated:
+            self._observe(feats=feats_next)
+        info = self._info(bits, joules, power, links, overrides, true_rates.ergodic_rate())
+        if truncated:
+            info["episode"] = self._episode_info()
+        return self._obs(), rewards, False, truncated, info
+
+    # ------------------------------------------------------------------ internals
+
+    def preview(self, actions: NDArray[np.int64]) -> SlotPlan:
+        """What :meth:`step` would execute for ``actions``, without committing anything.
+
+        For optimizers that score candidate decisions (the AO baselines): the resolved
+        positions, links and MA configuration of the next slot. Counts no CSI acquisition
+        (the caller counts its own probes) and draws no randomness.
+
+        :raises InvalidActionError: as :meth:`step` with ``invalid_action="raise"``.
+        """
+        if not self._started:
+            raise RuntimeError("call reset() before preview()")
+        if self.slot >= self.num_slots:
+            raise RuntimeError("the mission is over: call reset()")
+        a, invalid = self._check_masked(self.layout.check(actions, self.num_agents))
+        plan = self._plan(a, acquire=False)
+        return plan._replace(overrides=plan.overrides._replace(invalid=invalid))
+
+    def proposed_positions(self, headings: NDArray[np.int64]) -> NDArray[np.float64]:
+        """(U, 2) positions after the move with heading indices ``headings`` (U,), before the
+        collision resolver: the goal direction where the heading is forced (fallback, NoTra),
+        the goal itself in the last slot."""
+        return self._proposed(np.asarray(headings, np.int64))[0]
+
+    def _proposed(
+        self, headings: NDArray[np.int64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        sc = self.scenario
         to_goal = sc.goals_m - self.positions
         dist = np.linalg.norm(to_goal, axis=-1)
         # On the goal the goal direction is undefined: keep the constant speed along the
@@ -248,17 +345,24 @@ class SwarmEnv:
         goal_dir = np.where(
             dist[:, None] > act.TOL_M, to_goal / np.maximum(dist, 1e-300)[:, None], self._line_dir
         )
-        if opt.trajectory == "straight":
+        if self.options.trajectory == "straight":
             dirs = goal_dir
             forced = np.ones(self.num_agents, bool)
         else:
-            dirs = self.directions[a[:, 0]]
+            dirs = self.directions[headings]
             forced = self._heading_fallback.copy()
             dirs = np.where(forced[:, None], goal_dir, dirs)
-        if n_next >= self.num_slots:  # the last move lands on the goal
-            proposed = sc.goals_m.copy()
-        else:
-            proposed = self.positions + self.step_m * dirs
+        if self.slot + 1 >= self.num_slots:  # the last move lands on the goal
+            return sc.goals_m.copy(), forced
+        return self.positions + self.step_m * dirs, forced
+
+    def _plan(self, a: NDArray[np.int64], acquire: bool) -> SlotPlan:
+        """Resolve checked actions ``a`` into the next slot's executed decisions."""
+        sc, opt = self.scenario, self.options
+        n_next = self.slot + 1
+
+        # Trajectory: masked heading -> proposed move -> joint collision resolution.
+        proposed, forced = self._proposed(a[:, 0])
         allowed_dirs = None
         if opt.trajectory == "learned" and n_next < self.num_slots:
             chosen = a[:, 0]
@@ -294,7 +398,12 @@ class SwarmEnv:
             ma_pos = sc.ma_grid_m[ma_index]
 
         # Links: requests -> capacity resolution, by the chosen configuration's channel gain.
-        feats_next = self.csi.candidate_gains(nxt, n_next, self._probe_configs)  # (U, B, S)
+        feats_next = None
+        if acquire or opt.ma_mode == "shift":
+            # The observation's features at the new position: the slot's CSI acquisition.
+            feats_next = self.csi.candidate_gains(
+                nxt, n_next, self._probe_configs, agents=None if acquire else []
+            )  # (U, B, S)
         chosen_gain = self._config_gains(nxt, n_next, ma_index, ma_pos, feats_next)
         visible = self._visible(nxt, n_next)
         requested = np.full(self.num_agents, GBS, np.int64) if opt.link == "gbs" else a[:, 1]
@@ -306,61 +415,16 @@ class SwarmEnv:
             self._link_mask & visible,
             reassign=opt.link == "learned",
         )
-
-        # Rates: reward from the CSI source, metrics on the true channel.
-        fading = channel.draw_fast_fading(self._rng, sc)
-        if isinstance(self.csi, PerfectCSI):
-            true_rates = self.csi.slot_rates(nxt, links, ma_pos, n_next, fading)
-            reward_rates = true_rates
-        else:
-            fading_csi = channel.draw_fast_fading(self._rng_csi, sc)
-            reward_rates = self.csi.slot_rates(nxt, links, ma_pos, n_next, fading_csi)
-            true_rates = (
-                slot_secrecy_rates(sc, nxt, links, ma_pos, n_next, fading)
-                if opt.true_metrics
-                else reward_rates
-            )
-        speed = flown / sc.config.mission.slot_s
-        power = propulsion_power_w(speed, sc.config.uav.propulsion)
-        bw, dt = sc.config.uav.bandwidth_hz, sc.config.mission.slot_s
-        r_reward = reward_rates.ergodic_rate()
-        r_true = true_rates.ergodic_rate()
-        ind = bw * r_reward / power / self.see_ref_bpj
-        beta = opt.reward_beta
-        rewards = beta * ind + (1.0 - beta) * ind.mean()
-
-        # Commit the new state.
-        self.positions, self.links, self.slot = nxt, links, n_next
-        self.load = np.bincount(links[links >= 0], minlength=sc.num_bs)
-        self.ma_index, self.ma_positions = ma_index, ma_pos
-        self._feats = feats_next
-        bits, joules = bw * r_true * dt, power * dt
-        ep = self._episode
-        ep["bits"] += bits
-        ep["joules"] += joules
         overrides = act.Overrides(
             heading_overrides,
             int(moved.sum()),
             int(link_changed.sum()),
             int(np.sum(links < 0)),
             ma_moved,
-            invalid,
+            0,
         )
-        ep["overrides"] += np.array(overrides)
-        hist = self._history
-        hist["positions_m"].append(nxt.copy())
-        hist["ma_positions_m"].append(ma_pos.copy())
-        hist["links"].append(links.copy())
-        hist["secrecy_rate_bps_hz"].append(r_true.copy())
-        truncated = self.slot >= self.num_slots
-        if not truncated:
-            self._observe(feats=feats_next)
-        info = self._info(bits, joules, power, links, overrides, true_rates.ergodic_rate())
-        if truncated:
-            info["episode"] = self._episode_info()
-        return self._obs(), rewards, False, truncated, info
+        return SlotPlan(nxt, flown, links, ma_index, ma_pos, overrides, feats_next)
 
-    # ------------------------------------------------------------------ internals
 
     def _visible(self, positions: NDArray[np.float64], slot: int) -> NDArray[np.bool_]:
         sc = self.scenario
