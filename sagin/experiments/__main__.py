@@ -1,0 +1,142 @@
+"""``python -m sagin.experiments NAME``: run one of the paper's experiments and aggregate it.
+
+    python -m sagin.experiments compare --profile quick --seeds 3          # Fig. fig4
+    python -m sagin.experiments ablation --profile quick --workers 2       # Fig. fig6
+    python -m sagin.experiments complexity --profile paper                 # Table online_complexity
+    python -m sagin.experiments compare --profile paper --estimate 20      # cost from 20 missions
+    python -m sagin.experiments compare --backend ray --address auto       # on a Ray cluster
+    python -m sagin.experiments compare --dry-run                          # list runs and status
+    python -m sagin.experiments list                                       # the experiments
+
+Run folders go to ``logs/experiments/<name>/<profile>/<label>__s<seed>/``; a finished run
+(``done.json``) is skipped on re-run, so an interrupted experiment resumes where it stopped.
+Results (CSV, markdown, PNG) go to ``.../<profile>/results/``.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # before numpy
+    os.environ.setdefault(_k, "1")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from sagin.experiments.registry import EXPERIMENTS, PROFILES, get_experiment  # noqa: E402
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(
+        prog="python -m sagin.experiments", description=__doc__.splitlines()[0]
+    )
+    ap.add_argument("name", choices=[*EXPERIMENTS, "list"], help="experiment (or 'list')")
+    ap.add_argument("--profile", default="quick", choices=list(PROFILES))
+    ap.add_argument(
+        "--seeds", type=int, default=None, help="seeds 0..N-1 (default: train.num_seeds)"
+    )
+    ap.add_argument("--backend", default="local", choices=["local", "ray"])
+    ap.add_argument("--address", default=None, help="Ray cluster address (default: start one)")
+    ap.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="concurrent runs, one core each (default: 2 on >= 2 cores; 1 for 'complexity')",
+    )
+    ap.add_argument("--root", default=None, help="experiment folder (default: logs/experiments/"
+                    "<name>/<profile>)")  # fmt: skip
+    ap.add_argument("--only", default="", help="comma-separated arm labels to run")
+    ap.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override for every run (changes the runs: use another --root)",
+    )
+    ap.add_argument("--dry-run", action="store_true", help="list the runs and their status")
+    ap.add_argument("--aggregate-only", action="store_true", help="only rebuild the results")
+    ap.add_argument(
+        "--estimate",
+        type=int,
+        default=None,
+        metavar="E1",
+        help="project the cost from one E1-mission run per arm (into <root>-estimate-E1)",
+    )
+    ap.add_argument("--no-progress", action="store_true")
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    if args.name == "list":
+        for e in EXPERIMENTS.values():
+            labels = ", ".join(a.label for a in e.arms("quick"))
+            print(f"{e.name:<13} {e.paper_ref:<24} {e.title}\n{'':<13} arms: {labels}")
+        return 0
+    from sagin.config import ConfigError
+    from sagin.experiments.backends import BackendError, make_backend
+    from sagin.experiments.driver import (
+        MixedRunError,
+        available,
+        default_root,
+        run_experiment,
+    )
+    from sagin.experiments.runner import is_finished
+
+    experiment = get_experiment(args.name)
+    root = Path(args.root) if args.root else default_root(args.name, args.profile)
+    workers = args.workers
+    if workers is None:
+        workers = 1 if experiment.serial else min(2, os.cpu_count() or 1)
+    elif experiment.serial and workers > 1:
+        print(f"note: {args.name} measures inference times; {workers} concurrent runs share "
+              "the cores", file=sys.stderr)  # fmt: skip
+    only = tuple(x for x in args.only.split(",") if x)
+    try:
+        specs = experiment.runs(args.profile, args.seeds, only, tuple(args.overrides))
+        if args.estimate is not None:
+            from sagin.experiments.estimate import run_estimate
+
+            est_root = root.with_name(f"{root.name}-estimate-{args.estimate}")
+            seeds = len({s.seed for s in specs})
+            run_estimate(
+                experiment, args.profile, seeds, workers, est_root,
+                make_backend(args.backend, workers, args.address), args.estimate,
+                progress=not args.no_progress,
+            )  # fmt: skip
+            return 0
+        if args.dry_run:
+            for s in specs:
+                why = available(s)
+                status = why or ("finished" if is_finished(root / s.run_name) else "to run")
+                print(f"{s.run_name:<40} {s.kind:<8} {status}")
+            return 0
+        if args.aggregate_only:
+            from sagin.experiments.aggregate import aggregate
+
+            for path in aggregate(experiment, root, specs, args.profile):
+                print(path)
+            return 0
+        report = run_experiment(
+            experiment,
+            specs,
+            root,
+            make_backend(args.backend, workers, args.address),
+            args.profile,
+            progress=not args.no_progress,
+        )
+    except (ValueError, ConfigError, BackendError, MixedRunError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{len(report.results)} runs in {report.wall_s:.0f} s; results in {root / 'results'}/")
+    for path in report.outputs:
+        print(f"  {path}")
+    for res in report.failed:
+        print(f"FAILED {res.run_name}: {res.error}", file=sys.stderr)
+    return 1 if report.failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,326 @@
+"""Finished run folders -> aggregated CSV, markdown tables and PNG figures.
+
+Statistics across seeds: each run contributes one number per metric (its mean SEE over its
+evaluation missions; its curve value at an episode), and arms are summarized by the mean and
+the half-width of the Student-t 95 % confidence interval over seeds (0 with one seed). Curves
+are aligned by training episode; at an episode where some seeds have no value the band uses
+the seeds that do.
+
+Outputs in ``<experiment>/results/``:
+
+=======================  ===================================================================
+``runs.csv``             one row per finished run
+``summary.csv``, ``.md`` one row per arm: seeds, SEE mean and 95 % CI over seeds, relative to
+                         the reference arm, what the paper reports
+``curves.csv``           per arm, metric and episode: mean, CI half-width, seeds
+``<name>_curves.png``    SEE during training (evaluation on the true channel; training
+                         missions, moving average), mean and 95 % CI bands; AO as levels
+``<name>_final.png``     final SEE per arm with 95 % CI error bars
+``training.png``         Fig. fig3: episode return, SEE, critic loss (``training`` only)
+``complexity.*``         Table online_complexity (``complexity`` only, see ``tables.py``)
+``overhead.*``           Table csi_overhead2 (``overhead`` only)
+=======================  ===================================================================
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import stats
+
+from sagin.evaluate import mean_ci95
+from sagin.experiments.registry import Experiment, RunSpec
+from sagin.experiments.runner import DONE, is_finished, read_evaluation, read_training
+
+__all__ = [
+    "Band",
+    "RunRecord",
+    "aggregate",
+    "band",
+    "load_runs",
+    "moving_average",
+    "write_csv",
+]
+
+
+class RunRecord(NamedTuple):
+    """A finished run as read back from its folder."""
+
+    spec: RunSpec
+    run_dir: Path
+    done: dict[str, Any]
+    see_bpj: NDArray[np.float64] | None
+    """(K,) SEE of each evaluation mission [bit/J] (None for probes)."""
+    training: dict[str, NDArray[np.float64]] | None
+    """``training.csv`` columns (learned runs)."""
+    counters: dict[str, Any] | None
+
+
+class Band(NamedTuple):
+    """Mean and 95 % CI half-width across seeds at each x."""
+
+    x: NDArray[np.float64]
+    mean: NDArray[np.float64]
+    half: NDArray[np.float64]
+    n: NDArray[np.int64]
+    """Seeds with a value at each x."""
+
+
+def band(x: NDArray[np.float64], rows: Sequence[tuple[NDArray[Any], NDArray[Any]]]) -> Band:
+    """Mean and Student-t 95 % CI over seeds of curves ``(x_s, y_s)`` aligned on ``x``.
+
+    :param x: (X,) the union of the curves' x values (sorted).
+    :param rows: one ``(x_s, y_s)`` per seed; NaN values are missing.
+    """
+    mat = np.full((len(rows), len(x)), np.nan)
+    index = {float(v): i for i, v in enumerate(x)}
+    for s, (xs, ys) in enumerate(rows):
+        for xv, yv in zip(xs, ys, strict=True):
+            mat[s, index[float(xv)]] = yv
+    ok = np.isfinite(mat)
+    n = ok.sum(axis=0)
+    safe = np.where(ok, mat, 0.0)
+    mean = np.where(n > 0, safe.sum(axis=0) / np.maximum(n, 1), np.nan)
+    dev = np.where(ok, mat - mean, 0.0)
+    var = (dev**2).sum(axis=0) / np.maximum(n - 1, 1)
+    tq = stats.t.ppf(0.975, np.maximum(n - 1, 1))
+    half = np.where(n >= 2, tq * np.sqrt(var / np.maximum(n, 1)), 0.0)
+    return Band(np.asarray(x, np.float64), mean, half, n.astype(np.int64))
+
+
+def moving_average(y: NDArray[np.float64], window: int) -> NDArray[np.float64]:
+    """Trailing mean over the last ``window`` finite values (shorter at the start)."""
+    y = np.asarray(y, np.float64)
+    ok = np.isfinite(y)
+    c = np.concatenate([[0.0], np.cumsum(np.where(ok, y, 0.0))])
+    k = np.concatenate([[0], np.cumsum(ok)])
+    idx = np.arange(1, len(y) + 1)
+    lo = np.maximum(idx - window, 0)
+    cnt = k[idx] - k[lo]
+    return np.where(cnt > 0, (c[idx] - c[lo]) / np.maximum(cnt, 1), np.nan)
+
+
+def load_runs(root: Path, specs: Sequence[RunSpec]) -> list[RunRecord]:
+    """The finished runs among ``specs`` (unfinished ones are left out)."""
+    records = []
+    for spec in specs:
+        run_dir = root / spec.run_name
+        if not is_finished(run_dir):
+            continue
+        done = json.loads((run_dir / DONE).read_text())
+        ev = run_dir / "evaluation" / "evaluation.csv"
+        tr = run_dir / "training.csv"
+        co = run_dir / "counters.json"
+        records.append(
+            RunRecord(
+                spec,
+                run_dir,
+                done,
+                read_evaluation(ev) if ev.is_file() else None,
+                read_training(tr) if tr.is_file() else None,
+                json.loads(co.read_text()) if co.is_file() else None,
+            )
+        )
+    return records
+
+
+# ---------------------------------------------------------------------------- writing
+
+
+def write_csv(path: Path, header: list[str], rows: list[list[Any]]) -> Path:
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        w.writerows(rows)
+    return path
+
+
+def _fmt(x: float, digits: int = 1) -> str:
+    return "n/a" if not math.isfinite(x) else f"{x:,.{digits}f}"
+
+
+def _arm_order(specs: Sequence[RunSpec]) -> list[str]:
+    return list(dict.fromkeys(s.label for s in specs))
+
+
+def summarize(
+    experiment: Experiment, specs: Sequence[RunSpec], records: Sequence[RunRecord]
+) -> list[dict[str, Any]]:
+    """One row per arm: seeds finished, SEE mean and CI over seeds, gain vs the reference."""
+    by_label: dict[str, list[RunRecord]] = {}
+    for r in records:
+        by_label.setdefault(r.spec.label, []).append(r)
+    planned = {lab: sum(s.label == lab for s in specs) for lab in _arm_order(specs)}
+    rows = []
+    for label in _arm_order(specs):
+        recs = by_label.get(label, [])
+        per_seed = [float(r.see_bpj.mean()) for r in recs if r.see_bpj is not None]
+        mean, half = mean_ci95(per_seed) if per_seed else (math.nan, math.nan)
+        kind = next(s.kind for s in specs if s.label == label)
+        rows.append(
+            {
+                "label": label,
+                "kind": kind,
+                "seeds": len(recs),
+                "planned": planned[label],
+                "see_mean_bpj": mean,
+                "see_ci95_bpj": half,
+                "wall_s_per_run": float(np.mean([r.done["wall_s"] for r in recs]))
+                if recs
+                else math.nan,
+                "paper": experiment.paper_notes.get(label, ""),
+            }
+        )
+    ref = next((r for r in rows if r["label"] == experiment.reference), None)
+    for row in rows:
+        if ref is not None and math.isfinite(ref["see_mean_bpj"]) and row["see_mean_bpj"] > 0:
+            row["vs_ref_pct"] = 100 * (row["see_mean_bpj"] / ref["see_mean_bpj"] - 1)
+            row["ref_over_pct"] = 100 * (ref["see_mean_bpj"] / row["see_mean_bpj"] - 1)
+        else:
+            row["vs_ref_pct"] = row["ref_over_pct"] = math.nan
+    return rows
+
+
+def _summary_md(experiment: Experiment, profile: str, rows: list[dict[str, Any]]) -> str:
+    ref = experiment.reference
+    lines = [
+        f"# {experiment.name}: {experiment.title} ({experiment.paper_ref}), profile {profile}",
+        "",
+        "SEE on the true channel of each run's final model (AO: its per-slot optimization), "
+        "mean over the run's evaluation missions; then mean and Student-t 95 % CI over seeds.",
+        "",
+        f"| arm | kind | seeds | SEE mean [bit/J] | 95 % CI | vs {ref or '-'} | "
+        f"{ref or '-'} over it | wall per run [s] | paper |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        seeds = f"{r['seeds']}" + (f" of {r['planned']}" if r["seeds"] < r["planned"] else "")
+        lines.append(
+            f"| {r['label']} | {r['kind']} | {seeds} | {_fmt(r['see_mean_bpj'])} | "
+            f"± {_fmt(r['see_ci95_bpj'])} | {_fmt(r['vs_ref_pct'])} % | "
+            f"{_fmt(r['ref_over_pct'])} % | {_fmt(r['wall_s_per_run'], 0)} | {r['paper']} |"
+        )
+    missing = [r["label"] for r in rows if r["seeds"] == 0]
+    if missing:
+        lines += ["", f"Not run (or not finished): {', '.join(missing)}."]
+    return "\n".join(lines) + "\n"
+
+
+CURVE_METRICS = ("eval_see_bpj", "train_see_bpj", "episode_return", "value_loss")
+
+
+def curves(records: Sequence[RunRecord], smooth: bool = True) -> dict[tuple[str, str], Band]:
+    """``(label, metric) -> Band`` over seeds of the learned runs' ``training.csv``.
+
+    Per-mission metrics (all but ``eval_see_bpj``) are smoothed per seed by a trailing moving
+    average over a twentieth of the missions before the band is taken.
+    """
+    out: dict[tuple[str, str], Band] = {}
+    labels = list(dict.fromkeys(r.spec.label for r in records if r.training is not None))
+    for label in labels:
+        recs = [r for r in records if r.spec.label == label and r.training is not None]
+        for metric in CURVE_METRICS:
+            rows = []
+            for r in recs:
+                assert r.training is not None
+                ep, y = r.training["episode"], r.training[metric]
+                keep = np.isfinite(y)
+                if not keep.any():
+                    continue
+                ep, y = ep[keep], y[keep]
+                if smooth and metric != "eval_see_bpj":
+                    y = moving_average(y, max(1, len(y) // 20))
+                rows.append((ep, y))
+            if rows:
+                x = np.unique(np.concatenate([e for e, _ in rows]))
+                out[(label, metric)] = band(x, rows)
+    return out
+
+
+def aggregate(
+    experiment: Experiment, root: Path, specs: Sequence[RunSpec], profile: str
+) -> list[Path]:
+    """Write the experiment's results from its finished runs; returns the files written."""
+    records = load_runs(root, specs)
+    out = root / "results"
+    out.mkdir(parents=True, exist_ok=True)
+    written = [
+        write_csv(
+            out / "runs.csv",
+            [
+                "label",
+                "variant",
+                "kind",
+                "seed",
+                "see_mean_bpj",
+                "see_ci95_bpj",
+                "eval_missions",
+                "wall_s",
+                "run_dir",
+            ],
+            [
+                [
+                    r.spec.label,
+                    r.spec.variant,
+                    r.spec.kind,
+                    r.spec.seed,
+                    r.done.get("see_mean_bpj", ""),
+                    r.done.get("see_ci95_bpj", ""),
+                    r.done.get("eval_missions", ""),
+                    r.done["wall_s"],
+                    r.run_dir.name,
+                ]
+                for r in records
+            ],
+        )
+    ]
+    if experiment.output in ("complexity", "overhead"):
+        from sagin.experiments import tables
+
+        written += tables.write_table(experiment, records, specs, profile, out)
+        return written
+    rows = summarize(experiment, specs, records)
+    keys = [
+        "label",
+        "kind",
+        "seeds",
+        "planned",
+        "see_mean_bpj",
+        "see_ci95_bpj",
+        "vs_ref_pct",
+        "ref_over_pct",
+        "wall_s_per_run",
+        "paper",
+    ]
+    written.append(write_csv(out / "summary.csv", keys, [[r[k] for k in keys] for r in rows]))
+    md = out / "summary.md"
+    md.write_text(_summary_md(experiment, profile, rows))
+    written.append(md)
+    bands = curves(records)
+    written.append(
+        write_csv(
+            out / "curves.csv",
+            ["label", "metric", "episode", "mean", "ci95", "seeds"],
+            [
+                [label, metric, int(x), m, h, int(n)]
+                for (label, metric), b in bands.items()
+                for x, m, h, n in zip(b.x, b.mean, b.half, b.n, strict=True)
+            ],
+        )
+    )
+    from sagin.experiments import plots
+
+    if experiment.output == "training":
+        written.append(plots.training_figure(bands, out / "training.png", experiment))
+    written.append(
+        plots.curves_figure(bands, rows, out / f"{experiment.name}_curves.png", experiment)
+    )
+    written.append(plots.final_figure(rows, out / f"{experiment.name}_final.png", experiment))
+    return written

@@ -1,0 +1,174 @@
+"""Run an experiment: skip finished runs, prepare shared inputs, map the rest, aggregate."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NamedTuple
+
+from sagin.experiments.backends import Backend, Execute
+from sagin.experiments.registry import Experiment, RunSpec
+from sagin.experiments.runner import DONE, RunResult, execute_run, is_finished
+
+__all__ = [
+    "ExperimentReport",
+    "MixedRunError",
+    "available",
+    "default_root",
+    "prepare_ckms",
+    "run_experiment",
+]
+
+
+class MixedRunError(RuntimeError):
+    """A finished run folder holds a different run than the one asked for."""
+
+
+class ExperimentReport(NamedTuple):
+    """What one invocation did."""
+
+    planned: list[RunSpec]
+    """The runs of the experiment whose arms are available."""
+    skipped: list[RunSpec]
+    """Already finished (not run again)."""
+    results: list[RunResult]
+    unavailable: dict[str, str]
+    """label -> why it cannot run here (a variant or baseline not in this checkout)."""
+    outputs: list[Path]
+    wall_s: float
+
+    @property
+    def failed(self) -> list[RunResult]:
+        return [r for r in self.results if not r.ok]
+
+
+def default_root(name: str, profile: str) -> Path:
+    """``logs/experiments/<name>/<profile>/`` (profiles never share run folders)."""
+    return Path("logs") / "experiments" / name / profile
+
+
+def available(spec: RunSpec) -> str | None:
+    """Why ``spec`` cannot run in this checkout, or None if it can."""
+    if spec.kind == "ao":
+        try:
+            importlib.import_module("sagin.baselines.ao")
+        except ImportError as exc:
+            return f"sagin.baselines.ao cannot be imported ({exc})"
+        return None
+    from sagin.variants import VARIANTS
+
+    if spec.variant not in VARIANTS:
+        return f"variant {spec.variant!r} is not in sagin.variants.VARIANTS"
+    return None
+
+
+def _spec_of(run_dir: Path) -> RunSpec:
+    data = json.loads((run_dir / DONE).read_text())["spec"]
+    return RunSpec(
+        **{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}  # type: ignore[arg-type]
+    )
+
+
+def _check_same(spec: RunSpec, run_dir: Path) -> None:
+    found = _spec_of(run_dir)
+    if found != spec:
+        raise MixedRunError(
+            f"{run_dir} is a finished run of another spec ({found}); not {spec}. Use another "
+            f"--root, or delete the folder to redo it."
+        )
+
+
+def prepare_ckms(specs: Sequence[RunSpec]) -> int:
+    """Build (or find) every CKM the runs need, once, before they start in parallel.
+
+    :returns: the number of distinct maps.
+    """
+    from sagin.ckm import cache_path, load_or_build
+    from sagin.config import load_config
+    from sagin.scenario import build_scenario
+    from sagin.variants import VARIANTS
+
+    seen: set[Path] = set()
+    for spec in specs:
+        variant = VARIANTS.get(spec.variant) if spec.kind != "ao" else None
+        if variant is None or variant.options.csi != "ckm":
+            continue
+        cfg = load_config(spec.profile, overrides=list(spec.overrides))
+        scenario = build_scenario(cfg.scenario)
+        path = cache_path(scenario, cfg.ckm)
+        if path not in seen:
+            seen.add(path)
+            load_or_build(scenario, cfg.ckm, progress=False)
+    return len(seen)
+
+
+def run_experiment(
+    experiment: Experiment,
+    specs: Sequence[RunSpec],
+    root: Path,
+    backend: Backend,
+    profile: str,
+    execute: Execute = execute_run,
+    progress: bool = True,
+) -> ExperimentReport:
+    """Run the unfinished ``specs`` of ``experiment`` on ``backend``, then aggregate all.
+
+    A finished run (``done.json``) is skipped when it is the same spec and refused
+    (:class:`MixedRunError`) when it is not; an unfinished folder is redone from scratch by
+    the runner.
+    """
+    from tqdm import tqdm
+
+    from sagin.experiments.aggregate import aggregate
+
+    t0 = time.perf_counter()
+    root.mkdir(parents=True, exist_ok=True)
+    unavailable: dict[str, str] = {}
+    planned = []
+    for spec in specs:
+        why = available(spec)
+        if why is None:
+            planned.append(spec)
+        else:
+            unavailable[spec.label] = why
+    skipped, todo = [], []
+    for spec in planned:
+        run_dir = root / spec.run_name
+        if is_finished(run_dir):
+            _check_same(spec, run_dir)
+            skipped.append(spec)
+        else:
+            todo.append(spec)
+    for label, why in unavailable.items():
+        print(f"warning: {experiment.name}: skipping {label}: {why}", file=sys.stderr)
+    print(
+        f"{experiment.name} ({experiment.paper_ref}), profile {profile}: {len(planned)} runs, "
+        f"{len(skipped)} finished, {len(todo)} to run; folder {root}",
+        flush=True,
+    )
+    if todo:
+        n_maps = prepare_ckms(todo)
+        if n_maps:
+            print(f"channel knowledge maps ready: {n_maps}", flush=True)
+    bar = tqdm(total=len(todo), unit="run", disable=not progress or not todo, dynamic_ncols=True)
+
+    def on_done(res: RunResult) -> None:
+        if res.ok:
+            see = f", SEE {res.see_bpj:,.0f} bit/J" if res.see_bpj == res.see_bpj else ""
+            bar.write(f"done   {res.run_name} in {res.wall_s:.0f} s{see}")
+        else:
+            bar.write(f"FAILED {res.run_name} after {res.wall_s:.0f} s: {res.error}")
+        bar.update(1)
+
+    try:
+        results = backend.run(todo, root, on_done, execute) if todo else []
+    finally:
+        bar.close()
+    outputs = aggregate(experiment, root, planned, profile)
+    return ExperimentReport(
+        planned, skipped, results, unavailable, outputs, time.perf_counter() - t0
+    )

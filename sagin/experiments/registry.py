@@ -1,0 +1,356 @@
+"""The experiments of the paper's Sec. V as lists of runs.
+
+An :class:`Experiment` is a set of arms (a curve, a bar or a table row: a variant with
+overrides); crossed with seeds it gives :class:`RunSpec` s, one run folder each. The lists
+follow the paper:
+
+==============  ===============  ============================================================
+name            paper            arms
+==============  ===============  ============================================================
+compare         Fig. fig4        MAPPO-RBHR-CKM/CSI, IPPO-CSI, MADDPG-CSI, AO-Joint/FPA/GN/
+                                 Straight-CSI
+ablation        Fig. fig6        MAPPO-RBHR-CSI and its HR, RB, NoTra, NoMA, NoLink variants
+sweep-lr        Fig. fig5a       MAPPO-RBHR-CKM at four learning rates
+sweep-ff        Fig. fig5b       MAPPO-RBHR-CKM at four numbers of fast-fading realizations
+sweep-shifts    Fig. fig5c       MAPPO-RBHR-CKM at N_sh = 1, 4, 9, 16, 25 rigid-body shifts
+training        Fig. fig3        MAPPO-RBHR-CKM: return, SEE and critic loss per episode
+complexity      Table            the rows of Table online_complexity: one short run each, whose
+                online_complex.  networks and AO loops are counted and timed
+overhead        Table            the rows of Table csi_overhead2 from the CSI sources' counters
+                csi_overhead2
+==============  ===============  ============================================================
+
+Experiment profiles (``--profile``) resolve to a configuration profile plus what every run of
+the experiment adds (:data:`PROFILES`).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Literal, NamedTuple
+
+__all__ = [
+    "AO_VARIANTS",
+    "EXPERIMENTS",
+    "PROFILES",
+    "Arm",
+    "Experiment",
+    "ExperimentProfile",
+    "RunSpec",
+    "get_experiment",
+]
+
+RunKind = Literal["learned", "ao", "probe"]
+"""``learned``: ``train.py`` then ``sagin.evaluate``; ``ao``: ``sagin.baselines.ao`` (no
+training); ``probe``: one random masked mission that only reads the CSI source's counters."""
+
+AO_VARIANTS = ("ao-joint-csi", "ao-fpa-csi", "ao-gn-csi", "ao-straight-csi")
+
+EVAL_SEED = 20_000
+"""First mission seed of the final evaluations: distinct from the training missions and from
+the missions ``train.py`` picks its best model on (10 000, 10 001, ...), so the reported SEE is
+not biased by that choice."""
+
+
+class ExperimentProfile(NamedTuple):
+    """What ``--profile`` means for an experiment."""
+
+    config_profile: str
+    """The configuration profile of every run (``sagin/configs/<name>.yaml``)."""
+    overrides: tuple[str, ...]
+    """``key=value`` overrides added to every run."""
+    eval_episodes: int
+    """Missions of each run's final evaluation on the true channel (one seed each)."""
+
+
+PROFILES: dict[str, ExperimentProfile] = {
+    # 200 missions per learned run (the quick configuration's own), measured 105 s each on
+    # one core of the 2-core development machine; see README "Experiments" for the hour.
+    "quick": ExperimentProfile("quick", (), 10),
+    "paper": ExperimentProfile("paper", (), 20),
+}
+
+
+class Arm(NamedTuple):
+    """One curve, bar or table row of an experiment."""
+
+    label: str
+    """Name in figures and tables, unique in the experiment."""
+    variant: str
+    """A learned variant (``sagin.variants.VARIANTS``) or an AO variant (:data:`AO_VARIANTS`)."""
+    kind: RunKind
+    overrides: tuple[str, ...] = ()
+    """``key=value`` overrides of this arm (a sweep's value)."""
+
+
+class RunSpec(NamedTuple):
+    """One run: an arm of an experiment on one seed; one run folder."""
+
+    experiment: str
+    label: str
+    variant: str
+    kind: RunKind
+    seed: int
+    profile: str
+    """The configuration profile (``quick``/``paper``)."""
+    overrides: tuple[str, ...]
+    """Experiment-profile overrides, then the arm's."""
+    eval_episodes: int
+    train_args: tuple[str, ...] = ()
+    """Extra ``train.py`` arguments (e.g. ``--eval-every`` for cost estimates)."""
+
+    @property
+    def run_name(self) -> str:
+        """The run folder's name, ``<label>__s<seed>`` with path-safe characters."""
+        return f"{safe_name(self.label)}__s{self.seed}"
+
+
+def safe_name(text: str) -> str:
+    """``text`` with every character outside ``[A-Za-z0-9._-]`` replaced by ``-``."""
+    return re.sub(r"[^A-Za-z0-9._-]", "-", text)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A named list of arms and how its results are shown."""
+
+    name: str
+    paper_ref: str
+    """The figure or table of the paper it reproduces."""
+    title: str
+    arms: Callable[[str], tuple[Arm, ...]]
+    """The arms for a configuration profile (sweep values can depend on it)."""
+    output: Literal["curves", "training", "complexity", "overhead"]
+    """What the aggregation draws: SEE curves and final-SEE bars, the training panels of
+    Fig. fig3, or one of the two tables."""
+    reference: str | None = None
+    """The label relative gains are computed against."""
+    one_seed: bool = False
+    """Tables: one run per arm (seed 0) whatever ``--seeds`` says."""
+    serial: bool = False
+    """Run one at a time (measured inference times must not share the cores)."""
+    run_overrides: tuple[str, ...] = ()
+    """Overrides added to every run of this experiment (e.g. a one-mission training for the
+    complexity table, whose counts do not depend on trained weights)."""
+    paper_notes: dict[str, str] = field(default_factory=dict)
+    """What the paper reports for an arm, quoted for the tables."""
+
+    def runs(
+        self,
+        profile: str,
+        seeds: int | None = None,
+        only: tuple[str, ...] = (),
+        extra_overrides: tuple[str, ...] = (),
+        train_args: tuple[str, ...] = (),
+    ) -> list[RunSpec]:
+        """The runs of the experiment at ``profile`` on seeds ``0 .. seeds-1``.
+
+        :param seeds: number of seeds (default: the configuration's ``train.num_seeds``).
+        :param only: restrict to these labels (empty: all).
+        """
+        prof = PROFILES[profile]
+        if seeds is None:
+            from sagin.config import load_config
+
+            seeds = load_config(prof.config_profile).train.num_seeds
+        n_seeds = 1 if self.one_seed else seeds
+        arms = self.arms(prof.config_profile)
+        unknown = set(only) - {a.label for a in arms}
+        if unknown:
+            raise ValueError(
+                f"{self.name}: no arm {sorted(unknown)} (arms: {[a.label for a in arms]})"
+            )
+        base = (*prof.overrides, *self.run_overrides, *extra_overrides)
+        return [
+            RunSpec(
+                self.name,
+                arm.label,
+                arm.variant,
+                arm.kind,
+                seed,
+                prof.config_profile,
+                (*base, *arm.overrides),
+                1 if self.one_seed else prof.eval_episodes,
+                train_args,
+            )
+            for arm in arms
+            if not only or arm.label in only
+            for seed in range(n_seeds)
+        ]
+
+
+def _fixed(*arms: Arm) -> Callable[[str], tuple[Arm, ...]]:
+    return lambda profile: arms
+
+
+def _learned(*names: str) -> tuple[Arm, ...]:
+    return tuple(Arm(n, n, "learned") for n in names)
+
+
+def _ao(*names: str) -> tuple[Arm, ...]:
+    return tuple(Arm(n, n, "ao") for n in names)
+
+
+def _sweep(key: str, short: str, values: dict[str, list[str]]) -> Callable[[str], tuple[Arm, ...]]:
+    def arms(profile: str) -> tuple[Arm, ...]:
+        return tuple(
+            Arm(f"{short}={v}", "mappo-rbhr-ckm", "learned", (f"{key}={v}",))
+            for v in values[profile]
+        )
+
+    return arms
+
+
+_PROPOSED = "mappo-rbhr-ckm"
+EXPERIMENTS: dict[str, Experiment] = {
+    e.name: e
+    for e in (
+        Experiment(
+            "compare",
+            "Fig. fig4",
+            "SEE of the proposed algorithms and the baselines during training",
+            _fixed(
+                *_learned(_PROPOSED, "mappo-rbhr-csi", "ippo-csi", "maddpg-csi"),
+                *_ao(*AO_VARIANTS),
+            ),
+            "curves",
+            reference="mappo-rbhr-csi",
+            paper_notes={
+                "ippo-csi": "MAPPO-RBHR-CSI +4.5 % over it",
+                "maddpg-csi": "MAPPO-RBHR-CSI +43 % over it",
+                "ao-joint-csi": "MAPPO-RBHR-CSI +12 % over it; best AO",
+                "mappo-rbhr-ckm": "below MAPPO-RBHR-CSI, above most baselines",
+            },
+        ),
+        Experiment(
+            "ablation",
+            "Fig. fig6",
+            "SEE in the ablation studies",
+            _fixed(
+                *_learned(
+                    "mappo-rbhr-csi",
+                    "mappo-hr-csi",
+                    "mappo-rb-csi",
+                    "mappo-rbhr-csi-notra",
+                    "mappo-rbhr-csi-noma",
+                    "mappo-rbhr-csi-nolink",
+                )
+            ),
+            "curves",
+            reference="mappo-rbhr-csi",
+            paper_notes={
+                "mappo-hr-csi": "MAPPO-RBHR-CSI +5.8 % over it",
+                "mappo-rb-csi": "MAPPO-RBHR-CSI +16.7 % over it",
+                "mappo-rbhr-csi-notra": "-13.8 % vs MAPPO-RBHR-CSI",
+                "mappo-rbhr-csi-nolink": "-72.5 % vs MAPPO-RBHR-CSI",
+                "mappo-rbhr-csi-noma": "below MAPPO-RBHR-CSI",
+            },
+        ),
+        Experiment(
+            "sweep-lr",
+            "Fig. fig5a",
+            "Impact of the learning rate",
+            _sweep(
+                "train.learning_rate",
+                "lr",
+                {p: ["1e-3", "3e-4", "1e-4", "3e-5"] for p in ("quick", "paper")},
+            ),
+            "curves",
+            reference="lr=1e-4",
+            paper_notes={"lr=1e-4": "highest final SEE, stable"},
+        ),
+        Experiment(
+            "sweep-ff",
+            "Fig. fig5b",
+            "Impact of the number of fast-fading realizations N_ff",
+            # The quick profile's scenario has N_ff = 16; its sweep brackets it as the paper's
+            # brackets 100.
+            _sweep(
+                "scenario.channel.num_realizations",
+                "N_ff",
+                {"quick": ["4", "8", "16", "32"], "paper": ["25", "50", "100", "200"]},
+            ),
+            "curves",
+            reference=None,
+            paper_notes={"N_ff=100": "best convergence and SEE; more gives marginal gains"},
+        ),
+        Experiment(
+            "sweep-shifts",
+            "Fig. fig5c",
+            "Impact of the number of rigid-body shifts N_sh",
+            _sweep(
+                "scenario.ma.num_shifts",
+                "N_sh",
+                {p: ["1", "4", "9", "16", "25"] for p in ("quick", "paper")},
+            ),
+            "curves",
+            reference="N_sh=9",
+            paper_notes={"N_sh=9": "best"},
+        ),
+        Experiment(
+            "training",
+            "Fig. fig3",
+            "Training of MAPPO-RBHR-CKM: return, SEE and critic loss",
+            _fixed(*_learned(_PROPOSED)),
+            "training",
+        ),
+        Experiment(
+            "complexity",
+            "Table online_complexity",
+            "Online inference complexity per slot",
+            _fixed(
+                *_learned(_PROPOSED, "ippo-csi", "maddpg-csi"),
+                *_ao("ao-joint-csi", "ao-straight-csi", "ao-gn-csi", "ao-fpa-csi"),
+            ),
+            "complexity",
+            one_seed=True,
+            serial=True,
+            run_overrides=("train.episodes=1",),
+            paper_notes={
+                _PROPOSED: "~7.9e5",
+                "ippo-csi": "~1.4e6",
+                "maddpg-csi": "~1.4e6",
+                "ao-joint-csi": "~1.9e7",
+                "ao-straight-csi": "~2.4e6",
+                "ao-gn-csi": "~6.3e6",
+                "ao-fpa-csi": "~2.4e4",
+            },
+        ),
+        Experiment(
+            "overhead",
+            "Table csi_overhead2",
+            "CSI acquisitions to obtain (and fly) the deployed policy",
+            _fixed(
+                Arm(_PROPOSED, _PROPOSED, "probe"),
+                Arm("mappo-rbhr-csi", "mappo-rbhr-csi", "probe"),
+                *_ao(*AO_VARIANTS),
+                Arm("ippo-csi", "ippo-csi", "probe"),
+                Arm("maddpg-csi", "maddpg-csi", "probe"),
+            ),
+            "overhead",
+            one_seed=True,
+            paper_notes={
+                _PROPOSED: "-",
+                "mappo-rbhr-csi": "4.00e6",
+                "ippo-csi": "4.00e6",
+                "maddpg-csi": "4.00e6",
+                "ao-joint-csi": "5.28e5",
+                "ao-fpa-csi": "5.28e5",
+                "ao-gn-csi": "5.28e5",
+                "ao-straight-csi": "8.00e2",
+            },
+        ),
+    )
+}
+
+
+def get_experiment(name: str) -> Experiment:
+    """The experiment called ``name``; a clear error lists the valid names."""
+    try:
+        return EXPERIMENTS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown experiment {name!r} (choose from {', '.join(EXPERIMENTS)})"
+        ) from None

@@ -1,0 +1,356 @@
+"""Execute one run of an experiment into its run folder (in whatever process a backend chose).
+
+A run folder ``<root>/<label>__s<seed>/`` is *finished* when ``done.json`` exists: it is
+written last, atomically (write, then rename). Everything else is staged: a learned run trains
+in ``<root>/.staging/<run>/`` and is moved into place when training has finished, and a run
+folder without ``done.json`` (interrupted, or failed after the move) is deleted and redone,
+never completed or mixed with a new attempt.
+
+What a finished run folder holds:
+
+=================================  ============================================================
+``config.yaml``, ``run.json``      the resolved configuration and the run's metadata
+``tb/``, ``*_model.zip``           learned runs: ``train.py``'s TensorBoard events and models
+``training.csv``                   learned runs: one row per training mission (from ``tb/``)
+``evaluation/evaluation.csv``      one row per evaluation mission on the true channel
+``counters.json``                  CSI acquisitions per mission; multiplications and measured
+                                   inference time per slot (learned: counted from the loaded
+                                   networks; AO: from its own loops)
+``log.txt``                        everything the run printed
+``done.json``                      the spec, phase wall times, the SEE summary
+=================================  ============================================================
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: see train.py
+
+import contextlib
+import csv
+import importlib.util
+import json
+import platform
+import shutil
+import sys
+import time
+import traceback
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from types import ModuleType
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from sagin.experiments.registry import EVAL_SEED, RunSpec
+
+__all__ = [
+    "RunResult",
+    "execute_run",
+    "is_finished",
+    "read_evaluation",
+    "read_scalars",
+    "read_training",
+    "write_json_atomic",
+    "write_training_csv",
+]
+
+DONE = "done.json"
+TRAINING_TAGS = {
+    "train_see_bpj": "swarm/see_bpj",
+    "episode_return": "swarm/episode_return",
+    "value_loss": "train/value_loss",
+    "eval_see_bpj": "eval/see_bpj",
+}
+"""``training.csv`` columns and the TensorBoard scalars they come from. ``swarm/*`` is logged
+once per finished mission (for CKM variants it is the map's estimate, see train.py);
+``eval/see_bpj`` every ``--eval-every`` missions on the true channel; ``train/value_loss`` is
+SB3's critic loss of the update logged with that mission."""
+
+
+class RunResult(NamedTuple):
+    """What a backend hands back for one run."""
+
+    run_name: str
+    ok: bool
+    wall_s: float
+    error: str = ""
+    see_bpj: float = float("nan")
+    """Mean SEE of the final evaluation [bit/J] (NaN for probes and failures)."""
+
+
+def is_finished(run_dir: Path) -> bool:
+    """A run folder is finished when its ``done.json`` exists (written last, atomically)."""
+    return (run_dir / DONE).is_file()
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write ``data`` as JSON to ``path`` via a temporary file and a rename."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=str))
+    os.replace(tmp, path)
+
+
+# ---------------------------------------------------------------------------- entry points
+
+
+def _train_module() -> ModuleType:
+    """``train.py`` at the repository root (it is a script, not part of the package)."""
+    path = Path(__file__).resolve().parents[2] / "train.py"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: train.py not found (install the project editable)")
+    spec = importlib.util.spec_from_file_location("sagin_train_script", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _call(main: Callable[[list[str]], int], argv: list[str], what: str) -> None:
+    print(f"$ {what} {' '.join(argv)}", flush=True)
+    rc = main(argv)
+    if rc != 0:
+        raise RuntimeError(f"{what} exited with {rc} (see the log)")
+
+
+def _sets(overrides: tuple[str, ...]) -> list[str]:
+    return [arg for o in overrides for arg in ("--set", o)]
+
+
+# ---------------------------------------------------------------------------- the run
+
+
+@contextlib.contextmanager
+def _redirected(log_path: Path) -> Iterator[None]:
+    with (
+        open(log_path, "a", buffering=1) as fh,
+        contextlib.redirect_stdout(fh),
+        contextlib.redirect_stderr(fh),
+    ):
+        yield
+
+
+def execute_run(spec: RunSpec, root: str | Path, cwd: str | None = None) -> RunResult:
+    """Run ``spec`` into ``root/spec.run_name``; never raises (failures come back in the result).
+
+    :param root: the experiment folder (absolute for remote backends; shared by all workers).
+    :param cwd: working directory to run in (relative paths such as ``ckm.cache_dir``).
+    """
+    t0 = time.perf_counter()
+    root = Path(root)
+    if cwd and Path(cwd).is_dir():
+        os.chdir(cwd)
+    run_dir = root / spec.run_name
+    staging = root / ".staging" / spec.run_name
+    log_path = root / ".staging" / f"{spec.run_name}.log"
+    try:
+        for stale in (run_dir, staging):
+            if stale.exists():
+                shutil.rmtree(stale)
+        staging.mkdir(parents=True)
+        log_path.unlink(missing_ok=True)
+        with _redirected(log_path):
+            phases = _execute(spec, run_dir, staging)
+        summary = _summary(run_dir)
+        shutil.move(str(log_path), run_dir / "log.txt")
+        shutil.rmtree(staging, ignore_errors=True)
+        wall = time.perf_counter() - t0
+        write_json_atomic(
+            run_dir / DONE,
+            {
+                "spec": spec._asdict(),
+                "wall_s": wall,
+                "phases_s": phases,
+                **summary,
+                "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                "host": platform.node(),
+                "python": sys.version.split()[0],
+            },
+        )
+        return RunResult(spec.run_name, True, wall, see_bpj=summary.get("see_mean_bpj", np.nan))
+    except BaseException as exc:  # a worker reports every failure (^C is re-raised)
+        tb = traceback.format_exc()
+        with contextlib.suppress(OSError):
+            with open(log_path, "a") as fh:
+                fh.write(tb)
+        if isinstance(exc, KeyboardInterrupt):
+            raise
+        last = tb.strip().splitlines()[-1]
+        return RunResult(
+            spec.run_name, False, time.perf_counter() - t0, f"{last} (log: {log_path})"
+        )
+
+
+def _execute(spec: RunSpec, run_dir: Path, staging: Path) -> dict[str, float]:
+    """The phases of one run; returns their wall times [s]."""
+    import torch
+
+    torch.set_num_threads(1)  # one core per run, as train.py's default
+    phases: dict[str, float] = {}
+    t = time.perf_counter()
+    if spec.kind == "learned":
+        train = _train_module()
+        _call(
+            train.main,
+            [
+                "--algo", spec.variant,
+                "--profile", spec.profile,
+                "--seed", str(spec.seed),
+                "--logdir", str(staging),
+                "--no-progress",
+                # Only the final checkpoint (latest.zip) is kept: runs are redone, not resumed.
+                "--checkpoint-every", str(10**9),
+                *spec.train_args,
+                *_sets(spec.overrides),
+            ],
+            "train.py",
+        )  # fmt: skip
+        (trained,) = [p for p in staging.iterdir() if p.is_dir()]
+        os.replace(trained, run_dir)
+        phases["train_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        from sagin import evaluate
+
+        _call(
+            evaluate.main,
+            [
+                str(run_dir),
+                "--episodes", str(spec.eval_episodes),
+                "--seed", str(EVAL_SEED),
+                "--no-plots",
+                "--out", str(run_dir / "evaluation"),
+            ],
+            "python -m sagin.evaluate",
+        )  # fmt: skip
+        phases["eval_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        write_training_csv(run_dir)
+        from sagin.experiments.measure import measure_learned
+
+        write_json_atomic(run_dir / "counters.json", measure_learned(run_dir))
+        phases["measure_s"] = time.perf_counter() - t
+    elif spec.kind == "ao":
+        from sagin.baselines import ao  # type: ignore[import-not-found, unused-ignore]
+
+        out = staging / "run"
+        _call(
+            ao.main,
+            [
+                spec.variant,
+                "--profile", spec.profile,
+                "--seed", str(spec.seed),
+                "--episodes", str(spec.eval_episodes),
+                "--eval-seed", str(EVAL_SEED),
+                "--no-plots",
+                "--out", str(out),
+                *_sets(spec.overrides),
+            ],
+            "python -m sagin.baselines.ao",
+        )  # fmt: skip
+        for name in ("config.yaml", "run.json", "evaluation/evaluation.csv", "counters.json"):
+            if not (out / name).is_file():
+                raise FileNotFoundError(f"the AO run wrote no {name}")
+        os.replace(out, run_dir)
+        phases["ao_s"] = time.perf_counter() - t
+    elif spec.kind == "probe":
+        from sagin.experiments.measure import probe_counters
+
+        run_dir.mkdir()
+        cfg_yaml, counters = probe_counters(spec)
+        (run_dir / "config.yaml").write_text(cfg_yaml)
+        (run_dir / "run.json").write_text(json.dumps({"algo": spec.variant, "kind": "probe"}))
+        write_json_atomic(run_dir / "counters.json", counters)
+        phases["probe_s"] = time.perf_counter() - t
+    else:
+        raise ValueError(f"unknown run kind {spec.kind!r}")
+    return phases
+
+
+def _summary(run_dir: Path) -> dict[str, Any]:
+    """SEE mean and 95 % CI over the run's evaluation missions (none for probes)."""
+    path = run_dir / "evaluation" / "evaluation.csv"
+    if not path.is_file():
+        return {}
+    from sagin.evaluate import mean_ci95
+
+    see = read_evaluation(path)
+    mean, ci = mean_ci95(see)
+    return {"see_mean_bpj": mean, "see_ci95_bpj": ci, "eval_missions": len(see)}
+
+
+# ---------------------------------------------------------------------------- files
+
+
+def read_evaluation(path: Path, policy: str | None = None) -> np.ndarray:
+    """(K,) ``see_bpj`` of ``evaluation.csv`` (of its first policy unless ``policy`` is given)."""
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        raise ValueError(f"{path}: no evaluation rows")
+    name = policy if policy is not None else rows[0]["policy"]
+    return np.array([float(r["see_bpj"]) for r in rows if r["policy"] == name])
+
+
+def read_scalars(tb_dir: Path) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Every scalar of the TensorBoard event files under ``tb_dir``.
+
+    :returns: ``tag -> (steps, values, wall_times)``, sorted by step; a step logged twice (a
+        resumed run) keeps its last value.
+    """
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    out: dict[str, list[tuple[int, float, float]]] = {}
+    for events in sorted({p.parent for p in Path(tb_dir).rglob("events.out.tfevents.*")}):
+        acc = EventAccumulator(str(events), size_guidance={"scalars": 0})
+        acc.Reload()
+        for tag in acc.Tags().get("scalars", []):
+            out.setdefault(tag, []).extend((e.step, e.value, e.wall_time) for e in acc.Scalars(tag))
+    result = {}
+    for tag, rows in out.items():
+        by_step = {s: (v, w) for s, v, w in sorted(rows, key=lambda r: r[2])}
+        steps = np.array(sorted(by_step), dtype=np.int64)
+        result[tag] = (
+            steps,
+            np.array([by_step[s][0] for s in steps]),
+            np.array([by_step[s][1] for s in steps]),
+        )
+    return result
+
+
+def write_training_csv(run_dir: Path) -> Path:
+    """``training.csv``: one row per training mission, from the run's TensorBoard events.
+
+    ``episode`` is ``agent_steps / (N U)`` (SB3 counts one step per agent and slot); a column
+    is empty for the missions where its scalar was not logged.
+    """
+    import yaml
+
+    cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
+    per_mission = cfg["scenario"]["mission"]["num_slots"] * cfg["scenario"]["uav"]["count"]
+    scalars = read_scalars(run_dir / "tb")
+    table: dict[int, dict[str, float]] = {}
+    for column, tag in TRAINING_TAGS.items():
+        if tag in scalars:
+            steps, values, _ = scalars[tag]
+            for s, v in zip(steps, values, strict=True):
+                table.setdefault(round(s / per_mission), {})[column] = float(v)
+    path = run_dir / "training.csv"
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["episode", "agent_steps", *TRAINING_TAGS])
+        for ep in sorted(table):
+            row = table[ep]
+            w.writerow([ep, ep * per_mission, *(row.get(c, "") for c in TRAINING_TAGS)])
+    return path
+
+
+def read_training(path: Path) -> dict[str, np.ndarray]:
+    """``training.csv`` as columns (NaN where empty)."""
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    cols = ["episode", "agent_steps", *TRAINING_TAGS]
+    return {
+        c: np.array([float(r[c]) if r[c] != "" else np.nan for r in rows], dtype=np.float64)
+        for c in cols
+    }

@@ -1,0 +1,181 @@
+"""Tables online_complexity and csi_overhead2 (Sec. V-E) from the runs' ``counters.json``.
+
+Learned runs' counters are measured by :mod:`sagin.experiments.measure` (multiplications
+counted on the loaded networks, ``predict`` timed, CSI counters of one mission); AO runs'
+come from ``sagin.baselines.ao`` (its loops' multiplications and timing, its acquisitions).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from sagin.experiments.aggregate import RunRecord
+    from sagin.experiments.registry import Experiment, RunSpec
+
+__all__ = ["COMPLEXITY_FORMULAS", "OVERHEAD_FORMULAS", "write_table"]
+
+COMPLEXITY_FORMULAS = {
+    "mappo-rbhr-ckm": "O(U C_actor^shift)",
+    "mappo-rbhr-csi": "O(U C_actor^shift)",
+    "ippo-csi": "O(U C_actor^full)",
+    "maddpg-csi": "O(U C_actor^full)",
+    "ao-joint-csi": "O(I_ao U n_dir n_link M^2 K_grid)",
+    "ao-straight-csi": "O(I_ao U n_link M^2 K_grid)",
+    "ao-gn-csi": "O(I_ao U n_dir M^2 K_grid)",
+    "ao-fpa-csi": "O(I_ao U n_dir n_link)",
+}
+"""The paper's Table online_complexity, column "inference cost per slot"."""
+
+OVERHEAD_FORMULAS = {
+    "mappo-rbhr-ckm": "-",
+    "mappo-rbhr-csi": "O(E_episode T U)",
+    "ippo-csi": "O(E_episode T U)",
+    "maddpg-csi": "O(E_episode T U)",
+    "ao-joint-csi": "O(R U T n_dir)",
+    "ao-fpa-csi": "O(R U T n_dir)",
+    "ao-gn-csi": "O(R U T n_dir)",
+    "ao-straight-csi": "O(U T)",
+}
+"""The paper's Table csi_overhead2, column "CSI acquisition overhead"."""
+
+
+def _sci(x: float | None) -> str:
+    if x is None or not math.isfinite(x):
+        return "n/a"
+    return "0" if x == 0 else f"{x:.2e}"
+
+
+def _rows(records: Sequence[RunRecord], specs: Sequence[RunSpec]) -> list[tuple[str, Any]]:
+    """``(label, counters or None)`` in arm order (seed 0, else the first finished seed)."""
+    out = []
+    for label in dict.fromkeys(s.label for s in specs):
+        recs = sorted((r for r in records if r.spec.label == label), key=lambda r: r.spec.seed)
+        out.append((label, recs[0] if recs else None))
+    return out
+
+
+def complexity_rows(records: Sequence[RunRecord], specs: Sequence[RunSpec]) -> list[list[Any]]:
+    """``[label, formula, mult/slot, mult/UAV/slot, inference ms/slot, U, I_ao, R]`` rows."""
+    rows = []
+    for label, rec in _rows(records, specs):
+        c = (rec.counters or {}) if rec else {}
+        mult = c.get("multiplications_per_slot")
+        u = c.get("num_uavs") or (rec and _num_uavs(rec))
+        t = c.get("inference_s_per_slot")
+        rows.append(
+            [
+                label,
+                COMPLEXITY_FORMULAS.get(rec.spec.variant if rec else label, ""),
+                mult,
+                mult / u if mult is not None and u else None,
+                1e3 * t if t is not None else None,
+                u,
+                c.get("iterations"),
+                c.get("restarts"),
+            ]
+        )
+    return rows
+
+
+def overhead_rows(records: Sequence[RunRecord], specs: Sequence[RunSpec]) -> list[list[Any]]:
+    """``[label, formula, per mission, training missions, to obtain the policy]`` rows.
+
+    A learned method acquires ``per mission`` in every training mission (the training env's
+    counter, reset each mission) and again in every deployed mission; AO has no training, so
+    obtaining its decisions costs one deployed mission's acquisitions.
+    """
+    rows = []
+    for label, rec in _rows(records, specs):
+        c = (rec.counters or {}) if rec else {}
+        per = c.get("acquisitions_per_mission")
+        kind = rec.spec.kind if rec else None
+        missions = c.get("training_missions") if kind in ("learned", "probe") else 0
+        total = None if per is None else (per * missions if missions else per)
+        rows.append(
+            [
+                label,
+                OVERHEAD_FORMULAS.get(rec.spec.variant if rec else label, ""),
+                per,
+                missions,
+                total,
+            ]
+        )
+    return rows
+
+
+def _num_uavs(rec: RunRecord) -> int | None:
+    import yaml
+
+    cfg = rec.run_dir / "config.yaml"
+    if not cfg.is_file():
+        return None
+    try:
+        return int(yaml.safe_load(cfg.read_text())["scenario"]["uav"]["count"])
+    except (KeyError, TypeError):
+        return None
+
+
+def write_table(
+    experiment: Experiment,
+    records: Sequence[RunRecord],
+    specs: Sequence[RunSpec],
+    profile: str,
+    out: Path,
+) -> list[Path]:
+    """Write ``<name>.csv`` and ``<name>.md`` for the complexity or overhead experiment."""
+    from sagin.experiments.aggregate import write_csv
+
+    notes = experiment.paper_notes
+    if experiment.output == "complexity":
+        rows = complexity_rows(records, specs)
+        header = ["label", "formula", "multiplications_per_slot", "multiplications_per_uav",
+                  "inference_ms_per_slot", "num_uavs", "ao_iterations", "ao_restarts"]  # fmt: skip
+        md = [
+            f"# {experiment.paper_ref}: {experiment.title}, profile {profile}",
+            "",
+            "Multiplications per slot (all U UAVs) counted on the loaded networks (every "
+            "nn.Linear that predict runs) or in the AO loops; inference time per slot measured "
+            "on this machine, one run at a time.",
+            "",
+            "| algorithm | inference cost per slot | mult. count (measured) | per UAV | "
+            "inference [ms/slot] | U | paper mult. count |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for r in rows:
+            ms = "n/a" if r[4] is None else f"{r[4]:.2f}"
+            md.append(
+                f"| {r[0]} | {r[1]} | {_sci(r[2])} | {_sci(r[3])} | {ms} | {r[5] or 'n/a'} | "
+                f"{notes.get(r[0], '')} |"
+            )
+    else:
+        rows = overhead_rows(records, specs)
+        header = ["label", "formula", "acquisitions_per_mission", "training_missions",
+                  "acquisitions_to_obtain_policy"]  # fmt: skip
+        md = [
+            f"# {experiment.paper_ref}: {experiment.title}, profile {profile}",
+            "",
+            "One acquisition is one agent obtaining instantaneous CSI via one interaction, "
+            "counted by the CSI source (sagin.csi). Learned methods: the training env's "
+            "per-mission count x training missions (a CSI-trained policy acquires the same "
+            "count again in each deployed mission); AO: one deployed mission.",
+            "",
+            "| algorithm | CSI acquisition overhead | per mission (counted) | training missions | "
+            "count to obtain the policy | paper count |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in rows:
+            md.append(
+                f"| {r[0]} | {r[1]} | {_sci(r[2])} | {r[3] if r[3] is not None else 'n/a'} | "
+                f"{_sci(r[4])} | {notes.get(r[0], '')} |"
+            )
+    missing = [r[0] for r in rows if r[2] is None]
+    if missing:
+        md += ["", f"Not measured (not run, not finished or no counter): {', '.join(missing)}."]
+    csv_path = write_csv(out / f"{experiment.output}.csv", header, rows)
+    md_path = out / f"{experiment.output}.md"
+    md_path.write_text("\n".join(md) + "\n")
+    return [csv_path, md_path]

@@ -1,0 +1,312 @@
+"""The experiments package: registry vs the paper, resume semantics, statistics, outputs,
+backends (in-process, local processes, Ray on a one-CPU local instance). Tiny budgets:
+2 UAVs, 2 fast-fading realizations, 1-2 training missions."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from scipy import stats
+from torch import nn
+
+from sagin.config import load_config, to_dict
+from sagin.experiments import (
+    EXPERIMENTS,
+    LocalBackend,
+    RunResult,
+    RunSpec,
+    execute_run,
+    is_finished,
+    run_experiment,
+)
+from sagin.experiments.__main__ import main as cli
+from sagin.experiments.aggregate import band, moving_average
+from sagin.experiments.driver import MixedRunError
+from sagin.experiments.measure import count_multiplications
+from sagin.experiments.registry import Arm, Experiment
+from sagin.experiments.runner import write_json_atomic
+
+TINY = (
+    "scenario.uav.count=2",
+    "scenario.channel.num_realizations=2",
+    "train.batch_size=40",
+    "train.n_epochs=2",
+    "train.episodes=2",
+)
+TRAIN_ARGS = ("--eval-every", "1", "--eval-episodes", "1")
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def _experiment(*arms: Arm, output: str = "curves", **kw) -> Experiment:
+    return Experiment("tiny", "Fig. t", "tiny", lambda profile: arms, output, **kw)  # type: ignore[arg-type]
+
+
+def _specs(exp: Experiment, seeds: int = 1, eval_episodes: int = 2) -> list[RunSpec]:
+    specs = exp.runs("quick", seeds, extra_overrides=TINY, train_args=TRAIN_ARGS)
+    return [s._replace(eval_episodes=eval_episodes) for s in specs]
+
+
+def _png(path: Path) -> bool:
+    return path.read_bytes()[:8] == PNG
+
+
+# ---------------------------------------------------------------------------- registry
+
+
+def test_registry_matches_the_paper():
+    labels = {name: [a.label for a in e.arms("paper")] for name, e in EXPERIMENTS.items()}
+    assert labels["compare"] == [
+        "mappo-rbhr-ckm", "mappo-rbhr-csi", "ippo-csi", "maddpg-csi",
+        "ao-joint-csi", "ao-fpa-csi", "ao-gn-csi", "ao-straight-csi",
+    ]  # fmt: skip
+    assert labels["ablation"] == [
+        "mappo-rbhr-csi", "mappo-hr-csi", "mappo-rb-csi",
+        "mappo-rbhr-csi-notra", "mappo-rbhr-csi-noma", "mappo-rbhr-csi-nolink",
+    ]  # fmt: skip
+    assert labels["sweep-lr"] == ["lr=1e-3", "lr=3e-4", "lr=1e-4", "lr=3e-5"]
+    assert "N_ff=100" in labels["sweep-ff"] and "N_ff=16" in [
+        a.label for a in EXPERIMENTS["sweep-ff"].arms("quick")
+    ]
+    assert labels["sweep-shifts"] == ["N_sh=1", "N_sh=4", "N_sh=9", "N_sh=16", "N_sh=25"]
+    assert labels["training"] == ["mappo-rbhr-ckm"]
+    # Table online_complexity's and Table csi_overhead2's rows, in the paper's order.
+    assert labels["complexity"] == [
+        "mappo-rbhr-ckm", "ippo-csi", "maddpg-csi",
+        "ao-joint-csi", "ao-straight-csi", "ao-gn-csi", "ao-fpa-csi",
+    ]  # fmt: skip
+    assert labels["overhead"] == [
+        "mappo-rbhr-ckm", "mappo-rbhr-csi", "ao-joint-csi", "ao-fpa-csi",
+        "ao-gn-csi", "ao-straight-csi", "ippo-csi", "maddpg-csi",
+    ]  # fmt: skip
+    from sagin.variants import VARIANTS
+
+    for e in EXPERIMENTS.values():
+        for arm in e.arms("quick"):
+            assert arm.kind == "ao" or arm.variant in {*VARIANTS, "maddpg-csi"}, arm
+    # The sweeps are of the proposed method, each value a valid configuration.
+    for name in ("sweep-lr", "sweep-ff", "sweep-shifts"):
+        for arm in EXPERIMENTS[name].arms("quick"):
+            assert arm.variant == "mappo-rbhr-ckm"
+            load_config("quick", overrides=list(arm.overrides))
+
+
+def test_runs_cross_arms_and_seeds():
+    compare = EXPERIMENTS["compare"]
+    specs = compare.runs("quick")  # quick: train.num_seeds = 3
+    assert len(specs) == 8 * 3 and len({s.run_name for s in specs}) == len(specs)
+    assert {s.seed for s in specs} == {0, 1, 2}
+    assert all(s.profile == "quick" and s.eval_episodes == 10 for s in specs)
+    assert len(compare.runs("paper", seeds=2)) == 16
+    assert [s.run_name for s in compare.runs("quick", 1, only=("ippo-csi",))] == ["ippo-csi__s0"]
+    sweep = EXPERIMENTS["sweep-lr"].runs("quick", 1)
+    assert sweep[0].overrides[-1] == "train.learning_rate=1e-3"
+    assert sweep[0].run_name == "lr-1e-3__s0"
+    table = EXPERIMENTS["complexity"].runs("paper", seeds=5)
+    assert len(table) == 7 and all(s.seed == 0 and "train.episodes=1" in s.overrides for s in table)
+    with pytest.raises(ValueError, match="no arm"):
+        compare.runs("quick", 1, only=("nope",))
+
+
+# ---------------------------------------------------------------------------- statistics
+
+
+def test_band_is_mean_and_student_t_ci_over_seeds():
+    x = np.array([1.0, 2.0, 3.0])
+    rows = [(x, np.array([1.0, 2.0, 10.0])), (x, np.array([3.0, 4.0, np.nan])),
+            (np.array([1.0, 2.0]), np.array([5.0, 6.0]))]  # fmt: skip
+    b = band(x, rows)
+    np.testing.assert_allclose(b.mean, [3.0, 4.0, 10.0])
+    np.testing.assert_array_equal(b.n, [3, 3, 1])
+    half = stats.t.ppf(0.975, 2) * 2.0 / math.sqrt(3)  # std of (1, 3, 5) is 2
+    np.testing.assert_allclose(b.half, [half, half, 0.0])
+    np.testing.assert_allclose(moving_average(np.array([1.0, 3.0, np.nan, 5.0]), 2), [1, 2, 3, 5])
+
+
+def test_multiplications_counted_on_the_modules_that_run():
+    used = nn.Sequential(nn.Linear(3, 4), nn.Tanh(), nn.Linear(4, 5))
+    unused = nn.Linear(7, 7)
+    import torch
+
+    n = count_multiplications([used, unused], lambda: used(torch.zeros(2, 3)))
+    assert n == 2 * (3 * 4 + 4 * 5)
+
+
+# ---------------------------------------------------------------------------- resume
+
+
+def _fake_execute(calls: list[str]):
+    def execute(spec: RunSpec, root: str, cwd: str | None = None) -> RunResult:
+        calls.append(spec.run_name)
+        run = Path(root) / spec.run_name
+        run.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(run / "done.json", {"spec": spec._asdict(), "wall_s": 0.0})
+        return RunResult(spec.run_name, True, 0.0)
+
+    return execute
+
+
+def test_finished_runs_are_skipped_and_partial_ones_redone(tmp_path):
+    exp = _experiment(Arm("a", "mappo-rbhr-csi", "probe"), Arm("b", "mappo-rb-csi", "probe"))
+    specs = _specs(exp, seeds=2)
+    calls: list[str] = []
+    run_experiment(exp, specs, tmp_path, LocalBackend(0), "quick", _fake_execute(calls), False)
+    assert sorted(calls) == ["a__s0", "a__s1", "b__s0", "b__s1"]
+    calls.clear()
+    (tmp_path / "b__s1" / "done.json").unlink()  # interrupted before its marker
+    report = run_experiment(
+        exp, specs, tmp_path, LocalBackend(0), "quick", _fake_execute(calls), False
+    )
+    assert calls == ["b__s1"] and len(report.skipped) == 3
+    # A finished folder of another spec is refused, not silently reused.
+    other = [s._replace(overrides=(*s.overrides, "train.gamma=0.9")) for s in specs]
+    with pytest.raises(MixedRunError, match="another spec"):
+        run_experiment(exp, other, tmp_path, LocalBackend(0), "quick", _fake_execute(calls))
+
+
+def test_execute_run_redoes_an_unfinished_folder(tmp_path):
+    (spec,) = _specs(_experiment(Arm("p", "mappo-rbhr-csi", "probe")))
+    run = tmp_path / spec.run_name
+    run.mkdir()
+    (run / "stale.txt").write_text("from an interrupted attempt")
+    res = execute_run(spec, tmp_path)
+    assert res.ok, res.error
+    assert is_finished(run) and not (run / "stale.txt").exists()
+    counters = json.loads((run / "counters.json").read_text())
+    assert counters["acquisitions_per_mission"] == 2 * (40 + 1)  # U (N + 1), perfect CSI
+    bad = spec._replace(variant="no-such-variant", label="bad")
+    res = execute_run(bad, tmp_path)
+    assert not res.ok and "no-such-variant" in res.error and not is_finished(tmp_path / "bad__s0")
+
+
+# ---------------------------------------------------------------------------- end to end
+
+
+@pytest.fixture
+def fake_ao(monkeypatch):
+    """``sagin.baselines.ao`` as its contract says it will be (until it lands)."""
+    module = types.ModuleType("sagin.baselines.ao")
+
+    def main(argv: list[str]) -> int:
+        ap = argparse.ArgumentParser()
+        ap.add_argument("variant")
+        ap.add_argument("--profile")
+        ap.add_argument("--seed", type=int)
+        ap.add_argument("--episodes", type=int)
+        ap.add_argument("--eval-seed", type=int, default=10_000)
+        ap.add_argument("--no-plots", action="store_true")
+        ap.add_argument("--out")
+        ap.add_argument("--set", action="append", default=[])
+        a = ap.parse_args(argv)
+        out = Path(a.out)
+        (out / "evaluation").mkdir(parents=True)
+        cfg = load_config(a.profile, overrides=a.set)
+        (out / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg)))
+        (out / "run.json").write_text(json.dumps({"algo": a.variant}))
+        with open(out / "evaluation" / "evaluation.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["policy", "seed", "see_bpj", "secrecy_bits", "energy_j", "arrival_error_m"])
+            for k in range(a.episodes):
+                w.writerow([a.variant, a.eval_seed + k, 90_000.0 + 100 * k + a.seed, 1.0, 1.0, 0.0])
+        counters = {"acquisitions_per_mission": 1234.0, "multiplications_per_slot": 5.0e6,
+                    "inference_s_per_slot": 0.01, "iterations": 3, "restarts": 2}  # fmt: skip
+        (out / "counters.json").write_text(json.dumps(counters))
+        return 0
+
+    module.main = main  # type: ignore[attr-defined]
+    package = types.ModuleType("sagin.baselines")
+    package.ao = module  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "sagin.baselines", package)
+    monkeypatch.setitem(sys.modules, "sagin.baselines.ao", module)
+    return module
+
+
+@pytest.mark.slow
+def test_curves_and_tables_in_process(tmp_path, fake_ao):
+    exp = _experiment(
+        Arm("mappo-rbhr-csi", "mappo-rbhr-csi", "learned"),
+        Arm("ao-joint-csi", "ao-joint-csi", "ao"),
+        reference="mappo-rbhr-csi",
+    )
+    specs = _specs(exp, seeds=2)
+    report = run_experiment(exp, specs, tmp_path, LocalBackend(0), "quick", progress=False)
+    assert not report.failed, report.failed
+    out = tmp_path / "results"
+    assert _png(out / "tiny_curves.png") and _png(out / "tiny_final.png")
+    summary = list(csv.DictReader(open(out / "summary.csv")))
+    assert [r["label"] for r in summary] == ["mappo-rbhr-csi", "ao-joint-csi"]
+    ao = summary[1]
+    # per-seed means 90 050 and 90 051 (2 missions each): their mean and t-CI over 2 seeds
+    assert float(ao["see_mean_bpj"]) == pytest.approx(90_050.5)
+    assert float(ao["see_ci95_bpj"]) == pytest.approx(stats.t.ppf(0.975, 1) * 0.5)
+    assert "| ao-joint-csi | ao | 2 |" in (out / "summary.md").read_text()
+    curves = list(csv.DictReader(open(out / "curves.csv")))
+    eval_rows = [r for r in curves if r["metric"] == "eval_see_bpj"]
+    assert [int(r["episode"]) for r in eval_rows] == [1, 2]
+    assert all(r["seeds"] == "2" for r in eval_rows)
+    run = tmp_path / "mappo-rbhr-csi__s0"
+    rows = list(csv.DictReader(open(run / "training.csv")))
+    assert [r["episode"] for r in rows] == ["1", "2"] and float(rows[1]["value_loss"]) > 0
+    assert len(list(csv.DictReader(open(run / "evaluation" / "evaluation.csv")))) == 2
+
+    # The two tables from the same kinds of runs.
+    for output, needle in (("complexity", "5.00e+06"), ("overhead", "1.23e+03")):
+        tab = _experiment(
+            Arm("mappo-rbhr-csi", "mappo-rbhr-csi", "learned" if output == "complexity" else
+                "probe"),
+            Arm("ao-joint-csi", "ao-joint-csi", "ao"),
+            output=output, one_seed=True,
+        )  # fmt: skip
+        root = tmp_path / output
+        report = run_experiment(tab, _specs(tab), root, LocalBackend(0), "quick", progress=False)
+        assert not report.failed, report.failed
+        md = (root / "results" / f"{output}.md").read_text()
+        assert needle in md and "n/a" not in md, md
+    md = (tmp_path / "overhead" / "results" / "overhead.md").read_text()
+    assert "| 8.20e+01 | 2 | 1.64e+02 |" in md  # U (N + 1) = 82 per mission x 2 missions
+    comp = list(csv.DictReader(open(tmp_path / "complexity" / "results" / "complexity.csv")))
+    assert float(comp[0]["multiplications_per_slot"]) > 2 * 128 * 128  # two hidden layers
+
+
+@pytest.mark.slow
+def test_local_processes_end_to_end(tmp_path):
+    exp = _experiment(
+        Arm("mappo-rbhr-csi", "mappo-rbhr-csi", "learned"),
+        Arm("probe", "mappo-rbhr-csi", "probe"),
+    )
+    report = run_experiment(exp, _specs(exp), tmp_path, LocalBackend(2), "quick", progress=False)
+    assert not report.failed, report.failed
+    assert all(is_finished(tmp_path / s.run_name) for s in report.planned)
+    log = (tmp_path / "mappo-rbhr-csi__s0" / "log.txt").read_text()
+    assert "train.py" in log and "sagin.evaluate" in log
+
+
+@pytest.mark.slow
+def test_ray_backend_on_a_local_instance(tmp_path):
+    pytest.importorskip("ray", reason="the Ray backend is optional: pip install 'sagin[ray]'")
+    from sagin.experiments import RayBackend
+
+    exp = _experiment(Arm("probe", "mappo-rbhr-csi", "probe"), output="overhead", one_seed=True)
+    report = run_experiment(
+        exp, _specs(exp), tmp_path, RayBackend(num_cpus=1), "quick", progress=False
+    )
+    assert not report.failed, report.failed
+    assert is_finished(tmp_path / "probe__s0")
+    assert "8.20e+01" in (tmp_path / "results" / "overhead.md").read_text()
+
+
+def test_cli_lists_and_dry_runs(tmp_path, capsys):
+    assert cli(["list"]) == 0
+    assert "Fig. fig4" in capsys.readouterr().out
+    assert cli(["ablation", "--dry-run", "--seeds", "1", "--root", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "mappo-rbhr-csi-nolink__s0" in out and "to run" in out
+    assert cli(["compare", "--only", "nope", "--root", str(tmp_path)]) == 2
