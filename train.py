@@ -9,8 +9,10 @@
 Each run writes ``logs/<algo>__<profile>__s<seed>__<time>/``: ``config.yaml`` (the resolved
 configuration), ``run.json``, TensorBoard events in ``tb/`` (``tensorboard --logdir logs``),
 ``checkpoints/`` (SB3 CheckpointCallback every ``--checkpoint-every`` missions, and
-``latest.zip`` at every update for ``--resume``), ``best_model.zip`` (best evaluation SEE on
-the true channel) and ``final_model.zip``. Evaluate with ``python -m sagin.evaluate RUN``.
+``latest.zip`` for ``--resume``: at every PPO update, once per mission for MADDPG, whose
+replay buffer goes to ``latest_replay_buffer.pkl`` every ``--checkpoint-every`` missions and
+at the end), ``best_model.zip`` (best evaluation SEE on the true channel) and
+``final_model.zip``. Evaluate with ``python -m sagin.evaluate RUN``.
 """
 
 from __future__ import annotations
@@ -117,6 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     # Heavy imports after argument checks, so `--help` and config errors are instant.
     import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
     from policies.callbacks import LatestCheckpointCallback, SEEEvalCallback, SwarmMetricsCallback
     from policies.factory import algorithm_class, make_model
@@ -144,18 +147,28 @@ def main(argv: list[str] | None = None) -> int:
     cls = algorithm_class(variant.algorithm)
     tb = str(run_dir / "tb")
     latest = run_dir / "checkpoints" / "latest.zip"
+    # Off-policy (MADDPG): the replay buffer is saved beside latest.zip.
+    off_policy = issubclass(cls, OffPolicyAlgorithm)
+    latest_buffer = run_dir / "checkpoints" / "latest_replay_buffer.pkl"
     if args.resume:
         if not latest.is_file():
             print(f"error: {latest} not found: nothing to resume", file=sys.stderr)
             return 2
         model = cls.load(latest, env=vec, device=args.device, tensorboard_log=tb)
         print(f"resuming {run_dir} at {model.num_timesteps} of {total} agent-steps")
+        if isinstance(model, OffPolicyAlgorithm):
+            if latest_buffer.is_file():
+                model.load_replay_buffer(latest_buffer)
+                assert model.replay_buffer is not None
+                print(f"replay buffer restored: {model.replay_buffer.size()} slots")
+            else:
+                print("no saved replay buffer: it restarts empty")
     else:
         vec.seed(meta["seed"])
         model = make_model(
             variant.algorithm,
             vec,
-            tr,
+            cfg,
             scenario.num_bs,
             steps_per_mission,
             seed=meta["seed"],
@@ -175,7 +188,13 @@ def main(argv: list[str] | None = None) -> int:
             CheckpointCallback(
                 ckpt_every * steps_per_mission, str(run_dir / "checkpoints"), "model"
             ),
-            LatestCheckpointCallback(latest),
+            LatestCheckpointCallback(
+                latest,
+                # Off-policy rollouts are train_freq slots: save once per mission instead.
+                min_interval_steps=n_slots * u if off_policy else 0,
+                replay_buffer_path=latest_buffer if off_policy else None,
+                replay_buffer_interval_steps=ckpt_every * n_slots * u,
+            ),
             SEEEvalCallback(evaluate, every * steps_per_mission, run_dir / "best_model.zip"),
         ]
     )

@@ -5,6 +5,8 @@ Measures, in one run: agent-steps per second of ``MAPPO.learn`` on the real ``Sw
 sb3-contrib ``MaskablePPO.learn`` on ``ZeroCostVecEnv`` (same spaces and masks, free steps, the
 paper's network sizes; from ``bench_env.py``). Prints their ratio (target >= 0.8) and the
 paper profile's expected wall time (10 000 missions) estimated from the measured fraction.
+``--algo maddpg-csi`` times MADDPG the same way, per mission (``N / train_freq`` updates),
+after its random warm-up (the PPO ratio does not apply to it).
 
     python benchmarks/bench_train.py [--algo mappo-rbhr-csi] [--updates 3] [--profile paper]
 """
@@ -54,9 +56,10 @@ def main() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # 800 samples / batch 256: last batch short
         # The model train.py builds (Table III); only the device is fixed to the CPU.
-        model = make_model(variant.algorithm, vec, tr, sc.num_bs, n, seed=0, device="cpu")
+        model = make_model(variant.algorithm, vec, cfg, sc.num_bs, n, seed=0, device="cpu")
         per_update = n * u
-        model.learn(per_update)  # warm-up
+        # Warm-up; off-policy (MADDPG): also past its random warm-up, so updates are timed.
+        model.learn(per_update + getattr(model, "learning_starts", 0))
         times = []
         for _ in range(args.updates):
             t0 = time.perf_counter()
@@ -72,7 +75,7 @@ def main() -> None:
         f"{per_update} agent-steps per update; torch threads {torch.get_num_threads()}, "
         f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}"
     )
-    print(f"MAPPO on SwarmVecEnv:        {t_full:7.2f} s/update  {thr_full:8.1f} agent-steps/s")
+    print(f"{args.algo} on SwarmVecEnv: {t_full:7.2f} s/mission {thr_full:8.1f} agent-steps/s")
     print(f"MaskablePPO on zero-cost env: {t_zero:7.2f} s/update  {thr_zero:8.1f} agent-steps/s")
     ratio = thr_full / thr_zero
     print(f"ratio = {ratio:.2f} (target >= 0.8): {'PASS' if ratio >= 0.8 else 'FAIL'}")

@@ -1,19 +1,29 @@
-"""The learning side on Stable-Baselines3: MAPPO and IPPO on sb3-contrib's MaskablePPO.
+"""The learning side on Stable-Baselines3: MAPPO and IPPO on sb3-contrib's MaskablePPO, MADDPG
+on SB3's OffPolicyAlgorithm.
 
-* :class:`~policies.mappo.MAPPO` / :class:`~policies.mappo.IPPO` — the algorithms;
+* :class:`~policies.mappo.MAPPO` / :class:`~policies.mappo.IPPO` — the on-policy algorithms;
 * :class:`~policies.actor_critic.MAPPOPolicy` — masked shared actor, centralized critic;
-* :mod:`policies.extractors` — local and permutation-invariant global feature extractors.
+* :mod:`policies.extractors` — local and permutation-invariant global feature extractors;
+* :class:`~policies.maddpg.MADDPG` — MADDPG-CSI, with :class:`~policies.maddpg_policy.MADDPGPolicy`
+  (shared masked Gumbel-softmax actor, centralized Q-critics, targets) and
+  :class:`~policies.buffers.SwarmReplayBuffer` (whole swarm slots with their masks).
 """
 
 from policies.actor_critic import MAPPOPolicy, ValueNormalizer
+from policies.buffers import SwarmReplayBuffer
 from policies.extractors import CentralCriticExtractor, LocalExtractor
+from policies.maddpg import MADDPG
+from policies.maddpg_policy import MADDPGPolicy
 from policies.mappo import IPPO, MAPPO
 
 __all__ = [
     "IPPO",
+    "MADDPG",
     "MAPPO",
     "CentralCriticExtractor",
     "LocalExtractor",
+    "MADDPGPolicy",
     "MAPPOPolicy",
+    "SwarmReplayBuffer",
     "ValueNormalizer",
 ]

@@ -95,28 +95,63 @@ class SEEEvalCallback(BaseCallback):
 
 
 class LatestCheckpointCallback(BaseCallback):
-    """Saves the model to one file at the start of every rollout, for ``train.py --resume``.
+    """Saves the model to one file at the start of a rollout, for ``train.py --resume``.
 
     At that moment the previous update is complete, so a run killed during a rollout loses
-    only that partial rollout; the end of training is saved too. The file is written to a
-    temporary name and then renamed, so a kill during the save keeps the previous one intact.
+    only that partial rollout; the end of training is saved too. Files are written to a
+    temporary name and then renamed, so a kill during a save keeps the previous one intact.
+
+    :param path: the model file (``.zip``).
+    :param min_interval_steps: timesteps (``model.num_timesteps``) between saves; 0 saves at
+        every rollout start (PPO: every update). An off-policy algorithm starts a rollout
+        every ``train_freq`` slots, so MADDPG passes one mission (``U * N`` agent-steps).
+    :param replay_buffer_path: also save the replay buffer of an off-policy model here
+        (``save_replay_buffer``), with the model, at most every
+        ``replay_buffer_interval_steps`` timesteps and at the end of training.
+    :param replay_buffer_interval_steps: timesteps between replay buffer saves.
     """
 
-    def __init__(self, path: str | Path, verbose: int = 0) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        min_interval_steps: int = 0,
+        replay_buffer_path: str | Path | None = None,
+        replay_buffer_interval_steps: int = 0,
+        verbose: int = 0,
+    ) -> None:
         super().__init__(verbose)
         self.path = Path(path)
+        self.min_interval_steps = min_interval_steps
+        self.replay_buffer_path = Path(replay_buffer_path) if replay_buffer_path else None
+        self.replay_buffer_interval_steps = replay_buffer_interval_steps
+        self._last_save: int | None = None
+        self._last_buffer_save: int | None = None
 
-    def _save(self) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_name(self.path.stem + ".tmp.zip")
-        self.model.save(tmp)
-        os.replace(tmp, self.path)
+    @staticmethod
+    def _atomic(path: Path, save: Callable[[Path], None]) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.stem + ".tmp" + path.suffix)
+        save(tmp)
+        os.replace(tmp, path)
+
+    def _due(self, last: int | None, interval: int) -> bool:
+        return last is None or self.num_timesteps - last >= interval
+
+    def _save(self, final: bool = False) -> None:
+        self._atomic(self.path, self.model.save)
+        self._last_save = self.num_timesteps
+        if self.replay_buffer_path is not None and (
+            final or self._due(self._last_buffer_save, self.replay_buffer_interval_steps)
+        ):
+            self._atomic(self.replay_buffer_path, self.model.save_replay_buffer)  # type: ignore[attr-defined]
+            self._last_buffer_save = self.num_timesteps
 
     def _on_rollout_start(self) -> None:
-        self._save()
+        if self._due(self._last_save, self.min_interval_steps):
+            self._save()
 
     def _on_training_end(self) -> None:
-        self._save()
+        self._save(final=True)
 
     def _on_step(self) -> bool:
         return True

@@ -1,50 +1,61 @@
-"""Build the SB3 model of a learned variant from Table III, in one place.
+"""Build the SB3 model of a learned variant, in one place.
 
-``train.py`` and ``benchmarks/bench_train.py`` both construct their models here, so a
-benchmark measures exactly what training runs.
+MAPPO/IPPO take Table III (``config.train``), MADDPG ``config.maddpg``. ``train.py`` and
+``benchmarks/bench_train.py`` both construct their models here, so a benchmark measures
+exactly what training runs.
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from stable_baselines3.common.base_class import BaseAlgorithm
 from torch import nn
 
+from policies.maddpg import MADDPG
 from policies.mappo import IPPO, MAPPO
 
 if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
 
-    from sagin.config import TrainConfig
+    from sagin.config import Config
 
 __all__ = ["algorithm_class", "make_model"]
 
 _ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
 
 
-def algorithm_class(algorithm: str) -> type[MAPPO]:
-    """The class of a variant's ``algorithm`` (``mappo`` or ``ippo``)."""
+_ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"mappo": MAPPO, "ippo": IPPO, "maddpg": MADDPG}
+
+
+def algorithm_class(algorithm: str) -> type[BaseAlgorithm]:
+    """The class of a variant's ``algorithm`` (``mappo``, ``ippo`` or ``maddpg``)."""
     try:
-        return {"mappo": MAPPO, "ippo": IPPO}[algorithm]
+        return _ALGORITHMS[algorithm]
     except KeyError:
-        raise ValueError(f"algorithm must be 'mappo' or 'ippo', got {algorithm!r}") from None
+        raise ValueError(
+            f"algorithm must be one of {', '.join(map(repr, _ALGORITHMS))}, got {algorithm!r}"
+        ) from None
 
 
 def make_model(
     algorithm: str,
     env: VecEnv,
-    train: TrainConfig,
+    config: Config,
     num_bs: int,
     steps_per_mission: int,
     seed: int | None = None,
     device: str = "auto",
     tensorboard_log: str | None = None,
-) -> MAPPO:
-    """A fresh MAPPO/IPPO with Table III's hyperparameters on ``env`` (one sub-env per UAV).
+) -> BaseAlgorithm:
+    """A fresh model of ``algorithm`` on ``env`` (one sub-env per UAV) from ``config``.
 
-    :param num_bs: B, for the centralized critic's view of the global state (MAPPO).
-    :param steps_per_mission: N slots; a rollout is ``train.episodes_per_update`` missions.
+    :param num_bs: B, for the centralized critic's view of the global state (MAPPO, MADDPG).
+    :param steps_per_mission: N slots; a PPO rollout is ``train.episodes_per_update`` missions.
     """
+    if algorithm == "maddpg":
+        return _make_maddpg(env, config, num_bs, seed, device, tensorboard_log)
+    train = config.train
     cls = algorithm_class(algorithm)
     policy_kwargs: dict[str, Any] = {
         "net_arch": {"pi": list(train.actor_hidden), "vf": list(train.critic_hidden)},
@@ -68,6 +79,42 @@ def make_model(
         vf_coef=train.vf_coef,
         target_kl=train.target_kl,
         policy_kwargs=policy_kwargs,
+        tensorboard_log=tensorboard_log,
+        seed=seed,
+        device=device,
+        verbose=0,
+    )
+
+
+def _make_maddpg(
+    env: VecEnv,
+    config: Config,
+    num_bs: int,
+    seed: int | None,
+    device: str,
+    tensorboard_log: str | None,
+) -> MADDPG:
+    """MADDPG-CSI from ``config.maddpg``, whose buffer and warm-up count swarm slots."""
+    m, u = config.maddpg, env.num_envs
+    return MADDPG(
+        "MultiInputPolicy",
+        env,
+        learning_rate=m.actor_learning_rate,
+        critic_learning_rate=m.critic_learning_rate,
+        buffer_size=m.buffer_size * u,  # SB3 counts agent transitions
+        learning_starts=m.learning_starts * u,  # and agent-steps
+        batch_size=m.batch_size,
+        tau=m.tau,
+        gamma=m.gamma,
+        train_freq=m.train_freq,
+        gradient_steps=m.gradient_steps,
+        gumbel_temperature=m.gumbel_temperature,
+        max_grad_norm=m.max_grad_norm,
+        policy_kwargs={
+            "net_arch": {"pi": list(m.actor_hidden), "qf": list(m.critic_hidden)},
+            "num_agents": u,
+            "num_bs": num_bs,
+        },
         tensorboard_log=tensorboard_log,
         seed=seed,
         device=device,

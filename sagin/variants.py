@@ -11,6 +11,7 @@ mappo-rb-csi           MAPPO      individual reward only (beta = 1)
 mappo-rbhr-csi-notra   MAPPO      straight-line trajectories
 mappo-rbhr-csi-noma    MAPPO      fixed MA positions
 mappo-rbhr-csi-nolink  MAPPO      every UAV requests the GBS (capacity enforced)
+maddpg-csi             MADDPG     perfect CSI, per-antenna ("full") MA actor, hybrid reward
 =====================  =========  =====================================================
 
 ``beta`` is taken from ``train.reward_beta`` except where the variant fixes it (RB).
@@ -32,7 +33,7 @@ class Variant(NamedTuple):
 
     name: str
     algorithm: str
-    """``mappo`` or ``ippo`` (classes in :mod:`policies`)."""
+    """``mappo``, ``ippo`` or ``maddpg`` (classes in :mod:`policies`)."""
     options: EnvOptions
     fixed_beta: float | None = None
     """A reward weight the variant imposes (RB: individual only)."""
@@ -55,6 +56,7 @@ VARIANTS: dict[str, Variant] = {
         Variant("mappo-rbhr-csi-notra", "mappo", EnvOptions(csi="perfect", trajectory="straight")),
         Variant("mappo-rbhr-csi-noma", "mappo", EnvOptions(csi="perfect", ma="fixed")),
         Variant("mappo-rbhr-csi-nolink", "mappo", EnvOptions(csi="perfect", link="gbs")),
+        Variant("maddpg-csi", "maddpg", EnvOptions(csi="perfect", ma_mode="antenna")),
     )
 }
 
