@@ -12,8 +12,9 @@ One gradient step on ``B`` swarm rows (``U`` agents each, ``A`` one-hot width):
 
 * critic: ``y_i = r_i + gamma (1 - d) Q'_i(s', mode(mu'(o'_1)), ..., mode(mu'(o'_U)))``,
   loss ``mean_{b,i} (Q_i(s, a) - y_i)^2`` with the buffer's joint action ``a``;
-* actor: ``-mean_{b,i} Q_i(s, a_1, .., gs(mu(o_i)), .., a_U)``, agent ``i``'s action
-  replaced by its straight-through Gumbel-softmax sample ``gs``, the others from the buffer;
+* actor: ``-mean_{b,i} Q_i(s, a_1, .., gs(mu(o_i)), .., a_U) + c mean(logits^2)``, agent
+  ``i``'s action replaced by its straight-through Gumbel-softmax sample ``gs``, the others
+  from the buffer;
 * targets: ``theta' <- tau theta + (1 - tau) theta'`` for actor and critic.
 
 The hooks overridden (``OffPolicyAlgorithm`` has no action masks), each marked ``# MADDPG:``:
@@ -79,6 +80,8 @@ class MADDPG(OffPolicyAlgorithm):
     :param gradient_steps: gradient steps per update.
     :param gumbel_temperature: temperature of the Gumbel-softmax relaxation (actor update).
     :param max_grad_norm: gradient clipping of actor and critic (max L2 norm).
+    :param logit_reg: weight of ``mean(logits^2)`` in the actor loss (Lowe et al.'s reference
+        code uses 1e-3), against saturating heads.
     :param replay_buffer_class: default :class:`~policies.buffers.SwarmReplayBuffer`.
     :param replay_buffer_kwargs: its keyword arguments.
     :param stats_window_size: episodes averaged in the ``rollout/`` logs.
