@@ -91,7 +91,7 @@ def test_registry_matches_the_paper():
 
     for e in EXPERIMENTS.values():
         for arm in e.arms("quick"):
-            assert arm.kind == "ao" or arm.variant in {*VARIANTS, "maddpg-csi"}, arm
+            assert arm.kind == "ao" or arm.variant in VARIANTS, arm
     # The sweeps are of the proposed method, each value a valid configuration.
     for name in ("sweep-lr", "sweep-ff", "sweep-shifts"):
         for arm in EXPERIMENTS[name].arms("quick"):
@@ -170,6 +170,22 @@ def test_finished_runs_are_skipped_and_partial_ones_redone(tmp_path):
     other = [s._replace(overrides=(*s.overrides, "train.gamma=0.9")) for s in specs]
     with pytest.raises(MixedRunError, match="another spec"):
         run_experiment(exp, other, tmp_path, LocalBackend(0), "quick", _fake_execute(calls))
+
+
+def test_identical_runs_are_reused_across_experiments(tmp_path):
+    arm = Arm("a", "mappo-rbhr-csi", "probe")
+    first, second = _experiment(arm), _experiment(arm, Arm("b", "mappo-rb-csi", "probe"))
+    second = Experiment("other", *[getattr(second, f) for f in ("paper_ref", "title", "arms",
+                                                                  "output")])  # fmt: skip
+    calls: list[str] = []
+    for exp in (first, second):
+        run_experiment(
+            exp, _specs(exp), tmp_path / exp.name / "quick", LocalBackend(0), "quick",
+            _fake_execute(calls), False, experiments_dir=tmp_path,
+        )  # fmt: skip
+    assert calls == ["a__s0", "b__s0"]  # "a" of "other" is the copy of "tiny"'s
+    done = json.loads((tmp_path / "other" / "quick" / "a__s0" / "done.json").read_text())
+    assert done["spec"]["experiment"] == "other" and done["reused_from"].endswith("a__s0")
 
 
 def test_execute_run_redoes_an_unfinished_folder(tmp_path):

@@ -126,6 +126,7 @@ def main(argv: list[str] | None = None) -> int:
             make_backend(args.backend, workers, args.address),
             args.profile,
             progress=not args.no_progress,
+            experiments_dir=None if args.root or args.overrides else Path("logs/experiments"),
         )
     except (ValueError, ConfigError, BackendError, MixedRunError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
+import shutil
 import sys
 import time
 from collections.abc import Sequence
@@ -11,8 +13,14 @@ from pathlib import Path
 from typing import NamedTuple
 
 from sagin.experiments.backends import Backend, Execute
-from sagin.experiments.registry import Experiment, RunSpec
-from sagin.experiments.runner import DONE, RunResult, execute_run, is_finished
+from sagin.experiments.registry import Experiment, RunSpec, expected_cost
+from sagin.experiments.runner import (
+    DONE,
+    RunResult,
+    execute_run,
+    is_finished,
+    write_json_atomic,
+)
 
 __all__ = [
     "ExperimentReport",
@@ -82,6 +90,34 @@ def _check_same(spec: RunSpec, run_dir: Path) -> None:
         )
 
 
+def reuse_finished(spec: RunSpec, root: Path, experiments_dir: Path) -> Path | None:
+    """Copy a finished run of the same spec from another experiment, if there is one.
+
+    ``compare`` and ``ablation`` share MAPPO-RBHR-CSI: the same variant, seed, profile,
+    overrides and evaluation make the same run, so it is trained once. The copy is staged and
+    renamed into place, and its ``done.json`` says where it came from.
+    """
+    for other in sorted(p for p in experiments_dir.iterdir() if p.is_dir()):
+        source = other / root.name / spec.run_name
+        if other.name == spec.experiment or not is_finished(source):
+            continue
+        if _spec_of(source)._replace(experiment=spec.experiment) != spec:
+            continue
+        staging = root / ".staging" / spec.run_name
+        shutil.rmtree(staging, ignore_errors=True)
+        shutil.copytree(source, staging)
+        done = json.loads((staging / DONE).read_text())
+        done["spec"] = spec._asdict()
+        done["reused_from"] = str(source)
+        (staging / DONE).unlink()
+        target = root / spec.run_name
+        shutil.rmtree(target, ignore_errors=True)
+        os.replace(staging, target)
+        write_json_atomic(target / DONE, done)
+        return source
+    return None
+
+
 def prepare_ckms(specs: Sequence[RunSpec]) -> int:
     """Build (or find) every CKM the runs need, once, before they start in parallel.
 
@@ -114,12 +150,16 @@ def run_experiment(
     profile: str,
     execute: Execute = execute_run,
     progress: bool = True,
+    experiments_dir: Path | None = None,
 ) -> ExperimentReport:
     """Run the unfinished ``specs`` of ``experiment`` on ``backend``, then aggregate all.
 
     A finished run (``done.json``) is skipped when it is the same spec and refused
     (:class:`MixedRunError`) when it is not; an unfinished folder is redone from scratch by
-    the runner.
+    the runner. Runs start longest first (:func:`expected_cost`).
+
+    :param experiments_dir: where other experiments' folders are (``logs/experiments``): a
+        finished identical run there is copied instead of run again (:func:`reuse_finished`).
     """
     from tqdm import tqdm
 
@@ -141,8 +181,16 @@ def run_experiment(
         if is_finished(run_dir):
             _check_same(spec, run_dir)
             skipped.append(spec)
+        elif (
+            experiments_dir is not None
+            and experiments_dir.is_dir()
+            and (source := reuse_finished(spec, root, experiments_dir))
+        ):
+            print(f"reused {source} for {spec.run_name}", flush=True)
+            skipped.append(spec)
         else:
             todo.append(spec)
+    todo.sort(key=expected_cost, reverse=True)  # stable: the registry's order among equals
     for label, why in unavailable.items():
         print(f"warning: {experiment.name}: skipping {label}: {why}", file=sys.stderr)
     print(

@@ -39,6 +39,7 @@ __all__ = [
     "Experiment",
     "ExperimentProfile",
     "RunSpec",
+    "expected_cost",
     "get_experiment",
 ]
 
@@ -54,6 +55,17 @@ the missions ``train.py`` picks its best model on (10 000, 10 001, ...), so the 
 not biased by that choice."""
 
 
+RELATIVE_COST = {"learned": 1.0, "ao": 0.5, "probe": 0.01, "maddpg-csi": 7.0}
+"""Wall time of a run relative to a MAPPO run, measured on the quick profile (MAPPO ~190 s,
+MADDPG ~1300 s, AO ~90 s on 2 busy cores): the longest runs are started first so that the last
+one does not run alone."""
+
+
+def expected_cost(spec: RunSpec) -> float:
+    """A run's wall time relative to a MAPPO run (:data:`RELATIVE_COST`)."""
+    return RELATIVE_COST.get(spec.variant, RELATIVE_COST[spec.kind])
+
+
 class ExperimentProfile(NamedTuple):
     """What ``--profile`` means for an experiment."""
 
@@ -66,9 +78,11 @@ class ExperimentProfile(NamedTuple):
 
 
 PROFILES: dict[str, ExperimentProfile] = {
-    # 200 missions per learned run (the quick configuration's own), measured 105 s each on
-    # one core of the 2-core development machine; see README "Experiments" for the hour.
-    "quick": ExperimentProfile("quick", (), 10),
+    # 150 training missions instead of the quick configuration's 200, so that compare and
+    # ablation on 3 seeds fit about an hour on 2 cores (README "Experiments": measured at 200
+    # missions, MADDPG-CSI alone took 1033 s of the 1246 s of compare on one seed). MAPPO's
+    # training SEE has levelled off by mission ~100 on this profile.
+    "quick": ExperimentProfile("quick", ("train.episodes=150",), 10),
     "paper": ExperimentProfile("paper", (), 20),
 }
 

@@ -57,16 +57,17 @@ __all__ = [
 ]
 
 DONE = "done.json"
-TRAINING_TAGS = {
-    "train_see_bpj": "swarm/see_bpj",
-    "episode_return": "swarm/episode_return",
-    "value_loss": "train/value_loss",
-    "eval_see_bpj": "eval/see_bpj",
+TRAINING_TAGS: dict[str, tuple[str, ...]] = {
+    "train_see_bpj": ("swarm/see_bpj",),
+    "episode_return": ("swarm/episode_return",),
+    "value_loss": ("train/value_loss", "train/critic_loss"),
+    "eval_see_bpj": ("eval/see_bpj",),
 }
-"""``training.csv`` columns and the TensorBoard scalars they come from. ``swarm/*`` is logged
-once per finished mission (for CKM variants it is the map's estimate, see train.py);
-``eval/see_bpj`` every ``--eval-every`` missions on the true channel; ``train/value_loss`` is
-SB3's critic loss of the update logged with that mission."""
+"""``training.csv`` columns and the TensorBoard scalars they come from (the first one logged).
+``swarm/*`` is logged once per finished mission (for CKM variants it is the map's estimate, see
+train.py); ``eval/see_bpj`` every ``--eval-every`` missions on the true channel; the critic
+loss is SB3's ``train/value_loss`` (PPO: of the update logged with that mission, i.e. after
+the previous mission) or MADDPG's ``train/critic_loss``."""
 
 
 class RunResult(NamedTuple):
@@ -330,8 +331,9 @@ def write_training_csv(run_dir: Path) -> Path:
     per_mission = cfg["scenario"]["mission"]["num_slots"] * cfg["scenario"]["uav"]["count"]
     scalars = read_scalars(run_dir / "tb")
     table: dict[int, dict[str, float]] = {}
-    for column, tag in TRAINING_TAGS.items():
-        if tag in scalars:
+    for column, tags in TRAINING_TAGS.items():
+        tag = next((t for t in tags if t in scalars), None)
+        if tag is not None:
             steps, values, _ = scalars[tag]
             for s, v in zip(steps, values, strict=True):
                 table.setdefault(round(s / per_mission), {})[column] = float(v)
