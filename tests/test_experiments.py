@@ -326,3 +326,16 @@ def test_cli_lists_and_dry_runs(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "mappo-rbhr-csi-nolink__s0" in out and "to run" in out
     assert cli(["compare", "--only", "nope", "--root", str(tmp_path)]) == 2
+
+
+@pytest.mark.slow
+def test_cost_estimate_from_a_measured_fraction(tmp_path):
+    from sagin.experiments.estimate import run_estimate
+
+    exp = _experiment(Arm("mappo-rbhr-csi", "mappo-rbhr-csi", "learned"))
+    path = run_estimate(exp, "quick", 3, 2, tmp_path, LocalBackend(0), 3, progress=False)
+    md = path.read_text()
+    # one row per arm: the quick profile's 150 missions, projected from 3
+    assert "| mappo-rbhr-csi | 150 |" in md and "core-hours" in md, md
+    done = json.loads((tmp_path / "mappo-rbhr-csi__s0" / "done.json").read_text())
+    assert "train.episodes=3" in done["spec"]["overrides"]

@@ -4,7 +4,9 @@ One run per arm (seed 0) trains ``E1`` missions of the profile without in-traini
 evaluations, then is evaluated on 3 missions; from it:
 
 * ``c_train``: seconds per training mission, the median gap between consecutive missions'
-  TensorBoard events (so start-up and evaluations are not in it);
+  TensorBoard events over the second half of the missions (so start-up, evaluations and an
+  off-policy learner's warm-up before ``learning_starts`` are not in it; choose ``E1`` past
+  MADDPG's 10 warm-up missions, e.g. 20);
 * ``fixed``: the rest of the training phase (start-up, ``train.py``'s final 3-mission
   evaluation, saving), ``train_s - E1 c_train``;
 * ``c_eval``: seconds per evaluation mission, the evaluation phase / 3 (it includes building
@@ -75,7 +77,10 @@ def project(
         ph = done["phases_s"]
         if spec.kind == "learned":
             _, _, wall = read_scalars(run_dir / "tb")["swarm/see_bpj"]
-            c_train = float(np.median(np.diff(wall))) if len(wall) > 1 else ph["train_s"] / e1
+            # The second half only: an off-policy learner (MADDPG) does not update before
+            # maddpg.learning_starts transitions, so its first missions are cheaper.
+            gaps = np.diff(wall)[(len(wall) - 1) // 2 :]
+            c_train = float(np.median(gaps)) if len(gaps) else ph["train_s"] / e1
             fixed = max(ph["train_s"] - e1 * c_train, 0.0)
             c_eval = ph["eval_s"] / EVAL_MISSIONS
             e = _full_episodes(real[spec.label], e1)

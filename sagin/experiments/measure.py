@@ -5,8 +5,8 @@
   slot's ``U`` observations, so only what inference actually runs is counted (MAPPO's critic,
   unused at execution, is not). Biases, activations and the masked softmax are not
   multiplications of weight matrices and are left out (O(U x outputs), below 1 %).
-* Inference time per slot is the mean wall time of ``predict`` on one slot's ``U`` observations
-  (without the hooks), repeated max(N, 20) times.
+* Inference time per slot is the median wall time of ``predict`` on one slot's ``U``
+  observations (without the hooks) over max(N, 20) calls.
 * CSI acquisitions per mission come from the CSI source's counters after one mission of the
   variant's *training* environment (the one ``train.py`` builds): one acquisition is one agent
   obtaining instantaneous CSI (``sagin.csi``); CKM sources count none.
@@ -111,12 +111,14 @@ def measure_learned(run_dir: Path, mission_seed: int = 30_000) -> dict[str, Any]
         obs, _, _, truncated, info = env.step(np.asarray(box["a"], dtype=np.int64))
         if truncated:
             break
-    # Timing without the hooks: predict on the first slot's U observations, repeated.
-    n_rep = max(env.num_slots, 20)
-    t = time.perf_counter()
-    for _ in range(n_rep):
+    # Timing without the hooks: predict on the first slot's U observations, repeated; the
+    # median resists the odd descheduled call on a shared machine.
+    times = []
+    for _ in range(max(env.num_slots, 20)):
+        t = time.perf_counter()
         model.predict(first_obs, action_masks=first_masks, deterministic=True)
-    inference_s = (time.perf_counter() - t) / n_rep
+        times.append(time.perf_counter() - t)
+    inference_s = float(np.median(times))
     return {
         "acquisitions_per_mission": float(info["csi_acquisitions"]),
         "multiplications_per_slot": float(np.mean(mults)),

@@ -48,6 +48,15 @@ def curves_figure(
                 m, h = row["see_mean_bpj"], row["see_ci95_bpj"]
                 ax.plot([0, x_max], [m, m], ls="--", color=color, lw=1.2, label=label)
                 ax.fill_between([0, x_max], m - h, m + h, color=color, alpha=0.12, lw=0)
+    # Axes fit the means (and AO levels), not the bands: with 3 seeds a Student-t band is
+    # 4.3 standard errors wide, and one collapsed seed would squash every curve. SEE >= 0.
+    for ax in axes:
+        means = [y for line in ax.get_lines() for y in np.asarray(line.get_ydata(), float)]
+        finite = [y for y in means if np.isfinite(y)]
+        if finite:
+            lo, hi = min(finite), max(finite)
+            pad = 0.15 * (hi - lo) or 0.05 * abs(hi) or 1.0
+            ax.set_ylim(max(0.0, lo - pad), hi + pad)
     axes[0].set_title("evaluation on the true channel (deterministic policy)")
     axes[1].set_title("training missions (moving average)")
     for ax in axes:
