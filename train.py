@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     from sagin.ckm import load_or_build
     from sagin.env.swarm import SwarmEnv
     from sagin.env.vec import SwarmVecEnv
-    from sagin.evaluate import model_policy, run_missions
+    from sagin.evaluate import VALIDATION_SEED, model_policy, run_missions
     from sagin.scenario import build_scenario
 
     torch.set_num_threads(max(1, args.torch_threads))
@@ -175,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
             device=args.device,
             tensorboard_log=tb,
         )
-    eval_seeds = list(range(10_000, 10_000 + args.eval_episodes))
+    eval_seeds = list(range(VALIDATION_SEED, VALIDATION_SEED + args.eval_episodes))
 
     def evaluate(m: Any) -> tuple[float, float]:
         return run_missions(eval_env, model_policy(m), eval_seeds).mean_ci

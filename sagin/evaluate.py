@@ -4,7 +4,8 @@
     python -m sagin.evaluate logs/<run>/final_model.zip --episodes 10
     python -m sagin.evaluate logs/<run> --random      # random masked policy, same seeds
 
-Runs deterministic missions on seeds ``seed, seed+1, ...`` (distinct from training seeds),
+Runs deterministic missions on seeds ``seed, seed+1, ...`` (default 20000+: distinct from
+the training missions and from the 10000+ missions ``train.py`` selects its best model on),
 reports the swarm SEE (P1) mean and 95 % confidence interval (Student t over missions), writes
 ``evaluation.csv``/``evaluation.md`` and, for the first mission, the trajectory and MA plots.
 """
@@ -38,6 +39,12 @@ __all__ = [
     "run_missions",
     "write_results",
 ]
+
+VALIDATION_SEED = 10_000
+"""First mission seed of ``train.py``'s periodic evaluations (which pick ``best_model.zip``)."""
+TEST_SEED = 20_000
+"""First mission seed of the final evaluations: distinct from the training missions and from
+the model-selection missions, so a reported SEE is not biased by the choice of the model."""
 
 Policy = Callable[[dict[str, NDArray[np.float32]], NDArray[np.bool_]], NDArray[np.int64]]
 
@@ -181,7 +188,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("run", help="run folder of train.py, or a model .zip inside it")
     ap.add_argument("--episodes", type=int, default=5, help="missions (one per seed)")
-    ap.add_argument("--seed", type=int, default=10_000, help="first evaluation seed")
+    ap.add_argument(
+        "--seed",
+        type=int,
+        default=TEST_SEED,
+        help="first evaluation seed (default: past train.py's model-selection missions)",
+    )
     ap.add_argument("--random", action="store_true", help="also evaluate a random masked policy")
     ap.add_argument("--random-only", action="store_true", help="only the random masked policy")
     ap.add_argument("--stochastic", action="store_true", help="sample instead of the mode")

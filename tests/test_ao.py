@@ -212,7 +212,7 @@ def test_command_line_writes_the_evaluation_outputs(tmp_path, capsys):
     assert "SEE" in capsys.readouterr().out
     rows = (out / "evaluation" / "evaluation.csv").read_text().splitlines()
     assert rows[0].startswith("policy,seed,see_bpj") and len(rows) == 2
-    assert rows[1].startswith("ao-straight-csi,10000,")
+    assert rows[1].startswith("ao-straight-csi,20000,")
     counters = json.loads((out / "counters.json").read_text())
     assert counters["acquisitions_per_mission"] == 5 * 40
     assert counters["restarts"] == 2 and counters["iterations"] == 2

@@ -61,6 +61,7 @@ from sagin.config import AOConfig, Config, ConfigError, load_config, to_dict
 from sagin.energy import propulsion_power_w
 from sagin.env.actions import random_masked_actions
 from sagin.env.swarm import EnvOptions, SlotPlan, SwarmEnv
+from sagin.evaluate import TEST_SEED
 from sagin.link import satellite_elevations_deg, serve_users
 from sagin.scenario import ABS, GBS, LEO0
 
@@ -339,9 +340,7 @@ class AOPolicy:
         cand[:, 0] = np.argmax(util, axis=1)
         return None if np.array_equal(cand, a) else cand
 
-    def _single_user_rates(
-        self, plan: SlotPlan, fading: channel.FastFading
-    ) -> NDArray[np.float64]:
+    def _single_user_rates(self, plan: SlotPlan, fading: channel.FastFading) -> NDArray[np.float64]:
         """(U, B) ergodic secrecy rate of each UAV served alone by each BS, with the power
         split ``P_b / |S_b + u|`` of the current served sets (SINR is linear in the power for a
         single user, so it is computed once at full power and scaled)."""
@@ -460,7 +459,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--seed", type=int, default=0, help="AO's own seed (ao.seed)")
     ap.add_argument("--episodes", type=int, default=5, help="missions (one per seed)")
-    ap.add_argument("--eval-seed", type=int, default=10_000, help="first mission seed")
+    ap.add_argument("--eval-seed", type=int, default=TEST_SEED, help="first mission seed")
     ap.add_argument("--out", default=None, help="run folder (default logs/<variant>__...)")
     ap.add_argument("--no-plots", action="store_true")
     args = ap.parse_args(argv)
@@ -513,7 +512,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def evaluate_ao(
-    cfg: Config, variant: AOVariant, episodes: int, first_seed: int = 10_000, progress: bool = False
+    cfg: Config,
+    variant: AOVariant,
+    episodes: int,
+    first_seed: int = TEST_SEED,
+    progress: bool = False,
 ) -> tuple[Any, dict[str, float]]:
     """Fly ``episodes`` missions with ``variant``; ``(EvalResult, mean counters per mission)``."""
     from sagin.evaluate import run_missions
