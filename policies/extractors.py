@@ -12,7 +12,23 @@ from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-__all__ = ["CentralCriticExtractor", "LocalExtractor"]
+__all__ = ["CentralCriticExtractor", "LocalExtractor", "global_state_layout"]
+
+
+def global_state_layout(
+    observation_space: spaces.Dict, num_agents: int, num_bs: int
+) -> tuple[int, int]:
+    """``(D_x, D_local)``: the per-agent state width in ``obs["global"]`` and the local width.
+
+    :raises ValueError: ``global`` is not ``num_agents`` states followed by ``num_bs`` loads.
+    """
+    d_global = int(observation_space["global"].shape[0])
+    d_local = int(observation_space["local"].shape[0])
+    if num_agents < 1 or (d_global - num_bs) % num_agents != 0:
+        raise ValueError(
+            f"global state of size {d_global} is not {num_agents} agents x D_x + {num_bs} loads"
+        )
+    return (d_global - num_bs) // num_agents, d_local
 
 
 class LocalExtractor(BaseFeaturesExtractor):
@@ -46,14 +62,8 @@ class CentralCriticExtractor(BaseFeaturesExtractor):
         encoder_dims: tuple[int, ...] = (128, 128),
         activation_fn: type[nn.Module] = nn.Tanh,
     ) -> None:
-        d_global = int(observation_space["global"].shape[0])
-        d_local = int(observation_space["local"].shape[0])
-        if num_agents < 1 or (d_global - num_bs) % num_agents != 0:
-            raise ValueError(
-                f"global state of size {d_global} is not {num_agents} agents x D_x + {num_bs} loads"
-            )
+        self.state_dim, d_local = global_state_layout(observation_space, num_agents, num_bs)
         self.num_agents, self.num_bs = num_agents, num_bs
-        self.state_dim = (d_global - num_bs) // num_agents
         layers: list[nn.Module] = []
         last = self.state_dim
         for width in encoder_dims:

@@ -27,7 +27,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from policies.extractors import LocalExtractor
+from policies.extractors import LocalExtractor, global_state_layout
 
 __all__ = [
     "HUGE_NEG",
@@ -167,14 +167,8 @@ class CentralQCritic(nn.Module):
         activation_fn: type[nn.Module],
     ) -> None:
         super().__init__()
-        d_global = int(observation_space["global"].shape[0])
-        d_local = int(observation_space["local"].shape[0])
-        if num_agents < 1 or (d_global - num_bs) % num_agents != 0:
-            raise ValueError(
-                f"global state of size {d_global} is not {num_agents} agents x D_x + {num_bs} loads"
-            )
+        self.state_dim, d_local = global_state_layout(observation_space, num_agents, num_bs)
         self.num_agents, self.num_bs = num_agents, num_bs
-        self.state_dim = (d_global - num_bs) // num_agents
         action_dim = int(sum(nvec))
         self.encoder, enc_dim = _mlp(self.state_dim + action_dim, encoder_dims, activation_fn)
         head, last = _mlp(enc_dim + d_local + action_dim + num_bs, net_arch, activation_fn)
