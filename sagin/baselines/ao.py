@@ -208,6 +208,7 @@ class AOPolicy:
         """Start a mission: fresh counters, randomness from ``(config.seed, seed)``."""
         self._rng = np.random.default_rng([self.config.seed, int(seed)])
         self.counters = AOCounters([], [], [], [], [])
+        self._mults = 0.0  # multiplications of the slot being decided
 
     def __call__(
         self, obs: dict[str, NDArray[np.float32]], masks: NDArray[np.bool_]

@@ -309,7 +309,7 @@ class SwarmEnv:
             info["episode"] = self._episode_info()
         return self._obs(), rewards, False, truncated, info
 
-    # ------------------------------------------------------------------ internals
+    # ------------------------------------------------------------------ for optimizers
 
     def preview(self, actions: NDArray[np.int64]) -> SlotPlan:
         """What :meth:`step` would execute for ``actions``, without committing anything.
@@ -333,6 +333,8 @@ class SwarmEnv:
         collision resolver: the goal direction where the heading is forced (fallback, NoTra),
         the goal itself in the last slot."""
         return self._proposed(np.asarray(headings, np.int64))[0]
+
+    # ------------------------------------------------------------------ internals
 
     def _proposed(
         self, headings: NDArray[np.int64]
