@@ -76,6 +76,9 @@ def _new_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
     if args.episodes is not None:
         overrides.append(f"train.episodes={args.episodes}")
     cfg = load_config(args.profile, args.config, overrides)
+    from sagin.evaluate import validation_seeds
+
+    validation_seeds(args.seed, cfg.train.episodes, args.eval_episodes)  # before any folder
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = Path(args.logdir) / f"{args.algo}__{args.profile}__s{args.seed}__{stamp}"
     if run_dir.exists():
@@ -106,6 +109,9 @@ def _resumed_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]
         cfg = from_dict(
             Config, {**to_dict(cfg), "train": {**to_dict(cfg.train), "episodes": args.episodes}}
         )
+    from sagin.evaluate import validation_seeds
+
+    validation_seeds(int(meta["seed"]), cfg.train.episodes, args.eval_episodes)
     return run_dir, cfg, meta
 
 
@@ -126,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     from sagin.ckm import load_or_build
     from sagin.env.swarm import SwarmEnv
     from sagin.env.vec import SwarmVecEnv
-    from sagin.evaluate import VALIDATION_SEED, model_policy, run_missions
+    from sagin.evaluate import model_policy, run_missions, validation_seeds
     from sagin.scenario import build_scenario
 
     torch.set_num_threads(max(1, args.torch_threads))
@@ -175,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
             device=args.device,
             tensorboard_log=tb,
         )
-    eval_seeds = list(range(VALIDATION_SEED, VALIDATION_SEED + args.eval_episodes))
+    eval_seeds = validation_seeds(int(meta["seed"]), tr.episodes, args.eval_episodes)
 
     def evaluate(m: Any) -> tuple[float, float]:
         return run_missions(eval_env, model_policy(m), eval_seeds).mean_ci

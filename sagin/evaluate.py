@@ -37,6 +37,7 @@ __all__ = [
     "random_policy",
     "resolve_run",
     "run_missions",
+    "validation_seeds",
     "write_results",
 ]
 
@@ -45,6 +46,28 @@ VALIDATION_SEED = 10_000
 TEST_SEED = 20_000
 """First mission seed of the final evaluations: distinct from the training missions and from
 the model-selection missions, so a reported SEE is not biased by the choice of the model."""
+
+
+
+def validation_seeds(train_seed: int, missions: int, count: int) -> list[int]:
+    """Seeds of ``train.py``'s model-selection missions, disjoint from its training missions.
+
+    Training flies missions ``train_seed .. train_seed + missions - 1`` (``SwarmVecEnv``);
+    selection uses ``VALIDATION_SEED ..`` or, where training reaches it, the seeds right after
+    training's.
+
+    :raises ConfigError: the training or selection missions would reach the test missions
+        (``TEST_SEED ..``), which must stay unseen.
+    """
+    first = max(VALIDATION_SEED, train_seed + missions)
+    if first + count > TEST_SEED:
+        raise ConfigError(
+            f"train.episodes: missions {train_seed}..{first + count - 1} (training and model "
+            f"selection) would reach the evaluation missions {TEST_SEED}+; train fewer missions "
+            "or use a smaller --seed"
+        )
+    return list(range(first, first + count))
+
 
 Policy = Callable[[dict[str, NDArray[np.float32]], NDArray[np.bool_]], NDArray[np.int64]]
 

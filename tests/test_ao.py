@@ -153,8 +153,8 @@ def test_multiplication_counts():
 def test_multiplications_order_of_the_variants(missions):
     per = {n: p.counters.summary()["multiplications_per_slot"] for n, (_, p, _) in missions.items()}
     assert all(v > 0 for v in per.values())
-    # Each restriction removes a block: none of the variants costs more than AO-Joint.
-    assert all(per[n] <= per["ao-joint-csi"] * 1.5 for n in per)
+    # Each restriction removes a block: no restricted variant costs more than AO-Joint.
+    assert all(per[n] < per["ao-joint-csi"] for n in per if n != "ao-joint-csi")
 
 
 def test_tight_capacity_is_respected_by_the_assignment():
@@ -227,3 +227,9 @@ def test_command_line_rejects_bad_input(tmp_path, capsys):
     assert main(["ao-joint-csi", "--episodes", "0", "--out", str(tmp_path)]) == 2
     with pytest.raises(SystemExit):
         main(["ao-nothing"])
+
+
+def test_ao_seed_is_given_once(tmp_path, capsys):
+    rc = main(["ao-joint-csi", "--seed", "3", "--set", "ao.seed=5", "--out", str(tmp_path)])
+    assert rc == 2
+    assert "ao.seed" in capsys.readouterr().err

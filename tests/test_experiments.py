@@ -208,7 +208,8 @@ def test_execute_run_redoes_an_unfinished_folder(tmp_path):
 
 @pytest.fixture
 def fake_ao(monkeypatch):
-    """``sagin.baselines.ao`` as its contract says it will be (until it lands)."""
+    """A stand-in for ``sagin.baselines.ao`` with its command-line contract and known SEE values,
+    so the aggregation test is fast and checks exact numbers (the real module: test_ao.py)."""
     module = types.ModuleType("sagin.baselines.ao")
 
     def main(argv: list[str]) -> int:
@@ -217,7 +218,7 @@ def fake_ao(monkeypatch):
         ap.add_argument("--profile")
         ap.add_argument("--seed", type=int)
         ap.add_argument("--episodes", type=int)
-        ap.add_argument("--eval-seed", type=int, default=10_000)
+        ap.add_argument("--eval-seed", type=int, default=20_000)
         ap.add_argument("--no-plots", action="store_true")
         ap.add_argument("--out")
         ap.add_argument("--set", action="append", default=[])

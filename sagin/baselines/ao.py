@@ -190,7 +190,7 @@ class AOPolicy:
         self._m = sc.config.ma.num_antennas
         self._k_dir = env.layout.num_headings
         self._g = env.layout.num_grid_points
-        self._offsets = np.concatenate([[0], np.cumsum(env.layout.nvec)[:-1]])
+        self._offsets = env.layout.offsets
         r = sc.config.channel.num_realizations
         k_u = len(sc.uav_ula_m)
         self._dims = np.array(
@@ -458,14 +458,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", default="paper", choices=["paper", "quick"])
     ap.add_argument("--config", default=None, help="YAML file overriding the profile")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    ap.add_argument("--seed", type=int, default=0, help="AO's own seed (ao.seed)")
+    ap.add_argument("--seed", type=int, default=None, help="AO's own seed (ao.seed; default 0)")
     ap.add_argument("--episodes", type=int, default=5, help="missions (one per seed)")
     ap.add_argument("--eval-seed", type=int, default=TEST_SEED, help="first mission seed")
     ap.add_argument("--out", default=None, help="run folder (default logs/<variant>__...)")
     ap.add_argument("--no-plots", action="store_true")
     args = ap.parse_args(argv)
     try:
-        cfg = load_config(args.profile, args.config, [*args.overrides, f"ao.seed={args.seed}"])
+        seed_set = [f"ao.seed={args.seed}"] if args.seed is not None else []
+        if seed_set and any(o.split("=", 1)[0].strip() == "ao.seed" for o in args.overrides):
+            raise ConfigError("ao.seed: given both by --seed and by --set; pass one")
+        cfg = load_config(args.profile, args.config, [*args.overrides, *seed_set])
         if args.episodes < 1:
             raise ConfigError(f"--episodes: must be >= 1, got {args.episodes}")
     except ConfigError as exc:
@@ -473,13 +476,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     variant = AO_VARIANTS[args.variant]
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    out = Path(args.out or f"logs/{args.variant}__{args.profile}__s{args.seed}__{stamp}")
+    out = Path(args.out or f"logs/{args.variant}__{args.profile}__s{cfg.ao.seed}__{stamp}")
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
     meta = {
         "algo": args.variant,
         "profile": args.profile,
-        "seed": args.seed,
+        "seed": cfg.ao.seed,
         "overrides": args.overrides,
         "config_file": args.config,
         "created": stamp,

@@ -115,6 +115,11 @@ class ActionLayout:
         )
 
     @property
+    def offsets(self) -> NDArray[np.int64]:
+        """Start of each dimension's segment in the flattened mask."""
+        return np.concatenate([[0], np.cumsum(self.nvec)[:-1]]).astype(np.int64)
+
+    @property
     def mask_width(self) -> int:
         """Length of the flattened mask, ``sum(nvec)``."""
         return int(self.nvec.sum())

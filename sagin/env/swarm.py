@@ -427,7 +427,6 @@ class SwarmEnv:
         )
         return SlotPlan(nxt, flown, links, ma_index, ma_pos, overrides, feats_next)
 
-
     def _visible(self, positions: NDArray[np.float64], slot: int) -> NDArray[np.bool_]:
         sc = self.scenario
         vis = np.ones((self.num_agents, sc.num_bs), bool)
@@ -486,7 +485,7 @@ class SwarmEnv:
         Resolution takes the allowed value nearest to the requested one: by angle for the
         heading, by index for the other dimensions.
         """
-        offsets = np.concatenate([[0], np.cumsum(self.layout.nvec)[:-1]])
+        offsets = self.layout.offsets
         allowed = self._masks[np.arange(len(a))[:, None], offsets[None] + a]
         if np.all(allowed):
             return a, 0

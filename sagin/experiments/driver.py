@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 import json
 import os
 import shutil
@@ -62,10 +61,6 @@ def default_root(name: str, profile: str) -> Path:
 def available(spec: RunSpec) -> str | None:
     """Why ``spec`` cannot run in this checkout, or None if it can."""
     if spec.kind == "ao":
-        try:
-            importlib.import_module("sagin.baselines.ao")
-        except ImportError as exc:
-            return f"sagin.baselines.ao cannot be imported ({exc})"
         return None
     from sagin.variants import VARIANTS
 

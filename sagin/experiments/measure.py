@@ -23,6 +23,7 @@ import numpy as np
 import yaml
 
 from sagin.config import Config, from_dict, load_config, to_dict
+from sagin.experiments.registry import COUNTER_SEED
 
 if TYPE_CHECKING:
     from torch import nn
@@ -81,7 +82,7 @@ def _training_env(variant_name: str, cfg: Config) -> Any:
     return variant, SwarmEnv(cfg, options)
 
 
-def measure_learned(run_dir: Path, mission_seed: int = 30_000) -> dict[str, Any]:
+def measure_learned(run_dir: Path, mission_seed: int = COUNTER_SEED) -> dict[str, Any]:
     """Counters of a trained run: one mission of its final model in its training env.
 
     :returns: the ``counters.json`` of the run: ``acquisitions_per_mission``,
@@ -140,7 +141,7 @@ def probe_counters(spec: RunSpec) -> tuple[str, dict[str, Any]]:
     cfg = load_config(spec.profile, overrides=list(spec.overrides))
     _, env = _training_env(spec.variant, cfg)
     rng = np.random.default_rng(spec.seed)
-    env.reset(seed=30_000 + spec.seed)
+    env.reset(seed=COUNTER_SEED + spec.seed)
     while True:
         a = random_masked_actions(env.action_masks(), env.layout.nvec, rng)
         _, _, _, truncated, info = env.step(a)

@@ -31,6 +31,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal, NamedTuple
 
+from sagin.evaluate import TEST_SEED
+
 __all__ = [
     "AO_VARIANTS",
     "EXPERIMENTS",
@@ -49,10 +51,11 @@ training); ``probe``: one random masked mission that only reads the CSI source's
 
 AO_VARIANTS = ("ao-joint-csi", "ao-fpa-csi", "ao-gn-csi", "ao-straight-csi")
 
-EVAL_SEED = 20_000
-"""First mission seed of the final evaluations: distinct from the training missions and from
-the missions ``train.py`` picks its best model on (10 000, 10 001, ...), so the reported SEE is
-not biased by that choice."""
+EVAL_SEED = TEST_SEED
+"""First mission seed of the final evaluations (:data:`sagin.evaluate.TEST_SEED`)."""
+COUNTER_SEED = 30_000
+"""First mission seed of the counter and timing missions (``complexity``, ``overhead``): apart
+from training, model selection and the final evaluations."""
 
 
 RELATIVE_COST = {"learned": 1.0, "ao": 0.5, "probe": 0.01, "maddpg-csi": 7.0}

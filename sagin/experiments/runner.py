@@ -200,7 +200,7 @@ def _execute(spec: RunSpec, run_dir: Path, staging: Path) -> dict[str, float]:
                 "--seed", str(spec.seed),
                 "--logdir", str(staging),
                 "--no-progress",
-                # Only the final checkpoint (latest.zip) is kept: runs are redone, not resumed.
+                # No periodic checkpoints: runs are redone, not resumed.
                 "--checkpoint-every", str(10**9),
                 *spec.train_args,
                 *_sets(spec.overrides),
@@ -208,6 +208,9 @@ def _execute(spec: RunSpec, run_dir: Path, staging: Path) -> dict[str, float]:
             "train.py",
         )  # fmt: skip
         (trained,) = [p for p in staging.iterdir() if p.is_dir()]
+        # MADDPG saves its replay buffer beside latest.zip at the end of training (2.2 GB on
+        # the paper profile); experiment runs are redone, never resumed, so it is not kept.
+        (trained / "checkpoints" / "latest_replay_buffer.pkl").unlink(missing_ok=True)
         os.replace(trained, run_dir)
         phases["train_s"] = time.perf_counter() - t
         t = time.perf_counter()
@@ -232,7 +235,7 @@ def _execute(spec: RunSpec, run_dir: Path, staging: Path) -> dict[str, float]:
         write_json_atomic(run_dir / "counters.json", measure_learned(run_dir))
         phases["measure_s"] = time.perf_counter() - t
     elif spec.kind == "ao":
-        from sagin.baselines import ao  # type: ignore[import-not-found, unused-ignore]
+        from sagin.baselines import ao
 
         out = staging / "run"
         _call(
