@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sagin import arrays
+from sagin import arrays, linalg
 from sagin.config import ChannelConfig
 from sagin.scenario import ABS, GBS, LEO0, Scenario
 from sagin.units import db_to_linear
@@ -36,15 +36,19 @@ from sagin.units import db_to_linear
 __all__ = [
     "A2GPaths",
     "FastFading",
+    "LowRankChannels",
     "PathGeometry",
     "a2g_channel",
     "a2g_channels",
     "a2g_channels_from_paths",
+    "a2g_factors",
+    "a2g_factors_from_paths",
     "a2g_path_geometry",
     "a2g_path_loss_db",
     "a2g_paths",
     "a2s_channel",
     "a2s_channels",
+    "a2s_factors",
     "a2s_gain",
     "a2s_path_loss_db",
     "draw_fast_fading",
@@ -202,6 +206,54 @@ def rician_fading(
     return np.sqrt(k / (k + 1.0)) + np.sqrt(1.0 / (k + 1.0)) * g
 
 
+class LowRankChannels(NamedTuple):
+    """Channels in their path (factored) form, ``H[r, u] = sum_l g[r,u,l] a_r[u,l] a_t[u,l]^H``.
+
+    Every channel of the model is a sum of ``L`` rank-one path terms (eq. H^A2G with its
+    ``L`` paths, eq. H^A2S with one): this is that sum before it is expanded. The steering
+    vectors do not change across fast-fading realizations, only the path gains do, so the link
+    layer can work in the ``L``-dimensional path domain (:func:`sagin.link.serve_users`)
+    instead of on the (M x K) matrices, with the same result to rounding.
+    """
+
+    rx: NDArray[np.complex128]
+    """(n, L, M) receive steering vectors ``a_r`` of each UAV's paths."""
+    gains: NDArray[np.complex128]
+    """(R, n, L) complex path gains (large scale, path phase and fast fading); ``R`` may be 1
+    (no fast fading, e.g. A2S)."""
+    tx: NDArray[np.complex128]
+    """(n, L, K) transmit steering vectors ``a_t`` of each UAV's paths."""
+
+    @property
+    def num_realizations(self) -> int:
+        """R (1 broadcasts over realizations)."""
+        return self.gains.shape[0]
+
+    def dense(self) -> NDArray[np.complex128]:
+        """(R, n, M, K) channel matrices."""
+        return np.einsum("rnl,nlm,nlk->rnmk", self.gains, self.rx, np.conj(self.tx))
+
+    def compressed(self) -> NDArray[np.complex128]:
+        """(R, n, M, q) matrices ``E`` with ``H = E Q^H``, ``Q`` (K x q) orthonormal, ``q <= L``.
+
+        ``E = A_r diag(g) R^H`` from the thin QR ``A_t = Q R`` of each UAV's transmit steering
+        matrix (which fading does not change). ``E`` has ``H``'s left singular vectors and
+        singular values at a fraction of the size (q = 3 instead of K = 16 for A2G, 1 for A2S).
+        """
+        r = np.linalg.qr(np.swapaxes(self.tx, -1, -2), mode="r")  # (n, q, L)
+        x = self.gains[..., :, None] * np.conj(np.swapaxes(r, -1, -2))  # (R, n, L, q)
+        # E = sum over the L paths of a_r,l x_l (a broadcast matmul would leave BLAS)
+        e = self.rx[:, 0, :, None] * x[:, :, 0, None, :]
+        for p in range(1, self.rx.shape[1]):
+            e += self.rx[:, p, :, None] * x[:, :, p, None, :]
+        return e  # (R, n, M, q)
+
+    def take(self, index: ArrayLike) -> LowRankChannels:
+        """The channels of the UAVs ``index`` (along the ``n`` axis)."""
+        i = np.asarray(index)
+        return LowRankChannels(self.rx[i], self.gains[:, i], self.tx[i])
+
+
 def a2g_channel(
     beta: ArrayLike, path_gains: ArrayLike, a_r: ArrayLike, a_t: ArrayLike
 ) -> NDArray[np.complex128]:
@@ -234,14 +286,29 @@ def a2s_channel(
     :param uav_elements_m: (K_u, 3) UAV ULA element offsets [m].
     :return: (U, K_u, K_s) complex128.
     """
+    f = _a2s_factors(
+        sat_position_m, sat_elements_m, uav_positions_m, uav_elements_m, wavelength_m, eta_los_db
+    )
+    return f.dense()[0]
+
+
+def _a2s_factors(
+    sat_position_m: ArrayLike,
+    sat_elements_m: ArrayLike,
+    uav_positions_m: ArrayLike,
+    uav_elements_m: ArrayLike,
+    wavelength_m: float,
+    eta_los_db: float,
+) -> LowRankChannels:
+    """:func:`a2s_channel` as one path: gains (1, U, 1), a_u (U, 1, K_u), a_s (U, 1, K_s)."""
     diff = np.asarray(uav_positions_m, np.float64) - np.asarray(sat_position_m, np.float64)
     d = np.linalg.norm(diff, axis=-1)
     u = diff / d[..., None]
     beta = large_scale_gain(a2s_path_loss_db(d, wavelength_m, eta_los_db))
     a_s = arrays.steering_vector(u, sat_elements_m, wavelength_m)  # (U, K_s)
     a_u = arrays.steering_vector(u, uav_elements_m, wavelength_m)  # (U, K_u)
-    phase = np.exp(-2j * np.pi * d / wavelength_m)
-    return (np.sqrt(beta) * phase)[:, None, None] * a_u[:, :, None] * np.conj(a_s)[:, None, :]
+    gain = np.sqrt(beta) * np.exp(-2j * np.pi * d / wavelength_m)
+    return LowRankChannels(a_u[:, None, :], gain[None, :, None], a_s[:, None, :])
 
 
 # --------------------------------------------------------------------------------------
@@ -339,9 +406,24 @@ def a2g_channels_from_paths(
     :param fading: (R, n, L) fast-fading factors.
     :return: (R, n, M, K) complex128.
     """
+    factors = a2g_factors_from_paths(paths, ma_positions_m, tx_elements_m, wavelength_m, fading)
+    return factors.dense()
+
+
+def a2g_factors_from_paths(
+    paths: A2GPaths,
+    ma_positions_m: ArrayLike,
+    tx_elements_m: ArrayLike,
+    wavelength_m: float,
+    fading: ArrayLike,
+) -> LowRankChannels:
+    """:func:`a2g_channels_from_paths` in path form (eq. H^A2G before the sum over paths).
+
+    :return: a_r (n, L, M), gains ``alpha_l`` (R, n, L), a_t (n, L, K).
+    """
     a_r, a_t = _steering_from_paths(paths, ma_positions_m, tx_elements_m, wavelength_m)
     static = np.sqrt(paths.power) * np.exp(-2j * np.pi / wavelength_m * paths.phase_length_m)
-    return a2g_channel(1.0, static * np.asarray(fading), a_r, a_t)
+    return LowRankChannels(a_r, static * np.asarray(fading), a_t)
 
 
 def static_channel_gain(
@@ -358,9 +440,11 @@ def static_channel_gain(
     """
     a_r, a_t = _steering_from_paths(paths, ma_positions_m, tx_elements_m, wavelength_m)
     static = np.sqrt(paths.power) * np.exp(-2j * np.pi / wavelength_m * paths.phase_length_m)
-    h = a2g_channel(1.0, static[:, None, :], a_r, a_t[:, None])  # (n, S, M, K)
-    gram = h @ np.conj(np.swapaxes(h, -1, -2))  # (n, S, M, M)
-    return np.linalg.eigvalsh(gram)[..., -1]
+    # Path form (LowRankChannels.compressed): H = A_r diag(alpha) R^H Q^H with A_t = Q R, so
+    # sigma_max(H) = sigma_max(A_r diag(alpha) R^H), an (M x L) matrix per candidate.
+    r = np.linalg.qr(np.swapaxes(a_t, -1, -2), mode="r")  # (n, q, L)
+    e = np.einsum("nslm,nl,njl->nsmj", a_r, static, np.conj(r))  # (n, S, M, q)
+    return linalg.largest_singular_values_squared(e)
 
 
 def a2g_channels(
@@ -377,8 +461,19 @@ def a2g_channels(
     :param fading: (R, n, L) fast-fading factors of those UAVs for this BS.
     :return: (R, n, M, K_b) complex128.
     """
+    return a2g_factors(scenario, bs, uav_positions_m, ma_positions_m, fading).dense()
+
+
+def a2g_factors(
+    scenario: Scenario,
+    bs: int,
+    uav_positions_m: ArrayLike,
+    ma_positions_m: ArrayLike,
+    fading: ArrayLike,
+) -> LowRankChannels:
+    """:func:`a2g_channels` in path form (:class:`LowRankChannels`)."""
     paths = a2g_paths(scenario, bs, uav_positions_m)
-    return a2g_channels_from_paths(
+    return a2g_factors_from_paths(
         paths, ma_positions_m, scenario.a2g_elements_m[bs], float(scenario.wavelength_m[bs]), fading
     )
 
@@ -424,6 +519,13 @@ def a2s_channels(
     :param uav_positions_m: (n, 2) horizontal UAV positions [m].
     :return: (1, n, K_u, K_s) complex128; the leading 1 broadcasts over realizations.
     """
+    return a2s_factors(scenario, bs, slot, uav_positions_m).dense()
+
+
+def a2s_factors(
+    scenario: Scenario, bs: int, slot: int, uav_positions_m: ArrayLike
+) -> LowRankChannels:
+    """:func:`a2s_channels` in path form: one path, gains (1, n, 1)."""
     s = bs - LEO0
     if not 0 <= s < scenario.sat_positions_m.shape[0]:
         raise ValueError(
@@ -433,7 +535,7 @@ def a2s_channels(
         raise ValueError(
             f"slot={slot} outside the mission (0..{scenario.sat_positions_m.shape[1] - 1})"
         )
-    h = a2s_channel(
+    return _a2s_factors(
         scenario.sat_positions_m[s, slot],
         scenario.sat_elements_m[s, slot],
         scenario.uav_positions_3d(np.asarray(uav_positions_m)),
@@ -441,4 +543,3 @@ def a2s_channels(
         float(scenario.wavelength_m[bs]),
         scenario.config.channel.eta_los_db,
     )
-    return h[None]

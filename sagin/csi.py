@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sagin import channel, link
-from sagin.channel import A2GPaths, FastFading
+from sagin.channel import A2GPaths, FastFading, LowRankChannels
 from sagin.ckm import ChannelKnowledgeMap
 from sagin.scenario import ABS, GBS, LEO0, Scenario
 
@@ -76,12 +76,12 @@ class CSISource(ABC):
         """Sum of the per-agent counters."""
         return int(self.acquisitions.sum())
 
-    def a2g_channels(
+    def a2g_factors(
         self, bs: int, uav_positions_m: ArrayLike, ma_positions_m: ArrayLike, fading: ArrayLike
-    ) -> NDArray[np.complex128]:
-        """(R, n, M, K) A2G channels; see :func:`sagin.channel.a2g_channels`."""
+    ) -> LowRankChannels:
+        """A2G channels in path form; see :func:`sagin.channel.a2g_factors`."""
         sc = self.scenario
-        return channel.a2g_channels_from_paths(
+        return channel.a2g_factors_from_paths(
             self.a2g_paths(bs, uav_positions_m),
             ma_positions_m,
             sc.a2g_elements_m[bs],
@@ -89,11 +89,21 @@ class CSISource(ABC):
             fading,
         )
 
+    def a2g_channels(
+        self, bs: int, uav_positions_m: ArrayLike, ma_positions_m: ArrayLike, fading: ArrayLike
+    ) -> NDArray[np.complex128]:
+        """(R, n, M, K) A2G channels; see :func:`sagin.channel.a2g_channels`."""
+        return self.a2g_factors(bs, uav_positions_m, ma_positions_m, fading).dense()
+
+    def a2s_factors(self, bs: int, slot: int, uav_positions_m: ArrayLike) -> LowRankChannels:
+        """A2S channels in path form (one path) from the ephemerides (geometry only)."""
+        return channel.a2s_factors(self.scenario, bs, slot, uav_positions_m)
+
     def a2s_channels(
         self, bs: int, slot: int, uav_positions_m: ArrayLike
     ) -> NDArray[np.complex128]:
         """(1, n, K_u, K_s) A2S channels from the ephemerides (geometry only)."""
-        return channel.a2s_channels(self.scenario, bs, slot, uav_positions_m)
+        return self.a2s_factors(bs, slot, uav_positions_m).dense()
 
     def eve_channel(self, fading: ArrayLike) -> NDArray[np.complex128]:
         """(R, K) GBS -> Eve channel, known to the GBS (Sec. II-C)."""

@@ -25,8 +25,8 @@ from typing import NamedTuple, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sagin import channel
-from sagin.channel import FastFading
+from sagin import channel, linalg
+from sagin.channel import FastFading, LowRankChannels
 from sagin.config import LinkConfig
 from sagin.scenario import ABS, GBS, LEO0, Scenario
 
@@ -52,80 +52,45 @@ __all__ = [
 class ChannelSource(Protocol):
     """Anything that supplies channels to the link layer (see :mod:`sagin.csi`)."""
 
-    def a2g_channels(
+    def a2g_factors(
         self, bs: int, uav_positions_m: ArrayLike, ma_positions_m: ArrayLike, fading: ArrayLike
-    ) -> NDArray[np.complex128]: ...
+    ) -> LowRankChannels: ...
 
-    def a2s_channels(
-        self, bs: int, slot: int, uav_positions_m: ArrayLike
-    ) -> NDArray[np.complex128]: ...
+    def a2s_factors(self, bs: int, slot: int, uav_positions_m: ArrayLike) -> LowRankChannels: ...
 
     def eve_channel(self, fading: ArrayLike) -> NDArray[np.complex128]: ...
 
 
-def _dominant_eigenvectors(g: NDArray[np.complex128]) -> NDArray[np.complex128]:
-    """Unit eigenvector of the largest eigenvalue of each (P, d, d) Hermitian PSD matrix.
-
-    Small matrices (the 4 x 4 A2G Grams): repeated squaring, ``G^(2^7)`` with traces
-    normalized, whose largest column is the dominant direction up to ``(l2/l1)^128``. Large ones
-    (the 64 x 64 A2S Grams, rank 1): power iteration from the largest column, exact at once for
-    rank 1. Entries whose residual ``||G v - (v^H G v) v||`` is not below 1e-10 of ``l1`` (near
-    degenerate eigenvalues) are finished by ``numpy.linalg.eigh``; both paths are several times
-    cheaper than a batched ``eigh``.
-    """
-    p, d = g.shape[0], g.shape[-1]
-    rows = np.arange(p)
-    if d < 16:
-        a = g / np.maximum(np.einsum("pii->p", g).real, 1e-300)[:, None, None]
-        for _ in range(7):  # G^128
-            a = a @ a
-            a /= np.maximum(np.einsum("pii->p", a).real, 1e-300)[:, None, None]
-        v = a[rows, :, np.argmax(np.linalg.norm(a, axis=-2), axis=-1)]
-    else:
-        v = g[rows, :, np.argmax(np.linalg.norm(g, axis=-2), axis=-1)]
-        for _ in range(3):
-            v = v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
-            v = np.einsum("pij,pj->pi", g, v)
-    v = v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
-    gv = np.einsum("pij,pj->pi", g, v)
-    lam = np.sum(np.conj(v) * gv, axis=-1, keepdims=True)
-    residual = np.linalg.norm(gv - lam * v, axis=-1)
-    bad = ~(residual <= 1e-10 * np.maximum(np.abs(lam[:, 0]), 1e-300))
-    if bad.any():
-        v[bad] = np.linalg.eigh(g[bad])[1][..., :, -1]
-    return v
-
-
-def dominant_left_singular_vectors(h: ArrayLike) -> NDArray[np.complex128]:
+def dominant_left_singular_vectors(h: ArrayLike | LowRankChannels) -> NDArray[np.complex128]:
     """Unit dominant left singular vector ``v0`` of each channel matrix.
 
     The dominant eigenvector of the smaller Gram matrix (``H H^H`` or ``H^H H``), computed by
-    :func:`_dominant_eigenvectors` (exact to ~1e-10, ``eigh`` where eigenvalues are close).
+    :func:`sagin.linalg.dominant_eigenvectors` (exact to ~1e-10, ``eigh`` where eigenvalues
+    are close). Channels in path form are first compressed to ``E`` (M x L, same left
+    singular vectors; :meth:`~sagin.channel.LowRankChannels.compressed`), which puts the A2G
+    problems in closed form (L = 3) and the A2S ones at L = 1.
 
-    :param h: (..., M, K) channels.
+    :param h: (..., M, K) channels, or a :class:`~sagin.channel.LowRankChannels` (R, n).
     :return: (..., M) complex128 with ``||v0|| = 1``; ``|v0^H H|`` equals the largest
         singular value.
     """
-    # Contiguous operands keep numpy's matmul on BLAS (a broadcast or transposed operand
-    # drops complex128 matmul to a slow generic loop: 185 ms instead of 0.5 ms for 8 x 64 x 64).
-    h = np.ascontiguousarray(h)
-    m, k = h.shape[-2:]
-    left = m <= k
-    hh = np.ascontiguousarray(np.conj(np.swapaxes(h, -1, -2)))
-    g = h @ hh if left else hh @ h  # (..., d, d) Hermitian PSD
-    batch, d = g.shape[:-2], g.shape[-1]
-    v = _dominant_eigenvectors(g.reshape(-1, d, d)).reshape((*batch, d))
-    if left:
-        return v
-    u = np.einsum("...mk,...k->...m", h, v)
-    return u / np.linalg.norm(u, axis=-1, keepdims=True)
+    if isinstance(h, LowRankChannels):
+        return linalg.dominant_left_singular_vectors(h.compressed())
+    return linalg.dominant_left_singular_vectors(h)
 
 
-def effective_channels(h: ArrayLike, v: ArrayLike) -> NDArray[np.complex128]:
+def effective_channels(h: ArrayLike | LowRankChannels, v: ArrayLike) -> NDArray[np.complex128]:
     """Effective (combined) channel rows ``v^H H``.
 
-    :param h: (..., M, K); :param v: (..., M). :return: (..., K) complex128.
+    :param h: (..., M, K), or a :class:`~sagin.channel.LowRankChannels` (R, n) with ``v``
+        (R, n, M). :param v: (..., M). :return: (..., K) complex128.
     """
+    if isinstance(h, LowRankChannels):
+        # v^H A_r diag(g) A_t^H: the path coefficients first (L per UAV), then the K elements
+        # (matmul, on BLAS, where einsum would not be).
+        v = np.asarray(v)[..., None, :]  # (R, n, 1, M)
+        c = (np.conj(v) @ np.swapaxes(h.rx, -1, -2)) * h.gains[..., None, :]  # (R, n, 1, L)
+        return (c @ np.conj(h.tx))[..., 0, :]
     return np.einsum("...m,...mk->...k", np.conj(np.asarray(v)), np.asarray(h))
 
 
@@ -154,11 +119,23 @@ def rzf_precoders(
     return w / np.linalg.norm(w, axis=-2, keepdims=True)
 
 
-def beamformed_channels(h: ArrayLike, w: ArrayLike) -> NDArray[np.complex128]:
+def beamformed_channels(h: ArrayLike | LowRankChannels, w: ArrayLike) -> NDArray[np.complex128]:
     """``T[u, :, k] = H_u w_k``: every served UAV's view of every precoder.
 
-    :param h: (..., n, M, K); :param w: (..., K, n). :return: (..., n, M, n) complex128.
+    :param h: (..., n, M, K), or a :class:`~sagin.channel.LowRankChannels` (R, n) with ``w``
+        (R, K, n). :param w: (..., K, n). :return: (..., n, M, n) complex128.
     """
+    if isinstance(h, LowRankChannels):
+        # A_r diag(g) (A_t^H w_k): each precoder projected on the L departure directions.
+        n, paths, k = h.tx.shape
+        w = np.asarray(w)
+        x = (np.conj(h.tx).reshape(n * paths, k) @ w).reshape(w.shape[0], n, paths, w.shape[-1])
+        x = x * h.gains[..., None]  # (R, n, L, n)
+        # sum over the L paths of a_r,l x_l^T (a broadcast matmul would leave BLAS)
+        t = h.rx[:, 0, :, None] * x[:, :, 0, None, :]
+        for p in range(1, paths):
+            t += h.rx[:, p, :, None] * x[:, :, p, None, :]
+        return t  # (R, n, M, n)
     return np.asarray(h) @ np.asarray(w)[..., None, :, :]
 
 
@@ -242,7 +219,8 @@ def eve_sinr(
     :param g_eve: (..., K) row channel to Eve. :param w: (..., K, n).
     :return: (..., n) float64.
     """
-    rx = np.abs(np.einsum("...k,...kn->...n", np.asarray(g_eve), np.asarray(w))) ** 2
+    y = (np.asarray(g_eve)[..., None, :] @ np.asarray(w))[..., 0, :]  # g_e w_n (matmul: BLAS)
+    rx = y.real**2 + y.imag**2
     rx = rx * np.asarray(power_w, dtype=np.float64)
     return rx / (rx.sum(-1, keepdims=True) - rx + noise_w)
 
@@ -269,7 +247,7 @@ class BSLinkResult(NamedTuple):
 
 
 def serve_users(
-    h: ArrayLike,
+    h: ArrayLike | LowRankChannels,
     total_power_w: float,
     noise_w: float,
     link: LinkConfig,
@@ -278,11 +256,16 @@ def serve_users(
 ) -> BSLinkResult:
     """Precoding, combining and rates of one BS serving ``n`` UAVs with equal power split.
 
-    :param h: (R, n, M, K) channels of the served UAVs (R may be 1 and broadcasts).
+    :param h: (R, n, M, K) channels of the served UAVs (R may be 1 and broadcasts), or the
+        same channels in path form (:class:`~sagin.channel.LowRankChannels`; the same result
+        to rounding, several times faster).
     :param g_eve: (R, K) row channel to Eve, or None if the link has no eavesdropper.
     """
-    h = np.ascontiguousarray(h)  # see dominant_left_singular_vectors
-    n = h.shape[-3]
+    if isinstance(h, LowRankChannels):
+        n = h.rx.shape[0]
+    else:
+        h = np.ascontiguousarray(h)  # see sagin.linalg.dominant_left_singular_vectors
+        n = h.shape[-3]
     power = np.full(n, total_power_w / n)
     v0 = dominant_left_singular_vectors(h)
     w = rzf_precoders(effective_channels(h, v0), noise_w, total_power_w, link.rzf_regularization)
@@ -369,19 +352,20 @@ def slot_secrecy_rates(
                 f"{scenario.names[b]} serves {served.size} UAVs, over its capacity "
                 f"{scenario.capacity[b]} (eq. association_capacity)"
             )
+        # Channels in path form: serve_users works on the L paths, not the M x K matrices.
         if b in (GBS, ABS):
             f = fading.uav[b][:, served]
             if source is None:
-                h = channel.a2g_channels(scenario, b, pos[served], ma[served], f)
+                h = channel.a2g_factors(scenario, b, pos[served], ma[served], f)
             else:
-                h = source.a2g_channels(b, pos[served], ma[served], f)
+                h = source.a2g_factors(b, pos[served], ma[served], f)
         else:
             if elev is None:
                 elev = satellite_elevations_deg(scenario, slot, pos)
             src = (
-                source.a2s_channels
+                source.a2s_factors
                 if source is not None
-                else partial(channel.a2s_channels, scenario)
+                else partial(channel.a2s_factors, scenario)
             )
             h = src(b, slot, pos[served])
         g_eve = None

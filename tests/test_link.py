@@ -388,3 +388,75 @@ def test_satellite_below_the_horizon_gives_no_rate(scenario_sat_below_horizon):
 def test_satellite_below_the_horizon_reports_no_sinr(scenario_sat_below_horizon):
     _, out = _below_horizon_slot(scenario_sat_below_horizon)
     np.testing.assert_array_equal(out.sinr[:, 0], 0.0)
+
+
+# --------------------------------------------------------------------------------------
+# Path form (LowRankChannels) against the expanded matrices
+# --------------------------------------------------------------------------------------
+
+
+def _low_rank(rng, r, n, paths, m, k, scale=3e-5):
+    """Random channels in path form: unit-modulus steering vectors, CN path gains."""
+    rx = np.exp(2j * np.pi * rng.uniform(size=(n, paths, m)))
+    tx = np.exp(2j * np.pi * rng.uniform(size=(n, paths, k)))
+    return channel.LowRankChannels(rx, _cn(rng, r, n, paths) * scale, tx)
+
+
+@pytest.mark.parametrize(
+    ("r", "n", "paths", "m", "k"),
+    [(5, 4, 3, 4, 16), (1, 3, 1, 64, 64), (4, 1, 3, 4, 16), (3, 5, 2, 4, 8), (2, 3, 5, 4, 16),
+     (3, 2, 3, 1, 16), (2, 2, 4, 3, 2)],
+)
+@pytest.mark.parametrize("combining", ["mmse", "svd"])
+def test_serve_users_path_form_equals_matrices(rng, r, n, paths, m, k, combining):
+    """serve_users on the factors = serve_users on H = sum_l g_l a_r,l a_t,l^H, for every
+    shape branch (L < M, L > M, rank one, one user, K < L), with and without Eve. (More users
+    than transmit elements would make the RZF inverse too ill-conditioned to compare.)"""
+    ch = _low_rank(rng, r, n, paths, m, k)
+    h = ch.dense()
+    assert h.shape == (r, n, m, k)
+    cfg = LinkConfig(combining=combining, rzf_regularization="mmse")
+    g_eve = _cn(rng, r, k) * 1e-5
+    for eve in (None, g_eve):
+        kw = {} if eve is None else {"g_eve": eve, "eve_noise_w": 3e-14}
+        ref = link.serve_users(h, 40.0, 2e-14, cfg, **kw)
+        got = link.serve_users(ch, 40.0, 2e-14, cfg, **kw)
+        np.testing.assert_allclose(got.sinr, ref.sinr, rtol=1e-8)
+        np.testing.assert_allclose(got.rate, ref.rate, rtol=1e-8, atol=1e-12)
+        if eve is not None:
+            np.testing.assert_allclose(got.eve_sinr, ref.eve_sinr, rtol=1e-8)
+
+
+def test_path_form_pieces(rng):
+    """compressed() keeps H's singular values; v0, v0^H H and H W agree with the matrices."""
+    ch = _low_rank(rng, 4, 3, 3, 4, 16)
+    h = ch.dense()
+    e = ch.compressed()
+    assert e.shape == (4, 3, 4, 3)
+    np.testing.assert_allclose(np.linalg.svd(e, compute_uv=False),
+                               np.linalg.svd(h, compute_uv=False)[..., :3], rtol=1e-10)
+    v0 = link.dominant_left_singular_vectors(ch)
+    s_max = np.linalg.svd(h, compute_uv=False)[..., 0]
+    np.testing.assert_allclose(np.linalg.norm(link.effective_channels(h, v0), axis=-1), s_max,
+                               rtol=1e-10)
+    np.testing.assert_allclose(link.effective_channels(ch, v0), link.effective_channels(h, v0),
+                               rtol=1e-10)
+    w = link.rzf_precoders(link.effective_channels(h, v0), 2e-14, 40.0)
+    np.testing.assert_allclose(link.beamformed_channels(ch, w), link.beamformed_channels(h, w),
+                               rtol=1e-10, atol=1e-20)
+    sub = ch.take([2, 0])
+    np.testing.assert_allclose(sub.dense(), h[:, [2, 0]])
+
+
+def test_scenario_channels_path_form_equal_matrices(scenario, rng):
+    """a2g_factors / a2s_factors expand to a2g_channels / a2s_channels."""
+    xy = rng.uniform(0.0, 500.0, (3, 2))
+    f = channel.rician_fading(rng, (2, 3, scenario.config.channel.num_paths), 10.0)
+    for bs in (GBS, ABS):
+        np.testing.assert_allclose(
+            channel.a2g_factors(scenario, bs, xy, _ma(scenario, 3), f).dense(),
+            channel.a2g_channels(scenario, bs, xy, _ma(scenario, 3), f),
+        )
+    s = channel.a2s_factors(scenario, LEO0, 0, xy)
+    assert s.rx.shape[1] == 1 and s.num_realizations == 1
+    np.testing.assert_allclose(s.dense(), channel.a2s_channels(scenario, LEO0, 0, xy))
