@@ -2,7 +2,9 @@
 
 Evaluates all U UAVs' secrecy rates for one slot at N_ff realizations both ways on the same
 fast fading, checks that they agree, and prints the speed ratio measured in this run.
-Target: the vectorized path is >= 20x faster.
+Target: the vectorized path is >= 20x faster. Also prints, in the same run, what the path
+form of the channels (``LowRankChannels``, the hot path) gains over serving the expanded
+(M x K) matrices with the same code.
 
     python benchmarks/bench_link.py [--uavs 20] [--realizations 100] [--repeats 5]
 """
@@ -16,6 +18,7 @@ import numpy as np
 
 from sagin.channel import draw_fast_fading
 from sagin.config import load_config
+from sagin.csi import PerfectCSI
 from sagin.link import slot_secrecy_rates
 from sagin.reference import slot_secrecy_rates_loop
 from sagin.scenario import build_scenario
@@ -74,6 +77,25 @@ def main() -> None:
     print(f"vectorized: {t_vec * 1e3:8.2f} ms/slot (best of {args.repeats})")
     print(f"per-UAV loop: {t_loop * 1e3:8.2f} ms/slot")
     print(f"speed-up: {ratio:.1f}x (target >= 20x): {'PASS' if ratio >= 20 else 'FAIL'}")
+
+    expanded = _ExpandedCSI(sc)
+    dense = slot_secrecy_rates(sc, pos, links, ma, 0, fading, source=expanded).rate
+    err_d = float(np.max(np.abs(vec - dense)))
+    t_dense = _best_time(
+        lambda: slot_secrecy_rates(sc, pos, links, ma, 0, fading, source=expanded), args.repeats
+    )
+    print(f"expanded (M x K) matrices: {t_dense * 1e3:8.2f} ms/slot, max |path - expanded| = "
+          f"{err_d:.2e}; path form {t_dense / t_vec:.1f}x faster")
+
+
+class _ExpandedCSI(PerfectCSI):
+    """The true channel handed to the link layer as expanded (R, n, M, K) matrices."""
+
+    def a2g_factors(self, bs, uav_positions_m, ma_positions_m, fading):  # type: ignore[override]
+        return super().a2g_factors(bs, uav_positions_m, ma_positions_m, fading).dense()
+
+    def a2s_factors(self, bs, slot, uav_positions_m):  # type: ignore[override]
+        return super().a2s_factors(bs, slot, uav_positions_m).dense()
 
 
 if __name__ == "__main__":

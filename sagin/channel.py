@@ -443,7 +443,10 @@ def static_channel_gain(
     # Path form (LowRankChannels.compressed): H = A_r diag(alpha) R^H Q^H with A_t = Q R, so
     # sigma_max(H) = sigma_max(A_r diag(alpha) R^H), an (M x L) matrix per candidate.
     r = np.linalg.qr(np.swapaxes(a_t, -1, -2), mode="r")  # (n, q, L)
-    e = np.einsum("nslm,nl,njl->nsmj", a_r, static, np.conj(r))  # (n, S, M, q)
+    x = static[:, :, None] * np.conj(np.swapaxes(r, -1, -2))  # (n, L, q)
+    e = a_r[:, :, 0, :, None] * x[:, None, 0, None, :]  # sum over paths: (n, S, M, q)
+    for p in range(1, x.shape[1]):
+        e += a_r[:, :, p, :, None] * x[:, None, p, None, :]
     return linalg.largest_singular_values_squared(e)
 
 

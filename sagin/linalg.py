@@ -185,7 +185,7 @@ def dominant_left_singular_vectors(h: ArrayLike) -> NDArray[np.complex128]:
     v = dominant_eigenvectors(g)
     if left:
         return v
-    u = np.einsum("...mk,...k->...m", h, v)
+    u = (h @ v[..., None])[..., 0]
     return u / np.linalg.norm(u, axis=-1, keepdims=True)
 
 
