@@ -47,6 +47,7 @@ class CSISource(ABC):
         self.scenario = scenario
         self.acquisitions = np.zeros(scenario.num_uavs, dtype=np.int64)
         """(U,) CSI acquisitions per agent since the last :meth:`reset_counters`."""
+        self._paths_memo: dict[int, tuple[bytes, A2GPaths]] = {}
 
     # -- what differs between sources ------------------------------------------------------
 
@@ -55,6 +56,23 @@ class CSISource(ABC):
         """Path parameters of A2G BS ``bs`` at (n, 2) UAV positions."""
 
     # -- shared ----------------------------------------------------------------------------
+
+    def paths(self, bs: int, uav_positions_m: ArrayLike) -> A2GPaths:
+        """:meth:`a2g_paths`, remembered for the last positions asked about per BS.
+
+        A slot asks twice at the same positions (the observation's candidate gains and the
+        link layer's rates); the paths are a deterministic function of the positions, so the
+        second answer is the first. The key is the positions' bytes (a copy), so a caller that
+        changes its array in place gets fresh paths; callers must not modify the result.
+        """
+        pos = np.ascontiguousarray(uav_positions_m, dtype=np.float64)
+        key = pos.shape.__repr__().encode() + pos.tobytes()
+        hit = self._paths_memo.get(bs)
+        if hit is not None and hit[0] == key:
+            return hit[1]
+        out = self.a2g_paths(bs, pos)
+        self._paths_memo[bs] = (key, out)
+        return out
 
     def acquire(self, agents: ArrayLike | None = None, count: int = 1) -> None:
         """Record ``count`` acquisitions for each of ``agents`` (all UAVs if None)."""
@@ -82,7 +100,7 @@ class CSISource(ABC):
         """A2G channels in path form; see :func:`sagin.channel.a2g_factors`."""
         sc = self.scenario
         return channel.a2g_factors_from_paths(
-            self.a2g_paths(bs, uav_positions_m),
+            self.paths(bs, uav_positions_m),
             ma_positions_m,
             sc.a2g_elements_m[bs],
             float(sc.wavelength_m[bs]),
@@ -152,7 +170,7 @@ class CSISource(ABC):
         out = np.empty((u, sc.num_bs, s))
         for bs in (GBS, ABS):
             out[:, bs] = channel.static_channel_gain(
-                self.a2g_paths(bs, pos), cand, sc.a2g_elements_m[bs], float(sc.wavelength_m[bs])
+                self.paths(bs, pos), cand, sc.a2g_elements_m[bs], float(sc.wavelength_m[bs])
             )
         elev = link.satellite_elevations_deg(sc, slot, pos)  # (S_sat, U)
         for b in range(LEO0, sc.num_bs):

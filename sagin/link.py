@@ -354,11 +354,12 @@ def slot_secrecy_rates(
             )
         # Channels in path form: serve_users works on the L paths, not the M x K matrices.
         if b in (GBS, ABS):
-            f = fading.uav[b][:, served]
+            # The whole swarm's paths, then the served UAVs': a CSI source asked at the same
+            # positions in the same slot (candidate gains) answers from its memo.
             if source is None:
-                h = channel.a2g_factors(scenario, b, pos[served], ma[served], f)
+                h = channel.a2g_factors(scenario, b, pos, ma, fading.uav[b]).take(served)
             else:
-                h = source.a2g_factors(b, pos[served], ma[served], f)
+                h = source.a2g_factors(b, pos, ma, fading.uav[b]).take(served)
         else:
             if elev is None:
                 elev = satellite_elevations_deg(scenario, slot, pos)

@@ -302,3 +302,18 @@ def test_ckm_csi_paths_come_from_the_map(scenario, exact_map, rng):
             np.testing.assert_array_equal(a, b)
     with pytest.raises(CKMError, match="outside the mapped area"):
         csi.a2g_paths(GBS, [[-5.0, 10.0]])
+
+
+def test_paths_memo_is_keyed_by_position_values(scenario, rng):
+    """The per-BS memo answers a repeat at the same positions and never a stale one."""
+    csi = PerfectCSI(scenario)
+    pos = rng.uniform(0.0, 500.0, (scenario.num_uavs, 2))
+    first = csi.paths(GBS, pos)
+    assert csi.paths(GBS, pos.copy()) is first  # same values: the remembered paths
+    assert csi.paths(ABS, pos) is not first  # per BS
+    pos[0, 0] += 1.0  # changed in place: fresh paths, equal to the direct computation
+    moved = csi.paths(GBS, pos)
+    assert moved is not first
+    np.testing.assert_array_equal(moved.power, channel.a2g_paths(scenario, GBS, pos).power)
+    assert not np.array_equal(moved.power[0], first.power[0])
+    assert csi.paths(GBS, pos[:3]) is not moved  # another shape is another key
