@@ -8,7 +8,14 @@ paper profile's expected wall time (10 000 missions) estimated from the measured
 ``--algo maddpg-csi`` times MADDPG the same way, per mission (``N / train_freq`` updates),
 after its random warm-up (the PPO ratio does not apply to it).
 
+For the PPO variants it then measures the learner alone (``bench_learner.py``): the same model
+on zero-cost envs with the SwarmVecEnv's spaces (global state shared by a slot's agents, as
+SwarmVecEnv emits it, and one per agent) against MaskablePPO, alternating over
+``--learner-rounds`` rounds, and prints the learner-only ratio and the environment's share of
+the full training time (full time minus the learner's on the slot-shared zero-cost env).
+
     python benchmarks/bench_train.py [--algo mappo-rbhr-csi] [--updates 3] [--profile paper]
+                                     [--learner-rounds 2]
 """
 
 from __future__ import annotations
@@ -19,15 +26,14 @@ import sys
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as train.py does
 
 import argparse
-import time
 import warnings
 from pathlib import Path
 
-import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_env import time_training
+from bench_learner import measure_learner, report, time_learn
 
 from policies.factory import make_model
 from sagin.ckm import load_or_build
@@ -43,6 +49,9 @@ def main() -> None:
     ap.add_argument("--profile", default="paper", choices=["paper", "quick"])
     ap.add_argument("--updates", type=int, default=3, help="timed updates (one mission each)")
     ap.add_argument("--torch-threads", type=int, default=1)
+    ap.add_argument(
+        "--learner-rounds", type=int, default=2, help="learner-only rounds (0: skip; PPO only)"
+    )
     args = ap.parse_args()
     torch.set_num_threads(args.torch_threads)
     cfg = load_config(args.profile)
@@ -57,15 +66,10 @@ def main() -> None:
         warnings.simplefilter("ignore", UserWarning)  # 800 samples / batch 256: last batch short
         # The model train.py builds (Table III); only the device is fixed to the CPU.
         model = make_model(variant.algorithm, vec, cfg, sc.num_bs, n, seed=0, device="cpu")
-        per_update = n * u
-        # Warm-up; off-policy (MADDPG): also past its random warm-up, so updates are timed.
-        model.learn(per_update + getattr(model, "learning_starts", 0))
-        times = []
-        for _ in range(args.updates):
-            t0 = time.perf_counter()
-            model.learn(per_update, reset_num_timesteps=False)
-            times.append(time.perf_counter() - t0)
-    t_full = float(np.median(times))
+    per_update = n * u
+    # Warm-up; off-policy (MADDPG): also past its random warm-up, so updates are timed.
+    warmup = per_update + getattr(model, "learning_starts", 0)
+    t_full = time_learn(model, per_update, args.updates, warmup=warmup).median_s
     zero = time_training(vec.observation_space, vec.action_space, u, args.updates)
     t_zero = zero.median_s
     thr_full, thr_zero = per_update / t_full, per_update / t_zero
@@ -83,6 +87,15 @@ def main() -> None:
     print(
         f"expected wall time of {tr.episodes} missions: {hours:.1f} h "
         f"(+ evaluations and checkpoints), from {args.updates} measured updates"
+    )
+    if variant.algorithm == "maddpg" or args.learner_rounds < 1:
+        return
+    res = measure_learner(variant.algorithm, cfg, vec, sc.num_bs, args.updates, args.learner_rounds)
+    report(args.algo, res)
+    env_s = t_full - res.mappo_s["slot-shared"]
+    print(
+        f"environment share of {args.algo}'s {t_full:.2f} s/mission: ~{env_s:.2f} s "
+        f"({100 * env_s / t_full:.0f} %), learner ~{res.mappo_s['slot-shared']:.2f} s"
     )
 
 

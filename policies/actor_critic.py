@@ -101,8 +101,11 @@ class ValueNormalizer(nn.Module):
         self.running_mean_sq.mul_(w).add_((1 - w) * (x**2).mean())
         self.debiasing.mul_(w).add_(1 - w)
 
-    def normalize(self, x: th.Tensor) -> th.Tensor:
-        mean, std = self.stats()
+    def normalize(
+        self, x: th.Tensor, stats: tuple[th.Tensor, th.Tensor] | None = None
+    ) -> th.Tensor:
+        """``(x - mean) / std``; ``stats``: the current :meth:`stats`, when already known."""
+        mean, std = self.stats() if stats is None else stats
         return (x - mean.to(x)) / std.to(x)
 
     def denormalize(self, x: th.Tensor) -> th.Tensor:

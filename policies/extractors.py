@@ -12,7 +12,7 @@ from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-__all__ = ["CentralCriticExtractor", "LocalExtractor", "global_state_layout"]
+__all__ = ["CentralCriticExtractor", "LocalExtractor", "global_state_layout", "unique_rows"]
 
 
 def global_state_layout(
@@ -48,6 +48,11 @@ class CentralCriticExtractor(BaseFeaturesExtractor):
     mean-pooled (invariant to the order of the agents), and the agent's own local observation
     and the BS loads are appended so the value is agent-specific.
 
+    The U agents of a swarm slot carry the same global state, so a batch holds few distinct
+    ones (one in a rollout step, at most N slots in a mini-batch): each distinct state is
+    encoded once (:func:`unique_rows`) and its pooled embedding shared by its samples, the same
+    values and gradients as encoding every sample, at a fraction of the cost.
+
     :param num_agents: U, agents stacked in ``obs["global"]``.
     :param num_bs: B, BS loads at the end of ``obs["global"]``.
     :param encoder_dims: widths of the per-agent encoder.
@@ -74,9 +79,76 @@ class CentralCriticExtractor(BaseFeaturesExtractor):
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
         g = observations["global"]
-        states = g[:, : self.num_agents * self.state_dim].reshape(
-            -1, self.num_agents, self.state_dim
-        )
-        pooled = self.encoder(states).mean(dim=1)
+        states = g[:, : self.num_agents * self.state_dim]
+        groups = unique_rows(states)
+        if groups is None:
+            pooled = self.pool(states)
+        else:
+            # Every UAV of a swarm slot carries the same global state: encode it once.
+            first, inverse = groups
+            pooled = self.pool(states.index_select(0, first)).index_select(0, inverse)
         loads = g[:, self.num_agents * self.state_dim :]
         return th.cat([pooled, observations["local"], loads], dim=1)
+
+    def pool(self, states: th.Tensor) -> th.Tensor:
+        """(n, U * D_x) stacked agent states -> (n, encoder width), the mean of the encodings."""
+        return self.encoder(states.reshape(-1, self.num_agents, self.state_dim)).mean(dim=1)
+
+
+def unique_rows(x: th.Tensor) -> tuple[th.Tensor, th.Tensor] | None:
+    """Group the bitwise-equal rows of a 2-D float tensor; ``None`` when all are distinct.
+
+    Returns ``(first, inverse)``, indices with ``x[first][inverse]`` bitwise equal to ``x``, so
+    a row-wise function of ``x`` is ``f(x[first])[inverse]``. Rows are grouped by a fixed random
+    projection: all-distinct rows cost one pass over ``x`` and no comparison. The grouping is
+    checked row by row; where two distinct rows share a key, an exact (slower) sort of the rows'
+    bits groups them instead.
+    """
+    n = x.shape[0]
+    if x.dim() != 2 or n < 2 or not x.is_floating_point():
+        return None
+    with th.no_grad():
+        x = x.detach()
+        # Elementwise product and row sum, not a matrix-vector product: BLAS gemv may sum
+        # equal rows in different orders (by their position), a row reduction does not.
+        key = (x * _projection(x.shape[1], x.dtype, x.device)).sum(dim=1)
+        uniq, inverse = th.unique(key, return_inverse=True)
+        if uniq.numel() == n:
+            return None
+        bits = _bits(x)
+        first = _first_of_groups(inverse, uniq.numel())
+        if not th.equal(bits.index_select(0, first.index_select(0, inverse)), bits):
+            uniq, inverse = th.unique(bits, dim=0, return_inverse=True)
+            if uniq.shape[0] == n:
+                return None
+            first = _first_of_groups(inverse, uniq.shape[0])
+    return first, inverse
+
+
+def _first_of_groups(inverse: th.Tensor, groups: int) -> th.Tensor:
+    """(groups,) one row index per group of ``inverse``."""
+    first = th.empty(groups, dtype=th.long, device=inverse.device)
+    return first.scatter_(0, inverse, th.arange(inverse.numel(), device=inverse.device))
+
+
+def _bits(x: th.Tensor) -> th.Tensor:
+    """``x``'s bits as integers, as few as possible per row (for a fast exact comparison)."""
+    same = {1: th.uint8, 2: th.int16, 4: th.int32, 8: th.int64}[x.element_size()]
+    if x.element_size() < 8 and x.stride(-1) == 1:
+        try:
+            return x.view(th.int64)  # e.g. float32 rows of even length: half the comparisons
+        except RuntimeError:
+            pass
+    return x.view(same)
+
+
+_PROJECTIONS: dict[tuple[int, th.dtype, th.device], th.Tensor] = {}
+
+
+def _projection(dim: int, dtype: th.dtype, device: th.device) -> th.Tensor:
+    """A fixed pseudo-random (dim,) vector, one per (dim, dtype, device)."""
+    key = (dim, dtype, device)
+    if key not in _PROJECTIONS:
+        gen = th.Generator().manual_seed(dim)
+        _PROJECTIONS[key] = th.randn(dim, generator=gen, dtype=th.float64).to(device, dtype)
+    return _PROJECTIONS[key]

@@ -73,9 +73,10 @@ class MAPPO(MaskablePPO):
         normalizer = getattr(self.policy, "value_normalizer", None)
         if normalizer is not None:
             normalizer.update(th.as_tensor(self.rollout_buffer.returns, device=self.device))
+            stats = normalizer.stats()  # fixed for this update: computed once
 
         def norm(x: th.Tensor) -> th.Tensor:
-            return normalizer.normalize(x) if normalizer is not None else x
+            return normalizer.normalize(x, stats) if normalizer is not None else x
 
         entropy_losses, pg_losses, value_losses, clip_fractions = [], [], [], []
         approx_kl_divs: list[float] = []

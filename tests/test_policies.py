@@ -7,7 +7,9 @@ import pytest
 import torch as th
 from sb3_contrib.common.maskable.utils import get_action_masks
 
+import policies.extractors as extractors
 from policies import IPPO, MAPPO, CentralCriticExtractor, LocalExtractor, ValueNormalizer
+from policies.extractors import unique_rows
 from policies.mappo import clipped_value_loss
 from sagin.config import load_config
 from sagin.env import EnvOptions
@@ -110,6 +112,78 @@ def test_critic_is_permutation_invariant(model, vec):
     th.testing.assert_close(v1, v2, rtol=1e-5, atol=1e-5)
     # agent-specific: agents see the same global state but get different values
     assert th.unique(v1).numel() > 1
+
+
+def test_unique_rows_groups_bitwise_equal_rows():
+    rows = th.randn(3, 10)
+    x = rows[[0, 1, 0, 2, 1, 1]]
+    first, inverse = unique_rows(x)
+    assert first.numel() == 3
+    assert th.equal(x[first][inverse], x)
+    assert unique_rows(rows) is None  # all distinct: nothing to group
+    assert unique_rows(x[:1]) is None
+    # a strided view of wider rows (the global state without its BS loads), in float64 too
+    wide = th.randn(4, 13, dtype=th.float64)[[3, 3, 1, 0, 1]]
+    first, inverse = unique_rows(wide[:, :12])
+    assert first.numel() == 3 and th.equal(wide[first][inverse], wide)
+    # rows that differ in one bit are not grouped
+    y = x.clone()
+    y[2, 4] = th.nextafter(y[2, 4], th.tensor(np.inf))
+    first, inverse = unique_rows(y)
+    assert first.numel() == 4 and th.equal(y[first][inverse], y)
+
+
+def test_unique_rows_checks_the_rows_not_only_their_keys(monkeypatch):
+    """Distinct rows with the same projection key are never grouped together."""
+    monkeypatch.setattr(extractors, "_projection", lambda d, dtype, _: th.zeros(d, dtype=dtype))
+    assert unique_rows(th.randn(3, 10)) is None
+    x = th.randn(3, 10)[[0, 1, 0, 2, 2]]
+    first, inverse = unique_rows(x)
+    assert first.numel() == 3 and th.equal(x[first][inverse], x)
+    same = th.randn(1, 10).expand(4, 10)
+    first, inverse = unique_rows(same)
+    assert first.numel() == 1 and th.equal(inverse, th.zeros(4, dtype=th.long))
+
+
+def test_critic_encodes_each_distinct_global_state_once(model, monkeypatch):
+    """Agents of one slot share the global state: one encoding per state, same values and grads."""
+    ext = model.policy.vf_features_extractor
+    u, d = ext.num_agents, ext.state_dim
+    space = model.observation_space
+    states = th.randn(4, space["global"].shape[0])
+    slots = th.tensor([0, 1, 0, 2, 3, 1, 1, 0])  # 8 samples of 4 slots, shuffled
+    obs = {"global": states[slots], "local": th.randn(len(slots), space["local"].shape[0])}
+    rows: list[int] = []
+    hook = ext.encoder.register_forward_hook(lambda m, i, o: rows.append(i[0].shape[0]))
+
+    def features_and_grads() -> tuple[th.Tensor, list[th.Tensor]]:
+        ext.zero_grad()
+        out = ext(obs)
+        (out * th.linspace(-1.0, 1.0, out.shape[1])).sum().backward()
+        return out.detach(), [p.grad.clone() for p in ext.encoder.parameters()]
+
+    try:
+        out, grads = features_and_grads()
+        assert rows == [4]  # 4 distinct states (x U agents), not 8
+        monkeypatch.setattr(extractors, "unique_rows", lambda x: None)
+        ref, ref_grads = features_and_grads()  # every sample encoded: the plain definition
+        assert rows == [4, 8]
+    finally:
+        hook.remove()
+        ext.zero_grad()
+    th.testing.assert_close(out, ref)
+    for g, r in zip(grads, ref_grads, strict=True):
+        th.testing.assert_close(g, r)
+    pooled = ext.encoder(obs["global"][:, : u * d].reshape(-1, u, d)).mean(dim=1)
+    th.testing.assert_close(out[:, : pooled.shape[1]], pooled.detach())
+
+
+def test_swarm_slot_global_states_are_grouped(model, vec):
+    """SwarmVecEnv gives a slot's agents one global state, so the critic encodes it once."""
+    t = _obs_tensor(model, vec.reset())
+    ext = model.policy.vf_features_extractor
+    first, inverse = unique_rows(t["global"][:, : ext.num_agents * ext.state_dim])
+    assert first.numel() == 1 and th.equal(inverse, th.zeros(vec.num_envs, dtype=th.long))
 
 
 def test_factorized_masked_log_prob_and_entropy(model, vec):
