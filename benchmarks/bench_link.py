@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from sagin.channel import draw_fast_fading
+from sagin.channel import LowRankChannels, draw_fast_fading
 from sagin.config import load_config
 from sagin.csi import PerfectCSI
 from sagin.link import slot_secrecy_rates
@@ -88,11 +88,18 @@ def main() -> None:
           f"{err_d:.2e}; path form {t_dense / t_vec:.1f}x faster")
 
 
+class _ExpandOnTake(LowRankChannels):
+    """Path-form channels whose served subset comes out as expanded matrices."""
+
+    def take(self, index):  # type: ignore[override]
+        return LowRankChannels.take(self, index).dense()
+
+
 class _ExpandedCSI(PerfectCSI):
     """The true channel handed to the link layer as expanded (R, n, M, K) matrices."""
 
     def a2g_factors(self, bs, uav_positions_m, ma_positions_m, fading):  # type: ignore[override]
-        return super().a2g_factors(bs, uav_positions_m, ma_positions_m, fading).dense()
+        return _ExpandOnTake(*super().a2g_factors(bs, uav_positions_m, ma_positions_m, fading))
 
     def a2s_factors(self, bs, slot, uav_positions_m):  # type: ignore[override]
         return super().a2s_factors(bs, slot, uav_positions_m).dense()

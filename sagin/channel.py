@@ -248,6 +248,27 @@ class LowRankChannels(NamedTuple):
             e += self.rx[:, p, :, None] * x[:, :, p, None, :]
         return e  # (R, n, M, q)
 
+    def receive_views(self, w: ArrayLike) -> NDArray[np.complex128]:
+        """Every precoder as each UAV's receiver sees it, in an orthonormal basis of its
+        receive subspace: (R, n, q, n') with ``H_u w_k = Q_u y[:, u, :, k]``, ``q = min(M, L)``.
+
+        ``A_r = Q_u R_u`` (thin QR, static across realizations) gives
+        ``H_u w_k = Q_u R_u diag(g) (A_t^H w_k)``. Everything the MMSE receiver computes is
+        invariant under the isometry ``Q_u``, so its SINR follows from the ``q``-dimensional
+        ``y`` (3 instead of M = 4 for A2G, 1 instead of 64 for A2S).
+
+        :param w: (R, K, n') precoders.
+        """
+        n, paths, k = self.tx.shape
+        w = np.asarray(w)
+        x = (np.conj(self.tx).reshape(n * paths, k) @ w).reshape(w.shape[0], n, paths, -1)
+        x = x * self.gains[..., None]  # (R, n, L, n'): diag(g) A_t^H w
+        r = np.linalg.qr(np.swapaxes(self.rx, -1, -2), mode="r")  # (n, q, L)
+        y = r[:, :, 0, None] * x[:, :, None, 0, :]  # sum over the L paths: (R, n, q, n')
+        for p in range(1, paths):
+            y += r[:, :, p, None] * x[:, :, None, p, :]
+        return y
+
     def take(self, index: ArrayLike) -> LowRankChannels:
         """The channels of the UAVs ``index`` (along the ``n`` axis)."""
         i = np.asarray(index)

@@ -268,12 +268,16 @@ def serve_users(
         n = h.shape[-3]
     power = np.full(n, total_power_w / n)
     v0 = dominant_left_singular_vectors(h)
-    w = rzf_precoders(effective_channels(h, v0), noise_w, total_power_w, link.rzf_regularization)
-    t = beamformed_channels(h, w)
+    h_eff = effective_channels(h, v0)
+    w = rzf_precoders(h_eff, noise_w, total_power_w, link.rzf_regularization)
     if link.combining == "mmse":
+        # Path form: the MMSE SINR in each UAV's q = min(M, L) dimensional receive subspace.
+        t = h.receive_views(w) if isinstance(h, LowRankChannels) else beamformed_channels(h, w)
         sinr = mmse_sinr(t, power, noise_w)
     else:
-        sinr = received_sinr(t, v0, power, noise_w)
+        # v0^H H_u w_k = h_eff,u w_k: the combined views need no M-dimensional products.
+        views = (h_eff @ w)[..., :, None, :]  # (R, n, 1, n): [u, 0, k] = h_eff,u w_k
+        sinr = received_sinr(views, np.ones(views.shape[:-1]), power, noise_w)
     if g_eve is None:
         return BSLinkResult(sinr, None, achievable_rate(sinr))
     if eve_noise_w is None:
