@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = [
     "dominant_eigenvectors",
     "dominant_left_singular_vectors",
+    "inverse_quadratic_forms",
     "largest_eigenvalues",
     "largest_singular_values_squared",
 ]
@@ -167,6 +168,49 @@ def dominant_eigenvectors(g: ArrayLike) -> NDArray[np.complex128]:
     return v.reshape((*batch, d))
 
 
+SMALL = 4
+"""Systems up to this size are solved entry by entry (vectorized over the batch): LAPACK pays
+a per-matrix call (~0.3 us) that dominates such sizes."""
+
+
+def _gram(h: NDArray[np.complex128], left: bool) -> NDArray[np.complex128]:
+    """``H H^H`` (left) or ``H^H H`` of each (..., M, K) matrix, on BLAS (contiguous operands:
+    a transposed operand drops complex128 matmul to a slow generic loop, 185 ms instead of
+    0.5 ms for 8 x 64 x 64)."""
+    hh = np.ascontiguousarray(np.conj(np.swapaxes(h, -1, -2)))
+    return h @ hh if left else hh @ h
+
+
+def inverse_quadratic_forms(q: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
+    """``t^H Q^-1 t`` for each (..., d, d) Hermitian positive definite ``Q`` and (..., d) ``t``.
+
+    Small ``d``: a Cholesky factorization ``Q = L L^H`` written out entry by entry and one
+    forward substitution ``L z = t``, so the form is ``||z||^2`` (backward stable, no explicit
+    inverse); larger ``d``: ``numpy.linalg.solve``.
+
+    :return: (...,) float64.
+    """
+    q = np.asarray(q, dtype=np.complex128)
+    t = np.asarray(t, dtype=np.complex128)
+    d = q.shape[-1]
+    if d > SMALL:
+        x = np.linalg.solve(q, t[..., None])[..., 0]
+        return np.sum(np.conj(t) * x, axis=-1).real
+    low = np.zeros(q.shape, np.complex128)
+    diag = np.empty(q.shape[:-1])
+    for j in range(d):
+        s = q[..., j, j].real - np.sum(low[..., j, :j].real ** 2 + low[..., j, :j].imag ** 2, -1)
+        diag[..., j] = np.sqrt(s)
+        for i in range(j + 1, d):
+            acc = q[..., i, j] - np.sum(low[..., i, :j] * np.conj(low[..., j, :j]), axis=-1)
+            low[..., i, j] = acc / diag[..., j]
+    z = np.empty(t.shape, np.complex128)
+    for i in range(d):
+        acc = t[..., i] - np.sum(low[..., i, :i] * z[..., :i], axis=-1) if i else t[..., i]
+        z[..., i] = acc / diag[..., i]
+    return np.sum(z.real**2 + z.imag**2, axis=-1)
+
+
 def dominant_left_singular_vectors(h: ArrayLike) -> NDArray[np.complex128]:
     """Unit dominant left singular vector ``v0`` of each (..., M, K) matrix.
 
@@ -175,14 +219,10 @@ def dominant_left_singular_vectors(h: ArrayLike) -> NDArray[np.complex128]:
 
     :return: (..., M) complex128 with ``||v0|| = 1``; ``|v0^H H|`` is the largest singular value.
     """
-    # Contiguous operands keep numpy's matmul on BLAS (a broadcast or transposed operand
-    # drops complex128 matmul to a slow generic loop: 185 ms instead of 0.5 ms for 8 x 64 x 64).
     h = np.ascontiguousarray(h, dtype=np.complex128)
     m, k = h.shape[-2:]
     left = m <= k
-    hh = np.ascontiguousarray(np.conj(np.swapaxes(h, -1, -2)))
-    g = h @ hh if left else hh @ h  # (..., d, d) Hermitian PSD
-    v = dominant_eigenvectors(g)
+    v = dominant_eigenvectors(_gram(h, left))  # (..., d)
     if left:
         return v
     u = (h @ v[..., None])[..., 0]
@@ -196,6 +236,4 @@ def largest_singular_values_squared(h: ArrayLike) -> NDArray[np.float64]:
     """
     h = np.ascontiguousarray(h, dtype=np.complex128)
     m, k = h.shape[-2:]
-    hh = np.ascontiguousarray(np.conj(np.swapaxes(h, -1, -2)))
-    g = h @ hh if m <= k else hh @ h
-    return largest_eigenvalues(g)
+    return largest_eigenvalues(_gram(h, m <= k))

@@ -200,8 +200,7 @@ def mmse_sinr(t: ArrayLike, power_w: ArrayLike, noise_w: float) -> NDArray[np.fl
     if m <= n:
         interferers = ts * (1.0 - np.eye(n))[:, None, :]  # UAV u's own column removed
         q_u = np.eye(m) + interferers @ np.conj(np.swapaxes(interferers, -1, -2))  # (..., n, M, M)
-        x = np.linalg.solve(q_u, own[..., None])[..., 0]
-        return np.sum(np.conj(own) * x, axis=-1).real  # t_u^H Q_u^-1 t_u
+        return linalg.inverse_quadratic_forms(q_u, own)  # t_u^H Q_u^-1 t_u
     c = np.conj(np.swapaxes(ts, -1, -2)) @ ts  # (..., n, n, n) per UAV u
     inv = np.linalg.inv(np.eye(n) + c)
     num = np.einsum("...ij,...ji->...i", c, inv)[..., idx, idx].real

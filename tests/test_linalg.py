@@ -97,3 +97,14 @@ def test_batch_shape_is_kept(rng):
     g = _psd(rng, 24, 3, 3).reshape(2, 3, 4, 3, 3)
     assert linalg.dominant_eigenvectors(g).shape == (2, 3, 4, 3)
     assert linalg.largest_eigenvalues(g).shape == (2, 3, 4)
+
+
+@pytest.mark.parametrize("d", [1, 2, 3, 4, 6])
+def test_inverse_quadratic_forms_match_solve(rng, d):
+    """t^H Q^-1 t by the written-out Cholesky equals LAPACK's solve, well and badly scaled."""
+    for scale in (1.0, 1e6):
+        x = _cn(rng, 50, d, 7) * scale
+        q = np.eye(d) + x @ np.conj(np.swapaxes(x, -1, -2))
+        t = _cn(rng, 50, d) * scale
+        ref = np.sum(np.conj(t) * np.linalg.solve(q, t[..., None])[..., 0], axis=-1).real
+        np.testing.assert_allclose(linalg.inverse_quadratic_forms(q, t), ref, rtol=1e-9)
