@@ -264,18 +264,19 @@ class SwarmEnv:
         assert feats_next is not None
 
         # Rates: reward from the CSI source, metrics on the true channel.
-        fading = channel.draw_fast_fading(self._rng, sc)
+        # The true fading stream feeds nothing else, so it is drawn only where it is used.
         if isinstance(self.csi, PerfectCSI):
+            fading = channel.draw_fast_fading(self._rng, sc)
             true_rates = self.csi.slot_rates(nxt, links, ma_pos, n_next, fading)
             reward_rates = true_rates
         else:
             fading_csi = channel.draw_fast_fading(self._rng_csi, sc)
             reward_rates = self.csi.slot_rates(nxt, links, ma_pos, n_next, fading_csi)
-            true_rates = (
-                slot_secrecy_rates(sc, nxt, links, ma_pos, n_next, fading)
-                if opt.true_metrics
-                else reward_rates
-            )
+            if opt.true_metrics:
+                fading = channel.draw_fast_fading(self._rng, sc)
+                true_rates = slot_secrecy_rates(sc, nxt, links, ma_pos, n_next, fading)
+            else:
+                true_rates = reward_rates
         speed = flown / sc.config.mission.slot_s
         power = propulsion_power_w(speed, sc.config.uav.propulsion)
         bw, dt = sc.config.uav.bandwidth_hz, sc.config.mission.slot_s
