@@ -61,7 +61,8 @@ def main() -> None:
     fading = draw_fast_fading(rng, sc)
     mapped, perfect = CKMCSI(sc, ckm), PerfectCSI(sc)
 
-    t_query = _best_time(lambda: [ckm.paths(b, pos) for b in (GBS, ABS)], args.repeats)
+    t_query = _best_time(lambda: ckm.all_paths(pos), args.repeats)  # as CKMCSI asks
+    t_query_each = _best_time(lambda: [ckm.paths(b, pos) for b in (GBS, ABS)], args.repeats)
     t_feat_ckm = _best_time(lambda: mapped.candidate_gains(pos, 0, cand), args.repeats)
     t_feat_true = _best_time(lambda: perfect.candidate_gains(pos, 0, cand), args.repeats)
     t_slot = _best_time(
@@ -71,7 +72,10 @@ def main() -> None:
         f"U={args.uavs} N_ff={args.realizations}; CKM build {build_s:.1f} s "
         f"({'cached' if np.isnan(ckm.build_seconds) else 'built'})"
     )
-    print(f"map query, both A2G BSs: {t_query * 1e3:7.3f} ms")
+    print(
+        f"map query, both A2G BSs: {t_query * 1e3:7.3f} ms (one evaluation; "
+        f"{t_query_each * 1e3:.3f} ms as two per-BS queries)"
+    )
     print(f"candidate gains (CKM):   {t_feat_ckm * 1e3:7.3f} ms", end="")
     print(f"  (true channel: {t_feat_true * 1e3:.3f} ms)")
     print(f"slot link layer:         {t_slot * 1e3:7.3f} ms")

@@ -304,6 +304,20 @@ class ChannelKnowledgeMap:
             for grids in self.features
         )
         object.__setattr__(self, "_splines", splines)
+        # All features of both BSs are interpolated on one grid, so their splines share knots:
+        # one evaluation of the basis at the query points then serves all 2 F of them.
+        t_y, t_x = splines[0][0].tck[:2]
+        shared = all(
+            np.array_equal(sp.tck[0], t_y) and np.array_equal(sp.tck[1], t_x)
+            for spls in splines
+            for sp in spls
+        )
+        coef = (
+            np.stack([sp.tck[2].reshape(len(t_y) - 4, len(t_x) - 4) for g in splines for sp in g])
+            if shared
+            else None
+        )
+        object.__setattr__(self, "_stacked", (t_y, t_x, coef))
 
     @property
     def feature_names(self) -> tuple[str, ...]:
@@ -326,6 +340,44 @@ class ChannelKnowledgeMap:
         """
         if bs not in A2G_BS:
             raise CKMError(f"bs={bs}: the map covers the GBS ({GBS}) and ABS ({ABS}) only")
+        p = self._checked_positions(positions_m)
+        splines = self._splines[A2G_BS.index(bs)]
+        out = np.stack([spl.ev(p[..., 1], p[..., 0]) for spl in splines], axis=-1)
+        return out
+
+    def query_all_features(self, positions_m: ArrayLike) -> NDArray[np.float64]:
+        """:meth:`query_features` of the GBS and the ABS at once; (2, ..., F).
+
+        The same splines, evaluated through one shared B-spline basis (the same numbers to
+        rounding, about half the cost of two :meth:`query_features` calls).
+        """
+        p = self._checked_positions(positions_m)
+        t_y, t_x, coef = self._stacked
+        if coef is None:
+            return np.stack([self.query_features(bs, p) for bs in A2G_BS])
+        gx, gy = self.grid_x_m, self.grid_y_m
+        # Accepted points a hair outside are clamped to the edge, as FITPACK's evaluation is.
+        x = np.clip(p[..., 0].reshape(-1), gx[0], gx[-1])
+        y = np.clip(p[..., 1].reshape(-1), gy[0], gy[-1])
+        by = interpolate.BSpline.design_matrix(y, t_y, 3, extrapolate=True)
+        bx = interpolate.BSpline.design_matrix(x, t_x, 3, extrapolate=True)
+        if not (np.all(np.diff(by.indptr) == 4) and np.all(np.diff(bx.indptr) == 4)):
+            raise AssertionError("a cubic B-spline basis has 4 functions at each point")
+        iy, wy = by.indices.reshape(-1, 4), by.data.reshape(-1, 4)
+        ix, wx = bx.indices.reshape(-1, 4), bx.data.reshape(-1, 4)
+        c = coef[:, iy[:, :, None], ix[:, None, :]]  # (2 F, P, 4, 4)
+        out = np.sum(c * (wy[:, :, None] * wx[:, None, :]), axis=(-2, -1))  # (2 F, P)
+        f = coef.shape[0] // len(A2G_BS)
+        out = np.moveaxis(out.reshape(len(A2G_BS), f, -1), 1, -1)  # (2, P, F)
+        return out.reshape((len(A2G_BS), *p.shape[:-1], f))
+
+    def all_paths(self, positions_m: ArrayLike) -> tuple[A2GPaths, ...]:
+        """:meth:`paths` of the GBS and the ABS from one :meth:`query_all_features`."""
+        feats = self.query_all_features(positions_m)
+        return tuple(paths_from_features(f, self.num_paths) for f in feats)
+
+    def _checked_positions(self, positions_m: ArrayLike) -> NDArray[np.float64]:
+        """(..., 2) positions as float64, or :class:`CKMError` for a shape or area violation."""
         p = np.asarray(positions_m, dtype=np.float64)
         if p.ndim == 0 or p.shape[-1] != 2:
             raise CKMError(f"positions must have shape (..., 2) [x, y], got {p.shape}")
@@ -344,9 +396,7 @@ class ChannelKnowledgeMap:
                 f"query at ({bad[0]:.3f}, {bad[1]:.3f}) m is outside the mapped area "
                 f"[{gx[0]:g}, {gx[-1]:g}] x [{gy[0]:g}, {gy[-1]:g}] m"
             )
-        splines = self._splines[A2G_BS.index(bs)]
-        out = np.stack([spl.ev(p[..., 1], p[..., 0]) for spl in splines], axis=-1)
-        return out
+        return p
 
     def paths(self, bs: int, positions_m: ArrayLike) -> A2GPaths:
         """Path parameters predicted by the map at (..., 2) positions."""

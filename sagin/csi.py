@@ -70,9 +70,13 @@ class CSISource(ABC):
         hit = self._paths_memo.get(bs)
         if hit is not None and hit[0] == key:
             return hit[1]
-        out = self.a2g_paths(bs, pos)
-        self._paths_memo[bs] = (key, out)
-        return out
+        for b, out in self._paths_at(bs, pos).items():
+            self._paths_memo[b] = (key, out)
+        return self._paths_memo[bs][1]
+
+    def _paths_at(self, bs: int, positions_m: NDArray[np.float64]) -> dict[int, A2GPaths]:
+        """Paths of ``bs`` (and of other BSs where they come at no extra cost) for the memo."""
+        return {bs: self.a2g_paths(bs, positions_m)}
 
     def acquire(self, agents: ArrayLike | None = None, count: int = 1) -> None:
         """Record ``count`` acquisitions for each of ``agents`` (all UAVs if None)."""
@@ -213,3 +217,9 @@ class CKMCSI(CSISource):
 
     def a2g_paths(self, bs: int, uav_positions_m: ArrayLike) -> A2GPaths:
         return self.ckm.paths(bs, uav_positions_m)
+
+    def _paths_at(self, bs: int, positions_m: NDArray[np.float64]) -> dict[int, A2GPaths]:
+        # A slot asks for both A2G BSs at the same positions: one map evaluation serves both.
+        if bs not in (GBS, ABS):
+            return super()._paths_at(bs, positions_m)
+        return dict(zip((GBS, ABS), self.ckm.all_paths(positions_m), strict=True))

@@ -671,3 +671,41 @@ def test_map_spacing_that_does_not_divide_the_area(scenario, base_cfg):
     assert np.all(np.isfinite(q))
     with pytest.raises(CKMError, match="needs >= 4 nodes per axis"):
         build_map(scenario, dataclasses.replace(cfg, map_spacing_m=300.0), progress=False)
+
+
+@pytest.mark.parametrize("batch", [(7,), (2, 3)])
+def test_query_all_features_equals_per_bs_queries(map50, batch):
+    """One shared-basis evaluation for both BSs = FITPACK's per-feature splines (inside, on
+    the edges and corners, and a hair outside within the accepted tolerance)."""
+    rng = np.random.default_rng(3)
+    eps = 1e-9 * 500.0
+    pts = rng.uniform(0.0, 500.0, (*batch, 2))
+    pts.reshape(-1, 2)[:5] = [[0.0, 0.0], [500.0, 500.0], [500.0, 0.0], [0.0, 500.0],
+                              [-eps, 500.0 + eps]][: min(5, pts.size // 2)]
+    assert map50._stacked[2] is not None  # the shared-basis path is the one under test
+    got = map50.query_all_features(pts)
+    assert got.shape == (2, *batch, len(map50.feature_names))
+    for i, bs in enumerate((GBS, ABS)):
+        ref = map50.query_features(bs, pts)
+        np.testing.assert_allclose(got[i], ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+        both = map50.all_paths(pts)[i]
+        np.testing.assert_allclose(both.power, map50.paths(bs, pts).power, rtol=1e-12)
+    with pytest.raises(CKMError, match="outside"):
+        map50.query_all_features([[600.0, 10.0]])
+
+
+def test_ckm_csi_memo_serves_both_bss_from_one_query(scenario, map50, rng):
+    from sagin.csi import CKMCSI
+
+    csi = CKMCSI(scenario, map50)
+    pos = rng.uniform(0.0, 500.0, (scenario.num_uavs, 2))
+    calls = []
+    orig = map50.all_paths
+    try:
+        object.__setattr__(map50, "all_paths", lambda p: calls.append(1) or orig(p))
+        g, a = csi.paths(GBS, pos), csi.paths(ABS, pos)
+    finally:
+        object.__delattr__(map50, "all_paths")
+    assert len(calls) == 1
+    np.testing.assert_allclose(g.power, map50.paths(GBS, pos).power, rtol=1e-12)
+    np.testing.assert_allclose(a.power, map50.paths(ABS, pos).power, rtol=1e-12)
