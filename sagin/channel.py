@@ -23,6 +23,7 @@ Shapes are batch-first: ``R`` realizations, ``U`` UAVs, ``L`` paths, ``M`` recei
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -511,15 +512,29 @@ def eve_channel(scenario: Scenario, fading: ArrayLike) -> NDArray[np.complex128]
     :param fading: (R, L) fast-fading factors of the Eve link.
     :return: (R, K_GBS) complex128.
     """
+    static, a_t_conj = _eve_static(scenario)
+    return (static * np.asarray(fading)) @ a_t_conj
+
+
+@functools.lru_cache(maxsize=16)
+def _eve_static(scenario: Scenario) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """The fixed part of Eve's channel: ``sqrt(beta) alpha_l`` (L,) and ``conj(a_t)`` (L, K).
+
+    Eve and the GBS do not move, so this is computed once per scenario (scenarios are frozen
+    and hashed by identity).
+    """
     ch = scenario.config.channel
     wl = float(scenario.wavelength_m[GBS])
     geo = a2g_path_geometry(
         scenario.eve_position_m, scenario.a2g_positions_m[GBS], scenario.scatterers_m[GBS]
     )
     beta = large_scale_gain(a2g_path_loss_db(geo.distance_m, geo.elevation_deg, wl, ch))
-    gains = static_path_gains(geo, wl, ch) * np.asarray(fading)  # (R, L)
+    static = np.sqrt(beta) * static_path_gains(geo, wl, ch)  # (L,)
     a_t = arrays.steering_vector(geo.tx_directions, scenario.a2g_elements_m[GBS], wl)  # (L, K)
-    return np.sqrt(beta) * np.einsum("rl,lk->rk", gains, np.conj(a_t))
+    static.setflags(write=False)
+    a_t_conj = np.ascontiguousarray(np.conj(a_t))
+    a_t_conj.setflags(write=False)
+    return static, a_t_conj
 
 
 def a2s_gain(

@@ -30,7 +30,17 @@ __all__ = [
     "inverse_quadratic_forms",
     "largest_eigenvalues",
     "largest_singular_values_squared",
+    "norms",
 ]
+
+def norms(x: ArrayLike, axis: int = -1, keepdims: bool = False) -> NDArray[np.float64]:
+    """Euclidean norms of complex vectors along ``axis``: ``sqrt(sum(re^2 + im^2))``.
+
+    ``numpy.linalg.norm`` takes ``abs`` of each complex entry first, twice as slow here.
+    """
+    x = np.asarray(x)
+    return np.sqrt(np.sum(x.real**2 + x.imag**2, axis=axis, keepdims=keepdims))
+
 
 RESIDUAL_TOLERANCE = 1e-10
 """Relative residual ``||G v - lambda v|| / lambda_1`` above which ``eigh`` recomputes."""
@@ -120,10 +130,10 @@ def _squaring_eigenvectors(g: NDArray[np.complex128]) -> NDArray[np.complex128]:
         for _ in range(7):  # G^128
             a = a @ a
             a /= np.maximum(np.einsum("pii->p", a).real, 1e-300)[:, None, None]
-        return a[rows, :, np.argmax(np.linalg.norm(a, axis=-2), axis=-1)]
-    v = g[rows, :, np.argmax(np.linalg.norm(g, axis=-2), axis=-1)]
+        return a[rows, :, np.argmax(norms(a, axis=-2), axis=-1)]
+    v = g[rows, :, np.argmax(norms(g, axis=-2), axis=-1)]
     for _ in range(3):
-        v = v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
+        v = v / np.maximum(norms(v, keepdims=True), 1e-300)
         v = np.einsum("pij,pj->pi", g, v)
     return v
 
@@ -158,10 +168,10 @@ def dominant_eigenvectors(g: ArrayLike) -> NDArray[np.complex128]:
     else:
         v = _squaring_eigenvectors(g)
     with np.errstate(divide="ignore", invalid="ignore"):
-        v = v / np.linalg.norm(v, axis=-1, keepdims=True)
+        v = v / norms(v, keepdims=True)
         gv = (g @ v[..., None])[..., 0]
         lam_v = np.sum(np.conj(v) * gv, axis=-1)
-        residual = np.linalg.norm(gv - lam_v[:, None] * v, axis=-1)
+        residual = norms(gv - lam_v[:, None] * v)
         bad = ~(residual <= RESIDUAL_TOLERANCE * np.abs(lam_v))
     if bad.any():
         v[bad] = np.linalg.eigh(g[bad])[1][..., :, -1]
@@ -226,7 +236,7 @@ def dominant_left_singular_vectors(h: ArrayLike) -> NDArray[np.complex128]:
     if left:
         return v
     u = (h @ v[..., None])[..., 0]
-    return u / np.linalg.norm(u, axis=-1, keepdims=True)
+    return u / norms(u, keepdims=True)
 
 
 def largest_singular_values_squared(h: ArrayLike) -> NDArray[np.float64]:

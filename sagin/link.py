@@ -116,7 +116,7 @@ def rzf_precoders(
     h_herm = np.conj(np.swapaxes(h, -1, -2))  # (..., K, n)
     gram = h @ h_herm + alpha * np.eye(n)
     w = h_herm @ np.linalg.inv(gram)
-    return w / np.linalg.norm(w, axis=-2, keepdims=True)
+    return w / linalg.norms(w, axis=-2, keepdims=True)
 
 
 def beamformed_channels(h: ArrayLike | LowRankChannels, w: ArrayLike) -> NDArray[np.complex128]:
@@ -173,7 +173,7 @@ def mmse_combiners(t: ArrayLike, power_w: ArrayLike, noise_w: float) -> NDArray[
     own = p[:, None, None] * desired[..., :, None] * np.conj(desired)[..., None, :]
     q = full - own + noise_w * np.eye(m)
     v = np.linalg.solve(q, desired[..., None])[..., 0]
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / linalg.norms(v, keepdims=True)
 
 
 def mmse_sinr(t: ArrayLike, power_w: ArrayLike, noise_w: float) -> NDArray[np.float64]:
