@@ -148,7 +148,11 @@ def ma_steering_vector(
     :param ma_positions_2d_m: (..., M, 2) MA positions relative to the panel centre [m].
     :return: (..., M) complex128.
     """
-    return steering_vector(directions, ma_positions_3d(ma_positions_2d_m), wavelength_m)
+    u = np.asarray(directions, dtype=np.float64)
+    r = np.asarray(ma_positions_2d_m, dtype=np.float64)
+    # u^T r_bar with r_bar = [x, y, 0]: the two horizontal terms (no padded third coordinate).
+    phase = u[..., None, 0] * r[..., 0] + u[..., None, 1] * r[..., 1]
+    return np.exp(-2j * np.pi / wavelength_m * phase)
 
 
 def nominal_ma_positions_m(ma: MAConfig, reference_wavelength_m: float) -> NDArray[np.float64]:

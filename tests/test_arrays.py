@@ -322,3 +322,14 @@ def test_unit_rejects_zero_vectors():
         arrays.unit([0.0, 0.0, 0.0])
     np.testing.assert_allclose(arrays.unit([3.0, 4.0, 0.0]), [0.6, 0.8, 0.0])
 
+
+
+def test_ma_steering_vector_is_the_3d_steering_vector_of_the_panel(rng):
+    """The 2-D shortcut equals a(u) of the positions lifted to [x, y, 0], with broadcasting."""
+    u = rng.standard_normal((5, 1, 3, 3))
+    u /= np.linalg.norm(u, axis=-1, keepdims=True)
+    r = rng.uniform(-0.1, 0.1, (5, 9, 1, 4, 2))
+    got = arrays.ma_steering_vector(u, r, 0.045)
+    ref = arrays.steering_vector(u, arrays.ma_positions_3d(r), 0.045)
+    assert got.shape == ref.shape == (5, 9, 3, 4)
+    np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13)
