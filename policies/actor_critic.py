@@ -9,6 +9,13 @@ Departures from sb3-contrib's :class:`MaskableActorCriticPolicy`, each marked in
    running :class:`ValueNormalizer` (as in the reference MAPPO implementation), whose
    statistics are buffers saved with the model.
 
+4. for a MultiDiscrete action space, the parent's masked MultiCategorical computed on all
+   heads at once (:class:`~policies.distributions.VectorizedMaskableMultiCategoricalDistribution`,
+   the same values at a fraction of the cost);
+5. the default Adam runs its fused implementation (one kernel per step instead of a dozen
+   per parameter tensor: the same update up to float rounding), unless ``optimizer_kwargs``
+   choose ``foreach`` or ``fused``.
+
 The action distribution is the parent's masked MultiCategorical: one masked categorical per
 head (heading, link, MA shift — or per antenna), so the joint log-probability and entropy are
 sums over heads (eqs. policy_factorize, masked_softmax).
@@ -20,11 +27,13 @@ from typing import Any
 
 import torch as th
 from gymnasium import spaces
+from sb3_contrib.common.maskable.distributions import MaskableMultiCategoricalDistribution
 from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
+from policies.distributions import VectorizedMaskableMultiCategoricalDistribution
 from policies.extractors import CentralCriticExtractor, LocalExtractor
 
 __all__ = ["MAPPOPolicy", "SplitMlpExtractor", "ValueNormalizer"]
@@ -170,7 +179,22 @@ class MAPPOPolicy(MaskableActorCriticPolicy):
         self.vf_features_extractor = self.critic_extractor_class(
             self.observation_space, **self.critic_extractor_kwargs
         )
+        if type(self.action_dist) is MaskableMultiCategoricalDistribution:
+            # Departure 4: the same distribution, vectorized over the heads (its action_net,
+            # built by the parent from it, is the parent's: same parameters and saved model).
+            self.action_dist = VectorizedMaskableMultiCategoricalDistribution(
+                self.action_dist.action_dims
+            )
         super()._build(lr_schedule)
+        if (
+            type(self.optimizer) is th.optim.Adam
+            and self.optimizer_kwargs.get("foreach") is None
+            and self.optimizer_kwargs.get("fused") is None
+        ):
+            # Departure 5: the parent's optimizer, fused (constructor parameters unchanged).
+            self.optimizer = th.optim.Adam(
+                self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs, fused=True
+            )
         if self.value_normalization:
             # Departure 3: wrap the value head (after the parent's orthogonal init).
             self.value_normalizer: ValueNormalizer | None = ValueNormalizer()

@@ -5,10 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch as th
+from sb3_contrib.common.maskable.distributions import MaskableMultiCategoricalDistribution
 from sb3_contrib.common.maskable.utils import get_action_masks
 
 import policies.extractors as extractors
 from policies import IPPO, MAPPO, CentralCriticExtractor, LocalExtractor, ValueNormalizer
+from policies.distributions import VectorizedMaskableMultiCategoricalDistribution
 from policies.extractors import unique_rows
 from policies.mappo import clipped_value_loss
 from sagin.config import load_config
@@ -204,6 +206,119 @@ def test_factorized_masked_log_prob_and_entropy(model, vec):
         probs = h.probs
         assert th.all(probs[~m[:, o : o + n]] == 0)
         th.testing.assert_close(probs.sum(1), th.ones(len(probs)))
+
+
+def _random_masks(dims, n, gen):
+    """(n, sum(dims)) random masks, at least one value allowed per head; ~1/3 of the rows
+    allow a single value per head, a few rows allow every value."""
+    cols = []
+    for d in dims:
+        m = th.rand(n, d, generator=gen) < 0.5
+        pick = th.randint(0, d, (n,), generator=gen)
+        single = th.rand(n, generator=gen) < 1 / 3
+        m[single] = False
+        m[th.arange(n), pick] = True
+        m[:4] = True
+        cols.append(m)
+    return th.cat(cols, dim=1)
+
+
+@pytest.mark.parametrize("dims", [[8, 4, 9], [5, 2, 3, 3, 3, 3], [4, 4]])
+@pytest.mark.parametrize("mask_kind", ["bool", "float", "numpy", "none"])
+def test_vectorized_distribution_equals_sb3_contrib(dims, mask_kind):
+    """Departure 4: log_prob, entropy, mode, samples and gradients equal sb3-contrib's."""
+    gen = th.Generator().manual_seed(sum(dims))
+    n, k = 200, sum(dims)
+    logits = 3.0 * th.randn(n, k, generator=gen)
+    masks = _random_masks(dims, n, gen)
+    offsets = np.concatenate([[0], np.cumsum(dims)[:-1]])
+    actions = th.stack(
+        [
+            th.multinomial(masks[:, o : o + d].float(), 1, generator=gen).squeeze(1)
+            for o, d in zip(offsets, dims, strict=True)
+        ],
+        dim=1,
+    ).float()  # as the rollout buffer stores them
+    given = {"bool": masks, "float": masks.float(), "numpy": masks.numpy(), "none": None}[mask_kind]
+    out = {}
+    for name, cls in (
+        ("parent", MaskableMultiCategoricalDistribution),
+        ("vectorized", VectorizedMaskableMultiCategoricalDistribution),
+    ):
+        x = logits.clone().requires_grad_(True)
+        dist = cls(dims).proba_distribution(x)
+        if given is not None:
+            dist.apply_masking(given)
+        log_prob, entropy = dist.log_prob(actions), dist.entropy()
+        (log_prob.sum() - 0.01 * entropy.sum()).backward()
+        th.manual_seed(7)
+        sample = dist.sample()
+        out[name] = (log_prob.detach(), entropy.detach(), dist.mode(), sample, x.grad)
+    (lp0, h0, mode0, s0, g0), (lp1, h1, mode1, s1, g1) = out["parent"], out["vectorized"]
+    th.testing.assert_close(lp1, lp0, rtol=1e-5, atol=1e-5)
+    th.testing.assert_close(h1, h0, rtol=1e-5, atol=1e-5)
+    th.testing.assert_close(g1, g0, rtol=1e-5, atol=1e-6)
+    assert th.equal(mode1, mode0)
+    assert th.equal(s1, s0)  # the same multinomial draws: the random stream is unchanged
+    # samples and modes respect the masks; single-value heads are deterministic
+    if given is not None:
+        rows = th.arange(n)[:, None]
+        assert th.all(masks[rows, th.as_tensor(offsets) + s1])
+        assert th.all(masks[rows, th.as_tensor(offsets) + mode1])
+        for h, (o, d) in enumerate(zip(offsets, dims, strict=True)):
+            single = masks[:, o : o + d].sum(1) == 1
+            assert th.equal(s1[single, h], masks[single, o : o + d].float().argmax(1))
+
+
+def test_vectorized_distribution_all_masked_head_is_uniform_over_its_values():
+    """A head with nothing allowed: uniform over its own values as sb3-contrib, not padding."""
+    dims = [2, 5]
+    logits = th.randn(3, 7)
+    masks = th.ones(3, 7, dtype=th.bool)
+    masks[:, :2] = False
+    parent = MaskableMultiCategoricalDistribution(dims).proba_distribution(logits)
+    parent.apply_masking(masks)
+    vec = VectorizedMaskableMultiCategoricalDistribution(dims).proba_distribution(logits)
+    vec.apply_masking(masks)
+    th.testing.assert_close(vec.log_probs()[:, 0, :2].exp(), th.full((3, 2), 0.5))
+    assert th.all(vec.log_probs()[:, 0, 2:].exp() == 0)
+    th.testing.assert_close(vec.entropy(), parent.entropy())
+    assert th.equal(vec.mode(), parent.mode())
+    th.manual_seed(0)
+    assert th.all(vec.sample()[:, 0] < 2)
+
+
+def test_policy_uses_the_vectorized_distribution_and_fused_adam(model):
+    """Departures 4 and 5; the fused Adam step equals the parent's for-loop step."""
+    assert isinstance(model.policy.action_dist, VectorizedMaskableMultiCategoricalDistribution)
+    opt = model.policy.optimizer
+    assert type(opt) is th.optim.Adam and opt.defaults["fused"] is True
+    assert opt.defaults["eps"] == 1e-5  # the parent's Adam settings are kept
+    assert "fused" not in model.policy.optimizer_kwargs  # constructor parameters unchanged
+    gen = th.Generator().manual_seed(0)
+    params = [p.detach().clone() for p in model.policy.parameters()]
+    grads = [[th.randn(p.shape, generator=gen) for p in params] for _ in range(3)]
+    after = []
+    for fused in (True, None):
+        ps = [p.clone().requires_grad_(True) for p in params]
+        o = th.optim.Adam(ps, lr=3e-4, eps=1e-5, fused=fused)
+        for g in grads:
+            for p, gp in zip(ps, g, strict=True):
+                p.grad = gp.clone()
+            o.step()
+        after.append(ps)
+    for a, b in zip(*after, strict=True):
+        th.testing.assert_close(a, b, rtol=1e-6, atol=1e-7)
+
+
+def test_optimizer_kwargs_choosing_foreach_are_kept(vec):
+    policy_kwargs = {
+        "critic_extractor_kwargs": {"num_agents": vec.num_envs, "num_bs": 4},
+        "optimizer_kwargs": {"foreach": False},
+    }
+    m = MAPPO("MultiInputPolicy", vec, n_steps=40, device="cpu", policy_kwargs=policy_kwargs)
+    assert not m.policy.optimizer.defaults["fused"]
+    assert m.policy.optimizer.defaults["foreach"] is False
 
 
 def test_value_normalizer_round_trip_and_stats():
