@@ -198,6 +198,21 @@ def time_training(
 
     Each update is ``n_steps * num_envs`` timesteps (agent-steps); one warm-up update first.
     """
+    model, per_update = zero_cost_maskable_ppo(observation_space, action_space, num_envs)
+    model.learn(per_update)  # warm-up update
+    out = np.empty(updates)
+    for i in range(updates):
+        t0 = time.perf_counter()
+        model.learn(per_update, reset_num_timesteps=False)
+        out[i] = time.perf_counter() - t0
+    return Timing(out)
+
+
+def zero_cost_maskable_ppo(
+    observation_space: spaces.Dict, action_space: spaces.MultiDiscrete, num_envs: int
+) -> tuple[MaskablePPO, int]:
+    """sb3-contrib ``MaskablePPO`` with the paper's networks on a :class:`ZeroCostVecEnv`, and
+    the timesteps of one update (one mission of ``num_envs`` agents)."""
     venv = ZeroCostVecEnv(observation_space, action_space, num_envs)
     with warnings.catch_warnings():
         # n_steps * num_envs (800 for U = 20) is not a multiple of 256: SB3 warns that the last
@@ -217,14 +232,7 @@ def time_training(
             seed=0,
             verbose=0,
         )
-    per_update = EPISODE_SLOTS * num_envs
-    model.learn(per_update)  # warm-up update
-    out = np.empty(updates)
-    for i in range(updates):
-        t0 = time.perf_counter()
-        model.learn(per_update, reset_num_timesteps=False)
-        out[i] = time.perf_counter() - t0
-    return Timing(out)
+    return model, EPISODE_SLOTS * num_envs
 
 
 def profile_env(env: SwarmEnv, steps: int, top: int = 18) -> str:

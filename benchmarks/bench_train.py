@@ -29,10 +29,11 @@ import argparse
 import warnings
 from pathlib import Path
 
+import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_env import time_training
+from bench_env import zero_cost_maskable_ppo
 from bench_learner import measure_learner, report, time_learn
 
 from policies.factory import make_model
@@ -69,10 +70,22 @@ def main() -> None:
     per_update = n * u
     # Warm-up; off-policy (MADDPG): also past its random warm-up, so updates are timed.
     warmup = per_update + getattr(model, "learning_starts", 0)
-    t_full = time_learn(model, per_update, args.updates, warmup=warmup).median_s
-    zero = time_training(vec.observation_space, vec.action_space, u, args.updates)
-    t_zero = zero.median_s
+    zero_model, _ = zero_cost_maskable_ppo(vec.observation_space, vec.action_space, u)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        model.learn(warmup)
+        zero_model.learn(per_update)
+    # Alternate the two, one update each: a burst of other work on the machine then slows
+    # both sides of a round, and the median of the per-round ratios is what is reported.
+    full_s, zero_s, epochs = [], [], []
+    for _ in range(args.updates):
+        before = getattr(model, "_n_updates", 0)
+        full_s.append(time_learn(model, per_update, 1, warmup=0).median_s)
+        epochs.append(getattr(model, "_n_updates", 0) - before)
+        zero_s.append(time_learn(zero_model, per_update, 1, warmup=0).median_s)
+    t_full, t_zero = float(np.median(full_s)), float(np.median(zero_s))
     thr_full, thr_zero = per_update / t_full, per_update / t_zero
+    round_ratio = float(np.median(np.asarray(zero_s) / np.asarray(full_s)))
     print(
         f"{args.algo}, {args.profile} profile: U={u}, "
         f"N_ff={cfg.scenario.channel.num_realizations}, "
@@ -81,8 +94,15 @@ def main() -> None:
     )
     print(f"{args.algo} on SwarmVecEnv: {t_full:7.2f} s/mission {thr_full:8.1f} agent-steps/s")
     print(f"MaskablePPO on zero-cost env: {t_zero:7.2f} s/update  {thr_zero:8.1f} agent-steps/s")
-    ratio = thr_full / thr_zero
-    print(f"ratio = {ratio:.2f} (target >= 0.8): {'PASS' if ratio >= 0.8 else 'FAIL'}")
+    ratio = round_ratio
+    print(
+        f"ratio = {ratio:.2f} (median over {args.updates} alternating rounds; "
+        f"{min(np.asarray(zero_s) / np.asarray(full_s)):.2f}-"
+        f"{max(np.asarray(zero_s) / np.asarray(full_s)):.2f}; target >= 0.8): "
+        f"{'PASS' if ratio >= 0.8 else 'FAIL'}"
+    )
+    if variant.algorithm != "maddpg":
+        print(f"{args.algo} epochs per update on SwarmVecEnv: {np.mean(epochs):.1f} (KL stop)")
     hours = tr.episodes * t_full / 3600
     print(
         f"expected wall time of {tr.episodes} missions: {hours:.1f} h "

@@ -266,6 +266,16 @@ def serve_users(
         h = np.ascontiguousarray(h)  # see sagin.linalg.dominant_left_singular_vectors
         n = h.shape[-3]
     power = np.full(n, total_power_w / n)
+    if isinstance(h, LowRankChannels) and h.rx.shape[1] == 1:
+        # One path (A2S): H_u = g a_r a_t^H, so v0 = a_r / ||a_r||, h_eff = g ||a_r|| a_t^H, and
+        # every precoder reaches UAV u along a_r: MMSE and SVD combining both reduce to
+        # matched filtering, gamma_u from h_eff,u w_k alone.
+        scale = h.gains[..., 0] * linalg.norms(h.rx[:, 0, :])  # (R, n)
+        h_eff = scale[..., None] * np.conj(h.tx[:, 0, :])  # (R, n, K)
+        w = rzf_precoders(h_eff, noise_w, total_power_w, link.rzf_regularization)
+        views = (h_eff @ w)[..., :, None, :]  # (R, n, 1, n)
+        sinr = received_sinr(views, np.ones(views.shape[:-1]), power, noise_w)
+        return _with_eve(sinr, w, power, g_eve, eve_noise_w)
     v0 = dominant_left_singular_vectors(h)
     h_eff = effective_channels(h, v0)
     w = rzf_precoders(h_eff, noise_w, total_power_w, link.rzf_regularization)
@@ -277,6 +287,17 @@ def serve_users(
         # v0^H H_u w_k = h_eff,u w_k: the combined views need no M-dimensional products.
         views = (h_eff @ w)[..., :, None, :]  # (R, n, 1, n): [u, 0, k] = h_eff,u w_k
         sinr = received_sinr(views, np.ones(views.shape[:-1]), power, noise_w)
+    return _with_eve(sinr, w, power, g_eve, eve_noise_w)
+
+
+def _with_eve(
+    sinr: NDArray[np.float64],
+    w: NDArray[np.complex128],
+    power: NDArray[np.float64],
+    g_eve: ArrayLike | None,
+    eve_noise_w: float | None,
+) -> BSLinkResult:
+    """Rates from the legitimate SINR, and Eve's SINR and the secrecy rate where she listens."""
     if g_eve is None:
         return BSLinkResult(sinr, None, achievable_rate(sinr))
     if eve_noise_w is None:
