@@ -203,8 +203,13 @@ def rician_fading(
     :return: ``shape`` complex128 with ``E|f|^2 = 1``.
     """
     k = float(db_to_linear(k_factor_db))
-    g = (rng.standard_normal(shape) + 1j * rng.standard_normal(shape)) * np.sqrt(0.5)
-    return np.sqrt(k / (k + 1.0)) + np.sqrt(1.0 / (k + 1.0)) * g
+    re, im = rng.standard_normal(shape), rng.standard_normal(shape)  # g = (re + j im) / sqrt 2
+    out = np.empty(shape, np.complex128)
+    scale = np.sqrt(0.5 / (k + 1.0))
+    np.multiply(re, scale, out=out.real)  # written in place: no complex temporaries
+    out.real += np.sqrt(k / (k + 1.0))
+    np.multiply(im, scale, out=out.imag)
+    return out
 
 
 class LowRankChannels(NamedTuple):
