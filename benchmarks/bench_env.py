@@ -199,12 +199,24 @@ def time_training(
     Each update is ``n_steps * num_envs`` timesteps (agent-steps); one warm-up update first.
     """
     model, per_update = zero_cost_maskable_ppo(observation_space, action_space, num_envs)
-    model.learn(per_update)  # warm-up update
-    out = np.empty(updates)
-    for i in range(updates):
-        t0 = time.perf_counter()
-        model.learn(per_update, reset_num_timesteps=False)
-        out[i] = time.perf_counter() - t0
+    return time_learn(model, per_update, updates)
+
+
+def time_learn(model: Any, per_update: int, updates: int, warmup: int | None = None) -> Timing:
+    """Wall time of each of ``updates`` calls of ``model.learn(per_update)``.
+
+    :param warmup: timesteps of a first, untimed call (default ``per_update``; more for an
+        off-policy model's random warm-up; 0: none).
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # 800 samples / batch 256: last batch short
+        if warmup != 0:
+            model.learn(per_update if warmup is None else warmup)
+        out = np.empty(updates)
+        for i in range(updates):
+            t0 = time.perf_counter()
+            model.learn(per_update, reset_num_timesteps=False)
+            out[i] = time.perf_counter() - t0
     return Timing(out)
 
 

@@ -26,7 +26,6 @@ import sys
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as train.py does
 
 import argparse
-import time
 import warnings
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -37,7 +36,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_env import Timing, ZeroCostVecEnv, time_training
+from bench_env import ZeroCostVecEnv, time_learn, time_training
 
 from policies.factory import make_model
 from sagin.ckm import load_or_build
@@ -69,24 +68,6 @@ def zero_cost_env(
     """The ``kind`` (one of :data:`ZERO_COST_ENVS`) zero-cost env of ``n``-slot missions."""
     cls = {"slot-shared": SlotSharedZeroCostVecEnv, "independent": ZeroCostVecEnv}[kind]
     return cls(observation_space, action_space, num_envs, episode_length=n)  # type: ignore[arg-type]
-
-
-def time_learn(model: Any, per_update: int, updates: int, warmup: int | None = None) -> Timing:
-    """Wall time of each of ``updates`` calls of ``model.learn(per_update)``.
-
-    :param warmup: timesteps of a first, untimed call (default ``per_update``; more for an
-        off-policy model's random warm-up; 0: none).
-    """
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # 800 samples / batch 256: last batch short
-        if warmup != 0:
-            model.learn(per_update if warmup is None else warmup)
-        out = np.empty(updates)
-        for i in range(updates):
-            t0 = time.perf_counter()
-            model.learn(per_update, reset_num_timesteps=False)
-            out[i] = time.perf_counter() - t0
-    return Timing(out)
 
 
 class LearnerResult(NamedTuple):

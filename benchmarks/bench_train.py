@@ -33,8 +33,8 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_env import zero_cost_maskable_ppo
-from bench_learner import measure_learner, report, time_learn
+from bench_env import time_learn, zero_cost_maskable_ppo
+from bench_learner import measure_learner, report
 
 from policies.factory import make_model
 from sagin.ckm import load_or_build
