@@ -63,7 +63,7 @@ class CSISource(ABC):
         A slot asks twice at the same positions (the observation's candidate gains and the
         link layer's rates); the paths are a deterministic function of the positions, so the
         second answer is the first. The key is the positions' bytes (a copy), so a caller that
-        changes its array in place gets fresh paths; callers must not modify the result.
+        changes its array in place gets fresh paths; the result's arrays are read-only.
         """
         pos = np.ascontiguousarray(uav_positions_m, dtype=np.float64)
         key = pos.shape.__repr__().encode() + pos.tobytes()
@@ -71,6 +71,8 @@ class CSISource(ABC):
         if hit is not None and hit[0] == key:
             return hit[1]
         for b, out in self._paths_at(bs, pos).items():
+            for a in out:
+                a.setflags(write=False)  # shared by the callers: read-only, so none can alter it
             self._paths_memo[b] = (key, out)
         return self._paths_memo[bs][1]
 

@@ -317,3 +317,10 @@ def test_paths_memo_is_keyed_by_position_values(scenario, rng):
     np.testing.assert_array_equal(moved.power, channel.a2g_paths(scenario, GBS, pos).power)
     assert not np.array_equal(moved.power[0], first.power[0])
     assert csi.paths(GBS, pos[:3]) is not moved  # another shape is another key
+
+
+def test_remembered_paths_are_read_only(scenario, rng):
+    csi = PerfectCSI(scenario)
+    paths = csi.paths(GBS, rng.uniform(0.0, 500.0, (scenario.num_uavs, 2)))
+    with pytest.raises(ValueError, match="read-only"):
+        paths.power[0, 0] = 1.0
