@@ -95,11 +95,15 @@ def main() -> None:
     print(f"{args.algo} on SwarmVecEnv: {t_full:7.2f} s/mission {thr_full:8.1f} agent-steps/s")
     print(f"MaskablePPO on zero-cost env: {t_zero:7.2f} s/update  {thr_zero:8.1f} agent-steps/s")
     ratio = round_ratio
+    target = (
+        f"target >= 0.8): {'PASS' if ratio >= 0.8 else 'FAIL'}"
+        if variant.algorithm != "maddpg"
+        else "the PPO target does not apply)"
+    )
     print(
         f"ratio = {ratio:.2f} (median over {args.updates} alternating rounds; "
         f"{min(np.asarray(zero_s) / np.asarray(full_s)):.2f}-"
-        f"{max(np.asarray(zero_s) / np.asarray(full_s)):.2f}; target >= 0.8): "
-        f"{'PASS' if ratio >= 0.8 else 'FAIL'}"
+        f"{max(np.asarray(zero_s) / np.asarray(full_s)):.2f}; {target}"
     )
     if variant.algorithm != "maddpg":
         print(f"{args.algo} epochs per update on SwarmVecEnv: {np.mean(epochs):.1f} (KL stop)")
