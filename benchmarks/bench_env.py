@@ -155,9 +155,13 @@ def masked_random_actions(env: SwarmEnv, rng: np.random.Generator) -> np.ndarray
 
 
 class Timing(NamedTuple):
-    """Per-call wall times of one measurement [s]."""
+    """Per-call wall times of one measurement [s] (and the process's CPU times, where taken)."""
 
     seconds: NDArray[np.float64]
+    cpu_seconds: NDArray[np.float64] | None = None
+    """CPU time of this process per call: unlike wall time, not inflated while the (virtual)
+    machine lends its cores to others; with one BLAS and one torch thread, the two agree on a
+    quiet machine."""
 
     @property
     def median_s(self) -> float:
@@ -212,12 +216,12 @@ def time_learn(model: Any, per_update: int, updates: int, warmup: int | None = N
         warnings.simplefilter("ignore", UserWarning)  # 800 samples / batch 256: last batch short
         if warmup != 0:
             model.learn(per_update if warmup is None else warmup)
-        out = np.empty(updates)
+        out, cpu = np.empty(updates), np.empty(updates)
         for i in range(updates):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             model.learn(per_update, reset_num_timesteps=False)
-            out[i] = time.perf_counter() - t0
-    return Timing(out)
+            out[i], cpu[i] = time.perf_counter() - t0, time.process_time() - c0
+    return Timing(out, cpu)
 
 
 def zero_cost_maskable_ppo(

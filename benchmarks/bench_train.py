@@ -77,12 +77,16 @@ def main() -> None:
         zero_model.learn(per_update)
     # Alternate the two, one update each: a burst of other work on the machine then slows
     # both sides of a round, and the median of the per-round ratios is what is reported.
-    full_s, zero_s, epochs = [], [], []
+    full_s, zero_s, full_cpu, zero_cpu, epochs = [], [], [], [], []
     for _ in range(args.updates):
         before = getattr(model, "_n_updates", 0)
-        full_s.append(time_learn(model, per_update, 1, warmup=0).median_s)
+        t = time_learn(model, per_update, 1, warmup=0)
         epochs.append(getattr(model, "_n_updates", 0) - before)
-        zero_s.append(time_learn(zero_model, per_update, 1, warmup=0).median_s)
+        z = time_learn(zero_model, per_update, 1, warmup=0)
+        full_s.append(t.median_s)
+        zero_s.append(z.median_s)
+        full_cpu.append(float(t.cpu_seconds[0]))  # type: ignore[index]
+        zero_cpu.append(float(z.cpu_seconds[0]))  # type: ignore[index]
     t_full, t_zero = float(np.median(full_s)), float(np.median(zero_s))
     thr_full, thr_zero = per_update / t_full, per_update / t_zero
     round_ratio = float(np.median(np.asarray(zero_s) / np.asarray(full_s)))
@@ -104,6 +108,12 @@ def main() -> None:
         f"ratio = {ratio:.2f} (median over {args.updates} alternating rounds; "
         f"{min(np.asarray(zero_s) / np.asarray(full_s)):.2f}-"
         f"{max(np.asarray(zero_s) / np.asarray(full_s)):.2f}; {target}"
+    )
+    cpu_ratio = float(np.median(np.asarray(zero_cpu) / np.asarray(full_cpu)))
+    print(
+        f"  the same from CPU time (not counting time the machine lent elsewhere): "
+        f"{cpu_ratio:.2f}; wall / CPU time of {args.algo}: "
+        f"{np.median(np.asarray(full_s) / np.asarray(full_cpu)):.2f}"
     )
     if variant.algorithm != "maddpg":
         print(f"{args.algo} epochs per update on SwarmVecEnv: {np.mean(epochs):.1f} (KL stop)")
