@@ -25,7 +25,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sagin import channel, linalg
+from sagin import channel, kernels, linalg
 from sagin.channel import FastFading, LowRankChannels
 from sagin.config import LinkConfig
 from sagin.scenario import ABS, GBS, LEO0, Scenario
@@ -43,6 +43,7 @@ __all__ = [
     "mmse_sinr",
     "received_sinr",
     "rzf_precoders",
+    "rzf_regularization",
     "secrecy_rate",
     "serve_users",
     "slot_secrecy_rates",
@@ -94,6 +95,17 @@ def effective_channels(h: ArrayLike | LowRankChannels, v: ArrayLike) -> NDArray[
     return np.einsum("...m,...mk->...k", np.conj(np.asarray(v)), np.asarray(h))
 
 
+def rzf_regularization(
+    n: int, noise_w: float, total_power_w: float, regularization: str = "mmse"
+) -> float:
+    """``alpha`` of the RZF precoder: ``n sigma^2 / P`` (``mmse``) or 0 (``zf``)."""
+    if regularization == "mmse":
+        return n * noise_w / total_power_w
+    if regularization == "zf":
+        return 0.0
+    raise ValueError(f"regularization must be 'mmse' or 'zf', got {regularization!r}")
+
+
 def rzf_precoders(
     h_eff: ArrayLike, noise_w: float, total_power_w: float, regularization: str = "mmse"
 ) -> NDArray[np.complex128]:
@@ -107,12 +119,7 @@ def rzf_precoders(
     """
     h = np.asarray(h_eff)
     n = h.shape[-2]
-    if regularization == "mmse":
-        alpha = n * noise_w / total_power_w
-    elif regularization == "zf":
-        alpha = 0.0
-    else:
-        raise ValueError(f"regularization must be 'mmse' or 'zf', got {regularization!r}")
+    alpha = rzf_regularization(n, noise_w, total_power_w, regularization)
     h_herm = np.conj(np.swapaxes(h, -1, -2))  # (..., K, n)
     gram = h @ h_herm + alpha * np.eye(n)
     w = h_herm @ np.linalg.inv(gram)
@@ -276,6 +283,19 @@ def serve_users(
         views = (h_eff @ w)[..., :, None, :]  # (R, n, 1, n)
         sinr = received_sinr(views, np.ones(views.shape[:-1]), power, noise_w)
         return _with_eve(sinr, w, power, g_eve, eve_noise_w)
+    if isinstance(h, LowRankChannels):
+        # The compiled twin of the NumPy code below (sagin.kernels), where it applies.
+        alpha = rzf_regularization(n, noise_w, total_power_w, link.rzf_regularization)
+        if g_eve is not None and eve_noise_w is None:
+            raise ValueError("eve_noise_w is required with g_eve")
+        fast = kernels.serve_paths(
+            h.rx, h.gains, h.tx, total_power_w, noise_w, alpha, link.combining, g_eve, eve_noise_w
+        )
+        if fast is not None:
+            sinr, esinr = fast
+            if esinr is None:
+                return BSLinkResult(sinr, None, achievable_rate(sinr))
+            return BSLinkResult(sinr, esinr, secrecy_rate(sinr, esinr))
     v0 = dominant_left_singular_vectors(h)
     h_eff = effective_channels(h, v0)
     w = rzf_precoders(h_eff, noise_w, total_power_w, link.rzf_regularization)

@@ -1,0 +1,187 @@
+"""The compiled link-layer kernel (sagin.kernels) against the NumPy link layer."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sagin import channel, kernels, link
+from sagin.config import LinkConfig
+
+pytestmark = pytest.mark.skipif(not kernels.ENABLED, reason="numba kernel disabled")
+
+
+def _cn(rng, *shape):
+    return (rng.standard_normal(shape) + 1j * rng.standard_normal(shape)) / np.sqrt(2)
+
+
+def _low_rank(rng, r, n, paths, m, k, scale=3e-5):
+    rx = np.exp(2j * np.pi * rng.uniform(size=(n, paths, m)))
+    tx = np.exp(2j * np.pi * rng.uniform(size=(n, paths, k)))
+    return channel.LowRankChannels(rx, _cn(rng, r, n, paths) * scale, tx)
+
+
+def _numpy_serve(monkeypatch, *args, **kwargs):
+    """serve_users with the kernel off: the NumPy path form."""
+    with monkeypatch.context() as mp:
+        mp.setattr(kernels, "ENABLED", False)
+        return link.serve_users(*args, **kwargs)
+
+
+def _assert_same(got, ref):
+    """Equal to NumPy's rounding: at SINRs of 70-80 dB (RZF nearly nulls the interference)
+    NumPy's explicit RZF inverse is off by up to ~1e-8; the kernel's Cholesky solve by 1e-14
+    (test_kernel_matches_a_40_digit_reference)."""
+    np.testing.assert_allclose(got.sinr, ref.sinr, rtol=5e-8)
+    np.testing.assert_allclose(got.rate, ref.rate, rtol=5e-8, atol=1e-12)
+    if ref.eve_sinr is None:
+        assert got.eve_sinr is None
+    else:
+        np.testing.assert_allclose(got.eve_sinr, ref.eve_sinr, rtol=5e-8)
+
+
+@pytest.mark.parametrize(
+    ("r", "n", "paths", "m", "k"),
+    [(5, 4, 3, 4, 16), (4, 1, 3, 4, 16), (3, 5, 2, 4, 8), (3, 2, 3, 1, 16), (2, 2, 4, 3, 2),
+     (6, 8, 3, 4, 16), (1, 3, 3, 4, 16)],
+)
+@pytest.mark.parametrize(
+    ("combining", "reg"), [("mmse", "mmse"), ("svd", "mmse"), ("mmse", "zf"), ("svd", "zf")]
+)
+def test_kernel_equals_numpy_path_form(monkeypatch, rng, r, n, paths, m, k, combining, reg):
+    """SINR, Eve's SINR and rates of the kernel = the NumPy path form, with and without Eve,
+    on every shape branch it takes (one UAV, fewer receive antennas than paths, K < L, R = 1),
+    and the kernel did answer (no silent fallback)."""
+    ch = _low_rank(rng, r, n, paths, m, k)
+    cfg = LinkConfig(combining=combining, rzf_regularization=reg)
+    for eve in (None, _cn(rng, r, k) * 1e-5):
+        kw = {} if eve is None else {"g_eve": eve, "eve_noise_w": 3e-14}
+        alpha = link.rzf_regularization(n, 2e-14, 40.0, reg)
+        assert kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, alpha, combining,
+                                   eve, 3e-14) is not None
+        _assert_same(link.serve_users(ch, 40.0, 2e-14, cfg, **kw),
+                     _numpy_serve(monkeypatch, ch, 40.0, 2e-14, cfg, **kw))
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(
+    n=st.integers(1, 8),
+    paths=st.integers(2, 3),
+    m=st.integers(1, 6),
+    log_scale=st.floats(-8.0, -4.5),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_kernel_equals_numpy_on_random_channels(n, paths, m, log_scale, seed):
+    """Random sizes and channel strengths (SINRs from about -40 to 75 dB): the same SINRs.
+    (Higher, NumPy's explicit inverse drifts: the 40-digit test below.)"""
+    rng = np.random.default_rng(seed)
+    ch = _low_rank(rng, 3, n, paths, m, 16, scale=10.0**log_scale)
+    cfg = LinkConfig()
+    g = _cn(rng, 3, 16) * 10.0**log_scale
+    got = link.serve_users(ch, 40.0, 2e-14, cfg, g, 3e-14)
+    kernels.ENABLED = False
+    try:
+        ref = link.serve_users(ch, 40.0, 2e-14, cfg, g, 3e-14)
+    finally:
+        kernels.ENABLED = True
+    _assert_same(got, ref)
+
+
+def test_kernel_hands_degenerate_channels_back_to_numpy(monkeypatch, rng):
+    """Three orthogonal paths of equal strength: H H^H has a triple top eigenvalue, the closed
+    form cannot pick v0, so the kernel declines and NumPy (with LAPACK) answers."""
+    m, k, n, r = 4, 16, 2, 3
+    rx = np.zeros((n, 3, m), complex)
+    rx[:, [0, 1, 2], [0, 1, 2]] = 1.0
+    tx = np.zeros((n, 3, k), complex)
+    tx[:, [0, 1, 2], [0, 5, 9]] = 1.0
+    gains = np.full((r, n, 3), 1e-5 + 0j)
+    alpha = link.rzf_regularization(n, 2e-14, 40.0)
+    assert kernels.serve_paths(rx, gains, tx, 40.0, 2e-14, alpha, "mmse") is None
+    ch = channel.LowRankChannels(rx, gains, tx)
+    got = link.serve_users(ch, 40.0, 2e-14, LinkConfig())
+    assert np.all(np.isfinite(got.sinr)) and np.all(got.sinr > 0)
+    _assert_same(got, _numpy_serve(monkeypatch, ch, 40.0, 2e-14, LinkConfig()))
+
+
+def test_kernel_declines_what_it_does_not_cover(rng):
+    """More than 3 effective paths, or an Eve channel not one row per realization: None."""
+    ch = _low_rank(rng, 2, 3, 4, 4, 16)
+    assert kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, 0.0, "mmse") is None
+    ch = _low_rank(rng, 2, 3, 3, 4, 16)
+    g = _cn(rng, 16)
+    assert kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, 0.0, "mmse", g, 1e-14) is None
+
+
+def test_serve_users_still_requires_eve_noise(rng):
+    ch = _low_rank(rng, 2, 3, 3, 4, 16)
+    with pytest.raises(ValueError, match="eve_noise_w"):
+        link.serve_users(ch, 40.0, 2e-14, LinkConfig(), _cn(rng, 2, 16))
+
+
+def test_environment_variable_turns_the_kernel_off():
+    env = {**os.environ, "SAGIN_NUMBA": "0"}
+    out = subprocess.run(
+        [sys.executable, "-c", "from sagin import kernels; print(kernels.ENABLED)"],
+        env=env, capture_output=True, text=True, check=True,
+    )
+    assert out.stdout.strip() == "False"
+
+
+def _reference_sinr(h, power_w, noise_w, combining):
+    """SINRs of serve_users (R, n) computed by mpmath at 40 digits from the matrices ``h``."""
+    mp = pytest.importorskip("mpmath")
+    mp.mp.dps = 40
+    r, n, m, k = h.shape
+    out = np.zeros((r, n))
+    noise = mp.mpf(noise_w)
+    p = mp.mpf(power_w) / n
+    for ri in range(r):
+        hs = [mp.matrix(h[ri, u].tolist()) for u in range(n)]
+        v0 = [mp.svd_c(hu)[0][:, 0] for hu in hs]
+        h_eff = mp.matrix(n, k)
+        for u in range(n):
+            row = v0[u].H * hs[u]
+            for j in range(k):
+                h_eff[u, j] = row[0, j]
+        w = h_eff.H * mp.inverse(h_eff * h_eff.H + n * noise / mp.mpf(power_w) * mp.eye(n))
+        for j in range(n):
+            nrm = mp.sqrt(sum(abs(w[i, j]) ** 2 for i in range(k)))
+            for i in range(k):
+                w[i, j] /= nrm
+        for u in range(n):
+            views = [hs[u] * w[:, j] for j in range(n)]
+            if combining == "svd":
+                g = [abs((v0[u].H * t)[0]) ** 2 * p for t in views]
+                out[ri, u] = float(g[u] / (sum(g) - g[u] + noise))
+            else:
+                q = mp.eye(m)
+                for j in range(n):
+                    if j != u:
+                        q += views[j] * views[j].H * (p / noise)
+                t = views[u]
+                out[ri, u] = float(((t.H * mp.lu_solve(q, t))[0]).real * p / noise)
+    return out
+
+
+@pytest.mark.parametrize("combining", ["mmse", "svd"])
+def test_kernel_matches_a_40_digit_reference(monkeypatch, rng, combining):
+    """Eight UAVs at 60-80 dB against a 40-digit computation from the matrices.
+
+    SVD combining: the kernel is exact to 1e-12 (NumPy's explicit RZF inverse to ~5e-9).
+    MMSE combining: ``t^H Q^-1 t`` with interference ~10^6 above the noise loses ~1e-10 to
+    1e-9 in any double-precision method (kernel, NumPy path form and matrices alike).
+    """
+    ch = _low_rank(rng, 2, 8, 3, 4, 16)
+    ref = _reference_sinr(ch.dense(), 40.0, 2e-14, combining)
+    cfg = LinkConfig(combining=combining)
+    got = link.serve_users(ch, 40.0, 2e-14, cfg)
+    np.testing.assert_allclose(got.sinr, ref, rtol=1e-12 if combining == "svd" else 5e-9)
+    numpy_err = np.max(np.abs(_numpy_serve(monkeypatch, ch, 40.0, 2e-14, cfg).sinr / ref - 1))
+    assert numpy_err < 5e-8
