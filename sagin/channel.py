@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sagin import arrays, linalg
+from sagin import arrays, kernels, linalg
 from sagin.config import ChannelConfig
 from sagin.scenario import ABS, GBS, LEO0, Scenario
 from sagin.units import db_to_linear
@@ -408,14 +408,20 @@ def _steering_from_paths(
     paths: A2GPaths, ma_positions_m: ArrayLike, tx_elements_m: ArrayLike, wavelength_m: float
 ) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
     """a_r (..., [S,] L, M) and a_t (..., L, K); ``ma_positions_m`` is (..., [S,] M, 2)."""
-    ma = np.asarray(ma_positions_m, dtype=np.float64)
     a_t = arrays.steering_vector(paths.tx_directions, tx_elements_m, wavelength_m)
+    return _ma_steering_from_paths(paths, ma_positions_m, wavelength_m), a_t
+
+
+def _ma_steering_from_paths(
+    paths: A2GPaths, ma_positions_m: ArrayLike, wavelength_m: float
+) -> NDArray[np.complex128]:
+    """a_r (..., [S,] L, M) of ``ma_positions_m`` (..., [S,] M, 2)."""
+    ma = np.asarray(ma_positions_m, dtype=np.float64)
     extra = ma.ndim - 2 - (paths.rx_directions.ndim - 2)  # candidate axes, e.g. shifts
     rx = paths.rx_directions.reshape(
         paths.rx_directions.shape[:-2] + (1,) * extra + paths.rx_directions.shape[-2:]
     )
-    a_r = arrays.ma_steering_vector(rx, ma[..., None, :, :], wavelength_m)
-    return a_r, a_t
+    return arrays.ma_steering_vector(rx, ma[..., None, :, :], wavelength_m)
 
 
 def a2g_channels_from_paths(
@@ -465,12 +471,30 @@ def static_channel_gain(
     :param ma_positions_m: (n, S, M, 2) candidate MA configurations [m].
     :return: (n, S) float64 (linear power gain).
     """
-    a_r, a_t = _steering_from_paths(paths, ma_positions_m, tx_elements_m, wavelength_m)
+    ma = np.asarray(ma_positions_m, dtype=np.float64)
+    a_t = arrays.steering_vector(paths.tx_directions, tx_elements_m, wavelength_m)
     static = np.sqrt(paths.power) * np.exp(-2j * np.pi / wavelength_m * paths.phase_length_m)
     # Path form (LowRankChannels.compressed): H = A_r diag(alpha) R^H Q^H with A_t = Q R, so
     # sigma_max(H) = sigma_max(A_r diag(alpha) R^H), an (M x L) matrix per candidate.
     r = np.linalg.qr(np.swapaxes(a_t, -1, -2), mode="r")  # (n, q, L)
     x = static[:, :, None] * np.conj(np.swapaxes(r, -1, -2))  # (n, L, q)
+    if ma.ndim == 4 and paths.rx_directions.shape[:-2] == ma.shape[:1]:
+        # The compiled twin of the rest (sagin.kernels); NaN where its closed form declines.
+        fast = kernels.static_gains(paths.rx_directions, ma, wavelength_m, x)
+        if fast is not None:
+            bad = np.isnan(fast)
+            if bad.any():
+                fast[bad] = _static_gains_numpy(paths, ma, wavelength_m, x)[bad]
+            return fast
+    return _static_gains_numpy(paths, ma, wavelength_m, x)
+
+
+def _static_gains_numpy(
+    paths: A2GPaths, ma_positions_m: NDArray[np.float64], wavelength_m: float,
+    x: NDArray[np.complex128],
+) -> NDArray[np.float64]:
+    """:func:`static_channel_gain` from ``x = diag(alpha) R^H`` (n, L, q), in NumPy."""
+    a_r = _ma_steering_from_paths(paths, ma_positions_m, wavelength_m)
     e = a_r[:, :, 0, :, None] * x[:, None, 0, None, :]  # sum over paths: (n, S, M, q)
     for p in range(1, x.shape[1]):
         e += a_r[:, :, p, :, None] * x[:, None, p, None, :]

@@ -1,4 +1,7 @@
-"""Compiled (numba) kernel of the A2G link layer's hot path (Sec. II-C, Sec. V-E).
+"""Compiled (numba) kernels of the A2G link layer's hot path (Sec. II-C, Sec. V-E).
+
+:func:`static_gains`: the observations' candidate gains ``sigma_max^2`` of every MA
+configuration (:func:`sagin.channel.static_channel_gain`), with the MA steering vectors.
 
 :func:`serve_paths` computes what :func:`sagin.link.serve_users` computes for one base
 station serving ``n`` UAVs over multipath channels in path form
@@ -35,7 +38,7 @@ import os
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ENABLED", "serve_paths"]
+__all__ = ["ENABLED", "serve_paths", "static_gains"]
 
 try:  # numba is a dependency; a broken install still leaves the NumPy path working
     import numba
@@ -308,6 +311,98 @@ def _serve(rx, gains, tx, r_rx, r_tx, power, noise, alpha, g_eve, eve_noise, mms
             for k2 in range(n):
                 esinr[r, k2] = esinr[r, k2] / (total - esinr[r, k2] + eve_noise)
     return True
+
+
+@_jit
+def _largest_eigenvalue(g):  # type: ignore[no-untyped-def]
+    """Largest eigenvalue of the (q, q) Hermitian ``g``, q <= 3, in closed form; NaN where the
+    cubic's solution is ill-conditioned (a double top eigenvalue)."""
+    q = g.shape[0]
+    if q == 1:
+        return g[0, 0].real
+    if q == 2:
+        a, c, b = g[0, 0].real, g[1, 1].real, g[0, 1]
+        return 0.5 * (a + c) + math.sqrt(0.25 * (a - c) ** 2 + b.real**2 + b.imag**2)
+    a00, a11, a22 = g[0, 0].real, g[1, 1].real, g[2, 2].real
+    a01, a02, a12 = g[0, 1], g[0, 2], g[1, 2]
+    mean = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - mean, a11 - mean, a22 - mean
+    s01 = a01.real**2 + a01.imag**2
+    s02 = a02.real**2 + a02.imag**2
+    s12 = a12.real**2 + a12.imag**2
+    p = math.sqrt((b00**2 + b11**2 + b22**2 + 2.0 * (s01 + s02 + s12)) / 6.0)
+    if not p > 0.0:
+        return mean
+    det = (
+        b00 * b11 * b22
+        + 2.0 * (a01 * a12 * a02.conjugate()).real
+        - b00 * s12
+        - b11 * s02
+        - b22 * s01
+    )
+    r = min(max(det / (2.0 * p**3), -1.0), 1.0)
+    if r < -1.0 + 1e-6:
+        return math.nan
+    return mean + 2.0 * p * math.cos(math.acos(r) / 3.0)
+
+
+@_jit
+def _static_gains(rx_dirs, ma, k0, x, out):  # type: ignore[no-untyped-def]
+    """The kernel of :func:`static_gains`."""
+    n, n_cand, m_rx = ma.shape[0], ma.shape[1], ma.shape[2]
+    n_paths, q = x.shape[1], x.shape[2]
+    e = np.empty((m_rx, q), np.complex128)
+    g = np.empty((q, q), np.complex128)
+    a = np.empty((n_paths, m_rx), np.complex128)
+    for u in range(n):
+        for s in range(n_cand):
+            for p in range(n_paths):  # a_r(R, u_r,l): the MA steering vector of each path
+                for m in range(m_rx):
+                    phase = rx_dirs[u, p, 0] * ma[u, s, m, 0] + rx_dirs[u, p, 1] * ma[u, s, m, 1]
+                    a[p, m] = complex(math.cos(k0 * phase), -math.sin(k0 * phase))
+            for m in range(m_rx):
+                for j in range(q):
+                    acc = 0j
+                    for p in range(n_paths):
+                        acc += a[p, m] * x[u, p, j]
+                    e[m, j] = acc
+            for i in range(q):
+                for j in range(q):
+                    acc = 0j
+                    for m in range(m_rx):
+                        acc += e[m, i].conjugate() * e[m, j]
+                    g[i, j] = acc
+            out[u, s] = _largest_eigenvalue(g)
+
+
+def static_gains(
+    rx_directions: NDArray[np.float64],
+    ma_positions_m: NDArray[np.float64],
+    wavelength_m: float,
+    x: NDArray[np.complex128],
+) -> NDArray[np.float64] | None:
+    """``sigma_max^2`` of ``E = A_r(candidate) X`` for every UAV and MA candidate, or None
+    where the kernel does not apply (numba off, more than 3 effective paths).
+
+    The compiled twin of :func:`sagin.channel.static_channel_gain` after its QR step; NaN
+    marks an entry whose closed form is ill-conditioned (the caller recomputes it).
+
+    :param rx_directions: (n, L, 3) arrival directions. :param ma_positions_m: (n, S, M, 2).
+    :param x: (n, L, q) ``diag(alpha) R_t^H`` of each UAV's static paths.
+    :return: (n, S) float64.
+    """
+    if not ENABLED or x.shape[-1] > 3:
+        return None
+    n, n_cand = ma_positions_m.shape[:2]
+    out = np.empty((n, n_cand))
+    _static_gains(
+        np.ascontiguousarray(rx_directions, np.float64),
+        np.ascontiguousarray(ma_positions_m, np.float64),
+        2.0 * np.pi / wavelength_m,
+        np.ascontiguousarray(x, np.complex128),
+        out,
+    )
+    return out
 
 
 def serve_paths(

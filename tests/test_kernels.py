@@ -185,3 +185,43 @@ def test_kernel_matches_a_40_digit_reference(monkeypatch, rng, combining):
     np.testing.assert_allclose(got.sinr, ref, rtol=1e-12 if combining == "svd" else 5e-9)
     numpy_err = np.max(np.abs(_numpy_serve(monkeypatch, ch, 40.0, 2e-14, cfg).sinr / ref - 1))
     assert numpy_err < 5e-8
+
+
+def _candidate_inputs(scenario, rng, n=6):
+    xy = rng.uniform(0.0, 500.0, (n, 2))
+    paths = channel.a2g_paths(scenario, 0, xy)
+    shifts = scenario.ma_shifts_m
+    cand = scenario.ma_nominal_m[None, None] + shifts[None, :, None, :]
+    cand = cand + rng.normal(0.0, 1e-3, (n, len(shifts), 1, 2))  # a different array per UAV
+    return paths, cand, scenario.a2g_elements_m[0], float(scenario.wavelength_m[0])
+
+
+def test_static_gains_equal_numpy_and_svd(monkeypatch, scenario, rng):
+    """Candidate gains of the kernel = the NumPy path = sigma_max^2 of the expanded static
+    channels (numpy.linalg.svd)."""
+    paths, cand, elements, lam = _candidate_inputs(scenario, rng)
+    got = channel.static_channel_gain(paths, cand, elements, lam)
+    with monkeypatch.context() as mp:
+        mp.setattr(kernels, "ENABLED", False)
+        ref = channel.static_channel_gain(paths, cand, elements, lam)
+    np.testing.assert_allclose(got, ref, rtol=1e-10)
+    a_r, a_t = channel._steering_from_paths(paths, cand, elements, lam)
+    static = np.sqrt(paths.power) * np.exp(-2j * np.pi / lam * paths.phase_length_m)
+    h = np.einsum("nl,nslm,nlk->nsmk", static, a_r, np.conj(a_t))
+    np.testing.assert_allclose(got, np.linalg.svd(h, compute_uv=False)[..., 0] ** 2, rtol=1e-9)
+
+
+def test_static_gains_recompute_what_the_kernel_declines(monkeypatch, scenario, rng):
+    """An entry the closed form declines (NaN) is recomputed by NumPy, the others kept."""
+    paths, cand, elements, lam = _candidate_inputs(scenario, rng)
+    ref = channel.static_channel_gain(paths, cand, elements, lam)
+    fast = kernels.static_gains
+
+    def declining(*args):
+        out = fast(*args)
+        out[1, 2] = np.nan
+        return out
+
+    monkeypatch.setattr(kernels, "static_gains", declining)
+    got = channel.static_channel_gain(paths, cand, elements, lam)
+    np.testing.assert_allclose(got, ref, rtol=1e-10)
