@@ -59,6 +59,39 @@ def _jit(fn):  # type: ignore[no-untyped-def]
 
 
 @_jit
+def _largest_eigenvalue(g):  # type: ignore[no-untyped-def]
+    """Largest eigenvalue of the (q, q) Hermitian ``g``, q <= 3, in closed form; NaN where the
+    cubic's solution is ill-conditioned (a double top eigenvalue)."""
+    q = g.shape[0]
+    if q == 1:
+        return g[0, 0].real
+    if q == 2:
+        a, c, b = g[0, 0].real, g[1, 1].real, g[0, 1]
+        return 0.5 * (a + c) + math.sqrt(0.25 * (a - c) ** 2 + b.real**2 + b.imag**2)
+    a00, a11, a22 = g[0, 0].real, g[1, 1].real, g[2, 2].real
+    a01, a02, a12 = g[0, 1], g[0, 2], g[1, 2]
+    mean = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - mean, a11 - mean, a22 - mean
+    s01 = a01.real**2 + a01.imag**2
+    s02 = a02.real**2 + a02.imag**2
+    s12 = a12.real**2 + a12.imag**2
+    p = math.sqrt((b00**2 + b11**2 + b22**2 + 2.0 * (s01 + s02 + s12)) / 6.0)
+    if not p > 0.0:
+        return mean
+    det = (
+        b00 * b11 * b22
+        + 2.0 * (a01 * a12 * a02.conjugate()).real
+        - b00 * s12
+        - b11 * s02
+        - b22 * s01
+    )
+    r = min(max(det / (2.0 * p**3), -1.0), 1.0)
+    if r < -1.0 + 1e-6:
+        return math.nan
+    return mean + 2.0 * p * math.cos(math.acos(r) / 3.0)
+
+
+@_jit
 def _top_eigenvector(g, out):  # type: ignore[no-untyped-def]
     """Unit top eigenvector of the (q, q) Hermitian ``g`` (q <= 3) into ``out``.
 
@@ -70,11 +103,11 @@ def _top_eigenvector(g, out):  # type: ignore[no-untyped-def]
     if q == 1:
         out[0] = 1.0
         return True
+    lam = _largest_eigenvalue(g)
+    if math.isnan(lam):  # double top eigenvalue: the closed form is ill-conditioned
+        return False
     if q == 2:
-        a = g[0, 0].real
-        c = g[1, 1].real
-        b = g[0, 1]
-        lam = 0.5 * (a + c) + math.sqrt(0.25 * (a - c) ** 2 + b.real**2 + b.imag**2)
+        a, c, b = g[0, 0].real, g[1, 1].real, g[0, 1]
         if a >= c:
             out[0] = lam - c
             out[1] = b.conjugate()
@@ -84,25 +117,6 @@ def _top_eigenvector(g, out):  # type: ignore[no-untyped-def]
     else:
         a00, a11, a22 = g[0, 0].real, g[1, 1].real, g[2, 2].real
         a01, a02, a12 = g[0, 1], g[0, 2], g[1, 2]
-        mean = (a00 + a11 + a22) / 3.0
-        b00, b11, b22 = a00 - mean, a11 - mean, a22 - mean
-        s01 = a01.real**2 + a01.imag**2
-        s02 = a02.real**2 + a02.imag**2
-        s12 = a12.real**2 + a12.imag**2
-        p = math.sqrt((b00**2 + b11**2 + b22**2 + 2.0 * (s01 + s02 + s12)) / 6.0)
-        det = (
-            b00 * b11 * b22
-            + 2.0 * (a01 * a12 * a02.conjugate()).real
-            - b00 * s12
-            - b11 * s02
-            - b22 * s01
-        )
-        r = 1.0
-        if p > 0.0:
-            r = min(max(det / (2.0 * p**3), -1.0), 1.0)
-        if r < -1.0 + 1e-6:  # double top eigenvalue: arccos is ill-conditioned there
-            return False
-        lam = mean + 2.0 * p * math.cos(math.acos(r) / 3.0)
         # Null vector of G - lam I: the largest cross product of two of its rows.
         m00, m11, m22 = a00 - lam + 0j, a11 - lam + 0j, a22 - lam + 0j
         best = -1.0
@@ -311,39 +325,6 @@ def _serve(rx, gains, tx, r_rx, r_tx, power, noise, alpha, g_eve, eve_noise, mms
             for k2 in range(n):
                 esinr[r, k2] = esinr[r, k2] / (total - esinr[r, k2] + eve_noise)
     return True
-
-
-@_jit
-def _largest_eigenvalue(g):  # type: ignore[no-untyped-def]
-    """Largest eigenvalue of the (q, q) Hermitian ``g``, q <= 3, in closed form; NaN where the
-    cubic's solution is ill-conditioned (a double top eigenvalue)."""
-    q = g.shape[0]
-    if q == 1:
-        return g[0, 0].real
-    if q == 2:
-        a, c, b = g[0, 0].real, g[1, 1].real, g[0, 1]
-        return 0.5 * (a + c) + math.sqrt(0.25 * (a - c) ** 2 + b.real**2 + b.imag**2)
-    a00, a11, a22 = g[0, 0].real, g[1, 1].real, g[2, 2].real
-    a01, a02, a12 = g[0, 1], g[0, 2], g[1, 2]
-    mean = (a00 + a11 + a22) / 3.0
-    b00, b11, b22 = a00 - mean, a11 - mean, a22 - mean
-    s01 = a01.real**2 + a01.imag**2
-    s02 = a02.real**2 + a02.imag**2
-    s12 = a12.real**2 + a12.imag**2
-    p = math.sqrt((b00**2 + b11**2 + b22**2 + 2.0 * (s01 + s02 + s12)) / 6.0)
-    if not p > 0.0:
-        return mean
-    det = (
-        b00 * b11 * b22
-        + 2.0 * (a01 * a12 * a02.conjugate()).real
-        - b00 * s12
-        - b11 * s02
-        - b22 * s01
-    )
-    r = min(max(det / (2.0 * p**3), -1.0), 1.0)
-    if r < -1.0 + 1e-6:
-        return math.nan
-    return mean + 2.0 * p * math.cos(math.acos(r) / 3.0)
 
 
 @_jit
