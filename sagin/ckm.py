@@ -75,6 +75,14 @@ FORMAT_VERSION = 1
 A2G_BS = (GBS, ABS)
 
 
+
+def _cubic_basis(x: NDArray[np.float64], knots: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+    """Indices and values (P, 4) of the 4 cubic B-splines that are nonzero at each point."""
+    b = interpolate.BSpline.design_matrix(x, knots, 3, extrapolate=True)
+    if not np.all(np.diff(b.indptr) == 4):
+        raise AssertionError("a cubic B-spline basis has 4 functions at each point")
+    return b.indices.reshape(-1, 4), b.data.reshape(-1, 4)
+
 class CKMError(ValueError):
     """A map that cannot be built, read or used as asked; the message says why."""
 
@@ -126,14 +134,17 @@ def paths_from_features(features: ArrayLike, num_paths: int) -> A2GPaths:
     frac = np.maximum(f[..., 1 : 1 + L], 0.0)
     frac = frac / np.maximum(frac.sum(axis=-1, keepdims=True), 1e-300)
     power = 10.0 ** (f[..., :1] / 10.0) * frac
+    batch = f.shape[:-1]
     o = 1 + L
-    length = np.concatenate([np.zeros((*f.shape[:-1], 1)), f[..., o : o + L - 1]], axis=-1)
+    length = np.zeros((*batch, L))
+    length[..., 1:] = f[..., o : o + L - 1]
     o += L - 1
-    aod = np.stack([f[..., o + c * L : o + (c + 1) * L] for c in range(3)], axis=-1)
-    aod = aod / np.linalg.norm(aod, axis=-1, keepdims=True)
+    # Components are stored component-major (x of every path, then y, then z).
+    aod = np.swapaxes(f[..., o : o + 3 * L].reshape(*batch, 3, L), -1, -2)
+    aod = aod / np.sqrt(np.sum(aod**2, axis=-1, keepdims=True))
     o += 3 * L
-    aoa_h = np.stack([f[..., o + c * L : o + (c + 1) * L] for c in range(2)], axis=-1)
-    aoa = np.concatenate([aoa_h, np.zeros((*aoa_h.shape[:-1], 1))], axis=-1)
+    aoa = np.zeros((*batch, L, 3))
+    aoa[..., :2] = np.swapaxes(f[..., o : o + 2 * L].reshape(*batch, 2, L), -1, -2)
     return A2GPaths(power, length, aod, aoa)
 
 
@@ -312,12 +323,14 @@ class ChannelKnowledgeMap:
             for spls in splines
             for sp in spls
         )
-        coef = (
-            np.stack([sp.tck[2].reshape(len(t_y) - 4, len(t_x) - 4) for g in splines for sp in g])
-            if shared
-            else None
-        )
-        object.__setattr__(self, "_stacked", (t_y, t_x, coef))
+        coef = None
+        if shared:
+            # (Ny * Nx, 2 F): the 2 F coefficients of one basis function side by side, so a
+            # query gathers 16 contiguous rows per point.
+            grids = np.stack([sp.tck[2] for g in splines for sp in g], axis=-1)
+            coef = np.ascontiguousarray(grids)
+        square = t_x.shape == t_y.shape and np.array_equal(t_x, t_y)
+        object.__setattr__(self, "_stacked", (t_y, t_x, coef, square))
 
     @property
     def feature_names(self) -> tuple[str, ...]:
@@ -352,29 +365,32 @@ class ChannelKnowledgeMap:
         rounding, about half the cost of two :meth:`query_features` calls).
         """
         p = self._checked_positions(positions_m)
-        t_y, t_x, coef = self._stacked
+        t_y, t_x, coef, square = self._stacked
         if coef is None:
             return np.stack([self.query_features(bs, p) for bs in A2G_BS])
         gx, gy = self.grid_x_m, self.grid_y_m
         # Accepted points a hair outside are clamped to the edge, as FITPACK's evaluation is.
         x = np.clip(p[..., 0].reshape(-1), gx[0], gx[-1])
         y = np.clip(p[..., 1].reshape(-1), gy[0], gy[-1])
-        by = interpolate.BSpline.design_matrix(y, t_y, 3, extrapolate=True)
-        bx = interpolate.BSpline.design_matrix(x, t_x, 3, extrapolate=True)
-        if not (np.all(np.diff(by.indptr) == 4) and np.all(np.diff(bx.indptr) == 4)):
-            raise AssertionError("a cubic B-spline basis has 4 functions at each point")
-        iy, wy = by.indices.reshape(-1, 4), by.data.reshape(-1, 4)
-        ix, wx = bx.indices.reshape(-1, 4), bx.data.reshape(-1, 4)
-        c = coef[:, iy[:, :, None], ix[:, None, :]]  # (2 F, P, 4, 4)
-        out = np.sum(c * (wy[:, :, None] * wx[:, None, :]), axis=(-2, -1))  # (2 F, P)
-        f = coef.shape[0] // len(A2G_BS)
-        out = np.moveaxis(out.reshape(len(A2G_BS), f, -1), 1, -1)  # (2, P, F)
+        if square:
+            # A square grid (the default): one basis evaluation for both coordinates.
+            idx, val = _cubic_basis(np.concatenate([y, x]), t_y)
+            n = len(y)
+            iy, ix, wy, wx = idx[:n], idx[n:], val[:n], val[n:]
+        else:
+            (iy, wy), (ix, wx) = _cubic_basis(y, t_y), _cubic_basis(x, t_x)
+        # The 16 basis functions under each point, by flat index into the Ny x Nx grid.
+        k = (iy[:, :, None] * (len(t_x) - 4) + ix[:, None, :]).reshape(len(iy), 16)
+        w = (wy[:, :, None] * wx[:, None, :]).reshape(len(iy), 1, 16)
+        out = (w @ coef[k])[:, 0]  # (P, 2 F)
+        f = coef.shape[1] // len(A2G_BS)
+        out = np.moveaxis(out.reshape(-1, len(A2G_BS), f), 0, 1)  # (2, P, F)
         return out.reshape((len(A2G_BS), *p.shape[:-1], f))
 
     def all_paths(self, positions_m: ArrayLike) -> tuple[A2GPaths, ...]:
         """:meth:`paths` of the GBS and the ABS from one :meth:`query_all_features`."""
-        feats = self.query_all_features(positions_m)
-        return tuple(paths_from_features(f, self.num_paths) for f in feats)
+        both = paths_from_features(self.query_all_features(positions_m), self.num_paths)
+        return tuple(A2GPaths(*(x[i] for x in both)) for i in range(len(A2G_BS)))
 
     def _checked_positions(self, positions_m: ArrayLike) -> NDArray[np.float64]:
         """(..., 2) positions as float64, or :class:`CKMError` for a shape or area violation."""
