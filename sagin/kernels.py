@@ -51,6 +51,9 @@ ENABLED = numba is not None and os.environ.get("SAGIN_NUMBA", "1") != "0"
 RESIDUAL_TOLERANCE = 1e-10
 """As :data:`sagin.linalg.RESIDUAL_TOLERANCE`: relative eigenvector residual accepted."""
 
+PIVOT_TOLERANCE = 8 * np.finfo(np.float64).eps
+"""A Cholesky pivot must exceed this times the matrix size times its diagonal entry."""
+
 
 def _jit(fn):  # type: ignore[no-untyped-def]
     if numba is None:  # pragma: no cover
@@ -166,12 +169,15 @@ def _top_eigenvector(g, out):  # type: ignore[no-untyped-def]
 @_jit
 def _cholesky(a, n):  # type: ignore[no-untyped-def]
     """In-place lower Cholesky factor of the leading (n, n) Hermitian block of ``a`` (upper
-    triangle ignored); False where a pivot is not positive (not numerically definite)."""
+    triangle ignored); False where a pivot is not above :data:`PIVOT_TOLERANCE` times its
+    diagonal entry (not numerically definite: e.g. zero forcing with more UAVs than
+    antennas, whose Gram is singular but whose rounding may leave a tiny positive pivot)."""
     for j in range(n):
         s = a[j, j].real
+        floor = PIVOT_TOLERANCE * n * s
         for p in range(j):
             s -= a[j, p].real ** 2 + a[j, p].imag ** 2
-        if not s > 0.0:
+        if not s > floor:
             return False
         d = math.sqrt(s)
         a[j, j] = d
@@ -227,6 +233,8 @@ def _serve(rx, gains, tx, r_rx, r_tx, power, noise, alpha, g_eve, eve_noise, mms
                     acc += e[m, j] * y[j]
                 v0[m] = acc
                 nrm += acc.real**2 + acc.imag**2
+            if not nrm > 0.0:  # a zero channel (q = 1 has no eigenproblem to catch it)
+                return False
             nrm = 1.0 / math.sqrt(nrm)
             for p in range(n_paths):
                 acc = 0j
@@ -372,9 +380,11 @@ def static_gains(
     :param x: (n, L, q) ``diag(alpha) R_t^H`` of each UAV's static paths.
     :return: (n, S) float64.
     """
-    if not ENABLED or x.shape[-1] > 3:
+    if not ENABLED or x.ndim != 3 or x.shape[-1] > 3 or ma_positions_m.ndim != 4:
         return None
     n, n_cand = ma_positions_m.shape[:2]
+    if rx_directions.shape != (n, x.shape[1], 3) or x.shape[0] != n:
+        return None
     out = np.empty((n, n_cand))
     _static_gains(
         np.ascontiguousarray(rx_directions, np.float64),
@@ -405,10 +415,12 @@ def serve_paths(
     :param alpha: RZF regularization (``n sigma^2 / P``, or 0 for zero forcing).
     :param combining: ``"mmse"`` or ``"svd"``.
     """
-    if not ENABLED:
+    if not ENABLED or np.ndim(gains) != 3 or np.ndim(rx) != 3 or np.ndim(tx) != 3:
         return None
     n_r, n, n_paths = gains.shape
     k_tx = tx.shape[-1]
+    if rx.shape[:2] != (n, n_paths) or tx.shape[:2] != (n, n_paths):
+        return None  # broadcast gains or mismatched factors: NumPy's broadcasting answers
     if min(k_tx, n_paths) > 3 or n < 1:
         return None
     if g_eve is not None and np.shape(g_eve) != (n_r, k_tx):

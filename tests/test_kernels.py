@@ -69,21 +69,27 @@ def test_kernel_equals_numpy_path_form(monkeypatch, rng, r, n, paths, m, k, comb
                      _numpy_serve(monkeypatch, ch, 40.0, 2e-14, cfg, **kw))
 
 
-@settings(max_examples=40, deadline=None, derandomize=True)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(
+    r=st.sampled_from([1, 3]),
     n=st.integers(1, 8),
-    paths=st.integers(2, 3),
+    paths=st.integers(2, 5),
     m=st.integers(1, 6),
+    k=st.sampled_from([1, 2, 3, 16]),
+    combining=st.sampled_from(["mmse", "svd"]),
+    zf=st.booleans(),
     log_scale=st.floats(-8.0, -4.5),
     seed=st.integers(0, 2**32 - 1),
 )
-def test_kernel_equals_numpy_on_random_channels(n, paths, m, log_scale, seed):
-    """Random sizes and channel strengths (SINRs from about -40 to 75 dB): the same SINRs.
-    (Higher, NumPy's explicit inverse drifts: the 40-digit test below.)"""
+def test_kernel_equals_numpy_on_random_channels(r, n, paths, m, k, combining, zf, log_scale, seed):
+    """Random sizes (R = 1, K < L, M < q, receive subspaces up to 5, more UAVs than antennas),
+    both combiners, both regularizations (zero forcing only where it exists, n <= K) and
+    channel strengths (SINRs from about -40 to 75 dB): the same results, whether the kernel
+    answers or declines. (Higher SINRs: NumPy's explicit inverse drifts, the 40-digit test.)"""
     rng = np.random.default_rng(seed)
-    ch = _low_rank(rng, 3, n, paths, m, 16, scale=10.0**log_scale)
-    cfg = LinkConfig()
-    g = _cn(rng, 3, 16) * 10.0**log_scale
+    ch = _low_rank(rng, r, n, paths, m, k, scale=10.0**log_scale)
+    cfg = LinkConfig(combining=combining, rzf_regularization="zf" if zf and n <= k else "mmse")
+    g = _cn(rng, r, k) * 10.0**log_scale
     got = link.serve_users(ch, 40.0, 2e-14, cfg, g, 3e-14)
     kernels.ENABLED = False
     try:
@@ -196,10 +202,8 @@ def _candidate_inputs(scenario, rng, n=6):
     return paths, cand, scenario.a2g_elements_m[0], float(scenario.wavelength_m[0])
 
 
-def test_static_gains_equal_numpy_and_svd(monkeypatch, scenario, rng):
-    """Candidate gains of the kernel = the NumPy path = sigma_max^2 of the expanded static
-    channels (numpy.linalg.svd)."""
-    paths, cand, elements, lam = _candidate_inputs(scenario, rng)
+def _assert_static_gains_exact(monkeypatch, paths, cand, elements, lam):
+    """static_channel_gain with the kernel = without it = sigma_max^2 by numpy.linalg.svd."""
     got = channel.static_channel_gain(paths, cand, elements, lam)
     with monkeypatch.context() as mp:
         mp.setattr(kernels, "ENABLED", False)
@@ -209,6 +213,21 @@ def test_static_gains_equal_numpy_and_svd(monkeypatch, scenario, rng):
     static = np.sqrt(paths.power) * np.exp(-2j * np.pi / lam * paths.phase_length_m)
     h = np.einsum("nl,nslm,nlk->nsmk", static, a_r, np.conj(a_t))
     np.testing.assert_allclose(got, np.linalg.svd(h, compute_uv=False)[..., 0] ** 2, rtol=1e-9)
+
+
+def test_static_gains_equal_numpy_and_svd(monkeypatch, scenario, rng):
+    """Candidate gains of the kernel = the NumPy path = sigma_max^2 of the expanded static
+    channels (numpy.linalg.svd)."""
+    paths, cand, elements, lam = _candidate_inputs(scenario, rng)
+    _assert_static_gains_exact(monkeypatch, paths, cand, elements, lam)
+
+
+@pytest.mark.parametrize(("k", "m"), [(2, 4), (1, 4), (16, 2), (16, 1), (3, 3)])
+def test_static_gains_on_other_array_sizes(monkeypatch, scenario, rng, k, m):
+    """q = min(K, L) < 3 and fewer MA elements than paths: kernel = NumPy = SVD."""
+    paths, cand, elements, lam = _candidate_inputs(scenario, rng)
+    elements, cand = elements[:k], np.ascontiguousarray(cand[:, :, :m])
+    _assert_static_gains_exact(monkeypatch, paths, cand, elements, lam)
 
 
 def test_static_gains_recompute_what_the_kernel_declines(monkeypatch, scenario, rng):
@@ -225,3 +244,40 @@ def test_static_gains_recompute_what_the_kernel_declines(monkeypatch, scenario, 
     monkeypatch.setattr(kernels, "static_gains", declining)
     got = channel.static_channel_gain(paths, cand, elements, lam)
     np.testing.assert_allclose(got, ref, rtol=1e-10)
+
+
+def test_kernel_declines_a_singular_zero_forcing_gram(rng):
+    """Zero forcing with more UAVs than BS antennas: the Gram is singular, even where rounding
+    leaves a tiny positive pivot; the kernel must decline, not answer."""
+    for _ in range(10):
+        ch = _low_rank(rng, 2, 3, 4, 5, 2)
+        assert kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, 0.0, "mmse") is None
+
+
+def test_zero_channel_with_one_antenna_declines_to_numpy(monkeypatch, rng):
+    """K = 1 (no eigenproblem to notice) and a zero channel: no ZeroDivisionError, NumPy's
+    answer (NaN where the channel is zero), whatever the kernel state."""
+    ch = _low_rank(rng, 2, 3, 3, 4, 1)
+    ch.gains[1, 0, :] = 0.0
+    assert kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, 1e-15, "mmse") is None
+    with np.errstate(invalid="ignore", divide="ignore"):
+        got = link.serve_users(ch, 40.0, 2e-14, LinkConfig())
+        ref = _numpy_serve(monkeypatch, ch, 40.0, 2e-14, LinkConfig())
+    np.testing.assert_array_equal(np.isnan(got.sinr), np.isnan(ref.sinr))
+    ok = ~np.isnan(ref.sinr)
+    np.testing.assert_allclose(got.sinr[ok], ref.sinr[ok], rtol=5e-8)
+
+
+def test_kernel_declines_broadcast_or_mismatched_factors(monkeypatch, rng):
+    """Gains broadcast over UAVs or paths, or factors of different UAV counts: None, and
+    serve_users gives NumPy's broadcast answer."""
+    ch = _low_rank(rng, 2, 3, 3, 4, 16)
+    cfg = LinkConfig()
+    for b in (channel.LowRankChannels(ch.rx, ch.gains[:, :1], ch.tx),
+              channel.LowRankChannels(ch.rx, ch.gains[:, :, :1], ch.tx)):
+        assert kernels.serve_paths(b.rx, b.gains, b.tx, 40.0, 2e-14, 1e-15, "mmse") is None
+        _assert_same(link.serve_users(b, 40.0, 2e-14, cfg),
+                     _numpy_serve(monkeypatch, b, 40.0, 2e-14, cfg))
+    assert kernels.serve_paths(ch.rx[:1], ch.gains, ch.tx[:1], 40.0, 2e-14, 1e-15, "mmse") is None
+    x = np.ones((1, 3, 3), complex)
+    assert kernels.static_gains(np.ones((2, 3, 3)), np.zeros((2, 9, 4, 2)), 0.05, x) is None
