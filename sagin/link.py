@@ -160,7 +160,11 @@ def received_sinr(
     g = np.abs(np.einsum("...um,...umk->...uk", np.conj(np.asarray(v)), np.asarray(t))) ** 2
     rx = g * np.asarray(power_w, dtype=np.float64)  # (..., n, n) received powers
     desired = np.diagonal(rx, axis1=-2, axis2=-1)
-    return desired / (rx.sum(-1) - desired + noise_w)
+    # The interference summed without the desired term: (total - desired) would lose
+    # eps * SINR of it (5e-9 at 77 dB; tests/test_kernels.py, 40-digit reference).
+    n = rx.shape[-1]
+    interference = np.sum(rx * (1.0 - np.eye(n)), axis=-1)
+    return desired / (interference + noise_w)
 
 
 def mmse_combiners(t: ArrayLike, power_w: ArrayLike, noise_w: float) -> NDArray[np.complex128]:
@@ -227,8 +231,10 @@ def eve_sinr(
     """
     y = (np.asarray(g_eve)[..., None, :] @ np.asarray(w))[..., 0, :]  # g_e w_n (matmul: BLAS)
     rx = y.real**2 + y.imag**2
-    rx = rx * np.asarray(power_w, dtype=np.float64)
-    return rx / (rx.sum(-1, keepdims=True) - rx + noise_w)
+    rx = rx * np.asarray(power_w, dtype=np.float64)  # (..., n)
+    n = rx.shape[-1]
+    others = (rx[..., None, :] * (1.0 - np.eye(n))).sum(-1)  # sum over k != u, no cancellation
+    return rx / (others + noise_w)
 
 
 def achievable_rate(sinr: ArrayLike) -> NDArray[np.float64]:

@@ -34,16 +34,15 @@ def _numpy_serve(monkeypatch, *args, **kwargs):
         return link.serve_users(*args, **kwargs)
 
 
-def _assert_same(got, ref):
-    """Equal to NumPy's rounding: at SINRs of 70-80 dB (RZF nearly nulls the interference)
-    NumPy's explicit RZF inverse is off by up to ~1e-8; the kernel's Cholesky solve by 1e-14
-    (test_kernel_matches_a_40_digit_reference)."""
-    np.testing.assert_allclose(got.sinr, ref.sinr, rtol=5e-8)
-    np.testing.assert_allclose(got.rate, ref.rate, rtol=5e-8, atol=1e-12)
+def _assert_same(got, ref, rtol=1e-8):
+    """Equal to rounding: MMSE-combining SINRs of 70-80 dB differ by up to ~1e-9 between any
+    two double-precision methods (test_kernel_matches_a_40_digit_reference)."""
+    np.testing.assert_allclose(got.sinr, ref.sinr, rtol=rtol)
+    np.testing.assert_allclose(got.rate, ref.rate, rtol=rtol, atol=1e-12)
     if ref.eve_sinr is None:
         assert got.eve_sinr is None
     else:
-        np.testing.assert_allclose(got.eve_sinr, ref.eve_sinr, rtol=5e-8)
+        np.testing.assert_allclose(got.eve_sinr, ref.eve_sinr, rtol=rtol)
 
 
 @pytest.mark.parametrize(
@@ -96,7 +95,9 @@ def test_kernel_equals_numpy_on_random_channels(r, n, paths, m, k, combining, zf
         ref = link.serve_users(ch, 40.0, 2e-14, cfg, g, 3e-14)
     finally:
         kernels.ENABLED = True
-    _assert_same(got, ref)
+    # More UAVs than antennas: the RZF Gram has rank K plus alpha = n sigma^2 / P, condition
+    # number up to ~1e7 here, and every method is that much less precise.
+    _assert_same(got, ref, rtol=1e-8 if n <= k else 1e-6)
 
 
 def test_kernel_hands_degenerate_channels_back_to_numpy(monkeypatch, rng):
@@ -180,17 +181,20 @@ def _reference_sinr(h, power_w, noise_w, combining):
 def test_kernel_matches_a_40_digit_reference(monkeypatch, rng, combining):
     """Eight UAVs at 60-80 dB against a 40-digit computation from the matrices.
 
-    SVD combining: the kernel is exact to 1e-12 (NumPy's explicit RZF inverse to ~5e-9).
-    MMSE combining: ``t^H Q^-1 t`` with interference ~10^6 above the noise loses ~1e-10 to
-    1e-9 in any double-precision method (kernel, NumPy path form and matrices alike).
+    SVD combining: kernel and NumPy exact to 1e-12 (NumPy's received_sinr once formed the
+    interference as total - desired, which lost eps * SINR, 5e-9 here). MMSE combining: the
+    SINR loses ~1e-10 to 1e-9 in any double-precision method (kernel, NumPy path form and
+    matrices alike).
     """
     ch = _low_rank(rng, 2, 8, 3, 4, 16)
     ref = _reference_sinr(ch.dense(), 40.0, 2e-14, combining)
     cfg = LinkConfig(combining=combining)
+    tol = 1e-12 if combining == "svd" else 5e-9
     got = link.serve_users(ch, 40.0, 2e-14, cfg)
-    np.testing.assert_allclose(got.sinr, ref, rtol=1e-12 if combining == "svd" else 5e-9)
-    numpy_err = np.max(np.abs(_numpy_serve(monkeypatch, ch, 40.0, 2e-14, cfg).sinr / ref - 1))
-    assert numpy_err < 5e-8
+    np.testing.assert_allclose(got.sinr, ref, rtol=tol)
+    for h in (ch, ch.dense()):  # NumPy's path form and the matrices
+        np.testing.assert_allclose(_numpy_serve(monkeypatch, h, 40.0, 2e-14, cfg).sinr, ref,
+                                   rtol=tol)
 
 
 def _candidate_inputs(scenario, rng, n=6):
