@@ -167,6 +167,18 @@ def _top_eigenvector(g, out):  # type: ignore[no-untyped-def]
 
 
 @_jit
+def _column_gram(e, out):  # type: ignore[no-untyped-def]
+    """``out = E^H E`` of the (M, q) ``e`` (the Gram whose top eigenpair gives sigma_max)."""
+    m_rx, q = e.shape
+    for i in range(q):
+        for j in range(q):
+            acc = 0j
+            for m in range(m_rx):
+                acc += e[m, i].conjugate() * e[m, j]
+            out[i, j] = acc
+
+
+@_jit
 def _cholesky(a, n):  # type: ignore[no-untyped-def]
     """In-place lower Cholesky factor of the leading (n, n) Hermitian block of ``a`` (upper
     triangle ignored); False where a pivot is not above :data:`PIVOT_TOLERANCE` times its
@@ -218,12 +230,7 @@ def _serve(rx, gains, tx, r_rx, r_tx, power, noise, alpha, g_eve, eve_noise, mms
                     for p in range(n_paths):
                         acc += rx[u, p, m] * gains[r, u, p] * r_tx[u, j, p].conjugate()
                     e[m, j] = acc
-            for i in range(q):
-                for j in range(q):
-                    acc = 0j
-                    for m in range(m_rx):
-                        acc += e[m, i].conjugate() * e[m, j]
-                    gram_e[i, j] = acc
+            _column_gram(e, gram_e)
             if not _top_eigenvector(gram_e, y):
                 return False
             nrm = 0.0
@@ -355,12 +362,7 @@ def _static_gains(rx_dirs, ma, k0, x, out):  # type: ignore[no-untyped-def]
                     for p in range(n_paths):
                         acc += a[p, m] * x[u, p, j]
                     e[m, j] = acc
-            for i in range(q):
-                for j in range(q):
-                    acc = 0j
-                    for m in range(m_rx):
-                        acc += e[m, i].conjugate() * e[m, j]
-                    g[i, j] = acc
+            _column_gram(e, g)
             out[u, s] = _largest_eigenvalue(g)
 
 
