@@ -75,13 +75,13 @@ FORMAT_VERSION = 1
 A2G_BS = (GBS, ABS)
 
 
-
 def _cubic_basis(x: NDArray[np.float64], knots: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
     """Indices and values (P, 4) of the 4 cubic B-splines that are nonzero at each point."""
     b = interpolate.BSpline.design_matrix(x, knots, 3, extrapolate=True)
     if not np.all(np.diff(b.indptr) == 4):
         raise AssertionError("a cubic B-spline basis has 4 functions at each point")
     return b.indices.reshape(-1, 4), b.data.reshape(-1, 4)
+
 
 class CKMError(ValueError):
     """A map that cannot be built, read or used as asked; the message says why."""
@@ -327,8 +327,7 @@ class ChannelKnowledgeMap:
         if shared:
             # (Ny * Nx, 2 F): the 2 F coefficients of one basis function side by side, so a
             # query gathers 16 contiguous rows per point.
-            grids = np.stack([sp.tck[2] for g in splines for sp in g], axis=-1)
-            coef = np.ascontiguousarray(grids)
+            coef = np.stack([sp.tck[2] for g in splines for sp in g], axis=-1)
         square = t_x.shape == t_y.shape and np.array_equal(t_x, t_y)
         object.__setattr__(self, "_stacked", (t_y, t_x, coef, square))
 

@@ -150,19 +150,22 @@ def _top_eigenvector(g, out):  # type: ignore[no-untyped-def]
     nrm = 1.0 / math.sqrt(nrm)
     for i in range(q):
         out[i] *= nrm
-    lam_v = 0j
-    for i in range(q):
-        gv = 0j
-        for j in range(q):
-            gv += g[i, j] * out[j]
-        lam_v += out[i].conjugate() * gv
-    res = 0.0
-    for i in range(q):
-        gv = 0j
-        for j in range(q):
-            gv += g[i, j] * out[j]
-        e = gv - lam_v * out[i]
-        res += e.real**2 + e.imag**2
+    g0 = g[0, 0] * out[0]
+    g1 = 0j
+    g2 = 0j
+    for j in range(1, q):
+        g0 += g[0, j] * out[j]
+    for j in range(q):
+        g1 += g[1, j] * out[j]
+        if q == 3:
+            g2 += g[2, j] * out[j]
+    # G v (q <= 3 entries), then the residual ||G v - (v^H G v) v||
+    lam_v = out[0].conjugate() * g0 + out[1].conjugate() * g1
+    if q == 3:
+        lam_v += out[2].conjugate() * g2
+    res = abs(g0 - lam_v * out[0]) ** 2 + abs(g1 - lam_v * out[1]) ** 2
+    if q == 3:
+        res += abs(g2 - lam_v * out[2]) ** 2
     return math.sqrt(res) <= RESIDUAL_TOLERANCE * abs(lam_v)
 
 
@@ -219,6 +222,7 @@ def _serve(rx, gains, tx, r_rx, r_tx, power, noise, alpha, g_eve, eve_noise, mms
     t = np.empty((n, q_rx), np.complex128)
     qm = np.empty((q_rx, q_rx), np.complex128)
     z = np.empty(q_rx, np.complex128)
+    eve_rx = np.empty(n)
     sp = np.sqrt(power / noise)
     has_eve = g_eve.shape[0] > 0
     for r in range(n_r):
@@ -330,15 +334,17 @@ def _serve(rx, gains, tx, r_rx, r_tx, power, noise, alpha, g_eve, eve_noise, mms
                 sinr[r, u] = desired / (interference + noise)
         # 5. Eve's SINR for every message.
         if has_eve:
-            total = 0.0
             for k2 in range(n):
                 acc = 0j
                 for k in range(k_tx):
                     acc += g_eve[r, k] * xw[k2, k].conjugate()
-                esinr[r, k2] = (acc.real**2 + acc.imag**2) * power[k2]
-                total += esinr[r, k2]
+                eve_rx[k2] = (acc.real**2 + acc.imag**2) * power[k2]
             for k2 in range(n):
-                esinr[r, k2] = esinr[r, k2] / (total - esinr[r, k2] + eve_noise)
+                others = 0.0  # summed without k2's own term (no total - own cancellation)
+                for j in range(n):
+                    if j != k2:
+                        others += eve_rx[j]
+                esinr[r, k2] = eve_rx[k2] / (others + eve_noise)
     return True
 
 
