@@ -163,7 +163,7 @@ def received_sinr(
     # The interference summed without the desired term: (total - desired) would lose
     # eps * SINR of it (5e-9 at 77 dB; tests/test_kernels.py, 40-digit reference).
     n = rx.shape[-1]
-    interference = np.sum(rx * (1.0 - np.eye(n)), axis=-1)
+    interference = np.einsum("...uk,uk->...u", rx, 1.0 - np.eye(n))
     return desired / (interference + noise_w)
 
 
@@ -233,7 +233,7 @@ def eve_sinr(
     rx = y.real**2 + y.imag**2
     rx = rx * np.asarray(power_w, dtype=np.float64)  # (..., n)
     n = rx.shape[-1]
-    others = (rx[..., None, :] * (1.0 - np.eye(n))).sum(-1)  # sum over k != u, no cancellation
+    others = np.einsum("...k,uk->...u", rx, 1.0 - np.eye(n))  # sum over k != u, no cancellation
     return rx / (others + noise_w)
 
 
