@@ -57,7 +57,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--device", default="auto", help="torch device: auto, cpu, cuda, ...")
     ap.add_argument("--logdir", default="logs", help="parent folder of the run folders")
     ap.add_argument("--eval-every", type=int, default=None, help="missions between evaluations")
-    ap.add_argument("--eval-episodes", type=int, default=3, help="missions per evaluation")
+    ap.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=10,
+        help="model-selection missions per evaluation (the final model is a candidate too)",
+    )
     ap.add_argument(
         "--checkpoint-every", type=int, default=None, help="missions between checkpoints"
     )
@@ -132,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     from sagin.ckm import load_or_build
     from sagin.env.swarm import SwarmEnv
     from sagin.env.vec import SwarmVecEnv
-    from sagin.evaluate import model_policy, run_missions, validation_seeds
+    from sagin.evaluate import model_policy, run_missions, training_seeds, validation_seeds
     from sagin.scenario import build_scenario
 
     torch.set_num_threads(max(1, args.torch_threads))
@@ -170,7 +175,8 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 print("no saved replay buffer: it restarts empty")
     else:
-        vec.seed(meta["seed"])
+        # Each seed trains on its own block of missions (independent seeds).
+        vec.seed(training_seeds(int(meta["seed"]), tr.episodes)[0])
         model = make_model(
             variant.algorithm,
             vec,
@@ -182,11 +188,13 @@ def main(argv: list[str] | None = None) -> int:
             tensorboard_log=tb,
         )
     eval_seeds = validation_seeds(int(meta["seed"]), tr.episodes, args.eval_episodes)
+    if variant.warm_start is not None and not args.resume:
+        _warm_start(model, variant.warm_start, cfg, options, scenario, ckm, meta, run_dir)
 
     def evaluate(m: Any) -> tuple[float, float]:
         return run_missions(eval_env, model_policy(m), eval_seeds).mean_ci
 
-    every = args.eval_every or max(1, tr.episodes // 20)
+    every = args.eval_every or max(1, tr.episodes // 10)
     ckpt_every = args.checkpoint_every or max(1, tr.episodes // 10)
     callbacks = CallbackList(
         [
@@ -201,7 +209,9 @@ def main(argv: list[str] | None = None) -> int:
                 replay_buffer_path=latest_buffer if off_policy else None,
                 replay_buffer_interval_steps=ckpt_every * n_slots * u,
             ),
-            SEEEvalCallback(evaluate, every * steps_per_mission, run_dir / "best_model.zip"),
+            selection := SEEEvalCallback(
+                evaluate, every * steps_per_mission, run_dir / "best_model.zip"
+            ),
         ]
     )
     remaining = total - model.num_timesteps
@@ -219,11 +229,51 @@ def main(argv: list[str] | None = None) -> int:
         )
     model.save(run_dir / "final_model.zip")
     mean, ci = evaluate(model)
+    # The final model is a model-selection candidate like every periodic evaluation.
+    kept = selection.consider(model, mean, "final")
     print(
-        f"final model: SEE {mean:.1f} ± {ci:.1f} bit/J on {len(eval_seeds)} evaluation missions "
-        f"[{time.perf_counter() - t0:.0f} s]; evaluate: python -m sagin.evaluate {run_dir}"
+        f"final model: SEE {mean:.1f} ± {ci:.1f} bit/J on {len(eval_seeds)} model-selection "
+        f"missions [{time.perf_counter() - t0:.0f} s]; best_model.zip is the "
+        f"{'final' if kept else 'best periodic'} model; evaluate: "
+        f"python -m sagin.evaluate {run_dir}"
     )
     return 0
+
+
+def _warm_start(
+    model: Any,
+    teacher: str,
+    cfg: Config,
+    options: Any,
+    scenario: Any,
+    ckm: Any,
+    meta: dict[str, Any],
+    run_dir: Path,
+) -> None:
+    """Behaviour-clone the ``teacher`` into ``model`` on the seed's first training missions."""
+    from policies.imitation import behaviour_clone, collect_demonstrations
+    from sagin.baselines.greedy import GreedyPolicy
+    from sagin.env.swarm import SwarmEnv
+    from sagin.evaluate import training_seeds
+
+    if teacher != "greedy":
+        raise ValueError(f"unknown warm start {teacher!r}")
+    tr = cfg.train
+    t0 = time.perf_counter()
+    env = SwarmEnv(cfg, options, scenario=scenario, ckm=ckm)
+    seeds = training_seeds(int(meta["seed"]), tr.bc_missions)
+    demos = collect_demonstrations(env, GreedyPolicy(env), seeds, tr.gamma)
+    stats = behaviour_clone(
+        model, demos, tr.bc_epochs, tr.batch_size, tr.bc_learning_rate, seed=int(meta["seed"])
+    )
+    meta["warm_start"] = {"teacher": "greedy-ckm", "missions": list(seeds), **stats._asdict()}
+    (run_dir / "run.json").write_text(json.dumps(meta, indent=2))
+    print(
+        f"warm start: behaviour cloning of greedy-ckm on {len(seeds)} missions "
+        f"({stats.samples} samples, teacher SEE {demos.see_bpj.mean():.0f} bit/J on the map): "
+        f"accuracy {stats.accuracy:.3f}, cross-entropy {stats.actor_loss:.3f} "
+        f"[{time.perf_counter() - t0:.0f} s]"
+    )
 
 
 if __name__ == "__main__":

@@ -80,16 +80,25 @@ class SEEEvalCallback(BaseCallback):
         self.best_model_path = Path(best_model_path)
         self.best_see = -np.inf
 
+    def consider(self, model: Any, mean: float, label: str) -> bool:
+        """Keep ``model`` as the best if its SEE ``mean`` beats every earlier candidate's
+        (the periodic evaluations and, from ``train.py``, the final model); True if kept."""
+        if mean <= self.best_see:
+            return False
+        self.best_see = mean
+        tmp = self.best_model_path.with_name(self.best_model_path.stem + ".tmp.zip")
+        model.save(tmp)
+        os.replace(tmp, self.best_model_path)
+        if self.verbose:
+            print(f"new best SEE {mean:.1f} bit/J ({label}) -> {self.best_model_path}")
+        return True
+
     def _on_step(self) -> bool:
         if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
             mean, ci = self.evaluate(self.model)
             self.logger.record("eval/see_bpj", mean)
             self.logger.record("eval/see_ci95_bpj", ci)
-            if mean > self.best_see:
-                self.best_see = mean
-                self.model.save(self.best_model_path)
-                if self.verbose:
-                    print(f"new best SEE {mean:.1f} bit/J -> {self.best_model_path}")
+            self.consider(self.model, mean, f"step {self.num_timesteps}")
             self.logger.record("eval/best_see_bpj", self.best_see)
         return True
 

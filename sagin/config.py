@@ -554,6 +554,16 @@ class TrainConfig:
     """Training episodes E."""
     episodes_per_update: int = 1
     """Episodes collected per PPO update (Algorithm 1: one)."""
+    lookahead: bool = False
+    """Observation option: the candidate gains at the position each heading leads to in the
+    local observation (``EnvOptions.lookahead``; paper: gains at the current position)."""
+    bc_missions: int = 50
+    """Warm-started arms (``mappo-rbhr-ckm-bc``): teacher missions behaviour-cloned before PPO,
+    the first of the seed's training missions (not in the paper; MODEL.md)."""
+    bc_epochs: int = 50
+    """Warm-started arms: passes of behaviour cloning over the teacher's missions."""
+    bc_learning_rate: float = 1e-3
+    """Warm-started arms: Adam learning rate of behaviour cloning."""
     num_seeds: int = 10
     """Independent seeds for the experiments."""
 
@@ -574,6 +584,9 @@ class TrainConfig:
         _require(self.episodes >= 1, "train.episodes", "must be >= 1")
         _require(self.episodes_per_update >= 1, "train.episodes_per_update", "must be >= 1")
         _require(self.num_seeds >= 1, "train.num_seeds", "must be >= 1")
+        _require(self.bc_missions >= 1, "train.bc_missions", "must be >= 1")
+        _require(self.bc_epochs >= 1, "train.bc_epochs", "must be >= 1")
+        _positive("train.bc_learning_rate", self.bc_learning_rate)
 
 
 @dataclass(frozen=True)

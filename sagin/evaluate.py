@@ -37,6 +37,7 @@ __all__ = [
     "random_policy",
     "resolve_run",
     "run_missions",
+    "training_seeds",
     "validation_seeds",
     "write_results",
 ]
@@ -46,27 +47,43 @@ VALIDATION_SEED = 10_000
 TEST_SEED = 20_000
 """First mission seed of the final evaluations: distinct from the training missions and from
 the model-selection missions, so a reported SEE is not biased by the choice of the model."""
+TRAIN_SEED = 1_000_000
+"""First mission seed of training seed 0; training seed ``s`` flies missions
+``TRAIN_SEED + s * TRAIN_SEED_STRIDE + k``: a block of its own per seed (issue 13)."""
+TRAIN_SEED_STRIDE = 1_000_000
+"""Missions reserved for each training seed (more than any run trains on)."""
 
+
+def training_seeds(train_seed: int, missions: int) -> range:
+    """Mission seeds ``train.py`` trains seed ``train_seed`` on: its own block, disjoint from
+    every other training seed's, from the validation missions and from the test missions.
+
+    :raises ConfigError: a negative seed, or more missions than a seed's block holds.
+    """
+    if train_seed < 0:
+        raise ConfigError(f"--seed: must be >= 0, got {train_seed}")
+    if missions > TRAIN_SEED_STRIDE:
+        raise ConfigError(
+            f"train.episodes: {missions} missions exceed a seed's block of {TRAIN_SEED_STRIDE}"
+        )
+    first = TRAIN_SEED + train_seed * TRAIN_SEED_STRIDE
+    return range(first, first + missions)
 
 
 def validation_seeds(train_seed: int, missions: int, count: int) -> list[int]:
-    """Seeds of ``train.py``'s model-selection missions, disjoint from its training missions.
+    """Seeds of ``train.py``'s model-selection missions: ``VALIDATION_SEED ..``, disjoint from
+    every seed's training missions (:func:`training_seeds`) and from the test missions.
 
-    Training flies missions ``train_seed .. train_seed + missions - 1`` (``SwarmVecEnv``);
-    selection uses ``VALIDATION_SEED ..`` or, where training reaches it, the seeds right after
-    training's.
-
-    :raises ConfigError: the training or selection missions would reach the test missions
-        (``TEST_SEED ..``), which must stay unseen.
+    :raises ConfigError: the training missions do not fit their block, or the selection
+        missions would reach the test missions (``TEST_SEED ..``), which must stay unseen.
     """
-    first = max(VALIDATION_SEED, train_seed + missions)
-    if first + count > TEST_SEED:
+    training_seeds(train_seed, missions)
+    if VALIDATION_SEED + count > TEST_SEED:
         raise ConfigError(
-            f"train.episodes: missions {train_seed}..{first + count - 1} (training and model "
-            f"selection) would reach the evaluation missions {TEST_SEED}+; train fewer missions "
-            "or use a smaller --seed"
+            f"--eval-episodes: {count} model-selection missions from {VALIDATION_SEED} would "
+            f"reach the evaluation missions {TEST_SEED}+"
         )
-    return list(range(first, first + count))
+    return list(range(VALIDATION_SEED, VALIDATION_SEED + count))
 
 
 Policy = Callable[[dict[str, NDArray[np.float32]], NDArray[np.bool_]], NDArray[np.int64]]

@@ -4,6 +4,8 @@
 name                   algorithm  environment
 =====================  =========  =====================================================
 mappo-rbhr-ckm         MAPPO      CKM source, rigid-body shifts, hybrid reward (proposed)
+mappo-rbhr-ckm-bc      MAPPO      as proposed, with look-ahead features, warm-started by
+                                  behaviour cloning of Greedy-CKM (a separate arm)
 mappo-rbhr-csi         MAPPO      perfect CSI, otherwise as proposed
 ippo-csi               IPPO       perfect CSI, per-antenna ("full") MA actor, hybrid reward
 mappo-hr-csi           MAPPO      per-antenna MA actions (no rigid-body shifts)
@@ -37,11 +39,19 @@ class Variant(NamedTuple):
     options: EnvOptions
     fixed_beta: float | None = None
     """A reward weight the variant imposes (RB: individual only)."""
+    warm_start: str | None = None
+    """``greedy``: behaviour-clone :class:`sagin.baselines.greedy.GreedyPolicy` before PPO
+    (:mod:`policies.imitation`); None trains from scratch."""
 
     def env_options(self, config: Config, **overrides: object) -> EnvOptions:
         """The environment options for ``config`` (beta from the config unless fixed)."""
         beta = self.fixed_beta if self.fixed_beta is not None else config.train.reward_beta
-        return dataclasses.replace(self.options, reward_beta=beta, **overrides)  # type: ignore[arg-type]
+        return dataclasses.replace(
+            self.options,
+            reward_beta=beta,
+            lookahead=self.options.lookahead or config.train.lookahead,
+            **overrides,  # type: ignore[arg-type]
+        )
 
 
 _CSI = EnvOptions(csi="perfect")
@@ -49,6 +59,9 @@ VARIANTS: dict[str, Variant] = {
     v.name: v
     for v in (
         Variant("mappo-rbhr-ckm", "mappo", EnvOptions(csi="ckm")),
+        Variant(
+            "mappo-rbhr-ckm-bc", "mappo", EnvOptions(csi="ckm", lookahead=True), warm_start="greedy"
+        ),
         Variant("mappo-rbhr-csi", "mappo", _CSI),
         Variant("ippo-csi", "ippo", EnvOptions(csi="perfect", ma_mode="antenna")),
         Variant("mappo-hr-csi", "mappo", EnvOptions(csi="perfect", ma_mode="antenna")),

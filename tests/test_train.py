@@ -129,14 +129,3 @@ def test_train_rejects_bad_input(tmp_path):
     assert proc.returncode == 2 and "--resume" in proc.stderr
     proc = _run(["-m", "sagin.evaluate", str(tmp_path / "nothing")], ROOT)
     assert proc.returncode == 2 and "neither a run folder" in proc.stderr
-
-
-def test_model_selection_missions_avoid_training_and_test_missions():
-    from sagin.config import ConfigError
-    from sagin.evaluate import TEST_SEED, VALIDATION_SEED, validation_seeds
-
-    assert validation_seeds(0, 200, 3) == [VALIDATION_SEED + k for k in range(3)]
-    # The paper profile with seed 9: training flies missions 9..10008.
-    assert validation_seeds(9, 10_000, 3) == [10_009, 10_010, 10_011]
-    with pytest.raises(ConfigError, match=r"train\.episodes"):
-        validation_seeds(0, TEST_SEED, 3)

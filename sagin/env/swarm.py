@@ -91,6 +91,11 @@ class EnvOptions:
     invalid_action: Literal["raise", "resolve"] = "raise"
     """A masked-out sub-action raises :class:`~sagin.env.actions.InvalidActionError`, or is
     replaced by the allowed one nearest to it (counted in ``info``)."""
+    lookahead: bool = False
+    """Add the look-ahead features to the local observation: the CSI source's candidate gains
+    of every (link, shift) at the position each heading leads to (:meth:`SwarmEnv.lookahead_gains`,
+    ``K_dir B N_sh`` values). The reward is scored at the next position, which the default
+    observation (gains at the current position) does not show (MODEL.md, Look-ahead)."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.reward_beta <= 1.0:
@@ -171,7 +176,10 @@ class SwarmEnv:
         # Spaces, built once and returned as the same objects.
         self.action_space = spaces.MultiDiscrete(self.layout.nvec)
         d_state = self._state_dim()
-        d_local = d_state + 3 * opt.num_neighbors + sc.num_bs
+        self._lookahead_dim = (
+            self.layout.num_headings * sc.num_bs * len(sc.ma_shifts_m) if opt.lookahead else 0
+        )
+        d_local = d_state + self._lookahead_dim + 3 * opt.num_neighbors + sc.num_bs
         d_global = self.num_agents * d_state + sc.num_bs
         self.observation_space = spaces.Dict(
             {
@@ -329,6 +337,48 @@ class SwarmEnv:
         plan = self._plan(a, acquire=False)
         return plan._replace(overrides=plan.overrides._replace(invalid=invalid))
 
+    def lookahead_positions(self) -> NDArray[np.float64]:
+        """(U, K_dir, 2) position each heading leads to in this slot (before the collision
+        resolver): :meth:`proposed_positions` of every heading at once [m]."""
+        k = self.layout.num_headings
+        u = self.num_agents
+        per_heading = [self._proposed(np.full(u, h, np.int64))[0] for h in range(k)]
+        return np.stack(per_heading, axis=1)
+
+    def lookahead_gains(self, acquire: bool = True) -> NDArray[np.float64]:
+        """(U, K_dir, B, N_sh) candidate gains of every (link, rigid-body shift) at the position
+        each heading leads to, from the environment's CSI source (linear, as
+        :meth:`sagin.csi.CSISource.candidate_gains`).
+
+        What a one-step look-ahead needs: the reward of a slot is scored at the next position.
+        Under the CKM this reads the map only; under perfect CSI it counts ``K_dir``
+        acquisitions per UAV when ``acquire`` (the AO baselines' accounting of probed
+        positions). A heading that would leave the area (masked) is read at the nearest point
+        of the area.
+        """
+        if not self._started:
+            raise RuntimeError("call reset() before lookahead_gains()")
+        return self._lookahead_gains(acquire)
+
+    def _lookahead_gains(self, acquire: bool) -> NDArray[np.float64]:
+        # A heading that leaves the area is masked; its features are read at the boundary
+        # point instead (the map ends there), never at a position the UAV can fly to.
+        pos = np.clip(self.lookahead_positions(), self.area_lo, self.area_hi)  # (U, K, 2)
+        u, k = pos.shape[:2]
+        gains = self.csi.candidate_gains(
+            pos.reshape(u * k, 2), min(self.slot + 1, self.num_slots), self._probe_configs,
+            agents=[],
+        )
+        if acquire:
+            self.csi.acquire(None, count=k)
+        return gains.reshape(u, k, *gains.shape[1:])
+
+    @property
+    def snr_scale(self) -> NDArray[np.float64]:
+        """(B,) transmit power over the UAV's noise power, ``P_b / sigma^2``: a candidate gain
+        times this is the single-user receive SNR (linear)."""
+        return self._snr_scale
+
     def proposed_positions(self, headings: NDArray[np.int64]) -> NDArray[np.float64]:
         """(U, 2) positions after the move with heading indices ``headings`` (U,), before the
         collision resolver: the goal direction where the heading is forced (fallback, NoTra),
@@ -479,6 +529,8 @@ class SwarmEnv:
                     gm[:, self._nominal_grid[m]] = True
                 parts.append(gm)
         self._masks = np.concatenate(parts, axis=1)
+        if self.options.lookahead:
+            self._lookahead = self._lookahead_gains(acquire=True)
 
     def _check_masked(self, a: NDArray[np.int64]) -> tuple[NDArray[np.int64], int]:
         """Refuse (or resolve) sub-actions the current masks forbid; ``(actions, replaced)``.
@@ -530,8 +582,7 @@ class SwarmEnv:
         slack = (reach - np.linalg.norm(sc.goals_m - self.positions, axis=-1)) / reach
         link = np.zeros((self.num_agents, sc.num_bs + 1))
         link[np.arange(self.num_agents), self.links + 1] = 1.0
-        snr_db = 10 * np.log10(np.maximum(self._feats * self._snr_scale[None, :, None], 1e-30))
-        feats = ((snr_db - 50.0) / 30.0).reshape(self.num_agents, -1)
+        feats = self._gain_features(self._feats).reshape(self.num_agents, -1)
         if self.options.ma_mode == "shift":
             ma = np.zeros((self.num_agents, self.layout.num_shifts))
             ma[np.arange(self.num_agents), self.ma_index[:, 0]] = 1.0
@@ -540,6 +591,11 @@ class SwarmEnv:
         rem = np.full((self.num_agents, 1), remaining / self.num_slots)
         x = np.concatenate([pos, goal, slack[:, None], rem, link, feats, ma], axis=1)
         return x.astype(np.float32)
+
+    def _gain_features(self, gains: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Candidate gains (U, ..., B, S) as single-user SNRs in dB, scaled to O(1)."""
+        snr = gains * self._snr_scale[:, None]
+        return (10 * np.log10(np.maximum(snr, 1e-30)) - 50.0) / 30.0
 
     def _neighbours(self) -> NDArray[np.float32]:
         k = self.options.num_neighbors
@@ -563,9 +619,11 @@ class SwarmEnv:
     def _obs(self) -> dict[str, NDArray[np.float32]]:
         x = self._state_features()
         load = (self.load / self.scenario.capacity).astype(np.float32)
-        local = np.concatenate(
-            [x, self._neighbours(), np.broadcast_to(load, (self.num_agents, load.size))], 1
-        )
+        parts = [x]
+        if self.options.lookahead:
+            parts.append(self._gain_features(self._lookahead).reshape(self.num_agents, -1))
+        parts += [self._neighbours(), np.broadcast_to(load, (self.num_agents, load.size))]
+        local = np.concatenate(parts, 1, dtype=np.float32)
         glob = np.concatenate([x.ravel(), load])
         return {
             "local": local,

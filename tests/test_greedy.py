@@ -1,0 +1,141 @@
+"""Look-ahead features, the Greedy-CKM baseline, independent training seeds, warm start."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from sagin.baselines.greedy import GREEDY_OPTIONS, GreedyPolicy, greedy_scores, main
+from sagin.config import ConfigError, load_config
+from sagin.env.swarm import EnvOptions, SwarmEnv
+from sagin.evaluate import (
+    TEST_SEED,
+    VALIDATION_SEED,
+    random_policy,
+    run_missions,
+    training_seeds,
+    validation_seeds,
+)
+
+
+@pytest.fixture(scope="module")
+def cfg(tmp_path_factory):
+    base = load_config("quick", overrides=["scenario.channel.num_realizations=4"])
+    return dataclasses.replace(
+        base,
+        ckm=dataclasses.replace(
+            base.ckm,
+            spacing_m=50.0,
+            map_spacing_m=10.0,
+            cache_dir=str(tmp_path_factory.mktemp("ckm")),
+        ),
+    )
+
+
+@pytest.fixture(scope="module")
+def ckm_env(cfg) -> SwarmEnv:
+    return SwarmEnv(cfg, GREEDY_OPTIONS)
+
+
+def test_lookahead_gains_are_the_candidate_gains_where_each_heading_leads(ckm_env):
+    env = ckm_env
+    env.reset(seed=1)
+    for _ in range(3):  # away from the start line, so the headings lead to different places
+        env.step(random_policy(env.layout.nvec, 0)(None, env.action_masks()))
+    g = env.lookahead_gains()
+    u, k = env.num_agents, env.layout.num_headings
+    assert g.shape == (u, k, env.scenario.num_bs, env.layout.num_shifts)
+    pos = env.lookahead_positions()
+    for h in (0, 3):
+        np.testing.assert_array_equal(pos[:, h], env.proposed_positions(np.full(u, h)))
+        at = np.clip(pos[:, h], env.area_lo, env.area_hi)  # masked headings: read at the edge
+        direct = env.csi.candidate_gains(at, env.slot + 1, env._probe_configs, agents=[])
+        np.testing.assert_allclose(g[:, h], direct, rtol=1e-12)
+    # Each heading moves v * delta_D where not forced to the goal direction.
+    free = ~env._heading_fallback
+    step = np.linalg.norm(pos - env.positions[:, None], axis=-1)
+    np.testing.assert_allclose(step[free], env.step_m)
+
+
+def test_lookahead_observation_holds_the_features_and_perfect_csi_counts_them(cfg):
+    plain = SwarmEnv(cfg, EnvOptions(csi="perfect"))
+    look = SwarmEnv(cfg, EnvOptions(csi="perfect", lookahead=True), scenario=plain.scenario)
+    k, b, s = (int(n) for n in look.layout.nvec[:3])
+    extra = k * b * s
+    d0 = plain.observation_space["local"].shape[0]
+    assert look.observation_space["local"].shape[0] == d0 + extra
+    assert look.observation_space["global"] == plain.observation_space["global"]
+    o0, _ = plain.reset(seed=4)
+    o1, _ = look.reset(seed=4)
+    assert all(look.observation_space.contains({k: v[i] for k, v in o1.items()}) for i in range(5))
+    d_state = plain._state_dim()
+    np.testing.assert_array_equal(o1["local"][:, :d_state], o0["local"][:, :d_state])
+    np.testing.assert_array_equal(o1["local"][:, d_state + extra :], o0["local"][:, d_state:])
+    feats = look._gain_features(look.lookahead_gains(acquire=False)).reshape(look.num_agents, -1)
+    np.testing.assert_allclose(o1["local"][:, d_state : d_state + extra], feats, rtol=1e-6)
+    # Perfect CSI: K_dir probes per UAV and slot on top of the slot's own acquisition.
+    assert look.csi.total_acquisitions - plain.csi.total_acquisitions == k * look.num_agents
+
+
+def test_greedy_scores_split_the_power_over_last_load_plus_self():
+    gains = np.ones((2, 1, 3, 1))
+    snr = np.array([3.0, 3.0, 3.0])
+    load = np.array([2, 0, 1])
+    links = np.array([0, -1])
+    s = greedy_scores(gains, snr, load, links)[:, 0, :, 0]
+    # UAV 0 was on BS 0 (load 2 includes it); UAV 1 joins every BS.
+    np.testing.assert_allclose(s[0], np.log2(1 + 3.0 / np.array([2, 1, 2])))
+    np.testing.assert_allclose(s[1], np.log2(1 + 3.0 / np.array([3, 1, 2])))
+
+
+def test_greedy_respects_masks_acquires_no_csi_and_beats_random(ckm_env):
+    env = ckm_env
+    policy = GreedyPolicy(env)
+    obs, _ = env.reset(seed=5)
+    while True:
+        masks = env.action_masks()
+        a = policy(obs, masks)
+        offsets = env.layout.offsets
+        assert masks[np.arange(len(a))[:, None], offsets[None] + a].all()
+        obs, _, _, truncated, info = env.step(a)
+        assert sum(info["violations"].values()) == 0
+        if truncated:
+            break
+    assert info["episode"]["csi_acquisitions"] == 0
+    greedy = run_missions(env, policy, [TEST_SEED, TEST_SEED + 1]).see_bpj.mean()
+    rand = run_missions(env, random_policy(env.layout.nvec, 1), [TEST_SEED, TEST_SEED + 1])
+    assert greedy > 1.3 * rand.see_bpj.mean()
+
+
+def test_greedy_refuses_per_antenna_actions(cfg):
+    env = SwarmEnv(cfg, EnvOptions(csi="perfect", ma_mode="antenna"))
+    with pytest.raises(ConfigError, match="ma_mode"):
+        GreedyPolicy(env)
+
+
+def test_greedy_cli_writes_evaluation_and_rejects_bad_input(cfg, tmp_path, capsys):
+    out = tmp_path / "g"
+    args = ["--profile", "quick", "--episodes", "1", "--out", str(out)]
+    args += ["--set", f"ckm.cache_dir={cfg.ckm.cache_dir}", "--set", "ckm.spacing_m=50"]
+    args += ["--set", "ckm.map_spacing_m=10", "--set", "scenario.channel.num_realizations=4"]
+    assert main(args) == 0
+    assert (out / "evaluation" / "evaluation.csv").is_file()
+    assert "0 CSI acquisitions" in capsys.readouterr().out
+    assert main(["--profile", "quick", "--episodes", "0", "--out", str(tmp_path / "x")]) == 2
+    assert "--episodes" in capsys.readouterr().err
+
+
+def test_training_seeds_are_disjoint_blocks_apart_from_validation_and_test():
+    a, b = training_seeds(0, 10_000), training_seeds(1, 10_000)
+    assert not set(a) & set(b)
+    val = set(validation_seeds(0, 10_000, 10))
+    test = set(range(TEST_SEED, TEST_SEED + 1000))
+    for block in (a, b, training_seeds(9, 10_000)):
+        assert not set(block) & val and not set(block) & test
+    assert validation_seeds(3, 200, 10) == list(range(VALIDATION_SEED, VALIDATION_SEED + 10))
+    with pytest.raises(ConfigError, match="--eval-episodes"):
+        validation_seeds(0, 200, TEST_SEED)
+    with pytest.raises(ConfigError, match="--seed"):
+        training_seeds(-1, 10)
