@@ -32,7 +32,7 @@ from sagin.experiments.__main__ import main as cli
 from sagin.experiments.aggregate import band, moving_average
 from sagin.experiments.driver import MixedRunError
 from sagin.experiments.measure import count_multiplications
-from sagin.experiments.registry import Arm, Experiment
+from sagin.experiments.registry import BASELINE_KINDS, Arm, Experiment
 from sagin.experiments.runner import write_json_atomic
 
 TINY = (
@@ -65,8 +65,8 @@ def _png(path: Path) -> bool:
 def test_registry_matches_the_paper():
     labels = {name: [a.label for a in e.arms("paper")] for name, e in EXPERIMENTS.items()}
     assert labels["compare"] == [
-        "mappo-rbhr-ckm", "mappo-rbhr-csi", "ippo-csi", "maddpg-csi",
-        "ao-joint-csi", "ao-fpa-csi", "ao-gn-csi", "ao-straight-csi",
+        "mappo-rbhr-ckm", "mappo-rbhr-ckm-bc", "mappo-rbhr-csi", "ippo-csi", "maddpg-csi",
+        "ao-joint-csi", "ao-fpa-csi", "ao-gn-csi", "ao-straight-csi", "greedy-ckm",
     ]  # fmt: skip
     assert labels["ablation"] == [
         "mappo-rbhr-csi", "mappo-hr-csi", "mappo-rb-csi",
@@ -91,7 +91,7 @@ def test_registry_matches_the_paper():
 
     for e in EXPERIMENTS.values():
         for arm in e.arms("quick"):
-            assert arm.kind == "ao" or arm.variant in VARIANTS, arm
+            assert arm.kind in BASELINE_KINDS or arm.variant in VARIANTS, arm
     # The sweeps are of the proposed method, each value a valid configuration.
     for name in ("sweep-lr", "sweep-ff", "sweep-shifts"):
         for arm in EXPERIMENTS[name].arms("quick"):
@@ -102,10 +102,10 @@ def test_registry_matches_the_paper():
 def test_runs_cross_arms_and_seeds():
     compare = EXPERIMENTS["compare"]
     specs = compare.runs("quick")  # quick: train.num_seeds = 3
-    assert len(specs) == 8 * 3 and len({s.run_name for s in specs}) == len(specs)
+    assert len(specs) == 10 * 3 and len({s.run_name for s in specs}) == len(specs)
     assert {s.seed for s in specs} == {0, 1, 2}
     assert all(s.profile == "quick" and s.eval_episodes == 10 for s in specs)
-    assert len(compare.runs("paper", seeds=2)) == 16
+    assert len(compare.runs("paper", seeds=2)) == 20
     assert [s.run_name for s in compare.runs("quick", 1, only=("ippo-csi",))] == ["ippo-csi__s0"]
     sweep = EXPERIMENTS["sweep-lr"].runs("quick", 1)
     assert sweep[0].overrides[-1] == "train.learning_rate=1e-3"

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from sagin.experiments.backends import Backend, Execute
-from sagin.experiments.registry import Experiment, RunSpec, expected_cost
+from sagin.experiments.registry import BASELINE_KINDS, Experiment, RunSpec, expected_cost
 from sagin.experiments.runner import (
     DONE,
     RunResult,
@@ -60,7 +60,7 @@ def default_root(name: str, profile: str) -> Path:
 
 def available(spec: RunSpec) -> str | None:
     """Why ``spec`` cannot run in this checkout, or None if it can."""
-    if spec.kind == "ao":
+    if spec.kind in BASELINE_KINDS:
         return None
     from sagin.variants import VARIANTS
 
@@ -125,8 +125,9 @@ def prepare_ckms(specs: Sequence[RunSpec]) -> int:
 
     seen: set[Path] = set()
     for spec in specs:
-        variant = VARIANTS.get(spec.variant) if spec.kind != "ao" else None
-        if variant is None or variant.options.csi != "ckm":
+        variant = VARIANTS.get(spec.variant) if spec.kind == "learned" else None
+        uses_ckm = spec.kind == "greedy" or (variant is not None and variant.options.csi == "ckm")
+        if not uses_ckm:
             continue
         cfg = load_config(spec.profile, overrides=list(spec.overrides))
         scenario = build_scenario(cfg.scenario)

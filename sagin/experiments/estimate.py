@@ -29,7 +29,7 @@ import numpy as np
 
 from sagin.config import load_config
 from sagin.experiments.backends import Backend
-from sagin.experiments.registry import PROFILES, Experiment, RunSpec
+from sagin.experiments.registry import BASELINE_KINDS, PROFILES, Experiment, RunSpec
 from sagin.experiments.runner import DONE, read_scalars
 
 __all__ = ["estimate_specs", "project", "run_estimate"]
@@ -98,7 +98,7 @@ def project(
             )
         else:
             per = sum(ph.values())
-            full = per * (k_eval if spec.kind == "ao" else 1)
+            full = per * (k_eval if spec.kind in BASELINE_KINDS else 1)
             rows.append(
                 {
                     "label": spec.label,

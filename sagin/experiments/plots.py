@@ -12,6 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from sagin.experiments.registry import BASELINE_KINDS
+
 if TYPE_CHECKING:
     from sagin.experiments.aggregate import Band
     from sagin.experiments.registry import Experiment
@@ -44,7 +46,7 @@ def curves_figure(
             b = bands.get((label, metric))
             if b is not None:
                 _draw(ax, b, label, color)
-            elif row["kind"] == "ao" and math.isfinite(row["see_mean_bpj"]):
+            elif row["kind"] in BASELINE_KINDS and math.isfinite(row["see_mean_bpj"]):
                 m, h = row["see_mean_bpj"], row["see_ci95_bpj"]
                 ax.plot([0, x_max], [m, m], ls="--", color=color, lw=1.2, label=label)
                 ax.fill_between([0, x_max], m - h, m + h, color=color, alpha=0.12, lw=0)
@@ -77,7 +79,7 @@ def final_figure(rows: list[dict[str, Any]], path: Path, experiment: Experiment)
     rows = [r for r in rows if math.isfinite(r["see_mean_bpj"])]
     fig, ax = plt.subplots(figsize=(max(5.0, 0.9 * len(rows) + 2), 4.2))
     x = np.arange(len(rows))
-    colors = ["tab:orange" if r["kind"] == "ao" else "tab:blue" for r in rows]
+    colors = ["tab:orange" if r["kind"] in BASELINE_KINDS else "tab:blue" for r in rows]
     ax.bar(
         x,
         [r["see_mean_bpj"] for r in rows],

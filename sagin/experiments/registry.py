@@ -35,6 +35,7 @@ from sagin.evaluate import TEST_SEED
 
 __all__ = [
     "AO_VARIANTS",
+    "BASELINE_KINDS",
     "EXPERIMENTS",
     "PROFILES",
     "Arm",
@@ -45,9 +46,13 @@ __all__ = [
     "get_experiment",
 ]
 
-RunKind = Literal["learned", "ao", "probe"]
+RunKind = Literal["learned", "ao", "greedy", "probe"]
 """``learned``: ``train.py`` then ``sagin.evaluate``; ``ao``: ``sagin.baselines.ao`` (no
-training); ``probe``: one random masked mission that only reads the CSI source's counters."""
+training); ``greedy``: ``sagin.baselines.greedy`` (no training, no CSI); ``probe``: one random
+masked mission that only reads the CSI source's counters."""
+
+BASELINE_KINDS = ("ao", "greedy")
+"""Run kinds without training: one evaluation on the test missions."""
 
 AO_VARIANTS = ("ao-joint-csi", "ao-fpa-csi", "ao-gn-csi", "ao-straight-csi")
 
@@ -58,7 +63,7 @@ COUNTER_SEED = 30_000
 from training, model selection and the final evaluations."""
 
 
-RELATIVE_COST = {"learned": 1.0, "ao": 0.5, "probe": 0.01, "maddpg-csi": 7.0}
+RELATIVE_COST = {"learned": 1.0, "ao": 0.5, "greedy": 0.02, "probe": 0.01, "maddpg-csi": 7.0}
 """Wall time of a run relative to a MAPPO run, measured on the quick profile (MAPPO ~190 s,
 MADDPG ~1300 s, AO ~90 s on 2 busy cores): the longest runs are started first so that the last
 one does not run alone."""
@@ -229,8 +234,11 @@ EXPERIMENTS: dict[str, Experiment] = {
             "Fig. fig4",
             "SEE of the proposed algorithms and the baselines during training",
             _fixed(
-                *_learned(_PROPOSED, "mappo-rbhr-csi", "ippo-csi", "maddpg-csi"),
+                *_learned(
+                    _PROPOSED, "mappo-rbhr-ckm-bc", "mappo-rbhr-csi", "ippo-csi", "maddpg-csi"
+                ),
                 *_ao(*AO_VARIANTS),
+                Arm("greedy-ckm", "greedy-ckm", "greedy"),
             ),
             "curves",
             reference="mappo-rbhr-csi",
@@ -239,6 +247,8 @@ EXPERIMENTS: dict[str, Experiment] = {
                 "maddpg-csi": "MAPPO-RBHR-CSI +43 % over it",
                 "ao-joint-csi": "MAPPO-RBHR-CSI +12 % over it; best AO",
                 "mappo-rbhr-ckm": "below MAPPO-RBHR-CSI, above most baselines",
+                "mappo-rbhr-ckm-bc": "not in the paper: warm start by imitation of greedy-ckm",
+                "greedy-ckm": "not in the paper: one-step look-ahead heuristic on the CKM",
             },
         ),
         Experiment(

@@ -257,6 +257,23 @@ def _execute(spec: RunSpec, run_dir: Path, staging: Path) -> dict[str, float]:
                 raise FileNotFoundError(f"the AO run wrote no {name}")
         os.replace(out, run_dir)
         phases["ao_s"] = time.perf_counter() - t
+    elif spec.kind == "greedy":
+        from sagin.baselines import greedy
+
+        out = staging / "run"
+        _call(
+            greedy.main,
+            [
+                "--profile", spec.profile,
+                "--episodes", str(spec.eval_episodes),
+                "--eval-seed", str(EVAL_SEED),
+                "--out", str(out),
+                *_sets(spec.overrides),
+            ],
+            "python -m sagin.baselines.greedy",
+        )  # fmt: skip
+        os.replace(out, run_dir)
+        phases["greedy_s"] = time.perf_counter() - t
     elif spec.kind == "probe":
         from sagin.experiments.measure import probe_counters
 
