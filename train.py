@@ -81,7 +81,7 @@ def _new_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
     if args.episodes is not None:
         overrides.append(f"train.episodes={args.episodes}")
     cfg = load_config(args.profile, args.config, overrides)
-    from sagin.evaluate import validation_seeds
+    from sagin.evaluate import training_seeds, validation_seeds
 
     validation_seeds(args.seed, cfg.train.episodes, args.eval_episodes)  # before any folder
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
@@ -89,10 +89,12 @@ def _new_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
     if run_dir.exists():
         raise FileExistsError(f"{run_dir} exists")
     run_dir.mkdir(parents=True)
+    missions = training_seeds(args.seed, cfg.train.episodes)
     meta = {
         "algo": args.algo,
         "profile": args.profile,
         "seed": args.seed,
+        "training_missions": [missions[0], missions[-1]],
         "overrides": overrides,
         "config_file": args.config,
         "created": stamp,
@@ -175,8 +177,6 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 print("no saved replay buffer: it restarts empty")
     else:
-        # Each seed trains on its own block of missions (independent seeds).
-        vec.seed(training_seeds(int(meta["seed"]), tr.episodes)[0])
         model = make_model(
             variant.algorithm,
             vec,
@@ -187,6 +187,9 @@ def main(argv: list[str] | None = None) -> int:
             device=args.device,
             tensorboard_log=tb,
         )
+        # Each seed trains on its own block of missions (independent seeds). After the model:
+        # SB3's set_random_seed seeds the VecEnv with the model's seed.
+        vec.seed(training_seeds(int(meta["seed"]), tr.episodes)[0])
     eval_seeds = validation_seeds(int(meta["seed"]), tr.episodes, args.eval_episodes)
     if variant.warm_start is not None and not args.resume:
         _warm_start(model, variant.warm_start, cfg, options, scenario, ckm, meta, run_dir)

@@ -46,6 +46,8 @@ class SwarmMetricsCallback(BaseCallback):
                 float(np.mean([i["episode"]["see_per_uav_bpj"] for i in infos])),
             )
             log("swarm/episode_return", float(np.mean([i["episode"]["r"] for i in infos])))
+            if ep.get("seed") is not None:
+                log("swarm/mission_seed", ep["seed"])
             log("swarm/energy_j", ep.get("energy_j_total", float("nan")))
             if self._rates:
                 log("swarm/secrecy_rate_bps_hz", float(np.mean(self._rates)))

@@ -416,6 +416,11 @@ class MissionConfig:
     """K_dir discrete headings, uniformly spaced; paper silent (MODEL.md)."""
     epoch_utc: str = "2026-03-20T04:00:00"
     """Mission start (UTC, ISO 8601), the epoch of the generated satellite orbits."""
+    layout: Literal["fixed", "random"] = "fixed"
+    """Start/goal layout: ``fixed`` (the same west-to-east lines every mission; paper silent,
+    MODEL.md) or ``random``: drawn per mission from its seed (a crossing direction of the four
+    and random spaced positions on the two opposite edges), so that held-out missions are
+    unseen situations and not only unseen fading."""
 
     @property
     def duration_s(self) -> float:
@@ -554,6 +559,10 @@ class TrainConfig:
     """Training episodes E."""
     episodes_per_update: int = 1
     """Episodes collected per PPO update (Algorithm 1: one)."""
+    credit: Literal["hybrid", "difference"] = "hybrid"
+    """Individual term of the reward (``EnvOptions.credit``): the paper's own SEE (``hybrid``)
+    or the difference reward that subtracts the power share a UAV takes from the UAVs served
+    with it (``difference``; not in the paper, MODEL.md)."""
     lookahead: bool = False
     """Observation option: the candidate gains at the position each heading leads to in the
     local observation (``EnvOptions.lookahead``; paper: gains at the current position)."""

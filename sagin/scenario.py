@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sagin import arrays
-from sagin.config import ScenarioConfig, to_dict
+from sagin.config import ConfigError, ScenarioConfig, to_dict
 from sagin.ephemeris import ecef_to_enu_m, scenario_ephemeris_enu_m
 from sagin.units import dbm_to_w, linear_to_db, wavelength_m
 
@@ -135,6 +135,61 @@ def _start_goal_layout(cfg: ScenarioConfig) -> tuple[NDArray[np.float64], NDArra
     y = np.linspace(lo, hi, u.count) if u.count > 1 else np.array([(lo + hi) / 2])
     starts = np.stack([np.full(u.count, a.x_min_m + u.edge_margin_m), y], -1)
     goals = np.stack([np.full(u.count, a.x_max_m - u.edge_margin_m), y], -1)
+    return starts, goals
+
+
+RANDOM_LAYOUT_GAP = 5.0
+"""Smallest spacing of random starts (and goals) along their edge, in units of d_min."""
+
+
+def random_start_goal_layout(
+    cfg: ScenarioConfig, rng: np.random.Generator
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """One mission's ``(starts, goals)``, each (U, 2) [m], for ``mission.layout: random``.
+
+    The swarm crosses the area in one of four directions (west to east, east to west, south to
+    north, north to south), drawn uniformly. Starts lie on the line ``edge_margin_m`` inside
+    the start edge, goals on the same line inside the opposite edge; along each line the U
+    positions are uniform in ``[margin, side - margin]`` at least ``RANDOM_LAYOUT_GAP d_min``
+    apart, and the k-th start (in order along the line) flies to the k-th goal, so no two
+    straight start-goal lines cross.
+
+    :raises ConfigError: the swarm does not fit an edge at that spacing, or a start-goal
+        distance could exceed what the mission can fly.
+    """
+    a, u = cfg.area, cfg.uav
+    m, n = u.edge_margin_m, u.count
+    gap = RANDOM_LAYOUT_GAP * u.min_separation_m
+    reach = cfg.mission.num_slots * u.speed_mps * cfg.mission.slot_s
+    diagonal = float(np.hypot(a.x_max_m - a.x_min_m - 2 * m, a.y_max_m - a.y_min_m - 2 * m))
+    if diagonal > reach:
+        raise ConfigError(
+            f"scenario.mission.layout: random layouts need start-goal distances up to "
+            f"{diagonal:.0f} m, more than a mission flies ({reach:.0f} m)"
+        )
+    direction = int(rng.integers(4))  # 0: W->E, 1: E->W, 2: S->N, 3: N->S
+    if direction < 2:
+        along, across = (a.y_min_m + m, a.y_max_m - m), (a.x_min_m + m, a.x_max_m - m)
+    else:
+        along, across = (a.x_min_m + m, a.x_max_m - m), (a.y_min_m + m, a.y_max_m - m)
+    span = along[1] - along[0] - (n - 1) * gap
+    if span < 0:
+        raise ConfigError(
+            f"scenario.uav.count: {n} UAVs do not fit an edge of the area "
+            f"{gap:g} m apart (mission.layout: random)"
+        )
+
+    def spaced() -> NDArray[np.float64]:
+        return along[0] + np.sort(rng.uniform(0.0, span, n)) + gap * np.arange(n)
+
+    first, last = (across[0], across[1]) if direction % 2 == 0 else (across[1], across[0])
+    s_along, g_along = spaced(), spaced()
+    starts = np.stack([np.full(n, first), s_along], -1)
+    goals = np.stack([np.full(n, last), g_along], -1)
+    if direction >= 2:  # the lines run along x: swap the coordinates
+        starts, goals = starts[:, ::-1].copy(), goals[:, ::-1].copy()
+    for arr in (starts, goals):
+        arr.setflags(write=False)
     return starts, goals
 
 

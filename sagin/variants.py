@@ -49,6 +49,7 @@ class Variant(NamedTuple):
         return dataclasses.replace(
             self.options,
             reward_beta=beta,
+            credit=config.train.credit,
             lookahead=self.options.lookahead or config.train.lookahead,
             **overrides,  # type: ignore[arg-type]
         )

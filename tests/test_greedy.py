@@ -139,3 +139,65 @@ def test_training_seeds_are_disjoint_blocks_apart_from_validation_and_test():
         validation_seeds(0, 200, TEST_SEED)
     with pytest.raises(ConfigError, match="--seed"):
         training_seeds(-1, 10)
+
+
+def test_power_share_externality_is_the_others_gain_without_the_uav():
+    from sagin.env.swarm import power_share_externality
+
+    snr = np.array([[100.0, 1.0], [100.0, 1.0], [50.0, 1.0], [1.0, 7.0], [3.0, 3.0]])
+    links = np.array([0, 0, 0, 1, -1])
+    ext = power_share_externality(snr, links, 2)
+    d = np.log2(1 + snr[:3, 0] / 2) - np.log2(1 + snr[:3, 0] / 3)  # gain of each with one fewer
+    np.testing.assert_allclose(ext, [d[1] + d[2], d[0] + d[2], d[0] + d[1], 0.0, 0.0])
+    w = np.array([1.0, 2.0, 3.0, 1.0, 1.0])
+    ext_w = power_share_externality(snr, links, 2, w)
+    np.testing.assert_allclose(ext_w[0], 2 * d[1] + 3 * d[2])
+
+
+def test_difference_credit_lowers_the_reward_of_shared_links_only(cfg):
+    rng_actions = random_policy(np.array([8, 4, 9]), 0)
+    envs = [SwarmEnv(cfg, EnvOptions(csi="perfect", reward_beta=1.0, credit=c)) for c in
+            ("hybrid", "difference")]
+    for env in envs:
+        env.reset(seed=7)
+    a = rng_actions(None, envs[0].action_masks())
+    a[:, 1] = 0  # everybody requests the GBS: all shared
+    a[0, 1] = 1  # but UAV 0 is alone on the ABS
+    (_, r_h, *_), (_, r_d, *_, info) = (env.step(a) for env in envs)
+    assert info["link_shares"]["ABS"] == 1 / envs[0].num_agents
+    assert r_d[0] == pytest.approx(r_h[0])
+    assert np.all(r_d[1:] < r_h[1:])
+
+
+def test_random_layouts_differ_per_mission_repeat_per_seed_and_keep_constraints():
+    from sagin.scenario import RANDOM_LAYOUT_GAP
+
+    cfg_r = load_config(
+        "quick", overrides=["scenario.mission.layout=random", "scenario.channel.num_realizations=2"]
+    )
+    env = SwarmEnv(cfg_r, EnvOptions(csi="perfect"))
+    sc0 = env.scenario
+    layouts = []
+    for seed in (0, 1, 0):
+        env.reset(seed=seed)
+        layouts.append((env.scenario.starts_m.copy(), env.scenario.goals_m.copy()))
+        # Same channel world, a new start/goal layout.
+        assert env.scenario.scatterers_m is sc0.scatterers_m
+    np.testing.assert_array_equal(layouts[0][0], layouts[2][0])
+    assert not np.array_equal(layouts[0][0], layouts[1][0])
+    gap = RANDOM_LAYOUT_GAP * cfg_r.scenario.uav.min_separation_m
+    directions = set()
+    for seed in range(12):
+        env.reset(seed=seed)
+        s, g = env.scenario.starts_m, env.scenario.goals_m
+        d = np.linalg.norm(s[:, None] - s[None], axis=-1) + np.eye(len(s)) * 1e9
+        assert d.min() >= gap - 1e-9
+        directions.add(tuple(np.sign(np.round(g[0] - s[0], 6) * (np.abs(g[0] - s[0]) > 400))))
+    assert len(directions) == 4
+    res = run_missions(env, random_policy(env.layout.nvec, 3), [20000, 20001])
+    assert all(e["arrival_error_m"] < 1e-6 for e in res.episodes)
+    # The fixed layout's missions are unchanged by the option's existence.
+    fixed = SwarmEnv(load_config("quick", overrides=["scenario.channel.num_realizations=2"]),
+                     EnvOptions(csi="perfect"))
+    fixed.reset(seed=0)
+    np.testing.assert_array_equal(fixed.scenario.starts_m, fixed._base_scenario.starts_m)

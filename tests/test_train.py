@@ -129,3 +129,23 @@ def test_train_rejects_bad_input(tmp_path):
     assert proc.returncode == 2 and "--resume" in proc.stderr
     proc = _run(["-m", "sagin.evaluate", str(tmp_path / "nothing")], ROOT)
     assert proc.returncode == 2 and "neither a run folder" in proc.stderr
+
+
+def test_each_seed_trains_on_its_own_block_of_missions(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from sagin.evaluate import TRAIN_SEED, TRAIN_SEED_STRIDE
+
+    logdir = tmp_path / "logs"
+    args = [str(ROOT / "train.py"), "--algo", "mappo-rbhr-csi", *TINY, "--episodes", "2"]
+    args += ["--seed", "3", "--eval-episodes", "1", "--logdir", str(logdir), "--no-progress"]
+    proc = _run(args, tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    (run,) = logdir.iterdir()
+    first = TRAIN_SEED + 3 * TRAIN_SEED_STRIDE
+    assert json.loads((run / "run.json").read_text())["training_missions"] == [first, first + 1]
+    (events,) = (run / "tb").rglob("events*")
+    acc = EventAccumulator(str(events))
+    acc.Reload()
+    flown = [int(e.value) for e in acc.Scalars("swarm/mission_seed")]
+    assert flown == [first, first + 1]

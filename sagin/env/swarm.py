@@ -8,7 +8,9 @@ masks                ``action_masks()``: (U, sum(nvec)) bool, sb3-contrib's flat
 local observation    (U, D_local) float32, eq. uav_observation_feature: own state ``x_u``
                      (position, goal, slack, remaining slots, last link, candidate channel
                      gains of every (link, shift), last MA configuration), the ``K_nb`` nearest
-                     neighbours within range (relative position, present flag), BS loads
+                     neighbours within range (relative position, present flag), BS loads;
+                     with ``lookahead=True`` also the candidate gains of every (link, shift)
+                     at the position each heading leads to (``K_dir B N_sh`` more values)
 global state         (U, D_global) float32, eq. uav_state_feature: every UAV's ``x_v``
                      (same order for all agents) and the BS loads; for the centralized critic
 reward               ``beta r_ind + (1 - beta) mean_v r_ind`` (eq. reward_sec and the hybrid
@@ -24,11 +26,13 @@ metrics in ``info`` are always computed on the true channel (``true_metrics=True
 error shows up as lost SEE. ``reset(seed=s)`` makes the whole episode a function of ``s`` and
 the actions.
 
-Version history: v0 (this), first release.
+Version history: v0 first release; v1 (this) the ``lookahead`` observation option and the
+public planning API :meth:`SwarmEnv.lookahead_gains` (defaults unchanged).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal, NamedTuple
 
@@ -43,9 +47,42 @@ from sagin.csi import CKMCSI, CSISource, PerfectCSI
 from sagin.energy import propulsion_power_w
 from sagin.env import actions as act
 from sagin.link import satellite_elevations_deg, slot_secrecy_rates
-from sagin.scenario import GBS, LEO0, Scenario, build_scenario
+from sagin.scenario import GBS, LEO0, Scenario, build_scenario, random_start_goal_layout
 
-__all__ = ["EnvOptions", "SlotPlan", "SwarmEnv"]
+__all__ = ["EnvOptions", "SlotPlan", "SwarmEnv", "power_share_externality"]
+
+
+def power_share_externality(
+    snr: NDArray[np.float64],
+    links: NDArray[np.int64],
+    num_bs: int,
+    weights: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """(U,) rate the UAVs served with each UAV would gain without it [bit/s/Hz].
+
+    A BS splits its power equally over its ``n`` served UAVs (:func:`sagin.link.serve_users`);
+    with one UAV fewer each of the others gets ``P_b / (n - 1)``. In the single-user model of
+    that split (interference suppressed by the RZF precoder) UAV ``v`` gains
+    ``d_v = log2(1 + s_v / (n - 1)) - log2(1 + s_v / n)``, ``s_v`` its single-user SNR; the
+    externality of ``u`` is the sum of ``d_v`` over the others on its BS, 0 when alone or
+    unserved. The difference reward subtracts it from ``u``'s own rate (Wolpert and Tumer's
+    difference rewards, with this model as the counterfactual).
+
+    :param snr: (U, B) single-user SNR of each UAV's executed MA configuration on each BS.
+    :param links: (U,) serving BS, -1 for unserved.
+    :param weights: (U,) optional weight of each UAV's gain ``d_v`` in the sum (e.g. ``B / P_v``
+        for SEE instead of rate).
+    """
+    u = len(links)
+    served = links >= 0
+    b = np.where(served, links, 0)
+    n = np.bincount(links[served], minlength=num_bs)[b]  # (U,) users on the UAV's BS
+    s = snr[np.arange(u), b]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.where(n >= 2, np.log2(1 + s / np.maximum(n - 1, 1)) - np.log2(1 + s / n), 0.0)
+    d = np.where(served, d, 0.0) * (1.0 if weights is None else weights)
+    per_bs = np.bincount(b[served], weights=d[served], minlength=num_bs)
+    return np.where(served, per_bs[b] - d, 0.0)
 
 
 class SlotPlan(NamedTuple):
@@ -65,6 +102,8 @@ class SlotPlan(NamedTuple):
     """What the resolver changed."""
     features: NDArray[np.float64] | None
     """(U, B, N_sh) candidate gains at the new positions (None when not needed)."""
+    config_gains: NDArray[np.float64]
+    """(U, B) channel gain of each UAV's executed MA configuration on every BS (linear)."""
 
 
 @dataclass(frozen=True)
@@ -91,6 +130,11 @@ class EnvOptions:
     invalid_action: Literal["raise", "resolve"] = "raise"
     """A masked-out sub-action raises :class:`~sagin.env.actions.InvalidActionError`, or is
     replaced by the allowed one nearest to it (counted in ``info``)."""
+    credit: Literal["hybrid", "difference"] = "hybrid"
+    """Individual term of the reward: ``hybrid`` is the paper's ``r_ind`` (a UAV's own SEE);
+    ``difference`` subtracts the SEE its power share costs the UAVs served with it
+    (:func:`power_share_externality`), so that the individual term credits a UAV with its
+    contribution to the swarm's SEE (MODEL.md, Reward credit)."""
     lookahead: bool = False
     """Add the look-ahead features to the local observation: the CSI source's candidate gains
     of every (link, shift) at the position each heading leads to (:meth:`SwarmEnv.lookahead_gains`,
@@ -128,6 +172,9 @@ class SwarmEnv:
         self.options = options or EnvOptions()
         sc = scenario or build_scenario(config.scenario)
         self.scenario = sc
+        """The static world of the current mission (its starts and goals change per mission
+        with ``mission.layout: random``; the channel geometry never does)."""
+        self._base_scenario = sc
         opt = self.options
         s_cfg = sc.config
         self.csi: CSISource
@@ -162,9 +209,7 @@ class SwarmEnv:
         self._shift_ok = np.all(np.abs(shifted) <= half, axis=(1, 2))  # eq. mask_ma
         self._grid_ok = np.all(np.abs(sc.ma_grid_m) <= half, axis=1)
         self._zero_shift = int(np.argmin(np.linalg.norm(sc.ma_shifts_m, axis=1)))
-        line = sc.goals_m - sc.starts_m
-        norm = np.linalg.norm(line, axis=1, keepdims=True)
-        self._line_dir = np.where(norm > 0, line / np.maximum(norm, 1e-300), [1.0, 0.0])
+        self._set_layout(sc.starts_m, sc.goals_m)
         self._reserve_m = act.slack_reserve_m(s_cfg.uav.min_separation_m)
         self._nominal_grid = np.argmin(
             np.linalg.norm(sc.ma_grid_m[None] - sc.ma_nominal_m[:, None], axis=-1), axis=1
@@ -215,9 +260,12 @@ class SwarmEnv:
         del options
         if seed is not None or not self._started:
             ss = np.random.SeedSequence(seed)
-            true_ss, ckm_ss = ss.spawn(2)
+            true_ss, ckm_ss, layout_ss = ss.spawn(3)
             self._rng = np.random.default_rng(true_ss)
             self._rng_csi = np.random.default_rng(ckm_ss)
+            self._rng_layout = np.random.default_rng(layout_ss)
+        if self.config.scenario.mission.layout == "random":
+            self._set_layout(*random_start_goal_layout(self.config.scenario, self._rng_layout))
         sc = self.scenario
         u = self.num_agents
         self.slot = 0
@@ -291,6 +339,12 @@ class SwarmEnv:
         r_reward = reward_rates.ergodic_rate()
         r_true = true_rates.ergodic_rate()
         ind = bw * r_reward / power / self.see_ref_bpj
+        if opt.credit == "difference":
+            snr = plan.config_gains * self._snr_scale  # (U, B) single-user SNRs
+            # The SEE the others would gain, in the same units as ind.
+            ind = ind - power_share_externality(snr, links, sc.num_bs, bw / power) / (
+                self.see_ref_bpj
+            )
         beta = opt.reward_beta
         rewards = beta * ind + (1.0 - beta) * ind.mean()
 
@@ -476,7 +530,17 @@ class SwarmEnv:
             ma_moved,
             0,
         )
-        return SlotPlan(nxt, flown, links, ma_index, ma_pos, overrides, feats_next)
+        return SlotPlan(nxt, flown, links, ma_index, ma_pos, overrides, feats_next, chosen_gain)
+
+    def _set_layout(self, starts_m: NDArray[np.float64], goals_m: NDArray[np.float64]) -> None:
+        """Use ``starts_m`` and ``goals_m`` (U, 2) for the next missions."""
+        if starts_m is not self.scenario.starts_m or goals_m is not self.scenario.goals_m:
+            self.scenario = dataclasses.replace(
+                self._base_scenario, starts_m=starts_m, goals_m=goals_m
+            )
+        line = goals_m - starts_m
+        norm = np.linalg.norm(line, axis=1, keepdims=True)
+        self._line_dir = np.where(norm > 0, line / np.maximum(norm, 1e-300), [1.0, 0.0])
 
     def _visible(self, positions: NDArray[np.float64], slot: int) -> NDArray[np.bool_]:
         sc = self.scenario

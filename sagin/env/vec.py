@@ -125,6 +125,7 @@ class SwarmVecEnv(VecEnv):
                 agent_info["episode"] = {
                     "r": float(self._returns[i]),
                     "l": int(self.swarm.slot),
+                    "seed": self.mission_seed,
                     **agent_info.get("episode", {}),
                 }
             obs = self._reset_mission(self._next_seed(), None)
