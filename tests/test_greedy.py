@@ -201,3 +201,48 @@ def test_random_layouts_differ_per_mission_repeat_per_seed_and_keep_constraints(
                      EnvOptions(csi="perfect"))
     fixed.reset(seed=0)
     np.testing.assert_array_equal(fixed.scenario.starts_m, fixed._base_scenario.starts_m)
+
+
+def test_slot_bound_is_the_best_assignment_by_brute_force():
+    import itertools
+
+    from sagin import channel
+    from sagin.baselines.bound import slot_bound
+    from sagin.csi import PerfectCSI
+    from sagin.link import slot_secrecy_rates
+
+    cfg3 = load_config(
+        "quick",
+        overrides=[
+            "scenario.uav.count=3",
+            "scenario.channel.num_realizations=2",
+            "scenario.gbs.capacity=2",
+            "scenario.abs.capacity=1",
+        ],
+    )
+    env = SwarmEnv(cfg3, EnvOptions(csi="perfect"))
+    sc = env.scenario
+    csi = PerfectCSI(sc)
+    pos = sc.starts_m + np.array([180.0, 10.0])
+    fading = channel.draw_fast_fading(np.random.default_rng(0), sc)
+    res = slot_bound(sc, csi, pos, 5, fading, cfg3.scenario.leo.min_elevation_deg)
+    shifted = sc.ma_nominal_m[None] + sc.ma_shifts_m[:, None, :]
+    best = np.argmax(csi.candidate_gains(pos, 5, shifted, agents=[]), axis=2)
+    vis = env._visible(pos, 5)
+    top = -np.inf
+    for links in itertools.product(range(-1, sc.num_bs), repeat=3):
+        links = np.array(links)
+        load = np.bincount(links[links >= 0], minlength=sc.num_bs)
+        if np.any(load > sc.capacity) or not all(vis[i, b] for i, b in enumerate(links) if b >= 0):
+            continue
+        total = 0.0
+        for b in range(sc.num_bs):  # each BS with its members' best-gain shifts
+            if not np.any(links == b):
+                continue
+            ma = shifted[best[:, b]]
+            r = slot_secrecy_rates(sc, pos, np.where(links == b, b, -1), ma, 5, fading, csi)
+            total += r.ergodic_rate()[links == b].sum()
+        top = max(top, total)
+    assert res.rate_sum_bps_hz == pytest.approx(top, rel=1e-12)
+    assert np.all(np.bincount(res.links[res.links >= 0], minlength=sc.num_bs) <= sc.capacity)
+    assert res.rates_bps_hz.sum() == pytest.approx(res.rate_sum_bps_hz, rel=1e-12)
