@@ -34,14 +34,14 @@ from typing import Any
 
 import yaml
 
-from sagin.config import Config, ConfigError, from_dict, load_config, to_dict
+from sagin.config import PROFILES, Config, ConfigError, from_dict, load_config, to_dict
 from sagin.variants import VARIANTS, get_variant
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description="Train the paper's learned variants on SB3")
     ap.add_argument("--algo", default="mappo-rbhr-ckm", choices=list(VARIANTS))
-    ap.add_argument("--profile", default="paper", choices=["paper", "quick"])
+    ap.add_argument("--profile", default="paper", choices=list(PROFILES))
     ap.add_argument("--config", default=None, help="YAML file overriding the profile")
     ap.add_argument(
         "--set",

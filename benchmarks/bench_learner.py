@@ -40,7 +40,7 @@ from bench_env import ZeroCostVecEnv, time_learn, time_training
 
 from policies.factory import make_model
 from sagin.ckm import load_or_build
-from sagin.config import Config, load_config
+from sagin.config import PROFILES, Config, load_config
 from sagin.env.vec import SwarmVecEnv
 from sagin.scenario import build_scenario
 from sagin.variants import get_variant
@@ -140,7 +140,7 @@ def report(name: str, res: LearnerResult) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--algo", default="mappo-rbhr-csi")
-    ap.add_argument("--profile", default="paper", choices=["paper", "quick"])
+    ap.add_argument("--profile", default="paper", choices=list(PROFILES))
     ap.add_argument("--updates", type=int, default=3, help="timed updates per model and round")
     ap.add_argument("--rounds", type=int, default=3, help="rounds alternating the models")
     ap.add_argument("--torch-threads", type=int, default=1)

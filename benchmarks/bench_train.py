@@ -38,7 +38,7 @@ from bench_learner import measure_learner, report
 
 from policies.factory import make_model
 from sagin.ckm import load_or_build
-from sagin.config import load_config
+from sagin.config import PROFILES, load_config
 from sagin.env.vec import SwarmVecEnv
 from sagin.scenario import build_scenario
 from sagin.variants import get_variant
@@ -47,7 +47,7 @@ from sagin.variants import get_variant
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--algo", default="mappo-rbhr-csi")
-    ap.add_argument("--profile", default="paper", choices=["paper", "quick"])
+    ap.add_argument("--profile", default="paper", choices=list(PROFILES))
     ap.add_argument("--updates", type=int, default=3, help="timed updates (one mission each)")
     ap.add_argument("--torch-threads", type=int, default=1)
     ap.add_argument(

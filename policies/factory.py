@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.utils import LinearSchedule
 from torch import nn
 
 from policies.maddpg import MADDPG
@@ -64,10 +65,13 @@ def make_model(
     }
     if cls is MAPPO:
         policy_kwargs["critic_extractor_kwargs"] = {"num_agents": env.num_envs, "num_bs": num_bs}
+    learning_rate: float | LinearSchedule = train.learning_rate
+    if train.learning_rate_final is not None:
+        learning_rate = LinearSchedule(train.learning_rate, train.learning_rate_final, 1.0)
     return cls(
         "MultiInputPolicy",
         env,
-        learning_rate=train.learning_rate,
+        learning_rate=learning_rate,
         n_steps=steps_per_mission * train.episodes_per_update,
         batch_size=train.batch_size,
         n_epochs=train.n_epochs,

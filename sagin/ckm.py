@@ -49,7 +49,7 @@ from scipy import interpolate
 from tqdm import tqdm
 
 from sagin.channel import A2GPaths, a2g_paths
-from sagin.config import CKMConfig, to_dict
+from sagin.config import PROFILES, CKMConfig, to_dict
 from sagin.scenario import ABS, GBS, Scenario
 
 __all__ = [
@@ -630,7 +630,7 @@ def main(argv: list[str] | None = None) -> int:
     sub = ap.add_subparsers(dest="command", required=True)
     for name in ("build", "report"):
         p = sub.add_parser(name)
-        p.add_argument("--profile", default="paper", choices=["paper", "quick"])
+        p.add_argument("--profile", default="paper", choices=list(PROFILES))
         p.add_argument("--config", default=None, help="YAML file overriding the profile")
         p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
         if name == "report":

@@ -532,6 +532,9 @@ class TrainConfig:
     """Hidden activation."""
     learning_rate: float = 1e-4
     """Adam learning rate (actor and critic)."""
+    learning_rate_final: float | None = None
+    """Learning rate at the end of training, annealed linearly from ``learning_rate`` over the
+    run (SB3's ``LinearSchedule``); None keeps it constant (Table III)."""
     gamma: float = 0.99
     """Discount factor."""
     gae_lambda: float = 0.95
@@ -580,6 +583,8 @@ class TrainConfig:
         _require(all(w >= 1 for w in self.actor_hidden), "train.actor_hidden", "widths >= 1")
         _require(all(w >= 1 for w in self.critic_hidden), "train.critic_hidden", "widths >= 1")
         _positive("train.learning_rate", self.learning_rate)
+        if self.learning_rate_final is not None:
+            _non_negative("train.learning_rate_final", self.learning_rate_final)
         for name in ("gamma", "gae_lambda", "reward_beta"):
             v = getattr(self, name)
             _require(0 <= v <= 1, f"train.{name}", f"must be in [0, 1], got {v}")
@@ -592,6 +597,12 @@ class TrainConfig:
         _positive("train.target_kl", self.target_kl)
         _require(self.episodes >= 1, "train.episodes", "must be >= 1")
         _require(self.episodes_per_update >= 1, "train.episodes_per_update", "must be >= 1")
+        _require(
+            self.episodes % self.episodes_per_update == 0,
+            "train.episodes",
+            f"{self.episodes} missions are not whole PPO updates of "
+            f"train.episodes_per_update = {self.episodes_per_update} missions",
+        )
         _require(self.num_seeds >= 1, "train.num_seeds", "must be >= 1")
         _require(self.bc_missions >= 1, "train.bc_missions", "must be >= 1")
         _require(self.bc_epochs >= 1, "train.bc_epochs", "must be >= 1")
@@ -850,7 +861,7 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
     return out
 
 
-PROFILES = ("paper", "quick")
+PROFILES = ("paper", "quick", "swarm20")
 
 
 class _Loader(yaml.SafeLoader):
@@ -886,7 +897,7 @@ def _read_yaml(text: str, source: str) -> dict[str, Any]:
 
 
 def profile_dict(name: str) -> dict[str, Any]:
-    """The nested mapping of an embedded profile (``paper`` or ``quick``)."""
+    """The nested mapping of an embedded profile (one of :data:`PROFILES`)."""
     if name not in PROFILES:
         raise ConfigError(f"profile: unknown profile {name!r} (choose from {list(PROFILES)})")
     text = resources.files("sagin.configs").joinpath(f"{name}.yaml").read_text()
@@ -900,7 +911,7 @@ def load_config(
 ) -> Config:
     """Resolve a run's configuration: embedded profile, then a YAML file, then ``key=value``s.
 
-    :param profile: embedded profile, ``paper`` or ``quick``.
+    :param profile: embedded profile, one of :data:`PROFILES`.
     :param config_file: optional YAML file whose keys override the profile's.
     :param overrides: optional ``dotted.key=value`` strings applied last.
     """

@@ -5,7 +5,7 @@ name                   algorithm  environment
 =====================  =========  =====================================================
 mappo-rbhr-ckm         MAPPO      CKM source, rigid-body shifts, hybrid reward (proposed)
 mappo-rbhr-ckm-bc      MAPPO      as proposed, with look-ahead features, warm-started by
-                                  behaviour cloning of Greedy-CKM (a separate arm)
+                                  behaviour cloning of Greedy-CKM (a separate arm); beta = 0.5
 mappo-rbhr-csi         MAPPO      perfect CSI, otherwise as proposed
 ippo-csi               IPPO       perfect CSI, per-antenna ("full") MA actor, hybrid reward
 mappo-hr-csi           MAPPO      per-antenna MA actions (no rigid-body shifts)
@@ -61,7 +61,13 @@ VARIANTS: dict[str, Variant] = {
     for v in (
         Variant("mappo-rbhr-ckm", "mappo", EnvOptions(csi="ckm")),
         Variant(
-            "mappo-rbhr-ckm-bc", "mappo", EnvOptions(csi="ckm", lookahead=True), warm_start="greedy"
+            "mappo-rbhr-ckm-bc",
+            "mappo",
+            EnvOptions(csi="ckm", lookahead=True),
+            # PPO fine-tuning at the paper's hybrid reward: at beta = 0 it drifted from the
+            # teacher (MODEL.md).
+            fixed_beta=0.5,
+            warm_start="greedy",
         ),
         Variant("mappo-rbhr-csi", "mappo", _CSI),
         Variant("ippo-csi", "ippo", EnvOptions(csi="perfect", ma_mode="antenna")),

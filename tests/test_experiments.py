@@ -41,6 +41,7 @@ TINY = (
     "train.batch_size=40",
     "train.n_epochs=2",
     "train.episodes=2",
+    "train.episodes_per_update=1",
 )
 TRAIN_ARGS = ("--eval-every", "1", "--eval-episodes", "1")
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -336,7 +337,33 @@ def test_cost_estimate_from_a_measured_fraction(tmp_path):
     exp = _experiment(Arm("mappo-rbhr-csi", "mappo-rbhr-csi", "learned"))
     path = run_estimate(exp, "quick", 3, 2, tmp_path, LocalBackend(0), 3, progress=False)
     md = path.read_text()
-    # one row per arm: the quick profile's 150 missions, projected from 3
-    assert "| mappo-rbhr-csi | 150 |" in md and "core-hours" in md, md
+    # one row per arm: the quick profile's 600 missions, projected from 3
+    assert "| mappo-rbhr-csi | 600 |" in md and "core-hours" in md, md
     done = json.loads((tmp_path / "mappo-rbhr-csi__s0" / "done.json").read_text())
     assert "train.episodes=3" in done["spec"]["overrides"]
+
+
+def test_export_keeps_the_small_artifacts_and_refuses_a_different_run(tmp_path):
+    from sagin.experiments.records import MAX_MODEL_BYTES, export_runs
+
+    exp = _experiment(Arm("a", "mappo-rbhr-csi", "learned"))
+    (spec,) = _specs(exp)
+    run = tmp_path / "root" / spec.run_name
+    (run / "evaluation").mkdir(parents=True)
+    (run / "tb").mkdir()
+    (run / "tb" / "events.out").write_text("x")
+    (run / "checkpoints").mkdir()
+    (run / "checkpoints" / "latest.zip").write_bytes(b"z")
+    (run / "evaluation" / "evaluation.csv").write_text("policy,seed\n")
+    (run / "config.yaml").write_text("a: 1\n")
+    (run / "best_model.zip").write_bytes(b"0" * (MAX_MODEL_BYTES + 1))
+    dest = tmp_path / "results"
+    assert export_runs(tmp_path / "root", dest, [spec]) == []  # not finished: nothing
+    write_json_atomic(run / "done.json", {"spec": spec._asdict()})
+    (out,) = export_runs(tmp_path / "root", dest, [spec])
+    kept = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    assert kept == ["config.yaml", "done.json", "evaluation/evaluation.csv"]
+    other = spec._replace(overrides=("train.gamma=0.5",))
+    write_json_atomic(run / "done.json", {"spec": other._asdict()})
+    with pytest.raises(ValueError, match="different run"):
+        export_runs(tmp_path / "root", dest, [other])

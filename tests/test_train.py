@@ -23,6 +23,8 @@ TINY = [
     "train.batch_size=40",
     "--set",
     "train.n_epochs=2",
+    "--set",
+    "train.episodes_per_update=1",
 ]
 
 

@@ -57,7 +57,7 @@ from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
 from sagin import channel
-from sagin.config import AOConfig, Config, ConfigError, load_config, to_dict
+from sagin.config import PROFILES, AOConfig, Config, ConfigError, load_config, to_dict
 from sagin.energy import propulsion_power_w
 from sagin.env.actions import random_masked_actions
 from sagin.env.swarm import EnvOptions, SlotPlan, SwarmEnv
@@ -455,7 +455,7 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m sagin.baselines.ao", description=__doc__.splitlines()[0]
     )
     ap.add_argument("variant", choices=list(AO_VARIANTS))
-    ap.add_argument("--profile", default="paper", choices=["paper", "quick"])
+    ap.add_argument("--profile", default="paper", choices=list(PROFILES))
     ap.add_argument("--config", default=None, help="YAML file overriding the profile")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--seed", type=int, default=None, help="AO's own seed (ao.seed; default 0)")

@@ -1,10 +1,16 @@
 # A small instance for tests, laptops and the quick experiment profile: fewer UAVs and
 # fast-fading realizations, short training. Everything not listed takes the paper's value.
+# The training values below depart from Table III for this scale; each is measured in
+# docs/MODEL.md ("Why from-scratch MAPPO lost to AO") and docs/RESULTS.md.
 scenario:
   uav:
     count: 5
   channel:
     num_realizations: 16
 train:
-  episodes: 200
+  episodes: 600               # still learning at 150 (best model 113.9 k -> 122.8 k at 600)
+  episodes_per_update: 4      # 4 x 5 UAVs x 40 slots = 800 samples, as one 20-UAV mission
+  learning_rate: 1.0e-3       # 1e-4 learns too slowly in 600 missions
+  learning_rate_final: 0.0    # annealed linearly: the final model ends near the best one
+  reward_beta: 0.0            # team reward: beta = 0.5 collapses 5 UAVs onto the ABS
   num_seeds: 3

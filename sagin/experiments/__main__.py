@@ -64,6 +64,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         metavar="E1",
         help="project the cost from one E1-mission run per arm (into <root>-estimate-E1)",
     )
+    ap.add_argument(
+        "--export",
+        default=None,
+        metavar="DIR",
+        help="copy the finished runs' small artifacts to DIR/<name>/<root's name, by default the "
+        "profile>/ and aggregate "
+        "them there (results as data; runs nothing)",
+    )
     ap.add_argument("--no-progress", action="store_true")
     return ap.parse_args(argv)
 
@@ -112,6 +120,16 @@ def main(argv: list[str] | None = None) -> int:
                 why = available(s)
                 status = why or ("finished" if is_finished(root / s.run_name) else "to run")
                 print(f"{s.run_name:<40} {s.kind:<8} {status}")
+            return 0
+        if args.export:
+            from sagin.experiments.aggregate import aggregate
+            from sagin.experiments.records import export_runs
+
+            dest = Path(args.export) / args.name / root.name  # root.name: the profile by default
+            runs = export_runs(root, dest, specs)
+            print(f"{len(runs)} finished runs exported to {dest}/")
+            for path in aggregate(experiment, dest, specs, args.profile):
+                print(path)
             return 0
         if args.aggregate_only:
             from sagin.experiments.aggregate import aggregate

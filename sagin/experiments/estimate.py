@@ -42,7 +42,9 @@ def estimate_specs(experiment: Experiment, profile: str, e1: int) -> list[RunSpe
     specs = experiment.runs(
         profile,
         seeds=1,
-        extra_overrides=(f"train.episodes={e1}",),
+        # One update per mission, so that E1 need not be a multiple of the profile's missions
+        # per update (an update of k missions costs about k one-mission updates).
+        extra_overrides=(f"train.episodes={e1}", "train.episodes_per_update=1"),
         train_args=("--eval-every", str(10**9), "--eval-episodes", str(EVAL_MISSIONS)),
     )
     return [
@@ -52,7 +54,8 @@ def estimate_specs(experiment: Experiment, profile: str, e1: int) -> list[RunSpe
 
 def _full_episodes(spec: RunSpec, e1: int) -> int:
     """``train.episodes`` of the real run (the spec's overrides less the estimate's)."""
-    overrides = [o for o in spec.overrides if o != f"train.episodes={e1}"]
+    mine = (f"train.episodes={e1}", "train.episodes_per_update=1")
+    overrides = [o for o in spec.overrides if o not in mine]
     return load_config(spec.profile, overrides=overrides).train.episodes
 
 

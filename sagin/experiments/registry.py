@@ -86,12 +86,12 @@ class ExperimentProfile(NamedTuple):
 
 
 PROFILES: dict[str, ExperimentProfile] = {
-    # 150 training missions instead of the quick configuration's 200, so that compare and
-    # ablation on 3 seeds fit about an hour on 2 cores (README "Experiments": measured at 200
-    # missions, MADDPG-CSI alone took 1033 s of the 1246 s of compare on one seed). MAPPO's
-    # training SEE has levelled off by mission ~100 on this profile.
-    "quick": ExperimentProfile("quick", ("train.episodes=150",), 10),
+    # The quick configuration's own budget (600 missions; MODEL.md: the from-scratch policy
+    # is still learning at 150).
+    "quick": ExperimentProfile("quick", (), 10),
     "paper": ExperimentProfile("paper", (), 20),
+    # 20 UAVs as the paper at a 2-core budget (configs/swarm20.yaml).
+    "swarm20": ExperimentProfile("swarm20", (), 10),
 }
 
 
@@ -282,7 +282,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             _sweep(
                 "train.learning_rate",
                 "lr",
-                {p: ["1e-3", "3e-4", "1e-4", "3e-5"] for p in ("quick", "paper")},
+                {p: ["1e-3", "3e-4", "1e-4", "3e-5"] for p in ("quick", "paper", "swarm20")},
             ),
             "curves",
             reference="lr=1e-4",
@@ -297,7 +297,11 @@ EXPERIMENTS: dict[str, Experiment] = {
             _sweep(
                 "scenario.channel.num_realizations",
                 "N_ff",
-                {"quick": ["4", "8", "16", "32"], "paper": ["25", "50", "100", "200"]},
+                {
+                    "quick": ["4", "8", "16", "32"],
+                    "swarm20": ["4", "8", "16", "32"],
+                    "paper": ["25", "50", "100", "200"],
+                },
             ),
             "curves",
             reference=None,
@@ -310,7 +314,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             _sweep(
                 "scenario.ma.num_shifts",
                 "N_sh",
-                {p: ["1", "4", "9", "16", "25"] for p in ("quick", "paper")},
+                {p: ["1", "4", "9", "16", "25"] for p in ("quick", "paper", "swarm20")},
             ),
             "curves",
             reference="N_sh=9",
@@ -334,7 +338,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             "complexity",
             one_seed=True,
             serial=True,
-            run_overrides=("train.episodes=1",),
+            run_overrides=("train.episodes=1", "train.episodes_per_update=1"),
             paper_notes={
                 _PROPOSED: "~7.9e5",
                 "ippo-csi": "~1.4e6",

@@ -1,0 +1,81 @@
+"""Results as data: the small artifacts of finished runs, copied where git can keep them.
+
+    python -m sagin.experiments compare --profile quick --export results
+
+copies every finished run of the experiment folder to ``results/<experiment>/<profile>/
+<run>/``, keeping only what the aggregation and a reader need (:data:`KEPT`): the resolved
+configuration, ``run.json``, ``done.json``, the per-mission evaluation, the per-mission
+training curve and the counters, plus ``best_model.zip`` where it is under
+:data:`MAX_MODEL_BYTES`. No TensorBoard events, checkpoints or logs. ``--aggregate-only --root
+results/<experiment>/<profile>`` then rebuilds the tables and figures from what is committed,
+so seeds accumulate across machines. Files are written atomically; an exported run is
+replaced only by a finished run of the same spec.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+
+from sagin.experiments.registry import RunSpec
+
+__all__ = ["KEPT", "MAX_MODEL_BYTES", "export_runs"]
+
+KEPT = (
+    "done.json",
+    "config.yaml",
+    "run.json",
+    "training.csv",
+    "counters.json",
+    "evaluation/evaluation.csv",
+    "evaluation/evaluation.md",
+    "evaluation/bound.json",
+)
+"""Files of a run folder that are exported (those that exist)."""
+MAX_MODEL_BYTES = 1_000_000
+"""``best_model.zip`` is exported when it is smaller than this."""
+
+
+def _copy_atomic(src: Path, dst: Path) -> None:
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(dst.name + ".tmp")
+    shutil.copyfile(src, tmp)
+    with open(tmp, "rb") as fh:
+        os.fsync(fh.fileno())
+    os.replace(tmp, dst)
+
+
+def export_runs(root: Path, dest: Path, specs: Sequence[RunSpec]) -> list[Path]:
+    """Copy the small artifacts of ``specs``' finished runs under ``root`` to ``dest``.
+
+    :param root: the experiment folder (``logs/experiments/<name>/<profile>``).
+    :param dest: the export folder of this experiment and profile.
+    :return: the exported run folders.
+    :raises ValueError: ``dest`` holds a run of the same name from another spec.
+    """
+    out = []
+    for spec in specs:
+        run = root / spec.run_name
+        done = run / "done.json"
+        if not done.is_file():
+            continue
+        target = dest / spec.run_name
+        old = target / "done.json"
+        if old.is_file():
+            mine = json.loads(done.read_text())["spec"]
+            theirs = json.loads(old.read_text())["spec"]
+            if mine != theirs:
+                raise ValueError(f"{target}: holds a different run ({theirs}); not overwritten")
+        names = list(KEPT)
+        model = run / "best_model.zip"
+        if model.is_file() and model.stat().st_size < MAX_MODEL_BYTES:
+            names.append("best_model.zip")
+        # done.json last: an interrupted export is not a finished run.
+        for name in sorted(names, key=lambda n: n == "done.json"):
+            if (run / name).is_file():
+                _copy_atomic(run / name, target / name)
+        out.append(target)
+    return out
