@@ -76,6 +76,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+def _check_updates(algo: str, cfg: Config) -> None:
+    """PPO trains in whole updates of ``train.episodes_per_update`` missions: refuse a budget
+    that is not a multiple (SB3 would silently fly the rest of the last update)."""
+    tr = cfg.train
+    if get_variant(algo).algorithm != "maddpg" and tr.episodes % tr.episodes_per_update:
+        raise ConfigError(
+            f"train.episodes: {tr.episodes} missions are not whole PPO updates of "
+            f"train.episodes_per_update = {tr.episodes_per_update} missions"
+        )
+
+
 def _new_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
     overrides = list(args.overrides)
     if args.episodes is not None:
@@ -83,7 +94,8 @@ def _new_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
     cfg = load_config(args.profile, args.config, overrides)
     from sagin.evaluate import training_seeds, validation_seeds
 
-    validation_seeds(args.seed, cfg.train.episodes, args.eval_episodes)  # before any folder
+    _check_updates(args.algo, cfg)  # before any folder
+    validation_seeds(args.seed, cfg.train.episodes, args.eval_episodes)
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = Path(args.logdir) / f"{args.algo}__{args.profile}__s{args.seed}__{stamp}"
     if run_dir.exists():
@@ -118,6 +130,7 @@ def _resumed_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]
         )
     from sagin.evaluate import validation_seeds
 
+    _check_updates(meta["algo"], cfg)
     validation_seeds(int(meta["seed"]), cfg.train.episodes, args.eval_episodes)
     return run_dir, cfg, meta
 

@@ -597,12 +597,6 @@ class TrainConfig:
         _positive("train.target_kl", self.target_kl)
         _require(self.episodes >= 1, "train.episodes", "must be >= 1")
         _require(self.episodes_per_update >= 1, "train.episodes_per_update", "must be >= 1")
-        _require(
-            self.episodes % self.episodes_per_update == 0,
-            "train.episodes",
-            f"{self.episodes} missions are not whole PPO updates of "
-            f"train.episodes_per_update = {self.episodes_per_update} missions",
-        )
         _require(self.num_seeds >= 1, "train.num_seeds", "must be >= 1")
         _require(self.bc_missions >= 1, "train.bc_missions", "must be >= 1")
         _require(self.bc_epochs >= 1, "train.bc_epochs", "must be >= 1")

@@ -151,3 +151,11 @@ def test_each_seed_trains_on_its_own_block_of_missions(tmp_path):
     acc.Reload()
     flown = [int(e.value) for e in acc.Scalars("swarm/mission_seed")]
     assert flown == [first, first + 1]
+
+
+def test_train_refuses_a_budget_of_partial_updates(tmp_path):
+    args = [str(ROOT / "train.py"), "--profile", "quick", "--episodes", "6"]
+    args += ["--logdir", str(tmp_path)]
+    proc = _run(args, tmp_path)
+    assert proc.returncode == 2 and "train.episodes_per_update" in proc.stderr
+    assert "Traceback" not in proc.stderr and not any(tmp_path.iterdir())

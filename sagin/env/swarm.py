@@ -26,8 +26,9 @@ metrics in ``info`` are always computed on the true channel (``true_metrics=True
 error shows up as lost SEE. ``reset(seed=s)`` makes the whole episode a function of ``s`` and
 the actions.
 
-Version history: v0 first release; v1 (this) the ``lookahead`` observation option and the
-public planning API :meth:`SwarmEnv.lookahead_gains` (defaults unchanged).
+Version history: v0 first release; v1 (this) the ``lookahead`` observation and ``credit``
+reward options, per-mission layouts (``mission.layout: random``) and the planning API
+:meth:`SwarmEnv.lookahead_gains` (the defaults' missions unchanged).
 """
 
 from __future__ import annotations
@@ -134,12 +135,12 @@ class EnvOptions:
     """Individual term of the reward: ``hybrid`` is the paper's ``r_ind`` (a UAV's own SEE);
     ``difference`` subtracts the SEE its power share costs the UAVs served with it
     (:func:`power_share_externality`), so that the individual term credits a UAV with its
-    contribution to the swarm's SEE (MODEL.md, Reward credit)."""
+    contribution to the swarm's SEE (MODEL.md, issue 13: measured, not the default)."""
     lookahead: bool = False
     """Add the look-ahead features to the local observation: the CSI source's candidate gains
     of every (link, shift) at the position each heading leads to (:meth:`SwarmEnv.lookahead_gains`,
     ``K_dir B N_sh`` values). The reward is scored at the next position, which the default
-    observation (gains at the current position) does not show (MODEL.md, Look-ahead)."""
+    observation (gains at the current position) does not show (MODEL.md, issue 13)."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.reward_beta <= 1.0:
