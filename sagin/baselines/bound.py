@@ -21,7 +21,7 @@ The energy of a slot is fixed by the positions, so the slot's best swarm SEE is 
 of rates. The mission's bound is ``sum of the slots' best bits / the flown energy``. Its
 fading is its own draw from the mission seed (the same statistics as the environment's, not
 the same sample). Exhaustive search is tractable for small swarms only (U <= 8; the quick
-profile's 5 UAVs: 3125 assignments and 128 link-layer evaluations per slot).
+profile's 5 UAVs: 3125 assignments and at most 4 x 31 link-layer evaluations per slot).
 """
 
 from __future__ import annotations
@@ -130,7 +130,7 @@ def mission_bound(env: SwarmEnv, policy, seeds: list[int]) -> BoundResult:
     from sagin.evaluate import run_missions
 
     sc = env.scenario
-    csi = PerfectCSI(env._base_scenario)
+    csi = PerfectCSI(env.scenario)  # the true channel, whatever the policy observes
     bw, dt = sc.config.uav.bandwidth_hz, sc.config.mission.slot_s
     min_elev = sc.config.leo.min_elevation_deg
     see, own, shares, own_shares = [], [], [], []
