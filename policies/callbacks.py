@@ -96,6 +96,10 @@ class SEEEvalCallback(BaseCallback):
         return True
 
     def _on_step(self) -> bool:
+        # The untrained policy is no candidate: an evaluation due before the first update is
+        # skipped (the final model is always a candidate, from train.py).
+        if getattr(self.model, "_n_updates", 1) == 0:
+            return True
         if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
             mean, ci = self.evaluate(self.model)
             self.logger.record("eval/see_bpj", mean)

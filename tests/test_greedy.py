@@ -246,3 +246,26 @@ def test_slot_bound_is_the_best_assignment_by_brute_force():
     assert res.rate_sum_bps_hz == pytest.approx(top, rel=1e-12)
     assert np.all(np.bincount(res.links[res.links >= 0], minlength=sc.num_bs) <= sc.capacity)
     assert res.rates_bps_hz.sum() == pytest.approx(res.rate_sum_bps_hz, rel=1e-12)
+
+
+def test_model_selection_never_keeps_the_untrained_policy(tmp_path):
+    from types import SimpleNamespace
+
+    from policies.callbacks import SEEEvalCallback
+
+    calls = []
+    saved = []
+    cb = SEEEvalCallback(lambda m: calls.append(m) or (1.0, 0.0), 1, tmp_path / "best.zip")
+    model = SimpleNamespace(
+        _n_updates=0,
+        save=lambda p: saved.append(p) or open(p, "w").close(),
+        logger=SimpleNamespace(record=lambda *a, **k: None),
+    )
+    cb.model, cb.n_calls = model, 1
+    assert cb._on_step() and calls == [] and not (tmp_path / "best.zip").exists()
+    model._n_updates = 1
+    cb.n_calls = 2
+    assert cb._on_step() and len(calls) == 1 and (tmp_path / "best.zip").is_file()
+    # The final model is kept only if it beats the best evaluation, atomically.
+    assert not cb.consider(model, 0.5, "final") and cb.consider(model, 2.0, "final")
+    assert not list(tmp_path.glob("*.tmp*"))
