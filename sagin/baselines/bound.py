@@ -41,6 +41,7 @@ from sagin import channel
 from sagin.config import PROFILES, ConfigError, load_config
 from sagin.csi import PerfectCSI
 from sagin.env.swarm import SwarmEnv
+from sagin.evaluate import Policy
 from sagin.link import satellite_elevations_deg, slot_secrecy_rates
 from sagin.scenario import LEO0, Scenario
 
@@ -125,7 +126,7 @@ class BoundResult(NamedTuple):
     """(B + 1,) the policy's own shares."""
 
 
-def mission_bound(env: SwarmEnv, policy, seeds: list[int]) -> BoundResult:
+def mission_bound(env: SwarmEnv, policy: Policy, seeds: list[int]) -> BoundResult:
     """Fly ``policy`` on ``env`` (true-channel metrics) and bound every slot it flew."""
     from sagin.evaluate import run_missions
 
