@@ -268,7 +268,9 @@ def test_curves_and_tables_in_process(tmp_path, fake_ao):
     assert "| ao-joint-csi | ao | 2 |" in (out / "summary.md").read_text()
     curves = list(csv.DictReader(open(out / "curves.csv")))
     eval_rows = [r for r in curves if r["metric"] == "eval_see_bpj"]
-    assert [int(r["episode"]) for r in eval_rows] == [1, 2]
+    # The evaluation due after mission 1 comes before the first update: skipped (the untrained
+    # policy is no candidate); the one after mission 2 runs.
+    assert [int(r["episode"]) for r in eval_rows] == [2]
     assert all(r["seeds"] == "2" for r in eval_rows)
     run = tmp_path / "mappo-rbhr-csi__s0"
     rows = list(csv.DictReader(open(run / "training.csv")))
