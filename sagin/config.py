@@ -404,6 +404,10 @@ class LinkConfig:
         del key
 
 
+RANDOM_LAYOUT_GAP = 5.0
+"""Smallest spacing of random starts (and goals) along their edge, in units of d_min."""
+
+
 @dataclass(frozen=True)
 class MissionConfig:
     """Time slots and the UAVs' start/goal layout (Sec. II-C, Table III)."""
@@ -507,6 +511,24 @@ class ScenarioConfig:
             "scenario.mission.num_slots",
             f"the longest start-goal distance {longest:.1f} m exceeds v*N*delta_D = {reach:.1f} m",
         )
+        if m.layout == "random":  # sagin.scenario.random_start_goal_layout
+            diagonal = math.hypot(
+                a.x_max_m - a.x_min_m - 2 * u.edge_margin_m, line
+            )
+            _require(
+                diagonal <= reach,
+                "scenario.mission.layout",
+                f"random layouts need start-goal distances up to {diagonal:.0f} m, more than "
+                f"a mission flies ({reach:.0f} m)",
+            )
+            edge = min(line, a.x_max_m - a.x_min_m - 2 * u.edge_margin_m)
+            gap = RANDOM_LAYOUT_GAP * u.min_separation_m
+            _require(
+                (u.count - 1) * gap <= edge,
+                "scenario.uav.count",
+                f"{u.count} UAVs do not fit an edge of the area {gap:g} m apart "
+                "(mission.layout: random)",
+            )
         ex, ey, _ = self.eve.position_m
         _require(
             a.x_min_m <= ex <= a.x_max_m and a.y_min_m <= ey <= a.y_max_m,
@@ -856,6 +878,7 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
 
 
 PROFILES = ("paper", "quick", "swarm20")
+"""The embedded configuration profiles (``sagin/configs/<name>.yaml``)."""
 
 
 class _Loader(yaml.SafeLoader):

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sagin import arrays
-from sagin.config import ConfigError, ScenarioConfig, to_dict
+from sagin.config import RANDOM_LAYOUT_GAP, ScenarioConfig, to_dict
 from sagin.ephemeris import ecef_to_enu_m, scenario_ephemeris_enu_m
 from sagin.units import dbm_to_w, linear_to_db, wavelength_m
 
@@ -138,10 +138,6 @@ def _start_goal_layout(cfg: ScenarioConfig) -> tuple[NDArray[np.float64], NDArra
     return starts, goals
 
 
-RANDOM_LAYOUT_GAP = 5.0
-"""Smallest spacing of random starts (and goals) along their edge, in units of d_min."""
-
-
 def random_start_goal_layout(
     cfg: ScenarioConfig, rng: np.random.Generator
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -154,31 +150,18 @@ def random_start_goal_layout(
     apart, and the k-th start (in order along the line) flies to the k-th goal, so no two
     straight start-goal lines cross.
 
-    :raises ConfigError: the swarm does not fit an edge at that spacing, or a start-goal
-        distance could exceed what the mission can fly.
+    The configuration's validation guarantees that the swarm fits an edge at that spacing and
+    that every start-goal distance can be flown.
     """
     a, u = cfg.area, cfg.uav
     m, n = u.edge_margin_m, u.count
     gap = RANDOM_LAYOUT_GAP * u.min_separation_m
-    reach = cfg.mission.num_slots * u.speed_mps * cfg.mission.slot_s
-    diagonal = float(np.hypot(a.x_max_m - a.x_min_m - 2 * m, a.y_max_m - a.y_min_m - 2 * m))
-    if diagonal > reach:
-        raise ConfigError(
-            f"scenario.mission.layout: random layouts need start-goal distances up to "
-            f"{diagonal:.0f} m, more than a mission flies ({reach:.0f} m)"
-        )
     direction = int(rng.integers(4))  # 0: W->E, 1: E->W, 2: S->N, 3: N->S
     if direction < 2:
         along, across = (a.y_min_m + m, a.y_max_m - m), (a.x_min_m + m, a.x_max_m - m)
     else:
         along, across = (a.x_min_m + m, a.x_max_m - m), (a.y_min_m + m, a.y_max_m - m)
     span = along[1] - along[0] - (n - 1) * gap
-    if span < 0:
-        raise ConfigError(
-            f"scenario.uav.count: {n} UAVs do not fit an edge of the area "
-            f"{gap:g} m apart (mission.layout: random)"
-        )
-
     def spaced() -> NDArray[np.float64]:
         return along[0] + np.sort(rng.uniform(0.0, span, n)) + gap * np.arange(n)
 

@@ -170,7 +170,7 @@ def test_difference_credit_lowers_the_reward_of_shared_links_only(cfg):
 
 
 def test_random_layouts_differ_per_mission_repeat_per_seed_and_keep_constraints():
-    from sagin.scenario import RANDOM_LAYOUT_GAP
+    from sagin.config import RANDOM_LAYOUT_GAP
 
     cfg_r = load_config(
         "quick", overrides=["scenario.mission.layout=random", "scenario.channel.num_realizations=2"]
@@ -269,3 +269,13 @@ def test_model_selection_never_keeps_the_untrained_policy(tmp_path):
     # The final model is kept only if it beats the best evaluation, atomically.
     assert not cb.consider(model, 0.5, "final") and cb.consider(model, 2.0, "final")
     assert not list(tmp_path.glob("*.tmp*"))
+
+
+def test_random_layouts_that_cannot_fit_are_refused_at_configuration():
+    with pytest.raises(ConfigError, match=r"scenario\.uav\.count"):
+        load_config("paper", overrides=["scenario.mission.layout=random", "scenario.uav.count=80"])
+    with pytest.raises(ConfigError, match=r"scenario\.mission\.layout"):
+        load_config(
+            "paper", overrides=["scenario.mission.layout=random", "scenario.mission.num_slots=30"]
+        )
+    assert load_config("paper", overrides=["scenario.uav.count=80"]).scenario.uav.count == 80
