@@ -425,6 +425,10 @@ class MissionConfig:
     MODEL.md) or ``random``: drawn per mission from its seed (a crossing direction of the four
     and random spaced positions on the two opposite edges), so that held-out missions are
     unseen situations and not only unseen fading."""
+    eve: Literal["fixed", "random"] = "fixed"
+    """Eavesdropper position: ``fixed`` (``eve.position_m``) or ``random``: drawn per mission
+    from its seed, uniform over the area at the height of ``eve.position_m`` (issue 13; paper
+    silent: one known Eve)."""
 
     @property
     def duration_s(self) -> float:
@@ -512,9 +516,7 @@ class ScenarioConfig:
             f"the longest start-goal distance {longest:.1f} m exceeds v*N*delta_D = {reach:.1f} m",
         )
         if m.layout == "random":  # sagin.scenario.random_start_goal_layout
-            diagonal = math.hypot(
-                a.x_max_m - a.x_min_m - 2 * u.edge_margin_m, line
-            )
+            diagonal = math.hypot(a.x_max_m - a.x_min_m - 2 * u.edge_margin_m, line)
             _require(
                 diagonal <= reach,
                 "scenario.mission.layout",
@@ -591,6 +593,13 @@ class TrainConfig:
     lookahead: bool = False
     """Observation option: the candidate gains at the position each heading leads to in the
     local observation (``EnvOptions.lookahead``; paper: gains at the current position)."""
+    eve_feature: bool = False
+    """Observation option: each UAV's single-user secrecy margin on the GBS link from the
+    known Eve channel (``EnvOptions.eve_feature``; not in the paper, MODEL.md)."""
+    reward_position: Literal["next", "current"] = "next"
+    """Where the training reward scores a slot's link and MA (``EnvOptions.reward_position``):
+    the position the UAV flies to (``next``, the project's objective) or the position the
+    observation describes (``current``, the paper's r_{u,n} at q_u[n]); MODEL.md."""
     bc_missions: int = 50
     """Warm-started arms (``mappo-rbhr-ckm-bc``): teacher missions behaviour-cloned before PPO,
     the first of the seed's training missions (not in the paper; MODEL.md)."""

@@ -51,6 +51,8 @@ class Variant(NamedTuple):
             reward_beta=beta,
             credit=config.train.credit,
             lookahead=self.options.lookahead or config.train.lookahead,
+            eve_feature=self.options.eve_feature or config.train.eve_feature,
+            reward_position=config.train.reward_position,
             **overrides,  # type: ignore[arg-type]
         )
 

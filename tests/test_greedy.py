@@ -156,8 +156,10 @@ def test_power_share_externality_is_the_others_gain_without_the_uav():
 
 def test_difference_credit_lowers_the_reward_of_shared_links_only(cfg):
     rng_actions = random_policy(np.array([8, 4, 9]), 0)
-    envs = [SwarmEnv(cfg, EnvOptions(csi="perfect", reward_beta=1.0, credit=c)) for c in
-            ("hybrid", "difference")]
+    envs = [
+        SwarmEnv(cfg, EnvOptions(csi="perfect", reward_beta=1.0, credit=c))
+        for c in ("hybrid", "difference")
+    ]
     for env in envs:
         env.reset(seed=7)
     a = rng_actions(None, envs[0].action_masks())
@@ -197,8 +199,10 @@ def test_random_layouts_differ_per_mission_repeat_per_seed_and_keep_constraints(
     res = run_missions(env, random_policy(env.layout.nvec, 3), [20000, 20001])
     assert all(e["arrival_error_m"] < 1e-6 for e in res.episodes)
     # The fixed layout's missions are unchanged by the option's existence.
-    fixed = SwarmEnv(load_config("quick", overrides=["scenario.channel.num_realizations=2"]),
-                     EnvOptions(csi="perfect"))
+    fixed = SwarmEnv(
+        load_config("quick", overrides=["scenario.channel.num_realizations=2"]),
+        EnvOptions(csi="perfect"),
+    )
     fixed.reset(seed=0)
     np.testing.assert_array_equal(fixed.scenario.starts_m, fixed._base_scenario.starts_m)
 
@@ -279,3 +283,153 @@ def test_random_layouts_that_cannot_fit_are_refused_at_configuration():
             "paper", overrides=["scenario.mission.layout=random", "scenario.mission.num_slots=30"]
         )
     assert load_config("paper", overrides=["scenario.uav.count=80"]).scenario.uav.count == 80
+
+
+def test_relaxed_bound_is_the_brute_force_optimum_of_its_table_and_above_the_exhaustive():
+    import itertools
+
+    from sagin import channel
+    from sagin.baselines.bound import (
+        _visibility,
+        achieved_rate_sum,
+        local_search_slot,
+        relaxed_slot_bound,
+        single_user_rate_table,
+        slot_bound,
+    )
+    from sagin.csi import PerfectCSI
+
+    cfg4 = load_config(
+        "quick",
+        overrides=[
+            "scenario.uav.count=4",
+            "scenario.channel.num_realizations=3",
+            "scenario.gbs.capacity=2",
+            "scenario.abs.capacity=2",
+            "scenario.leo.capacity=1",
+        ],
+    )
+    env = SwarmEnv(cfg4, EnvOptions(csi="perfect"))
+    sc = env.scenario
+    csi = PerfectCSI(sc)
+    min_elev = cfg4.scenario.leo.min_elevation_deg
+    for slot, offset in ((3, [150.0, 20.0]), (20, [60.0, 200.0])):
+        pos = sc.starts_m + np.array(offset)
+        fading = channel.draw_fast_fading(np.random.default_rng(slot), sc)
+        relaxed = relaxed_slot_bound(sc, csi, pos, slot, fading, min_elev)
+        exact = slot_bound(sc, csi, pos, slot, fading, min_elev)
+        # A relaxation: at least the exhaustive bound on the true link layer.
+        assert relaxed.rate_sum_bps_hz >= exact.rate_sum_bps_hz * (1 - 1e-12)
+        # Exact on its own table: brute force over every assignment.
+        v = single_user_rate_table(sc, csi, pos, slot, fading)
+        vis = _visibility(sc, pos, slot, min_elev)
+        top = 0.0
+        for links in itertools.product(range(-1, sc.num_bs), repeat=4):
+            links = np.array(links)
+            load = np.bincount(links[links >= 0], minlength=sc.num_bs)
+            if np.any(load > sc.capacity) or not all(
+                vis[i, b] for i, b in enumerate(links) if b >= 0
+            ):
+                continue
+            top = max(top, sum(v[i, b, load[b] - 1] for i, b in enumerate(links) if b >= 0))
+        assert relaxed.rate_sum_bps_hz == pytest.approx(top, rel=1e-12)
+        assert relaxed.rates_bps_hz.sum() == pytest.approx(relaxed.rate_sum_bps_hz, rel=1e-12)
+        load = np.bincount(relaxed.links[relaxed.links >= 0], minlength=sc.num_bs)
+        assert np.all(load <= sc.capacity)
+        # The local search: feasible, never below its start, at most the exhaustive optimum
+        # (same shift rule), and it keeps every UAV served when asked to.
+        start = np.where(relaxed.links >= 0, relaxed.links, 0)
+        start_val = achieved_rate_sum(sc, csi, pos, start, slot, fading)
+        for allow in (True, False):
+            ls = local_search_slot(
+                sc, csi, pos, slot, fading, min_elev, [start], allow_unserved=allow
+            )
+            assert (
+                start_val * (1 - 1e-12) <= ls.rate_sum_bps_hz <= exact.rate_sum_bps_hz * (1 + 1e-12)
+            )
+            assert ls.rate_sum_bps_hz == pytest.approx(
+                achieved_rate_sum(sc, csi, pos, ls.links, slot, fading), rel=1e-12
+            )
+            assert allow or np.all(ls.links >= 0)
+    # The single-user table falls with the load (power split), never below zero.
+    assert np.all(np.diff(v, axis=2) <= 1e-12) and np.all(v >= 0.0)
+
+
+def test_eve_margins_match_the_svd_of_the_static_channel(cfg):
+    from sagin.csi import PerfectCSI
+
+    env = SwarmEnv(cfg, EnvOptions(csi="perfect", eve_feature=True))
+    env.reset(seed=3)
+    sc = env.scenario
+    pos = np.array([[60.0, 80.0], [300.0, 290.0], [420.0, 100.0]])
+    ma = np.broadcast_to(sc.ma_nominal_m, (3, *sc.ma_nominal_m.shape))
+    got = env.eve_margins(pos, ma)
+    csi = PerfectCSI(sc)
+    paths = cfg.scenario.channel.num_paths
+    h = csi.a2g_channels(0, pos, ma, np.ones((1, 3, paths)))[0]  # (3, M, K)
+    g_e = csi.eve_channel(np.ones((1, paths)))[0]
+    p = float(sc.tx_power_w[0])
+    for i in range(3):
+        _, sv, vh = np.linalg.svd(h[i])
+        w = np.conj(vh[0])  # the dominant right singular vector: the matched beam
+        want = np.log2(1 + p * sv[0] ** 2 / sc.uav_noise_w) - np.log2(
+            1 + p * abs(g_e @ w) ** 2 / sc.eve_noise_w
+        )
+        assert got[i] == pytest.approx(want, rel=1e-9, abs=1e-9)
+    obs, _ = env.reset(seed=3)
+    plain = SwarmEnv(cfg, EnvOptions(csi="perfect"))
+    assert obs["local"].shape[1] == plain.observation_space["local"].shape[0] + 1
+    plain.reset(seed=3)
+    assert env.csi.total_acquisitions == plain.csi.total_acquisitions  # no acquisition of its own
+
+
+def test_random_eve_moves_per_mission_and_the_channel_follows(cfg):
+    from sagin import channel
+
+    rnd = dataclasses.replace(
+        cfg,
+        scenario=dataclasses.replace(
+            cfg.scenario, mission=dataclasses.replace(cfg.scenario.mission, eve="random")
+        ),
+    )
+    env = SwarmEnv(rnd, EnvOptions(csi="perfect", eve_feature=True))
+    seen = []
+    for seed in (0, 1, 0):
+        env.reset(seed=seed)
+        e = env.scenario.eve_position_m
+        assert env.area_lo[0] <= e[0] <= env.area_hi[0] and env.area_lo[1] <= e[1] <= env.area_hi[1]
+        assert e[2] == cfg.scenario.eve.position_m[2]
+        assert env.csi.scenario is env.scenario  # the GBS knows where this mission's Eve is
+        seen.append(e.copy())
+    np.testing.assert_array_equal(seen[0], seen[2])
+    assert not np.allclose(seen[0], seen[1])
+    f = np.ones((1, cfg.scenario.channel.num_paths))
+    env.reset(seed=0)
+    g0 = channel.eve_channel(env.scenario, f)
+    env.reset(seed=1)
+    assert not np.allclose(g0, channel.eve_channel(env.scenario, f))
+    # Starts and goals are the fixed layout's: only Eve moved.
+    np.testing.assert_array_equal(env.scenario.starts_m, env._base_scenario.starts_m)
+
+
+def test_reward_position_current_scores_the_decision_where_the_uav_is(cfg):
+    from sagin.evaluate import random_policy
+
+    opts = dict(csi="perfect", reward_beta=1.0)
+    nxt = SwarmEnv(cfg, EnvOptions(**opts))
+    cur = SwarmEnv(cfg, EnvOptions(reward_position="current", **opts))
+    pol = random_policy(nxt.layout.nvec, seed=4)
+    for env in (nxt, cur):
+        env.reset(seed=7)
+    for _ in range(3):
+        masks = nxt.action_masks()
+        np.testing.assert_array_equal(masks, cur.action_masks())
+        a = pol(nxt._obs(), masks)
+        pos_before = cur.positions.copy()
+        _, r_next, *_, info_n = nxt.step(a)
+        _, r_cur, *_, info_c = cur.step(a)
+        # Same dynamics and the same measured metrics; the reward differs only by position.
+        np.testing.assert_array_equal(nxt.positions, cur.positions)
+        np.testing.assert_allclose(info_n["secrecy_rate_bps_hz"], info_c["secrecy_rate_bps_hz"])
+        assert not np.allclose(r_next, r_cur)
+        assert np.all(np.linalg.norm(cur.positions - pos_before, axis=1) > 0)

@@ -47,7 +47,12 @@ from sagin.config import Config, ConfigError
 from sagin.csi import CKMCSI, CSISource, PerfectCSI
 from sagin.energy import propulsion_power_w
 from sagin.env import actions as act
-from sagin.link import satellite_elevations_deg, slot_secrecy_rates
+from sagin.link import (
+    dominant_left_singular_vectors,
+    effective_channels,
+    satellite_elevations_deg,
+    slot_secrecy_rates,
+)
 from sagin.scenario import GBS, LEO0, Scenario, build_scenario, random_start_goal_layout
 
 __all__ = ["EnvOptions", "SlotPlan", "SwarmEnv", "power_share_externality"]
@@ -141,6 +146,16 @@ class EnvOptions:
     of every (link, shift) at the position each heading leads to (:meth:`SwarmEnv.lookahead_gains`,
     ``K_dir B N_sh`` values). The reward is scored at the next position, which the default
     observation (gains at the current position) does not show (MODEL.md, issue 13)."""
+    eve_feature: bool = False
+    """Add the eavesdropper-aware feature to the local observation: each UAV's single-user
+    secrecy margin on the GBS link, :meth:`SwarmEnv.eve_margins` (one value at the current
+    position, plus one per heading's next position with ``lookahead``); from the CSI source's
+    paths and the known Eve channel, no acquisition (MODEL.md, issue 13)."""
+    reward_position: Literal["next", "current"] = "next"
+    """Where the reward scores a slot's link and MA: at the position the UAV flies to
+    (``next``, the objective every method is measured on) or at the position the observation
+    describes (``current``, the paper's r_{u,n} at q_u[n]). Only the reward changes: ``info``
+    metrics stay at the next position, so both train for the same measured objective."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.reward_beta <= 1.0:
@@ -225,7 +240,10 @@ class SwarmEnv:
         self._lookahead_dim = (
             self.layout.num_headings * sc.num_bs * len(sc.ma_shifts_m) if opt.lookahead else 0
         )
-        d_local = d_state + self._lookahead_dim + 3 * opt.num_neighbors + sc.num_bs
+        self._eve_dim = (
+            (1 + (self.layout.num_headings if opt.lookahead else 0)) if opt.eve_feature else 0
+        )
+        d_local = d_state + self._lookahead_dim + self._eve_dim + 3 * opt.num_neighbors + sc.num_bs
         d_global = self.num_agents * d_state + sc.num_bs
         self.observation_space = spaces.Dict(
             {
@@ -265,8 +283,18 @@ class SwarmEnv:
             self._rng = np.random.default_rng(true_ss)
             self._rng_csi = np.random.default_rng(ckm_ss)
             self._rng_layout = np.random.default_rng(layout_ss)
-        if self.config.scenario.mission.layout == "random":
-            self._set_layout(*random_start_goal_layout(self.config.scenario, self._rng_layout))
+        mission = self.config.scenario.mission
+        if mission.layout == "random" or mission.eve == "random":
+            starts, goals = (
+                random_start_goal_layout(self.config.scenario, self._rng_layout)
+                if mission.layout == "random"
+                else (self._base_scenario.starts_m, self._base_scenario.goals_m)
+            )
+            eve = None
+            if mission.eve == "random":  # after the layout: its draws stay as they were
+                xy = self._rng_layout.uniform(self.area_lo, self.area_hi)
+                eve = np.array([xy[0], xy[1], self._base_scenario.eve_position_m[2]])
+            self._set_layout(starts, goals, eve)
         sc = self.scenario
         u = self.num_agents
         self.slot = 0
@@ -322,13 +350,22 @@ class SwarmEnv:
 
         # Rates: reward from the CSI source, metrics on the true channel.
         # The true fading stream feeds nothing else, so it is drawn only where it is used.
+        # The reward scores the decision at the next position, or (reward_position: current)
+        # at the position the observation describes, with the same fading draw.
+        at, at_slot = (
+            (nxt, n_next) if opt.reward_position == "next" else (self.positions, self.slot)
+        )
         if isinstance(self.csi, PerfectCSI):
             fading = channel.draw_fast_fading(self._rng, sc)
             true_rates = self.csi.slot_rates(nxt, links, ma_pos, n_next, fading)
-            reward_rates = true_rates
+            reward_rates = (
+                true_rates
+                if opt.reward_position == "next"
+                else self.csi.slot_rates(at, links, ma_pos, at_slot, fading)
+            )
         else:
             fading_csi = channel.draw_fast_fading(self._rng_csi, sc)
-            reward_rates = self.csi.slot_rates(nxt, links, ma_pos, n_next, fading_csi)
+            reward_rates = self.csi.slot_rates(at, links, ma_pos, at_slot, fading_csi)
             if opt.true_metrics:
                 fading = channel.draw_fast_fading(self._rng, sc)
                 true_rates = slot_secrecy_rates(sc, nxt, links, ma_pos, n_next, fading)
@@ -421,12 +458,50 @@ class SwarmEnv:
         pos = np.clip(self.lookahead_positions(), self.area_lo, self.area_hi)  # (U, K, 2)
         u, k = pos.shape[:2]
         gains = self.csi.candidate_gains(
-            pos.reshape(u * k, 2), min(self.slot + 1, self.num_slots), self._probe_configs,
+            pos.reshape(u * k, 2),
+            min(self.slot + 1, self.num_slots),
+            self._probe_configs,
             agents=[],
         )
         if acquire:
             self.csi.acquire(None, count=k)
         return gains.reshape(u, k, *gains.shape[1:])
+
+    def eve_margins(
+        self, positions_m: NDArray[np.float64], ma_positions_m: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """(n,) single-user secrecy margin on the GBS link at each position [bit/s/Hz].
+
+        ``log2(1 + P_G G / sigma^2) - log2(1 + P_G |g_e w|^2 / sigma_e^2)``: the UAV's rate if
+        the GBS served it alone with the matched beam ``w`` of its static channel (fast fading
+        set to 1; gain ``G = sigma_max^2``), minus Eve's rate on that beam from the known Eve
+        channel (its static part). Negative where Eve would hear the beam better than the
+        UAV. From the CSI source's paths (the map under the CKM): no acquisition.
+
+        :param positions_m: (n, 2) positions [m]. :param ma_positions_m: (n, M, 2) MA
+            configurations [m].
+        """
+        sc = self.scenario
+        n = len(positions_m)
+        paths = sc.config.channel.num_paths
+        h = self.csi.a2g_factors(GBS, positions_m, ma_positions_m, np.ones((1, n, paths)))
+        h_eff = effective_channels(h, dominant_left_singular_vectors(h))[0]  # (n, K)
+        gain = np.sum(np.abs(h_eff) ** 2, axis=-1)  # sigma_max^2
+        g_e = self.csi.eve_channel(np.ones((1, paths)))[0]  # (K,)
+        leak = np.abs(np.conj(h_eff) @ g_e) ** 2 / np.maximum(gain, 1e-300)  # |g_e w|^2
+        p = float(sc.tx_power_w[GBS])
+        return np.log2(1.0 + p * gain / sc.uav_noise_w) - np.log2(1.0 + p * leak / sc.eve_noise_w)
+
+    def _eve_feature(self) -> NDArray[np.float64]:
+        """(U, 1 [+ K_dir]) :meth:`eve_margins` at the current (and look-ahead) positions."""
+        u = self.num_agents
+        out = [self.eve_margins(self.positions, self.ma_positions)[:, None]]
+        if self.options.lookahead:
+            pos = np.clip(self.lookahead_positions(), self.area_lo, self.area_hi)
+            k = pos.shape[1]
+            ma = np.repeat(self.ma_positions, k, axis=0)
+            out.append(self.eve_margins(pos.reshape(u * k, 2), ma).reshape(u, k))
+        return np.concatenate(out, axis=1)
 
     @property
     def snr_scale(self) -> NDArray[np.float64]:
@@ -533,12 +608,25 @@ class SwarmEnv:
         )
         return SlotPlan(nxt, flown, links, ma_index, ma_pos, overrides, feats_next, chosen_gain)
 
-    def _set_layout(self, starts_m: NDArray[np.float64], goals_m: NDArray[np.float64]) -> None:
-        """Use ``starts_m`` and ``goals_m`` (U, 2) for the next missions."""
-        if starts_m is not self.scenario.starts_m or goals_m is not self.scenario.goals_m:
+    def _set_layout(
+        self,
+        starts_m: NDArray[np.float64],
+        goals_m: NDArray[np.float64],
+        eve_m: NDArray[np.float64] | None = None,
+    ) -> None:
+        """Use ``starts_m`` and ``goals_m`` (U, 2) (and Eve at ``eve_m`` (3,), if given) for
+        the next missions; the CSI source follows (Eve's channel is known to the GBS)."""
+        if (
+            starts_m is not self.scenario.starts_m
+            or goals_m is not self.scenario.goals_m
+            or eve_m is not None
+        ):
+            eve = self._base_scenario.eve_position_m if eve_m is None else eve_m
+            eve.setflags(write=False)
             self.scenario = dataclasses.replace(
-                self._base_scenario, starts_m=starts_m, goals_m=goals_m
+                self._base_scenario, starts_m=starts_m, goals_m=goals_m, eve_position_m=eve
             )
+            self.csi.scenario = self.scenario
         line = goals_m - starts_m
         norm = np.linalg.norm(line, axis=1, keepdims=True)
         self._line_dir = np.where(norm > 0, line / np.maximum(norm, 1e-300), [1.0, 0.0])
@@ -596,6 +684,8 @@ class SwarmEnv:
         self._masks = np.concatenate(parts, axis=1)
         if self.options.lookahead:
             self._lookahead = self._lookahead_gains(acquire=True)
+        if self.options.eve_feature:
+            self._eve = self._eve_feature()
 
     def _check_masked(self, a: NDArray[np.int64]) -> tuple[NDArray[np.int64], int]:
         """Refuse (or resolve) sub-actions the current masks forbid; ``(actions, replaced)``.
@@ -687,6 +777,8 @@ class SwarmEnv:
         parts = [x]
         if self.options.lookahead:
             parts.append(self._gain_features(self._lookahead).reshape(self.num_agents, -1))
+        if self.options.eve_feature:
+            parts.append(self._eve / 10.0)  # bit/s/Hz, to O(1)
         parts += [self._neighbours(), np.broadcast_to(load, (self.num_agents, load.size))]
         local = np.concatenate(parts, 1, dtype=np.float32)
         glob = np.concatenate([x.ravel(), load])
