@@ -433,3 +433,37 @@ def test_reward_position_current_scores_the_decision_where_the_uav_is(cfg):
         np.testing.assert_allclose(info_n["secrecy_rate_bps_hz"], info_c["secrecy_rate_bps_hz"])
         assert not np.allclose(r_next, r_cur)
         assert np.all(np.linalg.norm(cur.positions - pos_before, axis=1) > 0)
+
+
+def test_bound_summary_table_reads_every_method_of_a_policy(tmp_path, capsys):
+    import json
+
+    from sagin.baselines.bound import main as bound_main
+
+    shares = {"none": 0.0, "GBS": 0.5, "ABS": 0.3, "LEO1": 0.1, "LEO2": 0.1}
+    base = {
+        "seeds": [1, 2],
+        "policy_see_bpj": [90.0, 110.0],
+        "policy_link_shares": shares,
+        "link_shares": shares,
+        "feasible_link_shares": shares,
+    }
+    ex = dict(
+        base, method="exhaustive", bound_see_bpj=[120.0, 120.0], achieved_see_bpj=[120.0, 120.0]
+    )
+    rel = dict(
+        base, method="relaxed", bound_see_bpj=[150.0, 150.0], achieved_see_bpj=[118.0, 118.0]
+    )
+    run = tmp_path / "quick" / "arm__s0"
+    (run / "relaxed").mkdir(parents=True)
+    (run / "bound.json").write_text(json.dumps(ex))
+    (run / "relaxed" / "bound.json").write_text(json.dumps(rel))
+    assert bound_main(["--summary", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    row = [line for line in out.splitlines() if line.startswith("| quick/arm__s0")]
+    assert row == [
+        "| quick/arm__s0 | 100 | 120 | 150 | 118 | — | 0.833 | 0.00 / 0.50 / 0.30 / 0.20 → "
+        "0.00 / 0.50 / 0.30 / 0.20 |"
+    ]
+    assert (tmp_path / "summary.md").read_text() == out
+    assert bound_main(["--summary", str(tmp_path / "missing")]) == 2

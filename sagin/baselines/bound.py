@@ -78,6 +78,7 @@ __all__ = [
     "relaxed_slot_bound",
     "single_user_rate_table",
     "slot_bound",
+    "summary_table",
 ]
 
 MAX_UAVS = 8
@@ -457,6 +458,65 @@ def mission_bound(
     )
 
 
+def summary_table(root: Path) -> str:
+    """Markdown table of every ``bound.json`` under ``root`` (one row per bounded policy).
+
+    A policy's folder holds the exhaustive (or relaxed) result; ``relaxed/`` and
+    ``served-only/`` below it hold the other methods' results for the same missions.
+    """
+    rows: dict[Path, dict[str, dict[str, object]]] = {}
+    for f in sorted(root.rglob("bound.json")):
+        d = json.loads(f.read_text())
+        folder = f.parent
+        kind = "served-only" if d.get("served_only") else str(d.get("method", "exhaustive"))
+        if folder.name in ("relaxed", "served-only"):
+            folder = folder.parent
+        rows.setdefault(folder, {})[kind] = d
+
+    def mean(d: dict[str, object] | None, key: str) -> float | None:
+        return None if d is None else float(np.mean(d[key]))  # type: ignore[arg-type]
+
+    def fmt(x: float | None) -> str:
+        return "—" if x is None else f"{x:,.0f}".replace(",", " ")
+
+    def shares(d: dict[str, float]) -> str:
+        names = list(d)
+        sat = sum(d[n] for n in names[3:])
+        return " / ".join(f"{v:.2f}" for v in (d[names[0]], d[names[1]], d[names[2]], sat))
+
+    lines = [
+        "| along | policy | exhaustive | relaxed | best feasible found | best feasible, all "
+        "served | policy / best known | link shares none / GBS / ABS / LEO: policy → best |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for folder, kinds in rows.items():
+        ex, rel, so = kinds.get("exhaustive"), kinds.get("relaxed"), kinds.get("served-only")
+        any_ = ex or rel or so
+        assert any_ is not None
+        policy = mean(any_, "policy_see_bpj")
+        feasible = mean(rel, "achieved_see_bpj")
+        best = (
+            max(
+                x
+                for x in (mean(ex, "bound_see_bpj"), feasible, mean(so, "achieved_see_bpj"))
+                if x is not None
+            )
+            if (ex or rel or so)
+            else None
+        )
+        best_shares = (
+            ex["link_shares"] if ex is not None else (rel or so)["feasible_link_shares"]  # type: ignore[index]
+        )
+        lines.append(
+            f"| {folder.relative_to(root)} | {fmt(policy)} | {fmt(mean(ex, 'bound_see_bpj'))} | "
+            f"{fmt(mean(rel, 'bound_see_bpj'))} | {fmt(feasible)} | "
+            f"{fmt(mean(so, 'achieved_see_bpj'))} | "
+            f"{(policy / best) if policy and best else float('nan'):.3f} | "
+            f"{shares(any_['policy_link_shares'])} → {shares(best_shares)} |"  # type: ignore[arg-type]
+        )
+    return "\n".join(lines) + "\n"
+
+
 def _along(arg: str, profile: str | None, overrides: list[str]) -> tuple[SwarmEnv, Policy]:
     """The environment and policy whose missions are bounded (``--along``)."""
     from sagin.baselines.greedy import GREEDY_OPTIONS, GreedyPolicy
@@ -518,7 +578,22 @@ def main(argv: list[str] | None = None) -> int:
         "action space) instead of allowing none (problem P1)",
     )
     ap.add_argument("--out", default=None, help="write bound.json here")
+    ap.add_argument(
+        "--summary",
+        metavar="ROOT",
+        default=None,
+        help="only print (and write to ROOT/summary.md) the table of every bound.json under ROOT",
+    )
     args = ap.parse_args(argv)
+    if args.summary is not None:
+        root = Path(args.summary)
+        if not root.is_dir():
+            print(f"error: --summary: {root} is not a folder", file=sys.stderr)
+            return 2
+        table = summary_table(root)
+        (root / "summary.md").write_text(table)
+        print(table, end="")
+        return 0
     try:
         if args.episodes < 1:
             raise ConfigError(f"--episodes: must be >= 1, got {args.episodes}")
