@@ -144,10 +144,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     # Heavy imports after argument checks, so `--help` and config errors are instant.
     import torch
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
-    from policies.callbacks import LatestCheckpointCallback, SEEEvalCallback, SwarmMetricsCallback
+    from policies.callbacks import (
+        AtomicCheckpointCallback,
+        LatestCheckpointCallback,
+        SEEEvalCallback,
+        SwarmMetricsCallback,
+        save_atomic,
+    )
     from policies.factory import algorithm_class, make_model
     from sagin.ckm import load_or_build
     from sagin.env.swarm import SwarmEnv
@@ -215,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     callbacks = CallbackList(
         [
             SwarmMetricsCallback(),
-            CheckpointCallback(
+            AtomicCheckpointCallback(
                 ckpt_every * steps_per_mission, str(run_dir / "checkpoints"), "model"
             ),
             LatestCheckpointCallback(
@@ -243,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
             reset_num_timesteps=not args.resume,
             progress_bar=not args.no_progress,
         )
-    model.save(run_dir / "final_model.zip")
+    save_atomic(run_dir / "final_model.zip", model.save)
     mean, ci = evaluate(model)
     # The final model is a model-selection candidate like every periodic evaluation.
     kept = selection.consider(model, mean, "final")

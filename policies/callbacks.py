@@ -8,9 +8,64 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
-__all__ = ["LatestCheckpointCallback", "SEEEvalCallback", "SwarmMetricsCallback"]
+__all__ = [
+    "TMP_INFIX",
+    "AtomicCheckpointCallback",
+    "LatestCheckpointCallback",
+    "SEEEvalCallback",
+    "SwarmMetricsCallback",
+    "save_atomic",
+]
+
+TMP_INFIX = ".tmp"
+"""Infix of the temporary files :func:`save_atomic` writes (``best_model.tmp.zip``); never
+a model a reader should pick up (``sagin.evaluate`` skips them)."""
+
+
+def save_atomic(path: str | Path, save: Callable[[Path], None]) -> Path:
+    """Write ``path`` through ``save`` so that a kill at any moment leaves the old file or the
+    new one, never a partial file: ``save`` writes a temporary file in the same folder, which
+    is flushed to disk (fsync) and renamed over ``path`` (``os.replace``, atomic on POSIX).
+
+    :param save: writes a file at the path it is given (e.g. ``model.save``).
+    :return: ``path``.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + TMP_INFIX + path.suffix)
+    save(tmp)
+    with open(tmp, "rb") as fh:
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)  # the rename itself survives a power loss
+    finally:
+        os.close(dir_fd)
+    return path
+
+
+class AtomicCheckpointCallback(CheckpointCallback):
+    """SB3's :class:`CheckpointCallback` (``model_<steps>_steps.zip`` every ``save_freq``
+    calls) with every file written by :func:`save_atomic`.
+
+    Only the model is saved: the replay-buffer and VecNormalize options are refused (this
+    project saves MADDPG's buffer with ``latest.zip``, :class:`LatestCheckpointCallback`).
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if self.save_replay_buffer or self.save_vecnormalize:
+            raise ValueError("AtomicCheckpointCallback saves the model only")
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.save_freq == 0:
+            path = save_atomic(self._checkpoint_path(extension="zip"), self.model.save)
+            if self.verbose >= 2:
+                print(f"Saving model checkpoint to {path}")
+        return True
 
 
 class SwarmMetricsCallback(BaseCallback):
@@ -88,9 +143,7 @@ class SEEEvalCallback(BaseCallback):
         if mean <= self.best_see:
             return False
         self.best_see = mean
-        tmp = self.best_model_path.with_name(self.best_model_path.stem + ".tmp.zip")
-        model.save(tmp)
-        os.replace(tmp, self.best_model_path)
+        save_atomic(self.best_model_path, model.save)
         if self.verbose:
             print(f"new best SEE {mean:.1f} bit/J ({label}) -> {self.best_model_path}")
         return True
@@ -142,23 +195,16 @@ class LatestCheckpointCallback(BaseCallback):
         self._last_save: int | None = None
         self._last_buffer_save: int | None = None
 
-    @staticmethod
-    def _atomic(path: Path, save: Callable[[Path], None]) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.stem + ".tmp" + path.suffix)
-        save(tmp)
-        os.replace(tmp, path)
-
     def _due(self, last: int | None, interval: int) -> bool:
         return last is None or self.num_timesteps - last >= interval
 
     def _save(self, final: bool = False) -> None:
-        self._atomic(self.path, self.model.save)
+        save_atomic(self.path, self.model.save)
         self._last_save = self.num_timesteps
         if self.replay_buffer_path is not None and (
             final or self._due(self._last_buffer_save, self.replay_buffer_interval_steps)
         ):
-            self._atomic(self.replay_buffer_path, self.model.save_replay_buffer)  # type: ignore[attr-defined]
+            save_atomic(self.replay_buffer_path, self.model.save_replay_buffer)  # type: ignore[attr-defined]
             self._last_buffer_save = self.num_timesteps
 
     def _on_rollout_start(self) -> None:

@@ -180,7 +180,12 @@ def resolve_run(path: str | Path) -> RunFiles:
             None,
         )
         if model is None:
-            ckpts = sorted((run_dir / "checkpoints").glob("*.zip"), key=lambda f: f.stat().st_mtime)
+            # The newest complete checkpoint; temporary files of an interrupted save
+            # (``*.tmp.zip``, policies.callbacks.save_atomic) are never models.
+            ckpts = sorted(
+                (f for f in (run_dir / "checkpoints").glob("*.zip") if not f.stem.endswith(".tmp")),
+                key=lambda f: f.stat().st_mtime,
+            )
             model = ckpts[-1] if ckpts else None
     elif p.is_file() and p.suffix == ".zip":
         model = p

@@ -159,3 +159,44 @@ def test_train_refuses_a_budget_of_partial_updates(tmp_path):
     proc = _run(args, tmp_path)
     assert proc.returncode == 2 and "train.episodes_per_update" in proc.stderr
     assert "Traceback" not in proc.stderr and not any(tmp_path.iterdir())
+
+
+def test_save_atomic_keeps_the_old_file_when_the_save_dies(tmp_path):
+    from policies.callbacks import save_atomic
+
+    target = tmp_path / "best_model.zip"
+    save_atomic(target, lambda p: p.write_bytes(b"old model"))
+    assert target.read_bytes() == b"old model"
+
+    def dies(p: Path) -> None:  # a kill in the middle of writing
+        p.write_bytes(b"half a ne")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        save_atomic(target, dies)
+    assert target.read_bytes() == b"old model"
+    assert (tmp_path / "best_model.tmp.zip").is_file()  # left behind, and never a model:
+
+
+def test_evaluate_never_loads_a_temporary_checkpoint(tmp_path):
+    import os
+
+    from sagin.evaluate import resolve_run
+
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "config.yaml").write_text("{}\n")  # every key at its default
+    (run / "run.json").write_text(json.dumps({"algo": "mappo-rbhr-ckm"}))
+    good = run / "checkpoints" / "model_800_steps.zip"
+    good.write_bytes(b"x")
+    tmp = run / "checkpoints" / "latest.tmp.zip"
+    tmp.write_bytes(b"partial")
+    os.utime(good, (1, 1))  # the temporary file is the newest
+    assert resolve_run(run).model_path == good
+
+
+def test_atomic_checkpoint_callback_refuses_what_it_does_not_save():
+    from policies.callbacks import AtomicCheckpointCallback
+
+    with pytest.raises(ValueError, match="model only"):
+        AtomicCheckpointCallback(10, "x", save_replay_buffer=True)
