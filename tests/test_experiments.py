@@ -369,3 +369,9 @@ def test_export_keeps_the_small_artifacts_and_refuses_a_different_run(tmp_path):
     write_json_atomic(run / "done.json", {"spec": other._asdict()})
     with pytest.raises(ValueError, match="different run"):
         export_runs(tmp_path / "root", dest, [other])
+    # The same spec under changed profile defaults is another run: not overwritten either.
+    write_json_atomic(run / "done.json", {"spec": spec._asdict()})
+    (run / "config.yaml").write_text("a: 2\n")
+    with pytest.raises(ValueError, match="another resolved configuration"):
+        export_runs(tmp_path / "root", dest, [spec])
+    assert (out / "config.yaml").read_text() == "a: 1\n"

@@ -9,7 +9,7 @@ training curve and the counters, plus ``best_model.zip`` where it is under
 :data:`MAX_MODEL_BYTES`. No TensorBoard events, checkpoints or logs. ``--aggregate-only --root
 results/<experiment>/<profile>`` then rebuilds the tables and figures from what is committed,
 so seeds accumulate across machines. Files are written atomically; an exported run is
-replaced only by a finished run of the same spec.
+replaced only by a finished run of the same spec and the same resolved configuration.
 """
 
 from __future__ import annotations
@@ -69,6 +69,18 @@ def export_runs(root: Path, dest: Path, specs: Sequence[RunSpec]) -> list[Path]:
             theirs = json.loads(old.read_text())["spec"]
             if mine != theirs:
                 raise ValueError(f"{target}: holds a different run ({theirs}); not overwritten")
+            # The same spec under a profile whose defaults changed since (e.g. swarm20's
+            # training budget) is another run too: compare the resolved configurations.
+            old_cfg, new_cfg = target / "config.yaml", run / "config.yaml"
+            if (
+                old_cfg.is_file()
+                and new_cfg.is_file()
+                and old_cfg.read_bytes() != new_cfg.read_bytes()
+            ):
+                raise ValueError(
+                    f"{target}: holds a run of the same spec with another resolved "
+                    "configuration (config.yaml differs); not overwritten"
+                )
         names = list(KEPT)
         model = run / "best_model.zip"
         if model.is_file() and model.stat().st_size < MAX_MODEL_BYTES:
