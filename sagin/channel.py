@@ -490,7 +490,9 @@ def static_channel_gain(
 
 
 def _static_gains_numpy(
-    paths: A2GPaths, ma_positions_m: NDArray[np.float64], wavelength_m: float,
+    paths: A2GPaths,
+    ma_positions_m: NDArray[np.float64],
+    wavelength_m: float,
     x: NDArray[np.complex128],
 ) -> NDArray[np.float64]:
     """:func:`static_channel_gain` from ``x = diag(alpha) R^H`` (n, L, q), in NumPy."""

@@ -226,6 +226,10 @@ def _fit_ordinary_kriging(x, y, z, model: str, noise_var: float):
 
 
 def _krige(ok, xq, yq, n_closest: int, style: str) -> NDArray[np.float64]:
+    # The moving window of the n closest measurements holds all of them when there are fewer:
+    # pykrige's C backend does not check, and writes past its buffers (heap corruption,
+    # measured with a 6 x 6 grid and 49 points) when asked for more neighbours than exist.
+    n_closest = min(n_closest, len(ok.X_ADJUSTED))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         z, _ = ok.execute(style, xq, yq, n_closest_points=n_closest, backend="C")

@@ -136,9 +136,7 @@ def _top_eigenvector(g, out):  # type: ignore[no-untyped-def]
             c0 = x1 * y2 - x2 * y1
             c1 = x2 * y0 - x0 * y2
             c2 = x0 * y1 - x1 * y0
-            nn = (
-                c0.real**2 + c0.imag**2 + c1.real**2 + c1.imag**2 + c2.real**2 + c2.imag**2
-            )
+            nn = c0.real**2 + c0.imag**2 + c1.real**2 + c1.imag**2 + c2.real**2 + c2.imag**2
             if nn > best:
                 best = nn
                 out[0], out[1], out[2] = c0, c1, c2

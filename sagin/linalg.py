@@ -33,6 +33,7 @@ __all__ = [
     "norms",
 ]
 
+
 def norms(x: ArrayLike, axis: int = -1, keepdims: bool = False) -> NDArray[np.float64]:
     """Euclidean norms of complex vectors along ``axis``: ``sqrt(sum(re^2 + im^2))``.
 

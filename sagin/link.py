@@ -414,9 +414,7 @@ def slot_secrecy_rates(
             if elev is None:
                 elev = satellite_elevations_deg(scenario, slot, pos)
             src = (
-                source.a2s_factors
-                if source is not None
-                else partial(channel.a2s_factors, scenario)
+                source.a2s_factors if source is not None else partial(channel.a2s_factors, scenario)
             )
             h = src(b, slot, pos[served])
         g_eve = None

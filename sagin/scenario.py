@@ -162,6 +162,7 @@ def random_start_goal_layout(
     else:
         along, across = (a.x_min_m + m, a.x_max_m - m), (a.y_min_m + m, a.y_max_m - m)
     span = along[1] - along[0] - (n - 1) * gap
+
     def spaced() -> NDArray[np.float64]:
         return along[0] + np.sort(rng.uniform(0.0, span, n)) + gap * np.arange(n)
 

@@ -77,7 +77,8 @@ def test_ma_steering_ignores_vertical_component(scenario, rng):
     u = _random_directions(rng, 16)
     flipped = u * np.array([1.0, 1.0, -1.0])
     np.testing.assert_allclose(
-        arrays.ma_steering_vector(u, pos, lam), arrays.ma_steering_vector(flipped, pos, lam),
+        arrays.ma_steering_vector(u, pos, lam),
+        arrays.ma_steering_vector(flipped, pos, lam),
         atol=1e-13,
     )
 
@@ -321,7 +322,6 @@ def test_unit_rejects_zero_vectors():
     with pytest.raises(ValueError, match="zero-length"):
         arrays.unit([0.0, 0.0, 0.0])
     np.testing.assert_allclose(arrays.unit([3.0, 4.0, 0.0]), [0.6, 0.8, 0.0])
-
 
 
 def test_ma_steering_vector_is_the_3d_steering_vector_of_the_panel(rng):

@@ -385,8 +385,14 @@ def test_a2g_channels_finite_everywhere(scenario, points, shift, seed):
 
 eve_points = st.one_of(
     st.sampled_from(
-        [(250.0, 250.0, 1.5), (250.0, 250.0, 0.0), (250.0, 250.0, 60.0), (0.0, 0.0, 0.0),
-         (500.0, 500.0, 0.0), (250.0, 251.0, 25.0)]
+        [
+            (250.0, 250.0, 1.5),
+            (250.0, 250.0, 0.0),
+            (250.0, 250.0, 60.0),
+            (0.0, 0.0, 0.0),
+            (500.0, 500.0, 0.0),
+            (250.0, 251.0, 25.0),
+        ]
     ),
     st.tuples(st.floats(0.0, 500.0), st.floats(0.0, 500.0), st.floats(0.0, 24.0)),
 )
@@ -402,8 +408,11 @@ def test_eve_channel_finite_everywhere(scenario, pos, seed):
     assert np.all(np.isfinite(g))
 
 
-@given(points=st.lists(xy_points, min_size=1, max_size=3), slot=st.integers(0, 40),
-       bs=st.sampled_from([LEO0, LEO0 + 1]))
+@given(
+    points=st.lists(xy_points, min_size=1, max_size=3),
+    slot=st.integers(0, 40),
+    bs=st.sampled_from([LEO0, LEO0 + 1]),
+)
 @HYP
 def test_a2s_channels_finite_everywhere(scenario, points, slot, bs):
     h = channel.a2s_channels(scenario, bs, slot, np.array(points, dtype=float))

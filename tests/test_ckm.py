@@ -303,8 +303,11 @@ def test_query_at_measurement_locations_honours_data(scenario, map50, cfg50, bs)
     q = map50.query_features(bs, locs)
     names = map50.feature_names
     fits = map50.variograms[(GBS, ABS).index(bs)]
-    noise = {"gain_db": cfg50.gain_noise_db, "fraction": cfg50.fraction_noise,
-             "excess_m": cfg50.length_noise_m}
+    noise = {
+        "gain_db": cfg50.gain_noise_db,
+        "fraction": cfg50.fraction_noise,
+        "excess_m": cfg50.length_noise_m,
+    }
     kriged = 0
     for i, (name, fit) in enumerate(zip(names, fits, strict=True)):
         if fit.model == "constant":
@@ -336,10 +339,18 @@ def test_query_outside_area_raises_naming_position(map50):
 
 
 def test_query_edges_and_corners_accepted(map50):
-    pts = np.array([
-        [0.0, 0.0], [500.0, 0.0], [0.0, 500.0], [500.0, 500.0],
-        [250.0, 0.0], [0.0, 250.0], [500.0, 123.4], [77.7, 500.0],
-    ])
+    pts = np.array(
+        [
+            [0.0, 0.0],
+            [500.0, 0.0],
+            [0.0, 500.0],
+            [500.0, 500.0],
+            [250.0, 0.0],
+            [0.0, 250.0],
+            [500.0, 123.4],
+            [77.7, 500.0],
+        ]
+    )
     for bs in (GBS, ABS):
         q = map50.query_features(bs, pts)
         assert np.all(np.isfinite(q))
@@ -619,17 +630,34 @@ def test_corrupt_cache_raises_not_rebuilt(scenario, base_cfg, tmp_path):
 def test_cli_report(tmp_path):
     out = tmp_path / "report"
     proc = subprocess.run(
-        [sys.executable, "-m", "sagin.ckm", "report", "--spacings", "50", "25",
-         "--set", "ckm.map_spacing_m=10", "--set", f"ckm.cache_dir={tmp_path / 'cache'}",
-         "--out", str(out)],
-        capture_output=True, text=True, timeout=300, cwd=ROOT,
+        [
+            sys.executable,
+            "-m",
+            "sagin.ckm",
+            "report",
+            "--spacings",
+            "50",
+            "25",
+            "--set",
+            "ckm.map_spacing_m=10",
+            "--set",
+            f"ckm.cache_dir={tmp_path / 'cache'}",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     lines = proc.stdout.splitlines()
     header = next(i for i, s in enumerate(lines) if "spacing_m" in s)
     assert lines[header].split()[:3] == ["spacing_m", "N_CKM", "build_s"]
     assert [lines[header + 1].split()[:2], lines[header + 2].split()[:2]] == [
-        ["50", "121"], ["25", "441"]]
+        ["50", "121"],
+        ["25", "441"],
+    ]
     assert str(out) in proc.stdout
     with open(out / "ckm_accuracy.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
@@ -646,7 +674,10 @@ def test_cli_report(tmp_path):
 def test_cli_rejects_bad_setting():
     proc = subprocess.run(
         [sys.executable, "-m", "sagin.ckm", "report", "--set", "ckm.spacing_m=-1"],
-        capture_output=True, text=True, timeout=120, cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
     )
     assert proc.returncode == 2
     assert "ckm.spacing_m" in proc.stderr and "Traceback" not in proc.stderr
@@ -680,8 +711,13 @@ def test_query_all_features_equals_per_bs_queries(map50, batch):
     rng = np.random.default_rng(3)
     eps = 1e-9 * 500.0
     pts = rng.uniform(0.0, 500.0, (*batch, 2))
-    pts.reshape(-1, 2)[:5] = [[0.0, 0.0], [500.0, 500.0], [500.0, 0.0], [0.0, 500.0],
-                              [-eps, 500.0 + eps]][: min(5, pts.size // 2)]
+    pts.reshape(-1, 2)[:5] = [
+        [0.0, 0.0],
+        [500.0, 500.0],
+        [500.0, 0.0],
+        [0.0, 500.0],
+        [-eps, 500.0 + eps],
+    ][: min(5, pts.size // 2)]
     assert map50._stacked[2] is not None  # the shared-basis path is the one under test
     got = map50.query_all_features(pts)
     assert got.shape == (2, *batch, len(map50.feature_names))
@@ -709,3 +745,19 @@ def test_ckm_csi_memo_serves_both_bss_from_one_query(scenario, map50, rng):
     assert len(calls) == 1
     np.testing.assert_allclose(g.power, map50.paths(GBS, pos).power, rtol=1e-12)
     np.testing.assert_allclose(a.power, map50.paths(ABS, pos).power, rtol=1e-12)
+
+
+def test_kriging_window_larger_than_the_data_uses_all_of_it():
+    # pykrige's C backend corrupts the heap when asked for more neighbours than points exist
+    # (a 6 x 6 measurement grid with ckm.n_closest_points = 49 aborted the process).
+    from pykrige.ok import OrdinaryKriging
+
+    from sagin.ckm import _krige
+
+    rng = np.random.default_rng(0)
+    x, y = rng.uniform(0, 100, 20), rng.uniform(0, 100, 20)
+    ok = OrdinaryKriging(x, y, np.sin(x / 30) + np.cos(y / 40), variogram_model="gaussian")
+    xq, yq = rng.uniform(0, 100, 7), rng.uniform(0, 100, 7)
+    np.testing.assert_allclose(
+        _krige(ok, xq, yq, 49, "points"), _krige(ok, xq, yq, 20, "points"), rtol=0, atol=0
+    )

@@ -95,8 +95,11 @@ def test_file_then_overrides(tmp_path):
         ("scenario.gbs.carrier_hz=abc", "scenario.gbs.carrier_hz", "expected a number"),
         ("scenario.gbs.array_shape=[4]", "scenario.gbs.array_shape", "expected 2 values"),
         ("scenario.link.combining=zf", "scenario.link.combining", "must be one of"),
-        ("scenario.uav.propulsion.induced_power_w=-5", "scenario.uav.propulsion.induced_power_w",
-         "must be > 0"),
+        (
+            "scenario.uav.propulsion.induced_power_w=-5",
+            "scenario.uav.propulsion.induced_power_w",
+            "must be > 0",
+        ),
         ("scenario.uav.propulsion.blade_profile_power_w=0", "blade_profile_power_w", "> 0"),
         ("scenario.uav.min_separation_m=-3", "scenario.uav.min_separation_m", "must be > 0"),
         ("scenario.uav.altitude_m=-100", "scenario.uav.altitude_m", "must be > 0"),
@@ -106,10 +109,16 @@ def test_file_then_overrides(tmp_path):
         ("scenario.gbs.capacity=0", "scenario.gbs.capacity", "must be >= 1"),
         ("scenario.leo.capacity=0", "scenario.leo.capacity", "must be >= 1"),
         ("scenario.abs.capacity=-2", "scenario.abs.capacity", "must be >= 1"),
-        ("scenario.ma.region_half_width_wavelengths=0.2",
-         "scenario.ma.region_half_width_wavelengths", "too small for 4 antennas"),
-        ("scenario.ma.nominal_spacing_wavelengths=0.3",
-         "scenario.ma.nominal_spacing_wavelengths", "below the minimum"),
+        (
+            "scenario.ma.region_half_width_wavelengths=0.2",
+            "scenario.ma.region_half_width_wavelengths",
+            "too small for 4 antennas",
+        ),
+        (
+            "scenario.ma.nominal_spacing_wavelengths=0.3",
+            "scenario.ma.nominal_spacing_wavelengths",
+            "below the minimum",
+        ),
         ("scenario.ma.grid_points_per_axis=1", "scenario.ma.grid_points_per_axis", ">= 2"),
         ("scenario.ma.num_shifts=8", "scenario.ma.num_shifts", "perfect square"),
         ("scenario.uav.count=200", "scenario.uav.count", "do not fit"),
@@ -192,7 +201,9 @@ def test_scenario_config_validates_on_construction():
 def test_train_py_reports_config_errors_cleanly():
     proc = subprocess.run(
         [sys.executable, str(ROOT / "train.py"), "--set", "scenario.gbs.capacity=0"],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert proc.returncode == 2
     assert "scenario.gbs.capacity" in proc.stderr and "Traceback" not in proc.stderr

@@ -36,14 +36,23 @@ def _exact_map(scenario, scenario_hash: str | None = None) -> ChannelKnowledgeMa
     xx, yy = np.meshgrid(g, g)
     pts = np.stack([xx, yy], -1)
     feats = np.stack(
-        [np.moveaxis(path_features(channel.a2g_paths(scenario, bs, pts)), -1, 0)
-         for bs in (GBS, ABS)]
+        [
+            np.moveaxis(path_features(channel.a2g_paths(scenario, bs, pts)), -1, 0)
+            for bs in (GBS, ABS)
+        ]
     )
-    fits = tuple(tuple(VariogramFit("constant", (0.0,), 0.0) for _ in range(feats.shape[1]))
-                 for _ in range(2))
+    fits = tuple(
+        tuple(VariogramFit("constant", (0.0,), 0.0) for _ in range(feats.shape[1]))
+        for _ in range(2)
+    )
     return ChannelKnowledgeMap(
-        g, g, feats, scenario.config.channel.num_paths,
-        scenario.hash if scenario_hash is None else scenario_hash, "test", fits,
+        g,
+        g,
+        feats,
+        scenario.config.channel.num_paths,
+        scenario.hash if scenario_hash is None else scenario_hash,
+        "test",
+        fits,
     )
 
 

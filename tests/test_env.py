@@ -118,8 +118,9 @@ def outward_targets(env: SwarmEnv) -> np.ndarray:
     """Per UAV, a point far beyond the nearest area edge ("most outward" heading)."""
     a = env.scenario.config.area
     p = env.positions
-    gaps = np.stack([p[:, 0] - a.x_min_m, a.x_max_m - p[:, 0], p[:, 1] - a.y_min_m,
-                     a.y_max_m - p[:, 1]], 1)
+    gaps = np.stack(
+        [p[:, 0] - a.x_min_m, a.x_max_m - p[:, 0], p[:, 1] - a.y_min_m, a.y_max_m - p[:, 1]], 1
+    )
     dirs = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
     return p + 1e4 * dirs[np.argmin(gaps, axis=1)]
 
@@ -287,8 +288,9 @@ class Checker:
         self.check_masks(masks)
         names = ["heading", "link"] + ["ma"] * (len(segments(self.env)) - 2)
         for s, want, name in zip(segments(self.env), self.expected_masks(), names, strict=True):
-            np.testing.assert_array_equal(masks[:, s], want,
-                                          err_msg=f"{name} mask, slot {self.env.slot}")
+            np.testing.assert_array_equal(
+                masks[:, s], want, err_msg=f"{name} mask, slot {self.env.slot}"
+            )
 
     def check_obs(self, obs: dict[str, np.ndarray]) -> None:
         space = self.env.observation_space
@@ -298,8 +300,9 @@ class Checker:
             assert np.all(np.isfinite(x)), key
             for row in x:
                 assert space[key].contains(row), key
-        np.testing.assert_array_equal(obs["global"], np.broadcast_to(obs["global"][0],
-                                                                      obs["global"].shape))
+        np.testing.assert_array_equal(
+            obs["global"], np.broadcast_to(obs["global"][0], obs["global"].shape)
+        )
 
     # -- episode -----------------------------------------------------------------------
 
@@ -323,8 +326,9 @@ class Checker:
         self.overrides = dict.fromkeys(OVERRIDE_KEYS, 0)
         self.infos: list[dict[str, object]] = []
 
-    def check_overrides(self, actions: np.ndarray, masks: np.ndarray, prev: np.ndarray,
-                        info: dict[str, object]) -> None:
+    def check_overrides(
+        self, actions: np.ndarray, masks: np.ndarray, prev: np.ndarray, info: dict[str, object]
+    ) -> None:
         """Every change the resolver made to allowed ``actions`` is counted (actions.py)."""
         env, sc, opt = self.env, self.env.scenario, self.env.options
         a = np.asarray(actions)
@@ -389,8 +393,9 @@ class Checker:
         bw = env.scenario.config.uav.bandwidth_hz
         np.testing.assert_allclose(info["secrecy_bits"], bw * rate * self.dt, rtol=1e-12)
         assert info["see_per_uav_bpj"].shape == (self.u,)
-        np.testing.assert_allclose(info["see_per_uav_bpj"], info["secrecy_bits"] / info["energy_j"],
-                                   rtol=1e-12)
+        np.testing.assert_allclose(
+            info["see_per_uav_bpj"], info["secrecy_bits"] / info["energy_j"], rtol=1e-12
+        )
         np.testing.assert_allclose(
             info["see_swarm_bpj"], info["secrecy_bits"].sum() / info["energy_j"].sum(), rtol=1e-12
         )
@@ -559,15 +564,15 @@ def test_observation_features():
     np.testing.assert_allclose(local[:, 5], (env.num_slots - env.slot) / env.num_slots, rtol=1e-6)
     one_hot = np.zeros((u, b + 1))
     one_hot[np.arange(u), env.links + 1] = 1
-    np.testing.assert_array_equal(local[:, 6:7 + b], one_hot)
+    np.testing.assert_array_equal(local[:, 6 : 7 + b], one_hot)
     load = np.bincount(env.links[env.links >= 0], minlength=b) / sc.capacity
     np.testing.assert_allclose(local[:, -b:], np.broadcast_to(load, (u, b)), rtol=1e-6)
-    ma = local[:, d_state - len(sc.ma_shifts_m):d_state]  # one-hot of the executed shift
+    ma = local[:, d_state - len(sc.ma_shifts_m) : d_state]  # one-hot of the executed shift
     assert np.all(ma.sum(axis=1) == 1)
     shift = sc.ma_shifts_m[np.argmax(ma, axis=1)]
     np.testing.assert_allclose(env.ma_positions, sc.ma_nominal_m[None] + shift[:, None], atol=1e-12)
     rng_m = sc.config.uav.communication_range_m
-    neigh = local[:, d_state:d_state + 3 * nb].reshape(u, nb, 3)
+    neigh = local[:, d_state : d_state + 3 * nb].reshape(u, nb, 3)
     for i in range(u):
         d = np.linalg.norm(p - p[i], axis=1)
         d[i] = np.inf
@@ -593,8 +598,9 @@ def test_single_uav_without_neighbours():
     run_episode(env, random_policy(0))
 
 
-@pytest.mark.parametrize("kwargs", [{"reward_beta": -0.1}, {"reward_beta": 1.5},
-                                    {"num_neighbors": -1}])
+@pytest.mark.parametrize(
+    "kwargs", [{"reward_beta": -0.1}, {"reward_beta": 1.5}, {"num_neighbors": -1}]
+)
 def test_env_options_are_validated(kwargs):
     with pytest.raises(ConfigError):
         EnvOptions(**kwargs)
@@ -612,7 +618,9 @@ def ckm_env(tmp_path_factory) -> SwarmEnv:
     cfg = dataclasses.replace(
         cfg,
         ckm=dataclasses.replace(
-            cfg.ckm, spacing_m=50.0, map_spacing_m=10.0,
+            cfg.ckm,
+            spacing_m=50.0,
+            map_spacing_m=10.0,
             cache_dir=str(tmp_path_factory.mktemp("ckm")),
         ),
     )
@@ -629,8 +637,9 @@ def test_ckm_rewards_come_from_the_map_metrics_from_the_true_channel(ckm_env):
     ``true_metrics=False``: info and reward come from the same (CKM) rates."""
     cfg = ckm_env.config
     env_t = SwarmEnv(cfg, EnvOptions(csi="ckm"), scenario=ckm_env.scenario, ckm=ckm_env.ckm)
-    env_f = SwarmEnv(cfg, EnvOptions(csi="ckm", true_metrics=False), scenario=ckm_env.scenario,
-                     ckm=ckm_env.ckm)
+    env_f = SwarmEnv(
+        cfg, EnvOptions(csi="ckm", true_metrics=False), scenario=ckm_env.scenario, ckm=ckm_env.ckm
+    )
     rebuilt_t, got_t = [], []
     for env, rebuilt, got in ((env_t, rebuilt_t, got_t), (env_f, [], [])):
         env.reset(seed=4)
@@ -920,8 +929,9 @@ def test_resolved_heading_is_the_angularly_nearest_allowed_one():
     a[4, 0] = 1
     env.step(a)
     theta = np.pi / 4 * 7  # SE
-    np.testing.assert_allclose(env.positions[4] - p, 20 * np.array([np.cos(theta), np.sin(theta)]),
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        env.positions[4] - p, 20 * np.array([np.cos(theta), np.sin(theta)]), atol=1e-9
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -994,7 +1004,7 @@ def test_nolink_variant_serves_at_most_capacity_on_the_gbs():
     for _ in range(env.num_slots):
         masks = env.action_masks().copy()
         lm = masks[:, segments(env)[1]]
-        assert lm[:, GBS].all() and not lm[:, GBS + 1:].any()
+        assert lm[:, GBS].all() and not lm[:, GBS + 1 :].any()
         info = chk.step(env.step(policy(env)), masks)
         assert set(np.unique(env.links)) == {-1, GBS}
         assert np.sum(env.links == GBS) == 2 and info["overrides"]["unserved"] == 3
@@ -1050,14 +1060,25 @@ def test_straight_trajectory_requires_the_edge_margin():
         make_env("scenario.uav.edge_margin_m=10", trajectory="straight")
 
 
-@pytest.mark.parametrize(("overrides", "options", "heading"), [
-    # NoTra at 15 m/s: 450 m = 30 steps, on the goal at slot 30, then hovers to slot 39.
-    (("scenario.uav.speed_mps=15",), {"trajectory": "straight"}, 0),
-    # 4 headings at 22.5 m/s, N = 22: 20 steps east land on the goal at slot 20 = N - 2; no
-    # heading keeps the reserve (2 m + d_min); on the goal the fallback keeps flying its line.
-    (("scenario.mission.num_headings=4", "scenario.uav.speed_mps=22.5",
-      "scenario.mission.num_slots=22"), {}, 0),
-], ids=["notra-15mps", "learned-4-headings"])
+@pytest.mark.parametrize(
+    ("overrides", "options", "heading"),
+    [
+        # NoTra at 15 m/s: 450 m = 30 steps, on the goal at slot 30, then hovers to slot 39.
+        (("scenario.uav.speed_mps=15",), {"trajectory": "straight"}, 0),
+        # 4 headings at 22.5 m/s, N = 22: 20 steps east land on the goal at slot 20 = N - 2; no
+        # heading keeps the reserve (2 m + d_min); on the goal the fallback keeps flying its line.
+        (
+            (
+                "scenario.mission.num_headings=4",
+                "scenario.uav.speed_mps=22.5",
+                "scenario.mission.num_slots=22",
+            ),
+            {},
+            0,
+        ),
+    ],
+    ids=["notra-15mps", "learned-4-headings"],
+)
 def test_uav_on_its_goal_early_keeps_the_constant_speed(overrides, options, heading):
     env = make_env(*overrides, **options)
     base = random_policy(0)
@@ -1111,8 +1132,12 @@ def test_adjacent_grid_points_closer_than_the_minimum_spacing():
 
 
 def test_ma_spacing_resolver_on_a_saturated_grid():
-    env = make_env("scenario.ma.grid_points_per_axis=3", "scenario.ma.min_spacing_wavelengths=6",
-                   "scenario.ma.nominal_spacing_wavelengths=6", ma_mode="antenna")
+    env = make_env(
+        "scenario.ma.grid_points_per_axis=3",
+        "scenario.ma.min_spacing_wavelengths=6",
+        "scenario.ma.nominal_spacing_wavelengths=6",
+        ma_mode="antenna",
+    )
     chk = Checker(env)
     chk.start(*env.reset(seed=0))
     a = random_actions(env, np.random.default_rng(0))

@@ -33,7 +33,7 @@ from sagin.experiments.aggregate import band, moving_average
 from sagin.experiments.driver import MixedRunError
 from sagin.experiments.measure import count_multiplications
 from sagin.experiments.registry import BASELINE_KINDS, Arm, Experiment
-from sagin.experiments.runner import write_json_atomic
+from sagin.experiments.runner import read_evaluation, write_json_atomic
 
 TINY = (
     "scenario.uav.count=2",
@@ -68,6 +68,7 @@ def test_registry_matches_the_paper():
     assert labels["compare"] == [
         "mappo-rbhr-ckm", "mappo-rbhr-ckm-bc", "mappo-rbhr-csi", "ippo-csi", "maddpg-csi",
         "ao-joint-csi", "ao-fpa-csi", "ao-gn-csi", "ao-straight-csi", "greedy-ckm",
+        "bound-greedy-ckm",
     ]  # fmt: skip
     assert labels["ablation"] == [
         "mappo-rbhr-csi", "mappo-hr-csi", "mappo-rb-csi",
@@ -375,3 +376,23 @@ def test_export_keeps_the_small_artifacts_and_refuses_a_different_run(tmp_path):
     with pytest.raises(ValueError, match="another resolved configuration"):
         export_runs(tmp_path / "root", dest, [spec])
     assert (out / "config.yaml").read_text() == "a: 1\n"
+
+
+def test_a_bound_run_reads_like_any_baseline(tmp_path):
+    (spec,) = _specs(_experiment(Arm("bound-greedy-ckm", "greedy-ckm", "bound")))
+    spec = spec._replace(
+        overrides=(*spec.overrides, "ckm.spacing_m=50.0", "ckm.map_spacing_m=10.0",
+                   f"ckm.cache_dir={tmp_path / 'ckm'}")
+    )  # fmt: skip
+    res = execute_run(spec, tmp_path)
+    assert res.ok, res.error
+    run = tmp_path / spec.run_name
+    for name in ("config.yaml", "run.json", "evaluation/bound.json", "evaluation/evaluation.csv"):
+        assert (run / name).is_file(), name
+    bound = json.loads((run / "evaluation" / "bound.json").read_text())
+    see = read_evaluation(run / "evaluation" / "evaluation.csv")
+    np.testing.assert_allclose(see, bound["achieved_see_bpj"])
+    # The exhaustive optimum at 2 UAVs: at least what Greedy-CKM itself gets on its paths.
+    assert bound["method"] == "exhaustive"
+    # (its fading is its own draw, with N_ff = 2 here: compared on the mean, with room)
+    assert np.mean(bound["bound_see_bpj"]) >= 0.8 * np.mean(bound["policy_see_bpj"])

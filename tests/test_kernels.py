@@ -47,8 +47,15 @@ def _assert_same(got, ref, rtol=1e-8):
 
 @pytest.mark.parametrize(
     ("r", "n", "paths", "m", "k"),
-    [(5, 4, 3, 4, 16), (4, 1, 3, 4, 16), (3, 5, 2, 4, 8), (3, 2, 3, 1, 16), (2, 2, 4, 3, 2),
-     (6, 8, 3, 4, 16), (1, 3, 3, 4, 16)],
+    [
+        (5, 4, 3, 4, 16),
+        (4, 1, 3, 4, 16),
+        (3, 5, 2, 4, 8),
+        (3, 2, 3, 1, 16),
+        (2, 2, 4, 3, 2),
+        (6, 8, 3, 4, 16),
+        (1, 3, 3, 4, 16),
+    ],
 )
 @pytest.mark.parametrize(
     ("combining", "reg"), [("mmse", "mmse"), ("svd", "mmse"), ("mmse", "zf"), ("svd", "zf")]
@@ -62,10 +69,14 @@ def test_kernel_equals_numpy_path_form(monkeypatch, rng, r, n, paths, m, k, comb
     for eve in (None, _cn(rng, r, k) * 1e-5):
         kw = {} if eve is None else {"g_eve": eve, "eve_noise_w": 3e-14}
         alpha = link.rzf_regularization(n, 2e-14, 40.0, reg)
-        assert kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, alpha, combining,
-                                   eve, 3e-14) is not None
-        _assert_same(link.serve_users(ch, 40.0, 2e-14, cfg, **kw),
-                     _numpy_serve(monkeypatch, ch, 40.0, 2e-14, cfg, **kw))
+        assert (
+            kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, alpha, combining, eve, 3e-14)
+            is not None
+        )
+        _assert_same(
+            link.serve_users(ch, 40.0, 2e-14, cfg, **kw),
+            _numpy_serve(monkeypatch, ch, 40.0, 2e-14, cfg, **kw),
+        )
 
 
 @settings(max_examples=60, deadline=None, derandomize=True)
@@ -136,7 +147,10 @@ def test_environment_variable_turns_the_kernel_off():
     env = {**os.environ, "SAGIN_NUMBA": "0"}
     out = subprocess.run(
         [sys.executable, "-c", "from sagin import kernels; print(kernels.ENABLED)"],
-        env=env, capture_output=True, text=True, check=True,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
     )
     assert out.stdout.strip() == "False"
 
@@ -193,8 +207,9 @@ def test_kernel_matches_a_40_digit_reference(monkeypatch, rng, combining):
     got = link.serve_users(ch, 40.0, 2e-14, cfg)
     np.testing.assert_allclose(got.sinr, ref, rtol=tol)
     for h in (ch, ch.dense()):  # NumPy's path form and the matrices
-        np.testing.assert_allclose(_numpy_serve(monkeypatch, h, 40.0, 2e-14, cfg).sinr, ref,
-                                   rtol=tol)
+        np.testing.assert_allclose(
+            _numpy_serve(monkeypatch, h, 40.0, 2e-14, cfg).sinr, ref, rtol=tol
+        )
 
 
 def _candidate_inputs(scenario, rng, n=6):
@@ -277,11 +292,14 @@ def test_kernel_declines_broadcast_or_mismatched_factors(monkeypatch, rng):
     serve_users gives NumPy's broadcast answer."""
     ch = _low_rank(rng, 2, 3, 3, 4, 16)
     cfg = LinkConfig()
-    for b in (channel.LowRankChannels(ch.rx, ch.gains[:, :1], ch.tx),
-              channel.LowRankChannels(ch.rx, ch.gains[:, :, :1], ch.tx)):
+    for b in (
+        channel.LowRankChannels(ch.rx, ch.gains[:, :1], ch.tx),
+        channel.LowRankChannels(ch.rx, ch.gains[:, :, :1], ch.tx),
+    ):
         assert kernels.serve_paths(b.rx, b.gains, b.tx, 40.0, 2e-14, 1e-15, "mmse") is None
-        _assert_same(link.serve_users(b, 40.0, 2e-14, cfg),
-                     _numpy_serve(monkeypatch, b, 40.0, 2e-14, cfg))
+        _assert_same(
+            link.serve_users(b, 40.0, 2e-14, cfg), _numpy_serve(monkeypatch, b, 40.0, 2e-14, cfg)
+        )
     assert kernels.serve_paths(ch.rx[:1], ch.gains, ch.tx[:1], 40.0, 2e-14, 1e-15, "mmse") is None
     x = np.ones((1, 3, 3), complex)
     assert kernels.static_gains(np.ones((2, 3, 3)), np.zeros((2, 9, 4, 2)), 0.05, x) is None

@@ -44,8 +44,9 @@ def test_dominant_left_singular_vector(rng, m, k):
     assert v0.shape == (5, m)
     np.testing.assert_allclose(np.linalg.norm(v0, axis=-1), 1.0, rtol=1e-12)
     s_max = np.linalg.svd(h, compute_uv=False)[..., 0]
-    np.testing.assert_allclose(np.linalg.norm(link.effective_channels(h, v0), axis=-1), s_max,
-                               rtol=1e-10)
+    np.testing.assert_allclose(
+        np.linalg.norm(link.effective_channels(h, v0), axis=-1), s_max, rtol=1e-10
+    )
 
 
 @pytest.mark.parametrize("reg", ["mmse", "zf"])
@@ -97,8 +98,9 @@ def test_zero_forcing_nulls_interference(rng, n, m, k):
     power = np.full(n, 1.0 / n)
     noise = 1e-3
     sinr = link.received_sinr(t, v0, power, noise)
-    gain = 1.0 / np.real(np.diagonal(np.linalg.inv(heff @ np.conj(heff.swapaxes(-1, -2))),
-                                     axis1=-2, axis2=-1))
+    gain = 1.0 / np.real(
+        np.diagonal(np.linalg.inv(heff @ np.conj(heff.swapaxes(-1, -2))), axis1=-2, axis2=-1)
+    )
     np.testing.assert_allclose(sinr, power * gain / noise, rtol=1e-8)
 
 
@@ -119,8 +121,10 @@ def test_received_sinr_by_hand_two_users():
 # --------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("n", "m", "k", "reg"), [(3, 4, 16, "mmse"), (4, 2, 3, "mmse"),
-                                                  (3, 4, 4, "zf"), (1, 4, 16, "mmse")])
+@pytest.mark.parametrize(
+    ("n", "m", "k", "reg"),
+    [(3, 4, 16, "mmse"), (4, 2, 3, "mmse"), (3, 4, 4, "zf"), (1, 4, 16, "mmse")],
+)
 def test_mmse_sinr_closed_form_equals_explicit_combiner(rng, n, m, k, reg):
     """gamma_u = P_u g_u^H Q_u^-1 g_u: the n x n closed form (mmse_sinr), the explicit M x M
     combiner (mmse_combiners + received_sinr) and a direct solve here agree."""
@@ -139,8 +143,9 @@ def test_mmse_sinr_closed_form_equals_explicit_combiner(rng, n, m, k, reg):
     for r in range(5):
         for u in range(n):
             g = t[r, u]  # (M, n): column k is H_u w_k
-            q = noise * np.eye(m) + sum(p[j] * np.outer(g[:, j], np.conj(g[:, j]))
-                                        for j in range(n) if j != u)
+            q = noise * np.eye(m) + sum(
+                p[j] * np.outer(g[:, j], np.conj(g[:, j])) for j in range(n) if j != u
+            )
             direct[r, u] = p[u] * np.real(np.conj(g[:, u]) @ np.linalg.solve(q, g[:, u]))
     np.testing.assert_allclose(closed, direct, rtol=1e-9)
 
@@ -295,8 +300,9 @@ def test_slot_rates_do_not_depend_on_other_base_stations(scenario):
     rb = link.slot_secrecy_rates(scenario, xy, b, ma, 0, ff).rate
     np.testing.assert_allclose(ra[:, [2, 5]], rb[:, [2, 5]], rtol=1e-12)
     h = channel.a2g_channels(scenario, ABS, xy[[2, 5]], ma[[2, 5]], ff.uav[ABS][:, [2, 5]])
-    ref = link.serve_users(h, float(scenario.tx_power_w[ABS]), scenario.uav_noise_w,
-                           scenario.config.link)
+    ref = link.serve_users(
+        h, float(scenario.tx_power_w[ABS]), scenario.uav_noise_w, scenario.config.link
+    )
     np.testing.assert_allclose(ra[:, [2, 5]], ref.rate, rtol=1e-12)
 
 
@@ -404,9 +410,16 @@ def _low_rank(rng, r, n, paths, m, k, scale=3e-5):
 
 @pytest.mark.parametrize(
     ("r", "n", "paths", "m", "k"),
-    [(5, 4, 3, 4, 16), (1, 3, 1, 64, 64), (4, 3, 1, 4, 16), (4, 1, 3, 4, 16), (3, 5, 2, 4, 8),
-     (2, 3, 5, 4, 16),
-     (3, 2, 3, 1, 16), (2, 2, 4, 3, 2)],
+    [
+        (5, 4, 3, 4, 16),
+        (1, 3, 1, 64, 64),
+        (4, 3, 1, 4, 16),
+        (4, 1, 3, 4, 16),
+        (3, 5, 2, 4, 8),
+        (2, 3, 5, 4, 16),
+        (3, 2, 3, 1, 16),
+        (2, 2, 4, 3, 2),
+    ],
 )
 @pytest.mark.parametrize("combining", ["mmse", "svd"])
 def test_serve_users_path_form_equals_matrices(rng, r, n, paths, m, k, combining):
@@ -434,17 +447,21 @@ def test_path_form_pieces(rng):
     h = ch.dense()
     e = ch.compressed()
     assert e.shape == (4, 3, 4, 3)
-    np.testing.assert_allclose(np.linalg.svd(e, compute_uv=False),
-                               np.linalg.svd(h, compute_uv=False)[..., :3], rtol=1e-10)
+    np.testing.assert_allclose(
+        np.linalg.svd(e, compute_uv=False), np.linalg.svd(h, compute_uv=False)[..., :3], rtol=1e-10
+    )
     v0 = link.dominant_left_singular_vectors(ch)
     s_max = np.linalg.svd(h, compute_uv=False)[..., 0]
-    np.testing.assert_allclose(np.linalg.norm(link.effective_channels(h, v0), axis=-1), s_max,
-                               rtol=1e-10)
-    np.testing.assert_allclose(link.effective_channels(ch, v0), link.effective_channels(h, v0),
-                               rtol=1e-10)
+    np.testing.assert_allclose(
+        np.linalg.norm(link.effective_channels(h, v0), axis=-1), s_max, rtol=1e-10
+    )
+    np.testing.assert_allclose(
+        link.effective_channels(ch, v0), link.effective_channels(h, v0), rtol=1e-10
+    )
     w = link.rzf_precoders(link.effective_channels(h, v0), 2e-14, 40.0)
-    np.testing.assert_allclose(link.beamformed_channels(ch, w), link.beamformed_channels(h, w),
-                               rtol=1e-10, atol=1e-20)
+    np.testing.assert_allclose(
+        link.beamformed_channels(ch, w), link.beamformed_channels(h, w), rtol=1e-10, atol=1e-20
+    )
     sub = ch.take([2, 0])
     np.testing.assert_allclose(sub.dense(), h[:, [2, 0]])
 

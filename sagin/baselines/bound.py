@@ -79,6 +79,7 @@ __all__ = [
     "single_user_rate_table",
     "slot_bound",
     "summary_table",
+    "write_bound_evaluation",
 ]
 
 MAX_UAVS = 8
@@ -376,6 +377,10 @@ class BoundResult(NamedTuple):
     """(B + 1,) the same under the best feasible decision found (``achieved_see_bpj``)."""
     policy_link_shares: NDArray[np.float64]
     """(B + 1,) the policy's own shares."""
+    energy_j: NDArray[np.float64]
+    """(K,) the flown missions' propulsion energy [J] (the bound's denominator)."""
+    arrival_error_m: NDArray[np.float64]
+    """(K,) the flown missions' arrival errors [m]."""
 
 
 METHODS = ("exhaustive", "relaxed")
@@ -405,6 +410,8 @@ def mission_bound(
     bw, dt = sc.config.uav.bandwidth_hz, sc.config.mission.slot_s
     min_elev = sc.config.leo.min_elevation_deg
     see, achieved, own, shares, own_shares, feasible_shares = [], [], [], [], [], []
+    energy: list[float] = []
+    arrival: list[float] = []
     for seed in seeds:
         res = run_missions(env, policy, [seed])
         hist = env.history()
@@ -444,6 +451,8 @@ def mission_bound(
         see.append(bits / ep["energy_j_total"])
         achieved.append(got / ep["energy_j_total"])
         own.append(ep["see_swarm_bpj"])
+        energy.append(ep["energy_j_total"])
+        arrival.append(ep["arrival_error_m"])
     tot = np.sum(shares, axis=0)
     tot_own = np.sum(own_shares, axis=0)
     tot_feasible = np.sum(feasible_shares, axis=0)
@@ -455,6 +464,31 @@ def mission_bound(
         tot / tot.sum(),
         tot_feasible / tot_feasible.sum(),
         tot_own / tot_own.sum(),
+        np.array(energy),
+        np.array(arrival),
+    )
+
+
+def write_bound_evaluation(out: Path, name: str, res: BoundResult) -> None:
+    """``evaluation.csv`` / ``.md`` in :func:`sagin.evaluate.write_results`' layout, one row per
+    mission: the best known feasible SEE (``achieved_see_bpj``: the exhaustive optimum, or the
+    best decision found), so that the experiments read a bound like any other arm."""
+    import csv
+
+    from sagin.evaluate import mean_ci95
+
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "evaluation.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["policy", "seed", "see_bpj", "secrecy_bits", "energy_j", "arrival_error_m"])
+        for seed, see, e, a in zip(
+            res.seeds, res.achieved_see_bpj, res.energy_j, res.arrival_error_m, strict=True
+        ):
+            w.writerow([name, seed, see, see * e, e, a])
+    m, h = mean_ci95(res.achieved_see_bpj)
+    (out / "evaluation.md").write_text(
+        "| policy | missions | SEE mean [bit/J] | 95 % CI |\n|---|---|---|---|\n"
+        f"| {name} | {len(res.seeds)} | {m:.1f} | ± {h:.1f} |\n"
     )
 
 
@@ -661,6 +695,7 @@ def main(argv: list[str] | None = None) -> int:
             "policy_link_shares": dict(zip(names, res.policy_link_shares.tolist(), strict=True)),
         }
         (out / "bound.json").write_text(json.dumps(data, indent=2))
+        write_bound_evaluation(out, f"bound-{method}", res)
     return 0
 
 

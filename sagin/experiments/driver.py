@@ -126,7 +126,9 @@ def prepare_ckms(specs: Sequence[RunSpec]) -> int:
     seen: set[Path] = set()
     for spec in specs:
         variant = VARIANTS.get(spec.variant) if spec.kind == "learned" else None
-        uses_ckm = spec.kind == "greedy" or (variant is not None and variant.options.csi == "ckm")
+        uses_ckm = spec.kind in ("greedy", "bound") or (
+            variant is not None and variant.options.csi == "ckm"
+        )
         if not uses_ckm:
             continue
         cfg = load_config(spec.profile, overrides=list(spec.overrides))

@@ -46,12 +46,14 @@ __all__ = [
     "get_experiment",
 ]
 
-RunKind = Literal["learned", "ao", "greedy", "probe"]
+RunKind = Literal["learned", "ao", "greedy", "bound", "probe"]
 """``learned``: ``train.py`` then ``sagin.evaluate``; ``ao``: ``sagin.baselines.ao`` (no
-training); ``greedy``: ``sagin.baselines.greedy`` (no training, no CSI); ``probe``: one random
-masked mission that only reads the CSI source's counters."""
+training); ``greedy``: ``sagin.baselines.greedy`` (no training, no CSI); ``bound``:
+``sagin.baselines.bound`` along Greedy-CKM's paths (the best per-slot link and MA decisions
+known, perfect CSI); ``probe``: one random masked mission that only reads the CSI source's
+counters."""
 
-BASELINE_KINDS = ("ao", "greedy")
+BASELINE_KINDS = ("ao", "greedy", "bound")
 """Run kinds without training: one evaluation on the test missions."""
 
 AO_VARIANTS = ("ao-joint-csi", "ao-fpa-csi", "ao-gn-csi", "ao-straight-csi")
@@ -63,7 +65,14 @@ COUNTER_SEED = 30_000
 from training, model selection and the final evaluations."""
 
 
-RELATIVE_COST = {"learned": 1.0, "ao": 0.5, "greedy": 0.02, "probe": 0.01, "maddpg-csi": 7.0}
+RELATIVE_COST = {
+    "learned": 1.0,
+    "ao": 0.5,
+    "greedy": 0.02,
+    "bound": 0.2,
+    "probe": 0.01,
+    "maddpg-csi": 7.0,
+}
 """Wall time of a run relative to a MAPPO run, measured on the quick profile (MAPPO ~190 s,
 MADDPG ~1300 s, AO ~90 s on 2 busy cores): the longest runs are started first so that the last
 one does not run alone."""
@@ -239,6 +248,7 @@ EXPERIMENTS: dict[str, Experiment] = {
                 ),
                 *_ao(*AO_VARIANTS),
                 Arm("greedy-ckm", "greedy-ckm", "greedy"),
+                Arm("bound-greedy-ckm", "greedy-ckm", "bound"),
             ),
             "curves",
             reference="mappo-rbhr-csi",
@@ -249,6 +259,8 @@ EXPERIMENTS: dict[str, Experiment] = {
                 "mappo-rbhr-ckm": "below MAPPO-RBHR-CSI, above most baselines",
                 "mappo-rbhr-ckm-bc": "not in the paper: warm start by imitation of greedy-ckm",
                 "greedy-ckm": "not in the paper: one-step look-ahead heuristic on the CKM",
+                "bound-greedy-ckm": "not in the paper: best per-slot link and MA decisions "
+                "known along greedy-ckm's paths (perfect CSI)",
             },
         ),
         Experiment(

@@ -42,6 +42,7 @@ from types import ModuleType
 from typing import Any, NamedTuple
 
 import numpy as np
+import yaml
 
 from sagin.experiments.registry import EVAL_SEED, RunSpec
 
@@ -274,6 +275,29 @@ def _execute(spec: RunSpec, run_dir: Path, staging: Path) -> dict[str, float]:
         )  # fmt: skip
         os.replace(out, run_dir)
         phases["greedy_s"] = time.perf_counter() - t
+    elif spec.kind == "bound":
+        from sagin.baselines import bound
+        from sagin.config import load_config, to_dict
+
+        out = staging / "run"
+        _call(
+            bound.main,
+            [
+                "--profile", spec.profile,
+                "--along", spec.variant,
+                "--episodes", str(spec.eval_episodes),
+                "--eval-seed", str(EVAL_SEED),
+                "--out", str(out / "evaluation"),
+                *_sets(spec.overrides),
+            ],
+            "python -m sagin.baselines.bound",
+        )  # fmt: skip
+        cfg = load_config(spec.profile, None, list(spec.overrides))
+        (out / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
+        meta = {"algo": spec.label, "along": spec.variant, "kind": "bound"}
+        (out / "run.json").write_text(json.dumps(meta, indent=2))
+        os.replace(out, run_dir)
+        phases["bound_s"] = time.perf_counter() - t
     elif spec.kind == "probe":
         from sagin.experiments.measure import probe_counters
 
