@@ -26,6 +26,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 import json
+import shutil
 import sys
 import time
 from datetime import datetime
@@ -87,6 +88,25 @@ def _check_updates(algo: str, cfg: Config) -> None:
         )
 
 
+def _check_device(device: str) -> None:
+    """Refuse a torch device that does not parse or is not on this machine (before any
+    folder): ``--device cuda`` without CUDA used to train on the CPU silently."""
+    if device == "auto":
+        return
+    import torch
+
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, ValueError):
+        raise ConfigError(f"--device: not a torch device: {device!r}") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"--device {device}: CUDA is not available on this machine")
+    if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
+        raise ConfigError(f"--device {device}: this machine has {torch.cuda.device_count()} GPUs")
+    if dev.type not in ("cpu", "cuda"):
+        raise ConfigError(f"--device {device}: only cpu and cuda are supported")
+
+
 def _new_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
     overrides = list(args.overrides)
     if args.episodes is not None:
@@ -138,6 +158,7 @@ def _resumed_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     try:
+        _check_device(args.device)
         run_dir, cfg, meta = _resumed_run(args) if args.resume else _new_run(args)
     except (ConfigError, FileNotFoundError, FileExistsError) as exc:
         print(f"invalid configuration: {exc}", file=sys.stderr)
@@ -155,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
         save_atomic,
     )
     from policies.factory import algorithm_class, make_model
-    from sagin.ckm import load_or_build
+    from sagin.ckm import CKMError, load_or_build
     from sagin.env.swarm import SwarmEnv
     from sagin.env.vec import SwarmVecEnv
     from sagin.evaluate import model_policy, run_missions, training_seeds, validation_seeds
@@ -165,7 +186,13 @@ def main(argv: list[str] | None = None) -> int:
     variant = get_variant(meta["algo"])
     t0 = time.perf_counter()
     scenario = build_scenario(cfg.scenario)
-    ckm = load_or_build(scenario, cfg.ckm) if variant.options.csi == "ckm" else None
+    try:
+        ckm = load_or_build(scenario, cfg.ckm) if variant.options.csi == "ckm" else None
+    except CKMError as exc:
+        if not args.resume:  # nothing trained yet: leave no orphan run folder
+            shutil.rmtree(run_dir)
+        print(f"error: channel knowledge map: {exc}", file=sys.stderr)
+        return 2
     # Training scalars under the CKM come from the map (the agents' view, and half the cost);
     # eval/* is always on the true channel.
     options = variant.env_options(cfg, true_metrics=variant.options.csi != "ckm")

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal, TypeVar, Union, get_args, get_origin
+from typing import Any, ClassVar, Literal, TypeVar, Union, get_args, get_origin
 
 import yaml
 
@@ -178,6 +178,11 @@ class LeoConfig:
 
     def _validate(self, key: str) -> None:
         _require(self.count >= 1, f"{key}.count", f"must be >= 1, got {self.count}")
+        _require(
+            self.tle_file is None or Path(self.tle_file).is_file(),
+            f"{key}.tle_file",
+            f"no such file: {self.tle_file!r}",
+        )
         _positive(f"{key}.altitude_m", self.altitude_m)
         _require(0 <= self.inclination_deg <= 180, f"{key}.inclination_deg", "must be in [0, 180]")
         _require(
@@ -481,6 +486,7 @@ class ScenarioConfig:
             sub = getattr(self, f.name)
             if dataclasses.is_dataclass(sub):
                 sub._validate(f"scenario.{f.name}")  # type: ignore[union-attr]
+        _require(self.seed >= 0, "scenario.seed", f"must be >= 0 (a NumPy seed), got {self.seed}")
         self._validate_cross()
 
     def _validate_cross(self) -> None:
@@ -673,6 +679,7 @@ class CKMConfig:
         _require(self.n_closest_points >= 3, "ckm.n_closest_points", "must be >= 3")
         _positive("ckm.map_spacing_m", self.map_spacing_m)
         _require(bool(self.cache_dir), "ckm.cache_dir", "must not be empty")
+        _require(self.seed >= 0, "ckm.seed", f"must be >= 0 (a NumPy seed), got {self.seed}")
 
 
 @dataclass(frozen=True)
@@ -695,6 +702,7 @@ class AOConfig:
         _require(self.iterations >= 1, "ao.iterations", "must be >= 1")
         _require(self.restarts >= 1, "ao.restarts", "must be >= 1")
         _non_negative("ao.tolerance", self.tolerance)
+        _require(self.seed >= 0, "ao.seed", f"must be >= 0 (a NumPy seed), got {self.seed}")
 
 
 @dataclass(frozen=True)
@@ -878,7 +886,7 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
         try:
             value = _safe_load(raw)
         except yaml.YAMLError as exc:
-            raise ConfigError(f"{key}: cannot parse value {raw!r}: {exc}") from None
+            raise ConfigError(f"{key}: cannot parse value {raw!r}: {_yaml_problem(exc)}") from None
         nested: Any = value
         for part in reversed(key.split(".")):
             nested = {part: nested}
@@ -891,7 +899,26 @@ PROFILES = ("paper", "quick", "swarm20")
 
 
 class _Loader(yaml.SafeLoader):
-    """SafeLoader that also reads ``6.7e9`` (YAML 1.2 floats) as a float, not a string."""
+    """SafeLoader that reads ``6.7e9`` (YAML 1.2 floats) as a float, not a string; keeps
+    timestamps as strings (``epoch_utc: 2026-03-20T04:00:00`` is the documented form, not a
+    ``datetime``); and refuses a key given twice in one mapping (YAML's last-wins would drop
+    the first value silently)."""
+
+    yaml_implicit_resolvers: ClassVar[dict[Any, list[Any]]] = {
+        first: [(tag, rx) for tag, rx in resolvers if tag != "tag:yaml.org,2002:timestamp"]
+        for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+    }
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r}", key_node.start_mark
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
 
 
 _Loader.add_implicit_resolver(
@@ -910,11 +937,19 @@ def _safe_load(text: str) -> Any:
     return yaml.load(text, Loader=_Loader)
 
 
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """One line for a YAML error: its problem and where (line, column)."""
+    if isinstance(exc, yaml.MarkedYAMLError) and exc.problem_mark is not None:
+        m = exc.problem_mark
+        return f"{exc.problem} (line {m.line + 1}, column {m.column + 1})"
+    return " ".join(str(exc).split())
+
+
 def _read_yaml(text: str, source: str) -> dict[str, Any]:
     try:
         data = _safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{source}: not valid YAML: {exc}") from None
+        raise ConfigError(f"{source}: not valid YAML: {_yaml_problem(exc)}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -946,7 +981,11 @@ def load_config(
         path = Path(config_file)
         if not path.is_file():
             raise ConfigError(f"config file {str(path)!r}: no such file")
-        data = _deep_merge(data, _read_yaml(path.read_text(), str(path)))
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"config file {str(path)!r}: not UTF-8 text ({exc.reason})") from None
+        data = _deep_merge(data, _read_yaml(text, str(path)))
     if overrides:
         data = apply_overrides(data, overrides)
     return from_dict(Config, data)

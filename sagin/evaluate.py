@@ -17,6 +17,7 @@ import csv
 import json
 import math
 import sys
+import zipfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -245,6 +246,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="output folder (default: RUN/evaluation)")
     ap.add_argument("--no-plots", action="store_true")
     args = ap.parse_args(argv)
+    if args.episodes < 1:
+        print(f"error: --episodes: must be >= 1, got {args.episodes}", file=sys.stderr)
+        return 2
+    if args.seed < 0:
+        print(f"error: --seed: must be >= 0 (a mission seed), got {args.seed}", file=sys.stderr)
+        return 2
     try:
         run = resolve_run(args.run)
     except (FileNotFoundError, ConfigError) as exc:
@@ -253,16 +260,26 @@ def main(argv: list[str] | None = None) -> int:
     from sagin.variants import get_variant
 
     variant = get_variant(run.variant)
-    env = SwarmEnv(run.config, variant.env_options(run.config, true_metrics=True))
-    seeds = list(range(args.seed, args.seed + args.episodes))
-    rows: list[tuple[str, EvalResult]] = []
+    model = None
     if not args.random_only:
         if run.model_path is None:
             print(f"error: {run.run_dir} holds no model", file=sys.stderr)
             return 2
         from policies.factory import algorithm_class
 
-        model = algorithm_class(variant.algorithm).load(run.model_path, device="cpu")
+        try:
+            model = algorithm_class(variant.algorithm).load(run.model_path, device="cpu")
+        except (ValueError, KeyError, OSError, EOFError, zipfile.BadZipFile) as exc:
+            # SB3 reports a truncated or foreign file as ValueError (not a zip) or KeyError
+            # (a zip without SB3's entries).
+            msg = " ".join(str(exc).split())
+            print(f"error: {run.model_path}: not a loadable model ({msg})", file=sys.stderr)
+            return 2
+        print(f"model: {run.model_path}")
+    env = SwarmEnv(run.config, variant.env_options(run.config, true_metrics=True))
+    seeds = list(range(args.seed, args.seed + args.episodes))
+    rows: list[tuple[str, EvalResult]] = []
+    if model is not None:
         rows.append(
             (run.variant, run_missions(env, model_policy(model, not args.stochastic), seeds))
         )

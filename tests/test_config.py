@@ -207,3 +207,30 @@ def test_train_py_reports_config_errors_cleanly():
     )
     assert proc.returncode == 2
     assert "scenario.gbs.capacity" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_yaml_timestamps_stay_strings_and_duplicate_keys_are_refused(tmp_path):
+    cfg = load_config("quick", overrides=["scenario.mission.epoch_utc=2026-03-20T04:00:00"])
+    assert cfg.scenario.mission.epoch_utc == "2026-03-20T04:00:00"  # the documented form
+    dup = tmp_path / "dup.yaml"
+    dup.write_text("train:\n  episodes: 4\n  episodes: 8\n")
+    with pytest.raises(ConfigError, match=r"duplicate key 'episodes' \(line 3"):
+        load_config("quick", dup)
+    bad = tmp_path / "bad.yaml"
+    bad.write_bytes(b"\xff\xfe train: {}")
+    with pytest.raises(ConfigError, match="not UTF-8"):
+        load_config("quick", bad)
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("scenario.seed=-1", "scenario.seed"),
+        ("ckm.seed=-3", "ckm.seed"),
+        ("ao.seed=-2", "ao.seed"),
+        ("scenario.leo.tle_file=/no/such.tle", "scenario.leo.tle_file"),
+    ],
+)
+def test_seeds_and_files_are_checked_when_the_configuration_loads(override, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        load_config("quick", overrides=[override])

@@ -200,3 +200,34 @@ def test_atomic_checkpoint_callback_refuses_what_it_does_not_save():
 
     with pytest.raises(ValueError, match="model only"):
         AtomicCheckpointCallback(10, "x", save_replay_buffer=True)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--device", "banana"], "not a torch device"),
+        (["--device", "cuda:7"], "--device cuda:7"),
+        (["--set", "scenario.seed=-1"], "scenario.seed"),
+    ],
+)
+def test_train_refuses_bad_devices_and_seeds_without_a_run_folder(tmp_path, args, message):
+    logdir = tmp_path / "logs"
+    proc = _run([str(ROOT / "train.py"), *TINY, "--logdir", str(logdir), *args], tmp_path, 120)
+    assert proc.returncode == 2, proc.stderr
+    assert message in proc.stderr and "Traceback" not in proc.stderr
+    assert not logdir.exists()
+
+
+def test_evaluate_refuses_bad_flags_and_a_truncated_model(tmp_path):
+    from sagin.evaluate import main as evaluate_main
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.yaml").write_text("{}\n")
+    (run / "run.json").write_text(json.dumps({"algo": "mappo-rbhr-ckm"}))
+    (run / "best_model.zip").write_bytes(b"PK\x03\x04 a model cut short")
+    out = tmp_path / "eval"
+    assert evaluate_main([str(run), "--episodes", "0", "--out", str(out)]) == 2
+    assert evaluate_main([str(run), "--seed", "-5", "--out", str(out)]) == 2
+    assert evaluate_main([str(run), "--no-plots", "--out", str(out)]) == 2
+    assert not out.exists()  # no nan result written
