@@ -36,6 +36,7 @@ import hashlib
 import json
 import math
 import os
+import secrets
 import time
 import warnings
 import zipfile
@@ -345,7 +346,8 @@ class ChannelKnowledgeMap:
         if self.scenario_hash != scenario.hash:
             raise CKMError(
                 f"map built for scenario {self.scenario_hash}, not for {scenario.hash}: "
-                "rebuild it (python -m sagin.ckm build) or load the matching file"
+                "rebuild it (python -m sagin.ckm build --force, with the run's --profile/--set) "
+                "or load the matching file"
             )
 
     def query_features(self, bs: int, positions_m: ArrayLike) -> NDArray[np.float64]:
@@ -427,7 +429,9 @@ class ChannelKnowledgeMap:
         if path.exists() and not overwrite:
             raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp.npz")
+        # A name of its own per writer: two processes building the same map must not share a
+        # temporary file (the last rename wins; both wrote the same map).
+        tmp = path.with_name(f"{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp.npz")
         try:
             self._write(tmp)
             os.replace(tmp, path)
@@ -606,19 +610,31 @@ def cache_path(scenario: Scenario, cfg: CKMConfig) -> Path:
     return Path(cfg.cache_dir) / f"ckm-{scenario.hash}-{ckm_hash(cfg)}.npz"
 
 
-def load_or_build(scenario: Scenario, cfg: CKMConfig, progress: bool = True) -> ChannelKnowledgeMap:
+def load_or_build(
+    scenario: Scenario, cfg: CKMConfig, progress: bool = True, force: bool = False
+) -> ChannelKnowledgeMap:
     """The cached map of this scenario and CKM settings, built and cached on first use.
 
-    A cached file that is corrupt raises :class:`CKMError` (it is not silently rebuilt over).
+    A cached file that is corrupt raises :class:`CKMError` (it is not silently rebuilt over);
+    ``force`` rebuilds and replaces it. Two processes building the same map at once both
+    finish: each writes its own temporary file, and one that finds the other's file in place
+    loads it.
     """
     path = cache_path(scenario, cfg)
-    if path.exists():
+    if path.exists() and not force:
         ckm = ChannelKnowledgeMap.load(path, scenario)
         if ckm.ckm_hash != ckm_hash(cfg):
-            raise CKMError(f"{path}: CKM settings hash {ckm.ckm_hash} != {ckm_hash(cfg)}")
+            raise CKMError(
+                f"{path}: CKM settings hash {ckm.ckm_hash} != {ckm_hash(cfg)}; rebuild it with "
+                "python -m sagin.ckm build --force (same --profile/--set)"
+            )
         return ckm
     ckm = build_map(scenario, cfg, progress=progress)
-    ckm.save(path)
+    try:
+        ckm.save(path, overwrite=force)
+    except FileExistsError:
+        # Another process built the same map meanwhile: use its file (the same map).
+        return load_or_build(scenario, cfg, progress=progress)
     return ckm
 
 
@@ -637,6 +653,12 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--profile", default="paper", choices=list(PROFILES))
         p.add_argument("--config", default=None, help="YAML file overriding the profile")
         p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+        if name == "build":
+            p.add_argument(
+                "--force",
+                action="store_true",
+                help="rebuild and replace the cached map (e.g. a corrupt or foreign file)",
+            )
         if name == "report":
             p.add_argument(
                 "--spacings",
@@ -655,14 +677,23 @@ def main(argv: list[str] | None = None) -> int:
     scenario = build_scenario(cfg.scenario)
     if args.command == "build":
         path = cache_path(scenario, cfg.ckm)
-        ckm = load_or_build(scenario, cfg.ckm)
+        try:
+            ckm = load_or_build(scenario, cfg.ckm, force=args.force)
+        except CKMError as exc:
+            hint = "" if args.force else " (--force rebuilds and replaces the cached map)"
+            print(f"error: {exc}{hint}", file=sys.stderr)
+            return 2
         took = "cached" if math.isnan(ckm.build_seconds) else f"built in {ckm.build_seconds:.1f} s"
         print(f"{path} ({took})")
         return 0
     from sagin.ckm_report import format_rows, run_report
 
     out = Path(args.out)
-    rows = run_report(scenario, cfg.ckm, args.spacings, out)
+    try:
+        rows = run_report(scenario, cfg.ckm, args.spacings, out)
+    except CKMError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(format_rows(rows))
     print(f"default spacing {cfg.ckm.spacing_m:g} m; tables and PNGs in {out}/")
     return 0

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import sagin.ckm as ckm_module
 from sagin import channel, ckm_report, link
 from sagin.ckm import (
     FORMAT_VERSION,
@@ -761,3 +762,31 @@ def test_kriging_window_larger_than_the_data_uses_all_of_it():
     np.testing.assert_allclose(
         _krige(ok, xq, yq, 49, "points"), _krige(ok, xq, yq, 20, "points"), rtol=0, atol=0
     )
+
+
+def test_force_rebuilds_a_corrupt_cache_and_concurrent_builders_both_finish(
+    scenario, base_cfg, tmp_path
+):
+    cfg = dataclasses.replace(base_cfg, spacing_m=50.0, map_spacing_m=25.0, cache_dir=str(tmp_path))
+    path = cache_path(scenario, cfg)
+    path.write_bytes(b"PK\x03\x04 definitely not a zip archive")
+    built = load_or_build(scenario, cfg, progress=False, force=True)
+    _assert_same_map(ChannelKnowledgeMap.load(path, scenario), built)
+    # Two builders of the same map: the second finds the first's file when it saves, and
+    # uses it (no FileExistsError, no shared temporary name).
+    first = ChannelKnowledgeMap.load(path, scenario)
+    path.unlink()
+    real_build = ckm_module.build_map
+
+    def build_while_another_saves(*a, **k):
+        out = real_build(*a, **k)
+        first.save(path)  # the other process wins the race
+        return out
+
+    ckm_module.build_map = build_while_another_saves
+    try:
+        got = load_or_build(scenario, cfg, progress=False)
+    finally:
+        ckm_module.build_map = real_build
+    _assert_same_map(got, first)
+    assert not list(tmp_path.glob("*.tmp.npz"))
