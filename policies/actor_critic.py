@@ -214,6 +214,25 @@ class MAPPOPolicy(MaskableActorCriticPolicy):
             self.activation_fn,
         )
 
+    def evaluate_actions_per_head(
+        self, obs: Any, actions: th.Tensor, action_masks: th.Tensor | None = None
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """:meth:`evaluate_actions` with the log-probability of each action head apart:
+        ``(values, (batch, heads) log-probabilities, entropy)`` (per-head credit,
+        ``MAPPO(myopic_heads=True)``)."""
+        features = self.extract_features(obs)
+        if self.share_features_extractor:
+            latent_pi, latent_vf = self.mlp_extractor(features)
+        else:
+            pi_features, vf_features = features
+            latent_pi = self.mlp_extractor.forward_actor(pi_features)
+            latent_vf = self.mlp_extractor.forward_critic(vf_features)
+        distribution = self._get_action_dist_from_latent(latent_pi)
+        if action_masks is not None:
+            distribution.apply_masking(action_masks)
+        head_log_probs = distribution.head_log_probs(actions)  # type: ignore[attr-defined]
+        return self.value_net(latent_vf), head_log_probs, distribution.entropy()
+
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.update(

@@ -124,12 +124,16 @@ class VectorizedMaskableMultiCategoricalDistribution(MaskableMultiCategoricalDis
 
     # ------------------------------------------------------------------ distribution
 
-    def log_prob(self, actions: th.Tensor) -> th.Tensor:
+    def head_log_probs(self, actions: th.Tensor) -> th.Tensor:
+        """(batch, heads) log-probability of each head's value of ``actions``."""
         log_p = self.log_probs()
         heads, k = log_p.shape[1:]
         actions = actions.view(-1, heads).long()
         index = actions + th.arange(heads, device=actions.device) * k
-        return log_p.reshape(-1, heads * k).gather(1, index).sum(dim=1)
+        return log_p.reshape(-1, heads * k).gather(1, index)
+
+    def log_prob(self, actions: th.Tensor) -> th.Tensor:
+        return self.head_log_probs(actions).sum(dim=1)
 
     def entropy(self) -> th.Tensor:
         log_p = self.log_probs()

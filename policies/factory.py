@@ -87,6 +87,7 @@ def make_model(
         seed=seed,
         device=device,
         verbose=0,
+        myopic_heads=train.myopic_heads,
     )
 
 

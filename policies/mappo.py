@@ -11,7 +11,13 @@ exposes the value loss. Its departures, each marked ``# MAPPO:`` in the code:
    running statistics updated once per rollout with its returns;
 3. KL early stop after an epoch whose mean approximate KL exceeds ``target_kl`` (Algorithm 1),
    where SB3 stops inside an epoch at ``1.5 * target_kl``;
-4. SB3's guard against normalizing a single-sample advantage batch (lost in sb3-contrib).
+4. SB3's guard against normalizing a single-sample advantage batch (lost in sb3-contrib);
+5. an option, ``myopic_heads=True`` (not in the paper; ``train.myopic_heads``): per-head
+   credit. The heading head keeps the GAE(lambda) advantage; the link and MA heads, whose
+   choice acts on the slot it is made in, get the one-step TD residual
+   ``delta_t = r_t + gamma V(s_{t+1}) - V(s_t)`` (GAE with lambda = 0, recovered exactly from
+   the stored advantages), and the clipped surrogate is the sum of one per head, each with its
+   own ratio. Off by default: the default update is the one above, unchanged.
 
 ``IPPO`` is MAPPO with a decentralized critic on the local observation.
 """
@@ -30,7 +36,20 @@ from stable_baselines3.common.utils import explained_variance
 from policies.actor_critic import MAPPOPolicy
 from policies.extractors import LocalExtractor
 
-__all__ = ["IPPO", "MAPPO", "clipped_value_loss"]
+__all__ = ["IPPO", "MAPPO", "clipped_value_loss", "td_residuals"]
+
+
+def td_residuals(
+    advantages: np.ndarray, episode_starts: np.ndarray, gamma: float, gae_lambda: float
+) -> np.ndarray:
+    """The one-step TD residuals ``delta_t`` behind GAE(lambda) advantages (n_steps, n_envs).
+
+    Inverts SB3's recursion ``A_t = delta_t + gamma lambda (1 - start_{t+1}) A_{t+1}``; the
+    last step's advantage is its residual. Equal to GAE with ``lambda = 0``.
+    """
+    delta = np.array(advantages, dtype=np.float64, copy=True)
+    delta[:-1] -= gamma * gae_lambda * (1.0 - episode_starts[1:]) * advantages[1:]
+    return delta
 
 
 def clipped_value_loss(
@@ -60,9 +79,43 @@ class MAPPO(MaskablePPO):
         "MultiInputPolicy": MAPPOPolicy,
     }
 
+    def __init__(self, *args: Any, myopic_heads: bool = False, **kwargs: Any) -> None:
+        self.myopic_heads = myopic_heads
+        super().__init__(*args, **kwargs)
+
+    def _pack_head_credit(self) -> int:
+        """Per-head credit (departure 5): replace the buffer's ``advantages`` (n_steps, n_envs)
+        by (n_steps, n_envs, 2 + H) ``[GAE advantage, TD residual, H old per-head
+        log-probabilities]``, which the buffer's minibatches then carry flattened; returns H.
+
+        The TD residual inverts GAE's recursion ``A_t = delta_t + gamma lambda (1 - d_{t+1})
+        A_{t+1}`` (the last step's advantage is its residual). The old per-head
+        log-probabilities are those of the parameters that collected the rollout: no update
+        has happened since.
+        """
+        buf = self.rollout_buffer
+        adv = buf.advantages
+        delta = td_residuals(adv, buf.episode_starts, self.gamma, self.gae_lambda)
+        n_steps, n_envs = adv.shape
+        heads = len(self.action_space.nvec)  # type: ignore[attr-defined]
+        obs = {
+            k: th.as_tensor(v.reshape(n_steps * n_envs, *v.shape[2:]), device=self.device)
+            for k, v in buf.observations.items()
+        }
+        actions = th.as_tensor(buf.actions.reshape(n_steps * n_envs, -1), device=self.device)
+        masks = th.as_tensor(buf.action_masks.reshape(n_steps * n_envs, -1), device=self.device)
+        with th.no_grad():
+            _, old, _ = self.policy.evaluate_actions_per_head(obs, actions, action_masks=masks)  # type: ignore[attr-defined]
+        old_np = old.cpu().numpy().reshape(n_steps, n_envs, heads)
+        buf.advantages = np.concatenate([adv[..., None], delta[..., None], old_np], axis=-1).astype(
+            np.float32
+        )
+        return heads
+
     def train(self) -> None:
         """Update policy using the currently gathered rollout buffer."""
         self.policy.set_training_mode(True)
+        heads = self._pack_head_credit() if self.myopic_heads else 0
         self._update_learning_rate(self.policy.optimizer)
         clip_range = self.clip_range(self._current_progress_remaining)  # type: ignore[operator]
         clip_range_vf = None
@@ -88,19 +141,43 @@ class MAPPO(MaskablePPO):
                 actions = rollout_data.actions
                 if isinstance(self.action_space, spaces.Discrete):
                     actions = rollout_data.actions.long().flatten()
-                values, log_prob, entropy = self.policy.evaluate_actions(
-                    rollout_data.observations, actions, action_masks=rollout_data.action_masks
-                )
-                values = values.flatten()
-                advantages = rollout_data.advantages
-                # MAPPO (4): normalization does not make sense if the batch has one sample.
-                if self.normalize_advantage and len(advantages) > 1:
-                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+                if heads:
+                    # MAPPO (5): per-head credit and one clipped surrogate per head.
+                    values, head_lp, entropy = self.policy.evaluate_actions_per_head(  # type: ignore[attr-defined]
+                        rollout_data.observations,
+                        actions,
+                        action_masks=rollout_data.action_masks,
+                    )
+                    packed = rollout_data.advantages.view(-1, 2 + heads)
+                    credit = packed[:, :2]
+                    if self.normalize_advantage and len(credit) > 1:
+                        credit = (credit - credit.mean(0)) / (credit.std(0) + 1e-8)
+                    per_head = th.cat(
+                        [credit[:, :1], credit[:, 1:2].expand(-1, heads - 1)], dim=1
+                    )  # heading: GAE; link and MA heads: TD residual
+                    log_prob = head_lp.sum(dim=1)
+                    ratio = th.exp(head_lp - packed[:, 2:])
+                    surrogate = th.min(
+                        per_head * ratio,
+                        per_head * th.clamp(ratio, 1 - clip_range, 1 + clip_range),
+                    )
+                    policy_loss = -surrogate.sum(dim=1).mean()
+                    old_log_prob = packed[:, 2:].sum(dim=1)
+                else:
+                    values, log_prob, entropy = self.policy.evaluate_actions(
+                        rollout_data.observations, actions, action_masks=rollout_data.action_masks
+                    )
+                    advantages = rollout_data.advantages
+                    # MAPPO (4): normalization does not make sense if the batch has one sample.
+                    if self.normalize_advantage and len(advantages) > 1:
+                        advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
 
-                ratio = th.exp(log_prob - rollout_data.old_log_prob)
-                policy_loss_1 = advantages * ratio
-                policy_loss_2 = advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)
-                policy_loss = -th.min(policy_loss_1, policy_loss_2).mean()
+                    ratio = th.exp(log_prob - rollout_data.old_log_prob)
+                    policy_loss_1 = advantages * ratio
+                    policy_loss_2 = advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)
+                    policy_loss = -th.min(policy_loss_1, policy_loss_2).mean()
+                    old_log_prob = rollout_data.old_log_prob
+                values = values.flatten()
                 pg_losses.append(policy_loss.item())
                 clip_fractions.append(th.mean((th.abs(ratio - 1) > clip_range).float()).item())
 
@@ -123,7 +200,7 @@ class MAPPO(MaskablePPO):
                 loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
 
                 with th.no_grad():
-                    log_ratio = log_prob - rollout_data.old_log_prob
+                    log_ratio = log_prob - old_log_prob
                     approx_kl_divs.append(float(th.mean((th.exp(log_ratio) - 1) - log_ratio)))
 
                 self.policy.optimizer.zero_grad()

@@ -599,6 +599,9 @@ class TrainConfig:
     lookahead: bool = False
     """Observation option: the candidate gains at the position each heading leads to in the
     local observation (``EnvOptions.lookahead``; paper: gains at the current position)."""
+    myopic_heads: bool = False
+    """Per-head credit (``MAPPO(myopic_heads=True)``): the link and MA heads learn from the
+    one-step TD residual, the heading head from GAE(lambda); not in the paper, MODEL.md."""
     eve_feature: bool = False
     """Observation option: each UAV's single-user secrecy margin on the GBS link from the
     known Eve channel (``EnvOptions.eve_feature``; not in the paper, MODEL.md)."""

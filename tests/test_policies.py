@@ -409,3 +409,60 @@ def test_mappo_learns_link_selection_on_a_tiny_instance():
     rets = [e["r"] for e in list(model.ep_info_buffer)[-5:]]
     assert start is not None
     assert np.mean(rets) > 1.1 * start, (start, rets)
+
+
+def test_td_residuals_are_gae_with_lambda_zero():
+    from gymnasium import spaces
+    from stable_baselines3.common.buffers import RolloutBuffer
+
+    from policies.mappo import td_residuals
+
+    n, e = 12, 3
+    bufs = {}
+    for lam in (0.95, 0.0):
+        b = RolloutBuffer(
+            n, spaces.Box(-1, 1, (2,)), spaces.Discrete(2), gamma=0.9, gae_lambda=lam, n_envs=e
+        )
+        r = np.random.default_rng(1)
+        b.rewards[:] = r.normal(size=(n, e))
+        b.values[:] = r.normal(size=(n, e))
+        b.episode_starts[:] = r.random((n, e)) < 0.2
+        b.full = True
+        b.compute_returns_and_advantage(th.as_tensor(r.normal(size=e)), r.random(e) < 0.3)
+        bufs[lam] = b
+    got = td_residuals(bufs[0.95].advantages, bufs[0.95].episode_starts, 0.9, 0.95)
+    np.testing.assert_allclose(got, bufs[0.0].advantages, rtol=1e-5, atol=1e-5)
+
+
+def test_per_head_log_probs_sum_to_the_joint_one(model, vec):
+    obs = vec.reset()
+    masks = get_action_masks(vec)
+    t = _obs_tensor(model, obs)
+    m = th.as_tensor(masks)
+    with th.no_grad():
+        actions, _, _ = model.policy.forward(t, action_masks=m)
+        v1, lp, ent1 = model.policy.evaluate_actions(t, actions, action_masks=m)
+        v2, head_lp, ent2 = model.policy.evaluate_actions_per_head(t, actions, action_masks=m)
+    assert head_lp.shape == (vec.num_envs, len(vec.action_space.nvec))
+    th.testing.assert_close(head_lp.sum(1), lp, rtol=0, atol=0)
+    th.testing.assert_close(v1, v2, rtol=0, atol=0)
+    th.testing.assert_close(ent1, ent2, rtol=0, atol=0)
+
+
+def test_myopic_heads_train_and_leave_the_default_update_unchanged(vec):
+    default = _model(vec)
+    default.learn(40 * vec.num_envs)
+    again = _model(vec, myopic_heads=False)
+    again.learn(40 * vec.num_envs)
+    for a, b in zip(default.policy.parameters(), again.policy.parameters(), strict=True):
+        th.testing.assert_close(a, b, rtol=0, atol=0)
+    myopic = _model(vec, myopic_heads=True)
+    myopic.learn(40 * vec.num_envs)
+    logged = myopic.logger.name_to_value
+    for key in ("train/policy_gradient_loss", "train/approx_kl", "train/clip_fraction"):
+        assert np.isfinite(logged[key]), key
+    changed = any(
+        not th.equal(a, b)
+        for a, b in zip(default.policy.parameters(), myopic.policy.parameters(), strict=True)
+    )
+    assert changed  # another credit, another update
