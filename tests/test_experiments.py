@@ -396,3 +396,18 @@ def test_a_bound_run_reads_like_any_baseline(tmp_path):
     assert bound["method"] == "exhaustive"
     # (its fading is its own draw, with N_ff = 2 here: compared on the mean, with room)
     assert np.mean(bound["bound_see_bpj"]) >= 0.8 * np.mean(bound["policy_see_bpj"])
+
+
+def test_zero_seeds_and_a_truncated_done_json_are_refused_by_name(tmp_path, capsys):
+    from sagin.experiments.__main__ import main as experiments_main
+
+    assert experiments_main(["compare", "--seeds", "0", "--root", str(tmp_path / "x")]) == 2
+    assert "--seeds" in capsys.readouterr().err and not (tmp_path / "x").exists()
+    run = tmp_path / "root" / "greedy-ckm__s0"
+    run.mkdir(parents=True)
+    (run / "done.json").write_text('{"spec": {')
+    argv = ["compare", "--profile", "quick", "--seeds", "1", "--only", "greedy-ckm",
+            "--root", str(tmp_path / "root"), "--aggregate-only", "--no-progress"]  # fmt: skip
+    assert experiments_main(argv) == 2
+    err = capsys.readouterr().err
+    assert "done.json: not a readable done.json" in err and str(run) in err

@@ -102,6 +102,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"note: {args.name} measures inference times; {workers} concurrent runs share "
               "the cores", file=sys.stderr)  # fmt: skip
     only = tuple(x for x in args.only.split(",") if x)
+    if args.seeds is not None and args.seeds < 1:
+        print(f"error: --seeds: must be >= 1, got {args.seeds}", file=sys.stderr)
+        return 2
     try:
         specs = experiment.runs(args.profile, args.seeds, only, tuple(args.overrides))
         if args.estimate is not None:

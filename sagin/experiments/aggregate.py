@@ -37,7 +37,7 @@ from scipy import stats
 
 from sagin.evaluate import mean_ci95
 from sagin.experiments.registry import Experiment, RunSpec
-from sagin.experiments.runner import DONE, is_finished, read_evaluation, read_training
+from sagin.experiments.runner import is_finished, read_done, read_evaluation, read_training
 
 __all__ = [
     "Band",
@@ -114,7 +114,7 @@ def load_runs(root: Path, specs: Sequence[RunSpec]) -> list[RunRecord]:
         run_dir = root / spec.run_name
         if not is_finished(run_dir):
             continue
-        done = json.loads((run_dir / DONE).read_text())
+        done = read_done(run_dir)
         ev = run_dir / "evaluation" / "evaluation.csv"
         tr = run_dir / "training.csv"
         co = run_dir / "counters.json"

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import sys
@@ -18,6 +17,7 @@ from sagin.experiments.runner import (
     RunResult,
     execute_run,
     is_finished,
+    read_done,
     write_json_atomic,
 )
 
@@ -70,7 +70,7 @@ def available(spec: RunSpec) -> str | None:
 
 
 def _spec_of(run_dir: Path) -> RunSpec:
-    data = json.loads((run_dir / DONE).read_text())["spec"]
+    data = read_done(run_dir)["spec"]
     return RunSpec(
         **{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}  # type: ignore[arg-type]
     )
@@ -101,7 +101,7 @@ def reuse_finished(spec: RunSpec, root: Path, experiments_dir: Path) -> Path | N
         staging = root / ".staging" / spec.run_name
         shutil.rmtree(staging, ignore_errors=True)
         shutil.copytree(source, staging)
-        done = json.loads((staging / DONE).read_text())
+        done = read_done(staging)
         done["spec"] = spec._asdict()
         done["reused_from"] = str(source)
         (staging / DONE).unlink()

@@ -21,7 +21,6 @@ runs do not slow each other down (they each use one core).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +29,7 @@ import numpy as np
 from sagin.config import load_config
 from sagin.experiments.backends import Backend
 from sagin.experiments.registry import BASELINE_KINDS, PROFILES, Experiment, RunSpec
-from sagin.experiments.runner import DONE, read_scalars
+from sagin.experiments.runner import DONE, read_done, read_scalars
 
 __all__ = ["estimate_specs", "project", "run_estimate"]
 
@@ -76,7 +75,7 @@ def project(
         run_dir = root / spec.run_name
         if not (run_dir / DONE).is_file():
             continue
-        done = json.loads((run_dir / DONE).read_text())
+        done = read_done(run_dir)
         ph = done["phases_s"]
         if spec.kind == "learned":
             _, _, wall = read_scalars(run_dir / "tb")["swarm/see_bpj"]

@@ -87,6 +87,21 @@ def is_finished(run_dir: Path) -> bool:
     return (run_dir / DONE).is_file()
 
 
+def read_done(run_dir: Path) -> dict[str, Any]:
+    """A finished run's ``done.json``; a file that is not its JSON raises ``ValueError``
+    naming it (a truncated copy, an edited file)."""
+    path = run_dir / DONE
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(
+            f"{path}: not a readable done.json ({exc}); delete it to redo the run"
+        ) from None
+    if not isinstance(data, dict) or not isinstance(data.get("spec"), dict):
+        raise ValueError(f"{path}: holds no run spec; delete it to redo the run")
+    return data
+
+
 def write_json_atomic(path: Path, data: Any) -> None:
     """Write ``data`` as JSON to ``path`` via a temporary file and a rename."""
     tmp = path.with_name(path.name + ".tmp")
