@@ -67,6 +67,13 @@ def _finite(key: str, value: float) -> None:
     _require(math.isfinite(value), key, f"must be finite, got {value!r}")
 
 
+def _within(key: str, value: float, lo: float, hi: float, unit: str) -> None:
+    """A physical value in the range where the model's arithmetic holds (no overflow to inf or
+    NaN rewards downstream): finite and in ``[lo, hi]``."""
+    _finite(key, value)
+    _require(lo <= value <= hi, key, f"must be in [{lo:g}, {hi:g}] {unit}, got {value!r}")
+
+
 def _positive(key: str, value: float) -> None:
     _finite(key, value)
     _require(value > 0, key, f"must be > 0, got {value!r}")
@@ -138,7 +145,7 @@ class TerrestrialBSConfig:
             _finite(f"{key}.position_m[{i}]", v)
         _require(self.position_m[2] >= 0, f"{key}.position_m[2]", "height must be >= 0 m")
         _positive(f"{key}.carrier_hz", self.carrier_hz)
-        _finite(f"{key}.tx_power_dbm", self.tx_power_dbm)
+        _within(f"{key}.tx_power_dbm", self.tx_power_dbm, -30.0, 100.0, "dBm")
         _require(all(n >= 1 for n in self.array_shape), f"{key}.array_shape", "must be >= 1")
         _positive(f"{key}.spacing_wavelengths", self.spacing_wavelengths)
         _require(-90 <= self.tilt_deg <= 90, f"{key}.tilt_deg", "must be in [-90, 90]")
@@ -191,7 +198,7 @@ class LeoConfig:
             f"needs one entry per satellite ({self.count}), got {len(self.pass_offsets_deg)}",
         )
         _positive(f"{key}.carrier_hz", self.carrier_hz)
-        _finite(f"{key}.tx_power_dbm", self.tx_power_dbm)
+        _within(f"{key}.tx_power_dbm", self.tx_power_dbm, -30.0, 100.0, "dBm")
         _require(all(n >= 1 for n in self.array_shape), f"{key}.array_shape", "must be >= 1")
         _positive(f"{key}.spacing_wavelengths", self.spacing_wavelengths)
         _require(self.capacity >= 1, f"{key}.capacity", f"must be >= 1, got {self.capacity}")
@@ -213,7 +220,7 @@ class EveConfig:
         for i, v in enumerate(self.position_m):
             _finite(f"{key}.position_m[{i}]", v)
         _require(self.position_m[2] >= 0, f"{key}.position_m[2]", "height must be >= 0 m")
-        _non_negative(f"{key}.noise_figure_db", self.noise_figure_db)
+        _within(f"{key}.noise_figure_db", self.noise_figure_db, 0.0, 30.0, "dB")
 
 
 @dataclass(frozen=True)
@@ -275,7 +282,7 @@ class UAVConfig:
         _positive(f"{key}.speed_mps", self.speed_mps)
         _positive(f"{key}.bandwidth_hz", self.bandwidth_hz)
         _positive(f"{key}.min_separation_m", self.min_separation_m)
-        _non_negative(f"{key}.noise_figure_db", self.noise_figure_db)
+        _within(f"{key}.noise_figure_db", self.noise_figure_db, 0.0, 30.0, "dB")
         _require(self.ula_elements >= 1, f"{key}.ula_elements", "must be >= 1")
         _positive(f"{key}.ula_spacing_wavelengths", self.ula_spacing_wavelengths)
         _positive(f"{key}.communication_range_m", self.communication_range_m)
@@ -386,14 +393,16 @@ class ChannelConfig:
     def _validate(self, key: str) -> None:
         _positive(f"{key}.los_a", self.los_a)
         _positive(f"{key}.los_b", self.los_b)
-        _finite(f"{key}.eta_los_db", self.eta_los_db)
-        _finite(f"{key}.eta_nlos_db", self.eta_nlos_db)
+        _within(f"{key}.eta_los_db", self.eta_los_db, 0.0, 60.0, "dB")
+        _within(f"{key}.eta_nlos_db", self.eta_nlos_db, 0.0, 60.0, "dB")
         _require(self.num_paths >= 1, f"{key}.num_paths", f"must be >= 1, got {self.num_paths}")
         lo, hi = self.scatterer_height_m
+        for i, h in enumerate(self.scatterer_height_m):
+            _within(f"{key}.scatterer_height_m[{i}]", h, 0.0, 1000.0, "m")
         _require(0 <= lo <= hi, f"{key}.scatterer_height_m", "must satisfy 0 <= low <= high")
-        _finite(f"{key}.rician_k_db", self.rician_k_db)
+        _within(f"{key}.rician_k_db", self.rician_k_db, -30.0, 40.0, "dB")
         _require(self.num_realizations >= 1, f"{key}.num_realizations", "must be >= 1")
-        _finite(f"{key}.noise_psd_dbm_hz", self.noise_psd_dbm_hz)
+        _within(f"{key}.noise_psd_dbm_hz", self.noise_psd_dbm_hz, -220.0, -100.0, "dBm/Hz")
 
 
 @dataclass(frozen=True)

@@ -234,3 +234,23 @@ def test_yaml_timestamps_stay_strings_and_duplicate_keys_are_refused(tmp_path):
 def test_seeds_and_files_are_checked_when_the_configuration_loads(override, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_config("quick", overrides=[override])
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("scenario.gbs.tx_power_dbm=1e6", "scenario.gbs.tx_power_dbm"),
+        ("scenario.leo.tx_power_dbm=-1e6", "scenario.leo.tx_power_dbm"),
+        ("scenario.channel.eta_nlos_db=1e6", "scenario.channel.eta_nlos_db"),
+        ("scenario.channel.noise_psd_dbm_hz=1e6", "scenario.channel.noise_psd_dbm_hz"),
+        ("scenario.channel.rician_k_db=1e6", "scenario.channel.rician_k_db"),
+        (
+            "scenario.channel.scatterer_height_m=[5,.inf]",
+            r"scenario.channel.scatterer_height_m\[1\]",
+        ),
+        ("scenario.uav.noise_figure_db=100", "scenario.uav.noise_figure_db"),
+    ],
+)
+def test_physical_values_outside_the_model_range_are_refused(override, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        load_config("quick", overrides=[override])

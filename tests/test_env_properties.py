@@ -338,3 +338,61 @@ def test_invalid_actions_raise_and_change_nothing(u, options, steps, where, bad,
     if env.slot < env.num_slots:
         env.step(random_actions(env, rng))
         chk.check_state()
+
+
+@pytest.mark.parametrize(
+    "corner",
+    [
+        dict(tx=-30.0, noise=-100.0, eta=60.0, k=-30.0, nf=30.0),  # the weakest link allowed
+        dict(tx=100.0, noise=-220.0, eta=0.0, k=40.0, nf=0.0),  # the strongest
+        dict(tx=100.0, noise=-100.0, eta=60.0, k=40.0, nf=0.0),
+    ],
+)
+def test_every_allowed_physical_corner_gives_finite_rewards_and_observations(corner):
+    from sagin.config import load_config
+    from sagin.env.swarm import EnvOptions, SwarmEnv
+    from sagin.evaluate import random_policy
+
+    c = corner
+    cfg = load_config(
+        "quick",
+        overrides=[
+            "scenario.uav.count=2",
+            "scenario.channel.num_realizations=2",
+            *(f"scenario.{b}.tx_power_dbm={c['tx']}" for b in ("gbs", "abs", "leo")),
+            f"scenario.channel.noise_psd_dbm_hz={c['noise']}",
+            f"scenario.channel.eta_los_db={c['eta']}",
+            f"scenario.channel.eta_nlos_db={c['eta']}",
+            f"scenario.channel.rician_k_db={c['k']}",
+            f"scenario.uav.noise_figure_db={c['nf']}",
+            f"scenario.eve.noise_figure_db={c['nf']}",
+        ],
+    )
+    env = SwarmEnv(cfg, EnvOptions(csi="perfect"))
+    obs, _ = env.reset(seed=0)
+    pol = random_policy(env.layout.nvec, seed=0)
+    for _ in range(3):
+        obs, r, *_ = env.step(pol(obs, env.action_masks()))
+        assert np.all(np.isfinite(r)) and np.all(np.isfinite(obs["local"]))
+
+
+def test_a_non_finite_reward_is_refused_with_its_slot_and_uav(monkeypatch):
+    from sagin import link
+    from sagin.config import load_config
+    from sagin.env.swarm import EnvOptions, SwarmEnv
+    from sagin.evaluate import random_policy
+
+    cfg = load_config(
+        "quick", overrides=["scenario.uav.count=2", "scenario.channel.num_realizations=2"]
+    )
+    env = SwarmEnv(cfg, EnvOptions(csi="perfect"))
+    obs, _ = env.reset(seed=0)
+    real = env.csi.slot_rates
+
+    def nan_rates(*a, **k):
+        r = real(*a, **k)
+        return link.SlotRates(r.rate * np.nan, r.sinr, r.eve_sinr)
+
+    monkeypatch.setattr(env.csi, "slot_rates", nan_rates)
+    with pytest.raises(FloatingPointError, match="slot 1: UAV 0 got a non-finite reward"):
+        env.step(random_policy(env.layout.nvec)(obs, env.action_masks()))

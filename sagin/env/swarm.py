@@ -385,6 +385,12 @@ class SwarmEnv:
             )
         beta = opt.reward_beta
         rewards = beta * ind + (1.0 - beta) * ind.mean()
+        if not np.all(np.isfinite(rewards)):
+            bad = int(np.flatnonzero(~np.isfinite(rewards))[0])
+            raise FloatingPointError(
+                f"slot {n_next}: UAV {bad} got a non-finite reward ({rewards[bad]!r}); the "
+                "configuration's physical values leave the model's numeric range"
+            )
 
         # Commit the new state.
         self.positions, self.links, self.slot = nxt, links, n_next
@@ -781,6 +787,11 @@ class SwarmEnv:
             parts.append(self._eve / 10.0)  # bit/s/Hz, to O(1)
         parts += [self._neighbours(), np.broadcast_to(load, (self.num_agents, load.size))]
         local = np.concatenate(parts, 1, dtype=np.float32)
+        if not np.all(np.isfinite(local)):
+            u, d = np.argwhere(~np.isfinite(local))[0]
+            raise FloatingPointError(
+                f"slot {self.slot}: UAV {u}'s observation entry {d} is {local[u, d]!r}"
+            )
         glob = np.concatenate([x.ravel(), load])
         return {
             "local": local,
