@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import re
 import types
 import typing
@@ -977,6 +978,56 @@ def profile_dict(name: str) -> dict[str, Any]:
     return _read_yaml(text, f"profile {name}")
 
 
+MEMORY_BASE_BYTES = 600 * 2**20
+"""Resident memory of a run before its configuration-dependent arrays (Python, torch, the
+CKM): ~540 MB measured for a paper-profile training process."""
+MEMORY_PER_REALIZATION_UAV_BYTES = 1024
+"""Working set of one slot's link layer per fast-fading realization and UAV: 350 B measured
+(U = 20, N_ff = 20 000), with margin."""
+MEMORY_PER_SLOT_SATELLITE_BYTES = 4096
+"""Ephemerides and their derived geometry per slot instant and satellite: 3.2 kB measured
+(10^6 slots, 2 satellites), with margin."""
+
+
+def estimated_memory_bytes(cfg: Config) -> dict[str, int]:
+    """The configuration-dependent memory of a run, by the key that drives each term [B]."""
+    sc = cfg.scenario
+    return {
+        "base": MEMORY_BASE_BYTES,
+        "scenario.channel.num_realizations": MEMORY_PER_REALIZATION_UAV_BYTES
+        * sc.channel.num_realizations
+        * sc.uav.count,
+        "scenario.mission.num_slots": MEMORY_PER_SLOT_SATELLITE_BYTES
+        * (sc.mission.num_slots + 1)
+        * max(1, sc.leo.count),
+    }
+
+
+def _machine_memory_bytes() -> int | None:
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # not POSIX: no check
+        return None
+
+
+def check_memory(cfg: Config, available: int | None = None) -> None:
+    """Refuse a configuration whose estimated memory exceeds 90 % of the machine's, naming the
+    key of the largest term and the sizes (issue 14: it used to die with MemoryError at the
+    first step)."""
+    have = _machine_memory_bytes() if available is None else available
+    if have is None:
+        return
+    terms = estimated_memory_bytes(cfg)
+    need = sum(terms.values())
+    if need > 0.9 * have:
+        key = max((k for k in terms if k != "base"), key=terms.__getitem__)
+        raise ConfigError(
+            f"{key}: this configuration needs about {need / 2**30:.1f} GiB "
+            f"({terms[key] / 2**30:.1f} GiB from this key), more than 90 % of this machine's "
+            f"{have / 2**30:.1f} GiB"
+        )
+
+
 def load_config(
     profile: str = "paper",
     config_file: str | Path | None = None,
@@ -1000,4 +1051,6 @@ def load_config(
         data = _deep_merge(data, _read_yaml(text, str(path)))
     if overrides:
         data = apply_overrides(data, overrides)
-    return from_dict(Config, data)
+    cfg = from_dict(Config, data)
+    check_memory(cfg)
+    return cfg

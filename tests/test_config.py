@@ -254,3 +254,19 @@ def test_seeds_and_files_are_checked_when_the_configuration_loads(override, key)
 def test_physical_values_outside_the_model_range_are_refused(override, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_config("quick", overrides=[override])
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("scenario.channel.num_realizations=100000000", "scenario.channel.num_realizations"),
+        ("scenario.mission.num_slots=10000000", "scenario.mission.num_slots"),
+    ],
+)
+def test_a_configuration_that_cannot_fit_in_memory_is_refused(override, key):
+    from sagin.config import check_memory
+
+    with pytest.raises(ConfigError, match=rf"{key}: this configuration needs about .* GiB"):
+        load_config("quick", overrides=[override])
+    for profile in ("paper", "quick", "swarm20"):  # the shipped profiles fit 4 GiB
+        check_memory(load_config(profile), available=4 * 2**30)
