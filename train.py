@@ -175,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
         SwarmMetricsCallback,
         save_atomic,
     )
-    from policies.factory import algorithm_class, make_model
+    from policies.factory import algorithm_class, load_model, make_model
     from sagin.ckm import CKMError, load_or_build
     from sagin.env.swarm import SwarmEnv
     from sagin.env.vec import SwarmVecEnv
@@ -213,7 +213,14 @@ def main(argv: list[str] | None = None) -> int:
         if not latest.is_file():
             print(f"error: {latest} not found: nothing to resume", file=sys.stderr)
             return 2
-        model = cls.load(latest, env=vec, device=args.device, tensorboard_log=tb)
+        try:  # nothing in the file is unpickled (policies.factory.load_model)
+            model = load_model(
+                variant.algorithm, latest, vec, cfg, scenario.num_bs, steps_per_mission,
+                device=args.device, tensorboard_log=tb,
+            )  # fmt: skip
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
         print(f"resuming {run_dir} at {model.num_timesteps} of {total} agent-steps")
         if isinstance(model, OffPolicyAlgorithm):
             if latest_buffer.is_file():

@@ -198,13 +198,16 @@ class LatestCheckpointCallback(BaseCallback):
     def _due(self, last: int | None, interval: int) -> bool:
         return last is None or self.num_timesteps - last >= interval
 
+    def _write(self, path: Path, save: Callable[[Path], None]) -> None:
+        save_atomic(path, save)
+
     def _save(self, final: bool = False) -> None:
-        save_atomic(self.path, self.model.save)
+        self._write(self.path, self.model.save)
         self._last_save = self.num_timesteps
         if self.replay_buffer_path is not None and (
             final or self._due(self._last_buffer_save, self.replay_buffer_interval_steps)
         ):
-            save_atomic(self.replay_buffer_path, self.model.save_replay_buffer)  # type: ignore[attr-defined]
+            self._write(self.replay_buffer_path, self.model.save_replay_buffer)  # type: ignore[attr-defined]
             self._last_buffer_save = self.num_timesteps
 
     def _on_rollout_start(self) -> None:

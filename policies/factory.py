@@ -7,6 +7,9 @@ exactly what training runs.
 
 from __future__ import annotations
 
+import json
+import zipfile
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -21,7 +24,13 @@ if TYPE_CHECKING:
 
     from sagin.config import Config
 
-__all__ = ["algorithm_class", "make_model"]
+__all__ = [
+    "algorithm_class",
+    "load_model",
+    "load_variant_model",
+    "make_model",
+    "serialized_entries",
+]
 
 _ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
 
@@ -124,4 +133,78 @@ def _make_maddpg(
         seed=seed,
         device=device,
         verbose=0,
+    )
+
+
+def serialized_entries(path: str | Path) -> list[str]:
+    """The entries of an SB3 model file's ``data`` that SB3 would unpickle (cloudpickle).
+
+    :raises ValueError: not a zip with SB3's ``data`` entry (truncated, foreign).
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data").decode())
+    except (zipfile.BadZipFile, KeyError, OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not an SB3 model file ({exc})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: not an SB3 model file (its data is no mapping)")
+    return [k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v]
+
+
+def load_model(
+    algorithm: str,
+    path: str | Path,
+    env: VecEnv,
+    config: Config,
+    num_bs: int,
+    steps_per_mission: int,
+    device: str = "auto",
+    **load_kwargs: Any,
+) -> BaseAlgorithm:
+    """Load a model file without running code from it.
+
+    SB3's ``load`` unpickles every ``:serialized:`` entry of the file's ``data`` (classes,
+    spaces, schedules, the last observation): a crafted file executes code there. Here each of
+    those entries is supplied by the project instead (``custom_objects``), taken from a fresh
+    model built from ``config`` on ``env`` as ``train.py`` builds it, so nothing in the file is
+    unpickled; an entry the project does not build is refused. The weights are read by
+    ``torch.load(weights_only=True)`` (SB3), which loads tensors only. What stays trusted:
+    the file's plain JSON values (numbers, strings) and its tensors (README, "Trust").
+
+    :raises ValueError: not a model file, or an entry the project would have to unpickle.
+    """
+    names = serialized_entries(path)
+    fresh = make_model(algorithm, env, config, num_bs, steps_per_mission, device=device)
+    unknown = [k for k in names if not hasattr(fresh, k)]
+    if unknown:
+        raise ValueError(
+            f"{path}: holds serialized entries this project does not build ({', '.join(unknown)});"
+            " refusing to unpickle them"
+        )
+    custom = {k: getattr(fresh, k) for k in names}
+    return algorithm_class(algorithm).load(
+        path, env=env, device=device, custom_objects=custom, **load_kwargs
+    )
+
+
+def load_variant_model(
+    variant_name: str, path: str | Path, config: Config, device: str = "cpu"
+) -> BaseAlgorithm:
+    """:func:`load_model` of a run's model file from the run's variant and configuration
+    (``config.yaml``), on a fresh training VecEnv of that variant (for evaluation: the
+    caller steps its own environment)."""
+    from sagin.env.vec import SwarmVecEnv
+    from sagin.variants import get_variant
+
+    serialized_entries(path)  # a file that is no model fails before any environment is built
+    variant = get_variant(variant_name)
+    vec = SwarmVecEnv(config, variant.env_options(config, true_metrics=False))
+    return load_model(
+        variant.algorithm,
+        path,
+        vec,
+        config,
+        vec.swarm.scenario.num_bs,
+        config.scenario.mission.num_slots,
+        device=device,
     )

@@ -265,10 +265,11 @@ def main(argv: list[str] | None = None) -> int:
         if run.model_path is None:
             print(f"error: {run.run_dir} holds no model", file=sys.stderr)
             return 2
-        from policies.factory import algorithm_class
+        from policies.factory import load_variant_model
 
         try:
-            model = algorithm_class(variant.algorithm).load(run.model_path, device="cpu")
+            # Nothing in the file is unpickled (policies.factory.load_model).
+            model = load_variant_model(run.variant, run.model_path, run.config, device="cpu")
         except (ValueError, KeyError, OSError, EOFError, zipfile.BadZipFile) as exc:
             # SB3 reports a truncated or foreign file as ValueError (not a zip) or KeyError
             # (a zip without SB3's entries).

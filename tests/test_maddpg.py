@@ -346,7 +346,7 @@ def test_latest_checkpoint_once_per_mission(setup, tmp_path):
     saved = []
 
     class Counting(LatestCheckpointCallback):
-        def _atomic(self, path, save):
+        def _write(self, path, save):
             saved.append((path.name, self.num_timesteps))
 
     per_mission = 40 * U

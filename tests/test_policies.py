@@ -466,3 +466,63 @@ def test_myopic_heads_train_and_leave_the_default_update_unchanged(vec):
         for a, b in zip(default.policy.parameters(), myopic.policy.parameters(), strict=True)
     )
     assert changed  # another credit, another update
+
+
+def _payload(marker) -> str:
+    import base64
+
+    import cloudpickle
+
+    class Evil:
+        def __reduce__(self):
+            return (exec, (f"open({str(marker)!r}, 'w').write('pwned')",))
+
+    return base64.b64encode(cloudpickle.dumps(Evil())).decode()
+
+
+def test_loading_a_crafted_model_runs_no_code_from_it(tmp_path, vec):
+    import json
+    import zipfile
+
+    from policies.factory import load_model
+
+    cfg, _ = _vec()
+    model = _model(vec)
+    path = tmp_path / "model.zip"
+    model.save(path)
+    marker = tmp_path / "pwned"
+
+    def craft(dst, extra: dict | None = None):
+        with zipfile.ZipFile(path) as src, zipfile.ZipFile(dst, "w") as out:
+            for item in src.infolist():
+                blob = src.read(item.filename)
+                if item.filename == "data":
+                    data = json.loads(blob)
+                    data["policy_class"] = {
+                        ":type:": "<class 'type'>",
+                        ":serialized:": _payload(marker),
+                    }
+                    data.update(extra or {})
+                    blob = json.dumps(data).encode()
+                out.writestr(item, blob)
+
+    crafted = tmp_path / "crafted.zip"
+    craft(crafted)
+    # SB3's own load runs the payload (this test can fail) ...
+    with pytest.raises(Exception):  # noqa: B017 - the payload breaks the load after it ran
+        MAPPO.load(crafted, device="cpu")
+    assert marker.read_text() == "pwned"
+    marker.unlink()
+    # ... the project's load does not, and the model works.
+    got = load_model("mappo", crafted, vec, cfg, 4, 40, device="cpu")
+    assert not marker.exists()
+    obs = vec.reset()
+    a1, _ = got.predict(obs, action_masks=get_action_masks(vec), deterministic=True)
+    a2, _ = model.predict(obs, action_masks=get_action_masks(vec), deterministic=True)
+    np.testing.assert_array_equal(a1, a2)
+    # An entry the project does not build is refused, not unpickled.
+    other = tmp_path / "other.zip"
+    craft(other, {"evil": {":type:": "<class 'object'>", ":serialized:": _payload(marker)}})
+    with pytest.raises(ValueError, match="evil"):
+        load_model("mappo", other, vec, cfg, 4, 40, device="cpu")
+    assert not marker.exists()

@@ -570,11 +570,14 @@ def _along(arg: str, profile: str | None, overrides: list[str]) -> tuple[SwarmEn
         raise ConfigError(f"--along: {exc}") from None
     if run.model_path is None:
         raise ConfigError(f"--along: {run.run_dir} holds no model")
-    from policies.factory import algorithm_class
+    from policies.factory import load_variant_model
 
     variant = get_variant(run.variant)
+    try:
+        model = load_variant_model(run.variant, run.model_path, run.config)
+    except ValueError as exc:
+        raise ConfigError(f"--along: {exc}") from None
     env = SwarmEnv(run.config, variant.env_options(run.config, true_metrics=True))
-    model = algorithm_class(variant.algorithm).load(run.model_path, device="cpu")
     return env, model_policy(model)
 
 

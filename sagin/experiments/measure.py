@@ -91,12 +91,12 @@ def measure_learned(run_dir: Path, mission_seed: int = COUNTER_SEED) -> dict[str
     """
     import json
 
-    from policies.factory import algorithm_class
+    from policies.factory import load_variant_model
 
     cfg = _config(run_dir)
     name = json.loads((run_dir / "run.json").read_text())["algo"]
-    variant, env = _training_env(name, cfg)
-    model = algorithm_class(variant.algorithm).load(run_dir / "final_model.zip", device="cpu")
+    _, env = _training_env(name, cfg)
+    model = load_variant_model(name, run_dir / "final_model.zip", cfg)
     modules = torch_modules(model)
     obs, _ = env.reset(seed=mission_seed)
     first_obs, first_masks = obs, env.action_masks()
