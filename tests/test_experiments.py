@@ -411,3 +411,27 @@ def test_zero_seeds_and_a_truncated_done_json_are_refused_by_name(tmp_path, caps
     assert experiments_main(argv) == 2
     err = capsys.readouterr().err
     assert "done.json: not a readable done.json" in err and str(run) in err
+
+
+def test_a_folder_owned_by_a_live_process_is_never_touched(tmp_path):
+    from sagin.experiments.runner import held_lock
+
+    exp = _experiment(Arm("p", "mappo-rbhr-csi", "probe"))
+    (spec,) = _specs(exp)
+    root = tmp_path / "root"
+    run = root / spec.run_name
+    run.mkdir(parents=True)
+    (run / "partial.txt").write_text("a worker is writing here")
+    # A live worker (e.g. of a killed driver) holds the run: the new attempt leaves it alone.
+    with held_lock(root / ".staging" / f"{spec.run_name}.lock", "run"):
+        res = execute_run(spec, root)
+    assert not res.ok and "held by a live process" in res.error
+    assert (run / "partial.txt").read_text() == "a worker is writing here"
+    # A live driver holds the folder: a second driver is refused before doing anything.
+    with held_lock(root / ".driver.lock", "experiment folder"):
+        with pytest.raises(ValueError, match="one driver per folder"):
+            run_experiment(exp, [spec], root, LocalBackend(0), "quick", progress=False)
+    # Once released (its owner died or finished), the run is redone.
+    res = execute_run(spec, root)
+    assert res.ok, res.error
+    assert not (run / "partial.txt").exists()

@@ -14,8 +14,10 @@ from sagin.experiments.backends import Backend, Execute
 from sagin.experiments.registry import BASELINE_KINDS, Experiment, RunSpec, expected_cost
 from sagin.experiments.runner import (
     DONE,
+    LockedError,
     RunResult,
     execute_run,
+    held_lock,
     is_finished,
     read_done,
     write_json_atomic,
@@ -159,12 +161,34 @@ def run_experiment(
     :param experiments_dir: where other experiments' folders are (``logs/experiments``): a
         finished identical run there is copied instead of run again (:func:`reuse_finished`).
     """
+
+
+    root.mkdir(parents=True, exist_ok=True)
+    try:
+        with held_lock(root / ".driver.lock", f"experiment folder {root}"):
+            return _run_owned(
+                experiment, specs, root, backend, profile, execute, progress, experiments_dir
+            )
+    except LockedError as exc:
+        raise ValueError(f"{exc}: wait for it or stop it (one driver per folder)") from None
+
+
+def _run_owned(
+    experiment: Experiment,
+    specs: Sequence[RunSpec],
+    root: Path,
+    backend: Backend,
+    profile: str,
+    execute: Execute,
+    progress: bool,
+    experiments_dir: Path | None,
+) -> ExperimentReport:
+    """:func:`run_experiment` once this process owns the experiment folder."""
     from tqdm import tqdm
 
     from sagin.experiments.aggregate import aggregate
 
     t0 = time.perf_counter()
-    root.mkdir(parents=True, exist_ok=True)
     unavailable: dict[str, str] = {}
     planned = []
     for spec in specs:

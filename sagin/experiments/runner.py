@@ -47,8 +47,10 @@ import yaml
 from sagin.experiments.registry import EVAL_SEED, RunSpec
 
 __all__ = [
+    "LockedError",
     "RunResult",
     "execute_run",
+    "held_lock",
     "is_finished",
     "read_evaluation",
     "read_scalars",
@@ -148,6 +150,37 @@ def _redirected(log_path: Path) -> Iterator[None]:
         yield
 
 
+@contextlib.contextmanager
+def held_lock(path: Path, what: str) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``path`` (its content: the owner's pid) for the block.
+
+    The kernel releases it when the owner dies, even by ``kill -9``, so a lock that cannot be
+    taken belongs to a live process. :raises LockedError: another live process holds it.
+    """
+    import fcntl
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fh = open(path, "a+")
+    try:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            owner = fh.read().strip() or "?"
+            raise LockedError(f"{what} is held by a live process (pid {owner}): {path}") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(str(os.getpid()))
+        fh.flush()
+        yield
+    finally:
+        fh.close()  # releases the lock
+
+
+class LockedError(RuntimeError):
+    """A run folder or experiment folder that another live process owns."""
+
+
 def execute_run(spec: RunSpec, root: str | Path, cwd: str | None = None) -> RunResult:
     """Run ``spec`` into ``root/spec.run_name``; never raises (failures come back in the result).
 
@@ -161,6 +194,17 @@ def execute_run(spec: RunSpec, root: str | Path, cwd: str | None = None) -> RunR
     run_dir = root / spec.run_name
     staging = root / ".staging" / spec.run_name
     log_path = root / ".staging" / f"{spec.run_name}.log"
+    try:
+        with held_lock(root / ".staging" / f"{spec.run_name}.lock", f"run {spec.run_name}"):
+            return _execute_owned(spec, run_dir, staging, log_path, t0)
+    except LockedError as exc:  # e.g. the worker of a killed driver, still running it
+        return RunResult(spec.run_name, False, time.perf_counter() - t0, f"{exc}; not touched")
+
+
+def _execute_owned(
+    spec: RunSpec, run_dir: Path, staging: Path, log_path: Path, t0: float
+) -> RunResult:
+    """:func:`execute_run` once this process owns the run's lock."""
     try:
         for stale in (run_dir, staging):
             if stale.exists():
