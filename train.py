@@ -36,6 +36,7 @@ from typing import Any
 import yaml
 
 from sagin.config import PROFILES, Config, ConfigError, from_dict, load_config, to_dict
+from sagin.provenance import provenance
 from sagin.variants import VARIANTS, get_variant
 
 
@@ -130,10 +131,17 @@ def _new_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
         "overrides": overrides,
         "config_file": args.config,
         "created": stamp,
+        "provenance": provenance(),
     }
-    (run_dir / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
-    (run_dir / "run.json").write_text(json.dumps(meta, indent=2))
+    _write_atomic(run_dir / "config.yaml", yaml.safe_dump(to_dict(cfg), sort_keys=False))
+    _write_atomic(run_dir / "run.json", json.dumps(meta, indent=2))
     return run_dir, cfg, meta
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
 
 
 def _resumed_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
@@ -152,6 +160,16 @@ def _resumed_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]
 
     _check_updates(meta["algo"], cfg)
     validation_seeds(int(meta["seed"]), cfg.train.episodes, args.eval_episodes)
+    # The run's files say what it became: config.yaml holds the extended budget, run.json
+    # each resume with its code version.
+    resume = {
+        "at": datetime.now().strftime("%Y%m%d-%H%M%S"),
+        "episodes": cfg.train.episodes,
+        "provenance": provenance(),
+    }
+    meta.setdefault("resumes", []).append(resume)
+    _write_atomic(run_dir / "config.yaml", yaml.safe_dump(to_dict(cfg), sort_keys=False))
+    _write_atomic(run_dir / "run.json", json.dumps(meta, indent=2))
     return run_dir, cfg, meta
 
 
@@ -244,6 +262,9 @@ def main(argv: list[str] | None = None) -> int:
         # SB3's set_random_seed seeds the VecEnv with the model's seed.
         vec.seed(training_seeds(int(meta["seed"]), tr.episodes)[0])
     eval_seeds = validation_seeds(int(meta["seed"]), tr.episodes, args.eval_episodes)
+    # The device the model actually trains on (--device auto picks one).
+    (meta["resumes"][-1] if args.resume else meta)["device"] = str(model.device)
+    _write_atomic(run_dir / "run.json", json.dumps(meta, indent=2))
     if variant.warm_start is not None and not args.resume:
         _warm_start(model, variant.warm_start, cfg, options, scenario, ckm, meta, run_dir)
 

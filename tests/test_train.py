@@ -103,6 +103,13 @@ def test_train_resume_and_evaluate(tmp_path):
     assert "resuming" in proc.stdout and "at 160 of 240" in proc.stdout
     model = MAPPO.load(run / "final_model.zip", device="cpu")
     assert model.num_timesteps == 3 * 40 * 2
+    # The run's files say what it became, and where it came from.
+    assert yaml.safe_load((run / "config.yaml").read_text())["train"]["episodes"] == 3
+    meta = json.loads((run / "run.json").read_text())
+    assert meta["device"] == "cpu" and set(meta["provenance"]) >= {"git_commit", "packages"}
+    assert meta["provenance"]["packages"]["stable-baselines3"]
+    (resume,) = meta["resumes"]
+    assert resume["episodes"] == 3 and resume["device"] == "cpu"
     assert sorted(p.name for p in (run / "tb").iterdir()) == ["train_1"]
 
     # Evaluation on the true channel, with the random masked policy on the same seeds.
