@@ -191,6 +191,7 @@ def main(argv: list[str] | None = None) -> int:
         LatestCheckpointCallback,
         SEEEvalCallback,
         SwarmMetricsCallback,
+        restore_rng_state,
         save_atomic,
     )
     from policies.factory import algorithm_class, load_model, make_model
@@ -240,6 +241,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         print(f"resuming {run_dir} at {model.num_timesteps} of {total} agent-steps")
+        # Continue the seed's mission sequence (SB3's load reseeded the VecEnv with the model
+        # seed, which replayed the missions from the first) and the global generators.
+        done_missions = model.num_timesteps // (n_slots * u)
+        if done_missions < tr.episodes:
+            vec.seed(training_seeds(int(meta["seed"]), tr.episodes)[done_missions])
+        if not restore_rng_state(run_dir / "checkpoints" / "latest_rng.npz", model.num_timesteps):
+            print("note: no generator state saved with latest.zip: the continuation samples "
+                  "differently from an uninterrupted run")  # fmt: skip
         if isinstance(model, OffPolicyAlgorithm):
             if latest_buffer.is_file():
                 model.load_replay_buffer(latest_buffer)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -16,7 +17,9 @@ __all__ = [
     "LatestCheckpointCallback",
     "SEEEvalCallback",
     "SwarmMetricsCallback",
+    "restore_rng_state",
     "save_atomic",
+    "save_rng_state",
 ]
 
 TMP_INFIX = ".tmp"
@@ -47,6 +50,60 @@ def save_atomic(path: str | Path, save: Callable[[Path], None]) -> Path:
     return path
 
 
+def _continue_schedule(callback: BaseCallback) -> None:
+    """Count a callback's calls from the model's progress, not from 0: a resumed run keeps
+    the schedule of the run it continues (``every k calls`` falls on the same steps)."""
+    model = callback.model
+    callback.n_calls = int(model.num_timesteps // model.n_envs)
+
+
+def save_rng_state(path: str | Path, num_timesteps: int) -> Path:
+    """Write torch's and NumPy's global generator states (``.npz``, no pickle), stamped with
+    the model's ``num_timesteps``, atomically."""
+    import torch
+
+    kind, keys, pos, has_gauss, gauss = np.random.get_state()
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez(
+                fh,
+                num_timesteps=np.int64(num_timesteps),
+                torch=torch.get_rng_state().numpy(),
+                numpy_kind=np.array(kind),
+                numpy_keys=keys,
+                numpy_pos=np.int64(pos),
+                numpy_has_gauss=np.int64(has_gauss),
+                numpy_gauss=np.float64(gauss),
+            )
+
+    return save_atomic(path, write)
+
+
+def restore_rng_state(path: str | Path, num_timesteps: int) -> bool:
+    """Restore the states :func:`save_rng_state` wrote if they belong to ``num_timesteps``;
+    False (nothing restored) if the file is missing or from another moment."""
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        return False
+    with np.load(path, allow_pickle=False) as z:
+        if int(z["num_timesteps"]) != num_timesteps:
+            return False
+        torch.set_rng_state(torch.from_numpy(z["torch"].copy()))
+        np.random.set_state(
+            (
+                str(z["numpy_kind"]),
+                z["numpy_keys"].copy(),
+                int(z["numpy_pos"]),
+                int(z["numpy_has_gauss"]),
+                float(z["numpy_gauss"]),
+            )
+        )
+    return True
+
+
 class AtomicCheckpointCallback(CheckpointCallback):
     """SB3's :class:`CheckpointCallback` (``model_<steps>_steps.zip`` every ``save_freq``
     calls) with every file written by :func:`save_atomic`.
@@ -59,6 +116,10 @@ class AtomicCheckpointCallback(CheckpointCallback):
         super().__init__(*args, **kwargs)
         if self.save_replay_buffer or self.save_vecnormalize:
             raise ValueError("AtomicCheckpointCallback saves the model only")
+
+    def _init_callback(self) -> None:
+        super()._init_callback()
+        _continue_schedule(self)
 
     def _on_step(self) -> bool:
         if self.n_calls % self.save_freq == 0:
@@ -136,6 +197,13 @@ class SEEEvalCallback(BaseCallback):
         self.eval_freq = eval_freq
         self.best_model_path = Path(best_model_path)
         self.best_see = -np.inf
+        self.best_record_path = self.best_model_path.with_suffix(".json")
+        """``best_model.json``: the kept model's SEE, so that a resumed run competes with it."""
+
+    def _init_callback(self) -> None:
+        _continue_schedule(self)
+        if self.best_record_path.is_file() and self.best_model_path.is_file():
+            self.best_see = float(json.loads(self.best_record_path.read_text())["see_bpj"])
 
     def consider(self, model: Any, mean: float, label: str) -> bool:
         """Keep ``model`` as the best if its SEE ``mean`` beats every earlier candidate's
@@ -144,6 +212,8 @@ class SEEEvalCallback(BaseCallback):
             return False
         self.best_see = mean
         save_atomic(self.best_model_path, model.save)
+        record = {"see_bpj": mean, "label": label, "num_timesteps": int(model.num_timesteps)}
+        save_atomic(self.best_record_path, lambda p: p.write_text(json.dumps(record, indent=2)))
         if self.verbose:
             print(f"new best SEE {mean:.1f} bit/J ({label}) -> {self.best_model_path}")
         return True
@@ -194,6 +264,8 @@ class LatestCheckpointCallback(BaseCallback):
         self.replay_buffer_interval_steps = replay_buffer_interval_steps
         self._last_save: int | None = None
         self._last_buffer_save: int | None = None
+        self.rng_path = self.path.with_name(self.path.stem + "_rng.npz")
+        """Global generator states at the checkpoint (:func:`save_rng_state`)."""
 
     def _due(self, last: int | None, interval: int) -> bool:
         return last is None or self.num_timesteps - last >= interval
@@ -202,6 +274,9 @@ class LatestCheckpointCallback(BaseCallback):
         save_atomic(path, save)
 
     def _save(self, final: bool = False) -> None:
+        # The generators first, stamped with the step: a kill between the two files leaves a
+        # state that restore_rng_state refuses (the resumed run is then not bit-identical).
+        self._write(self.rng_path, lambda p: save_rng_state(p, int(self.model.num_timesteps)))
         self._write(self.path, self.model.save)
         self._last_save = self.num_timesteps
         if self.replay_buffer_path is not None and (

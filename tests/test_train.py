@@ -238,3 +238,57 @@ def test_evaluate_refuses_bad_flags_and_a_truncated_model(tmp_path):
     assert evaluate_main([str(run), "--seed", "-5", "--out", str(out)]) == 2
     assert evaluate_main([str(run), "--no-plots", "--out", str(out)]) == 2
     assert not out.exists()  # no nan result written
+
+
+@pytest.mark.slow
+def test_a_killed_and_resumed_run_ends_bit_identical_to_an_uninterrupted_one(tmp_path):
+    import signal
+    import time
+    import zipfile
+
+    import torch
+
+    from policies import MAPPO
+
+    common = [str(ROOT / "train.py"), *TINY, "--episodes", "3", "--eval-every", "1",
+              "--eval-episodes", "1", "--no-progress"]  # fmt: skip
+    proc = _run([*common, "--logdir", str(tmp_path / "whole")], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    (whole,) = (tmp_path / "whole").iterdir()
+
+    # The same run, killed (SIGKILL) once the checkpoint after its second mission is on disk.
+    logdir = tmp_path / "part"
+    victim = subprocess.Popen(
+        [sys.executable, *common, "--logdir", str(logdir)],
+        cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    deadline = time.monotonic() + 300
+    rng = None
+    while time.monotonic() < deadline and victim.poll() is None:
+        found = list(logdir.glob("*/checkpoints/latest.zip"))  # written after latest_rng.npz
+        if found:
+            try:
+                with zipfile.ZipFile(found[0]) as zf:
+                    if json.loads(zf.read("data"))["num_timesteps"] == 2 * 40 * 2:
+                        rng = found[0].with_name("latest_rng.npz")
+                        break
+            except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+                pass  # being replaced
+        time.sleep(0.01)
+    victim.send_signal(signal.SIGKILL)
+    victim.wait()
+    assert rng is not None, "the run ended before its second checkpoint was seen"
+    part = rng.parents[1]
+    assert not (part / "final_model.zip").exists()
+    proc = _run([str(ROOT / "train.py"), "--resume", str(part), "--no-progress",
+                 "--eval-every", "1", "--eval-episodes", "1"], tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "samples differently" not in proc.stdout
+    for name in ("final_model.zip", "best_model.zip"):
+        a = MAPPO.load(whole / name, device="cpu").policy.state_dict()
+        b = MAPPO.load(part / name, device="cpu").policy.state_dict()
+        for key in a:
+            assert torch.equal(a[key], b[key]), (name, key)
+    assert json.loads((whole / "best_model.json").read_text()) == json.loads(
+        (part / "best_model.json").read_text()
+    )
