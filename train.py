@@ -10,7 +10,7 @@ Each run writes ``logs/<algo>__<profile>__s<seed>__<time>/``: ``config.yaml`` (t
 configuration), ``run.json``, TensorBoard events in ``tb/`` (``tensorboard --logdir logs``),
 ``checkpoints/`` (SB3 CheckpointCallback every ``--checkpoint-every`` missions, and
 ``latest.zip`` for ``--resume``: at every PPO update, once per mission for MADDPG, whose
-replay buffer goes to ``latest_replay_buffer.pkl`` every ``--checkpoint-every`` missions and
+replay buffer goes to ``latest_replay_buffer.npz`` every ``--checkpoint-every`` missions and
 at the end), ``best_model.zip`` (best evaluation SEE on the true channel) and
 ``final_model.zip``. Evaluate with ``python -m sagin.evaluate RUN``.
 """
@@ -227,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     latest = run_dir / "checkpoints" / "latest.zip"
     # Off-policy (MADDPG): the replay buffer is saved beside latest.zip.
     off_policy = issubclass(cls, OffPolicyAlgorithm)
-    latest_buffer = run_dir / "checkpoints" / "latest_replay_buffer.pkl"
+    latest_buffer = run_dir / "checkpoints" / "latest_replay_buffer.npz"
     if args.resume:
         if not latest.is_file():
             print(f"error: {latest} not found: nothing to resume", file=sys.stderr)

@@ -19,6 +19,7 @@ each one slot of the whole swarm); ``sample(batch_size)`` draws ``batch_size`` r
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -194,6 +195,53 @@ class SwarmReplayBuffer(DictReplayBuffer):
         "shared_next_observations",
     )
     _ROW_ARRAYS = ("actions", "rewards", "dones", "timeouts", "action_masks", "next_action_masks")
+
+    _FORMAT = 1
+    """Version of the ``.npz`` layout of :meth:`save_npz`."""
+
+    def save_npz(self, path: str | Path) -> None:
+        """Write the filled rows as ``.npz`` (no pickle): every row array, the position, and
+        the shape facts :meth:`load_npz` checks."""
+        rows = self.buffer_size if self.full else self.pos
+        arrays: dict[str, NDArray[Any]] = {
+            "format": np.int64(self._FORMAT),
+            "pos": np.int64(self.pos),
+            "full": np.bool_(self.full),
+            "buffer_size": np.int64(self.buffer_size),
+            "n_envs": np.int64(self.n_envs),
+            "mask_dim": np.int64(self.mask_dim),
+        }
+        for name in self._ROW_DICTS:
+            for k, v in getattr(self, name).items():
+                arrays[f"{name}/{k}"] = v[:rows]
+        for name in self._ROW_ARRAYS:
+            arrays[name] = getattr(self, name)[:rows]
+        with open(path, "wb") as fh:
+            np.savez(fh, **arrays)
+
+    def load_npz(self, path: str | Path) -> None:
+        """Fill this buffer from :meth:`save_npz`'s file (``allow_pickle=False``).
+
+        :raises ValueError: a file of another format, capacity, swarm size or action space.
+        """
+        with np.load(path, allow_pickle=False) as z:
+            for key, mine in (
+                ("format", self._FORMAT),
+                ("buffer_size", self.buffer_size),
+                ("n_envs", self.n_envs),
+                ("mask_dim", self.mask_dim),
+            ):
+                if key not in z or int(z[key]) != mine:
+                    got = int(z[key]) if key in z else None
+                    raise ValueError(f"{path}: replay buffer {key} {got}, expected {mine}")
+            rows = self.buffer_size if bool(z["full"]) else int(z["pos"])
+            for name in self._ROW_DICTS:
+                for k, v in getattr(self, name).items():
+                    v[:rows] = z[f"{name}/{k}"]
+            for name in self._ROW_ARRAYS:
+                getattr(self, name)[:rows] = z[name]
+            self.pos = int(z["pos"])
+            self.full = bool(z["full"])
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()

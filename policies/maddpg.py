@@ -26,6 +26,8 @@ MaskablePPO's signature), ``train``, ``learn`` (``log_interval`` in missions).
 
 from __future__ import annotations
 
+import io
+import pathlib
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -193,6 +195,23 @@ class MADDPG(OffPolicyAlgorithm):
         # MADDPG: the masks of the observation the next action is taken from.
         self._last_masks = get_action_masks(self.env)
         return out
+
+    def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """The replay buffer as ``.npz`` (:meth:`SwarmReplayBuffer.save_npz`), not SB3's
+        pickle: loading it runs no code."""
+        if not isinstance(self.replay_buffer, SwarmReplayBuffer):
+            super().save_replay_buffer(path)
+            return
+        self.replay_buffer.save_npz(path)  # type: ignore[arg-type]
+
+    def load_replay_buffer(
+        self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True
+    ) -> None:
+        """Fill the replay buffer from :meth:`save_replay_buffer`'s ``.npz``."""
+        del truncate_last_traj  # whole missions are stored; nothing to truncate
+        if not isinstance(self.replay_buffer, SwarmReplayBuffer):
+            raise TypeError("MADDPG.load_replay_buffer reads a SwarmReplayBuffer's .npz only")
+        self.replay_buffer.load_npz(path)  # type: ignore[arg-type]
 
     def _excluded_save_params(self) -> list[str]:
         return [

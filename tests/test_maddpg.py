@@ -316,7 +316,7 @@ def test_save_load_identical_deterministic_actions(tmp_path, trained, setup):
     masks = get_action_masks(vec)
     a1, _ = trained.predict(obs, action_masks=masks, deterministic=True)
     trained.save(tmp_path / "m.zip")
-    trained.save_replay_buffer(tmp_path / "rb.pkl")
+    trained.save_replay_buffer(tmp_path / "rb.npz")
     loaded = MADDPG.load(tmp_path / "m.zip", device="cpu")
     a2, _ = loaded.predict(obs, action_masks=masks, deterministic=True)
     np.testing.assert_array_equal(a1, a2)
@@ -328,11 +328,27 @@ def test_save_load_identical_deterministic_actions(tmp_path, trained, setup):
     # optimizer states (Adam moments) and the critic's own learning rate travel too
     assert loaded.critic.optimizer.param_groups[0]["lr"] == trained.critic_learning_rate
     assert len(loaded.actor.optimizer.state) == len(trained.actor.optimizer.state) > 0
-    loaded.load_replay_buffer(tmp_path / "rb.pkl")
+    loaded.load_replay_buffer(tmp_path / "rb.npz")
     assert loaded.replay_buffer.size() == trained.replay_buffer.size()
     np.testing.assert_array_equal(
         loaded.replay_buffer.actions[:80], trained.replay_buffer.actions[:80]
     )
+    # The file is an npz without pickle, and a buffer of another shape is refused.
+    with np.load(tmp_path / "rb.npz", allow_pickle=False) as z:
+        assert int(z["n_envs"]) == vec.num_envs
+    for a, b in zip(
+        (loaded.replay_buffer.observations, loaded.replay_buffer.shared_observations),
+        (trained.replay_buffer.observations, trained.replay_buffer.shared_observations),
+        strict=True,
+    ):
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k])
+    np.testing.assert_array_equal(
+        loaded.replay_buffer.action_masks, trained.replay_buffer.action_masks
+    )
+    other = MADDPG.load(tmp_path / "m.zip", device="cpu", buffer_size=999 * vec.num_envs)
+    with pytest.raises(ValueError, match="buffer_size"):
+        other.load_replay_buffer(tmp_path / "rb.npz")
     # evaluation (sagin.evaluate's model_policy) runs the loaded model on the SwarmEnv
     env = SwarmEnv(cfg, VARIANT.env_options(cfg, true_metrics=True), vec.swarm.scenario)
     res = run_missions(env, model_policy(loaded), [10_000])
@@ -350,10 +366,10 @@ def test_latest_checkpoint_once_per_mission(setup, tmp_path):
             saved.append((path.name, self.num_timesteps))
 
     per_mission = 40 * U
-    cb = Counting(tmp_path / "latest.zip", per_mission, tmp_path / "rb.pkl", 2 * per_mission)
+    cb = Counting(tmp_path / "latest.zip", per_mission, tmp_path / "rb.npz", 2 * per_mission)
     model.learn(3 * per_mission, callback=cb)
     models = [t for name, t in saved if name == "latest.zip"]
-    buffers = [t for name, t in saved if name == "rb.pkl"]
+    buffers = [t for name, t in saved if name == "rb.npz"]
     assert models == [0, per_mission, 2 * per_mission, 3 * per_mission]
     assert buffers == [0, 2 * per_mission, 3 * per_mission]
 
@@ -407,7 +423,7 @@ def test_train_and_evaluate_maddpg_end_to_end(tmp_path):
         "best_model.zip",
         "final_model.zip",
         "checkpoints/latest.zip",
-        "checkpoints/latest_replay_buffer.pkl",
+        "checkpoints/latest_replay_buffer.npz",
         "checkpoints/model_80_steps.zip",
     ):
         assert (run / name).is_file(), name

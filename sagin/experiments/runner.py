@@ -270,7 +270,7 @@ def _execute(spec: RunSpec, run_dir: Path, staging: Path) -> dict[str, float]:
         (trained,) = [p for p in staging.iterdir() if p.is_dir()]
         # MADDPG saves its replay buffer beside latest.zip at the end of training (2.2 GB on
         # the paper profile); experiment runs are redone, never resumed, so it is not kept.
-        (trained / "checkpoints" / "latest_replay_buffer.pkl").unlink(missing_ok=True)
+        (trained / "checkpoints" / "latest_replay_buffer.npz").unlink(missing_ok=True)
         os.replace(trained, run_dir)
         phases["train_s"] = time.perf_counter() - t
         t = time.perf_counter()
