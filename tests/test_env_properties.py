@@ -396,3 +396,54 @@ def test_a_non_finite_reward_is_refused_with_its_slot_and_uav(monkeypatch):
     monkeypatch.setattr(env.csi, "slot_rates", nan_rates)
     with pytest.raises(FloatingPointError, match="slot 1: UAV 0 got a non-finite reward"):
         env.step(random_policy(env.layout.nvec)(obs, env.action_masks()))
+
+
+_xy = st.tuples(st.floats(-50, 50, allow_nan=False), st.floats(-50, 50, allow_nan=False)).map(
+    np.array
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(_xy, _xy, _xy, _xy)
+def test_closest_approach_is_the_minimum_over_the_slot(a0, a1, b0, b1):
+    from sagin.env.actions import closest_approach_m
+
+    t = np.linspace(0.0, 1.0, 2001)[:, None]
+    sampled = np.min(np.linalg.norm((a0 + t * (a1 - a0)) - (b0 + t * (b1 - b0)), axis=1))
+    got = float(closest_approach_m(a0, a1, b0, b1))
+    assert got <= sampled + 1e-9  # never above a sampled distance
+    # and no further below than the sampling step allows (|d'| <= |dv|)
+    dv = np.linalg.norm((a1 - a0) - (b1 - b0))
+    assert got >= sampled - dv / 2000 - 1e-9
+    assert got <= min(np.linalg.norm(a0 - b0), np.linalg.norm(a1 - b1)) + 1e-12
+
+
+def test_the_paper_instant_check_lets_uavs_pass_closer_than_d_min_mid_slot():
+    """Measures the defect of eq. mobility_collision's instant check (issue 14 item 13)."""
+    from sagin.config import load_config
+    from sagin.env.actions import closest_approach_m
+    from sagin.env.swarm import EnvOptions, SwarmEnv
+    from sagin.evaluate import random_policy
+
+    cfg = load_config(
+        "quick", overrides=["scenario.uav.count=20", "scenario.channel.num_realizations=1"]
+    )
+    env = SwarmEnv(cfg, EnvOptions(csi="perfect", true_metrics=False))
+    d_min = cfg.scenario.uav.min_separation_m
+    at_instants, between = np.inf, np.inf
+    for seed in range(2):
+        obs, _ = env.reset(seed=seed)
+        pol = random_policy(env.layout.nvec, seed=seed)
+        done = False
+        while not done:
+            before = env.positions.copy()
+            obs, _, _, done, _ = env.step(pol(obs, env.action_masks()))
+            d = closest_approach_m(
+                before[:, None], env.positions[:, None], before[None], env.positions[None]
+            )
+            e = np.linalg.norm(env.positions[:, None] - env.positions[None], axis=-1)
+            np.fill_diagonal(d, np.inf)
+            np.fill_diagonal(e, np.inf)
+            between, at_instants = min(between, float(d.min())), min(at_instants, float(e.min()))
+    assert at_instants >= d_min - 1e-6  # the constraint as the paper states it holds
+    assert between < d_min  # and UAVs still pass closer in between

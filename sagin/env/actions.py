@@ -61,6 +61,7 @@ __all__ = [
     "InfeasibleStepError",
     "InvalidActionError",
     "Overrides",
+    "closest_approach_m",
     "heading_masks",
     "heading_vectors",
     "link_masks",
@@ -247,6 +248,30 @@ class Overrides(NamedTuple):
     """Antennas moved to respect the minimum spacing."""
     invalid: int
     """Masked-out sub-actions replaced (``invalid_action="resolve"``)."""
+
+
+def closest_approach_m(
+    a0: NDArray[np.float64],
+    a1: NDArray[np.float64],
+    b0: NDArray[np.float64],
+    b1: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Closest approach of two UAVs flying ``a0 -> a1`` and ``b0 -> b1`` in the same slot [m].
+
+    Both fly their straight segment at constant velocity over the slot, so their offset is
+    ``(a0 - b0) + t ((a1 - a0) - (b1 - b0))`` for ``t`` in [0, 1]; its smallest norm is at
+    ``t* = clip(-(d0 . dv) / |dv|^2, 0, 1)`` (closed form). Arguments broadcast over leading
+    axes, each ``(..., 2)``; returns ``(...)``. The resolver keeps ``d_min`` at the slot
+    instants only (eq. mobility_collision, the paper's check); this measures what happens in
+    between (MODEL.md).
+    """
+    d0 = np.asarray(a0) - np.asarray(b0)
+    dv = (np.asarray(a1) - np.asarray(a0)) - (np.asarray(b1) - np.asarray(b0))
+    d0, dv = np.broadcast_arrays(d0, dv)
+    vv = np.sum(dv * dv, axis=-1)
+    t = np.where(vv > 0, -np.sum(d0 * dv, axis=-1) / np.where(vv > 0, vv, 1.0), 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    return np.linalg.norm(d0 + t[..., None] * dv, axis=-1)
 
 
 def resolve_collisions(

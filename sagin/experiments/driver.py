@@ -162,7 +162,6 @@ def run_experiment(
         finished identical run there is copied instead of run again (:func:`reuse_finished`).
     """
 
-
     root.mkdir(parents=True, exist_ok=True)
     try:
         with held_lock(root / ".driver.lock", f"experiment folder {root}"):
