@@ -27,7 +27,7 @@ import yaml
 from numpy.typing import NDArray
 from scipy import stats
 
-from sagin.config import Config, ConfigError, from_dict
+from sagin.config import Config, ConfigError, apply_overrides, from_dict, to_dict
 from sagin.env.actions import random_masked_actions
 from sagin.env.swarm import SwarmEnv
 
@@ -243,6 +243,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--random", action="store_true", help="also evaluate a random masked policy")
     ap.add_argument("--random-only", action="store_true", help="only the random masked policy")
     ap.add_argument("--stochastic", action="store_true", help="sample instead of the mode")
+    ap.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="evaluate under a changed configuration, e.g. scenario.channel.num_realizations=100 "
+        "(keys that change the observation or action spaces make the model refuse to load)",
+    )
     ap.add_argument("--out", default=None, help="output folder (default: RUN/evaluation)")
     ap.add_argument("--no-plots", action="store_true")
     args = ap.parse_args(argv)
@@ -254,6 +263,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         run = resolve_run(args.run)
+        if args.overrides:
+            config = from_dict(Config, apply_overrides(to_dict(run.config), args.overrides))
+            run = run._replace(config=config)
     except (FileNotFoundError, ConfigError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
