@@ -41,9 +41,19 @@ from sagin.variants import VARIANTS, get_variant
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(description="Train the paper's learned variants on SB3")
-    ap.add_argument("--algo", default="mappo-rbhr-ckm", choices=list(VARIANTS))
-    ap.add_argument("--profile", default="paper", choices=list(PROFILES))
+    ap = argparse.ArgumentParser(
+        description="Train the paper's learned variants on SB3",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    ap.add_argument(
+        "--algo", default="mappo-rbhr-ckm", choices=list(VARIANTS), help="learned variant"
+    )
+    ap.add_argument(
+        "--profile",
+        default="paper",
+        choices=list(PROFILES),
+        help="configuration profile (paper: Table III, about 2 h on 2 cores; quick: 3 min)",
+    )
     ap.add_argument("--config", default=None, help="YAML file overriding the profile")
     ap.add_argument(
         "--set",
