@@ -262,6 +262,7 @@ def test_model_selection_never_keeps_the_untrained_policy(tmp_path):
     cb = SEEEvalCallback(lambda m: calls.append(m) or (1.0, 0.0), 1, tmp_path / "best.zip")
     model = SimpleNamespace(
         _n_updates=0,
+        num_timesteps=0,
         save=lambda p: saved.append(p) or open(p, "w").close(),
         logger=SimpleNamespace(record=lambda *a, **k: None),
     )
