@@ -57,27 +57,27 @@ def _continue_schedule(callback: BaseCallback) -> None:
     callback.n_calls = int(model.num_timesteps // model.n_envs)
 
 
-def save_rng_state(path: str | Path, num_timesteps: int) -> Path:
-    """Write torch's and NumPy's global generator states (``.npz``, no pickle), stamped with
-    the model's ``num_timesteps``, atomically."""
+def _write_rng_state(path: Path, num_timesteps: int) -> None:
     import torch
 
     kind, keys, pos, has_gauss, gauss = np.random.get_state()
+    with open(path, "wb") as fh:
+        np.savez(
+            fh,
+            num_timesteps=np.int64(num_timesteps),
+            torch=torch.get_rng_state().numpy(),
+            numpy_kind=np.array(kind),
+            numpy_keys=keys,
+            numpy_pos=np.int64(pos),
+            numpy_has_gauss=np.int64(has_gauss),
+            numpy_gauss=np.float64(gauss),
+        )
 
-    def write(tmp: Path) -> None:
-        with open(tmp, "wb") as fh:
-            np.savez(
-                fh,
-                num_timesteps=np.int64(num_timesteps),
-                torch=torch.get_rng_state().numpy(),
-                numpy_kind=np.array(kind),
-                numpy_keys=keys,
-                numpy_pos=np.int64(pos),
-                numpy_has_gauss=np.int64(has_gauss),
-                numpy_gauss=np.float64(gauss),
-            )
 
-    return save_atomic(path, write)
+def save_rng_state(path: str | Path, num_timesteps: int) -> Path:
+    """Write torch's and NumPy's global generator states (``.npz``, no pickle), stamped with
+    the model's ``num_timesteps``, atomically."""
+    return save_atomic(path, lambda p: _write_rng_state(p, num_timesteps))
 
 
 def restore_rng_state(path: str | Path, num_timesteps: int) -> bool:

@@ -113,9 +113,7 @@ def slot_bound(
     shifted = sc.ma_nominal_m[None] + sc.ma_shifts_m[:, None, :]  # (S, M, 2)
     gains = csi.candidate_gains(positions_m, slot, shifted, agents=[])  # (U, B, S)
     best_shift = np.argmax(gains, axis=2)  # (U, B)
-    elev = satellite_elevations_deg(sc, slot, positions_m)  # (S_sat, U)
-    visible = np.ones((u, b_count), bool)
-    visible[:, LEO0:] = (elev >= min_elevation_deg).T
+    visible = _visibility(sc, positions_m, slot, min_elevation_deg)
     masks = np.arange(1 << u)
     members = (masks[:, None] >> np.arange(u)[None]) & 1  # (2^U, U)
     size = members.sum(1)
