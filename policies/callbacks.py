@@ -266,6 +266,8 @@ class LatestCheckpointCallback(BaseCallback):
         self._last_buffer_save: int | None = None
         self.rng_path = self.path.with_name(self.path.stem + "_rng.npz")
         """Global generator states at the checkpoint (:func:`save_rng_state`)."""
+        self.log_path = self.path.with_name(self.path.stem + "_log.json")
+        """Logger values recorded but not yet written at the checkpoint."""
 
     def _due(self, last: int | None, interval: int) -> bool:
         return last is None or self.num_timesteps - last >= interval
@@ -276,7 +278,8 @@ class LatestCheckpointCallback(BaseCallback):
     def _save(self, final: bool = False) -> None:
         # The generators first, stamped with the step: a kill between the two files leaves a
         # state that restore_rng_state refuses (the resumed run is then not bit-identical).
-        self._write(self.rng_path, lambda p: save_rng_state(p, int(self.model.num_timesteps)))
+        self._write(self.rng_path, lambda p: _write_rng_state(p, int(self.model.num_timesteps)))
+        self._write(self.log_path, self._write_pending_log)
         self._write(self.path, self.model.save)
         self._last_save = self.num_timesteps
         if self.replay_buffer_path is not None and (
@@ -284,6 +287,28 @@ class LatestCheckpointCallback(BaseCallback):
         ):
             self._write(self.replay_buffer_path, self.model.save_replay_buffer)  # type: ignore[attr-defined]
             self._last_buffer_save = self.num_timesteps
+
+    def _write_pending_log(self, path: Path) -> None:
+        """The logger's values not yet dumped (the last update's ``train/*``), so that a
+        resumed run writes them at the step the uninterrupted one would."""
+        pending = {
+            k: [float(v), list(self.logger.name_to_excluded.get(k, ()))]
+            for k, v in self.logger.name_to_value.items()
+            if isinstance(v, int | float | np.floating | np.integer)
+        }
+        record = {"num_timesteps": int(self.model.num_timesteps), "pending": pending}
+        path.write_text(json.dumps(record))
+
+    def _on_training_start(self) -> None:
+        # A resumed run: put back what the run it continues had recorded but not yet written.
+        path = self.log_path
+        if self.model.num_timesteps == 0 or not path.is_file():
+            return
+        record = json.loads(path.read_text())
+        if record["num_timesteps"] != self.model.num_timesteps:
+            return
+        for k, (v, exclude) in record["pending"].items():
+            self.logger.record(k, v, exclude=tuple(exclude) or None)
 
     def _on_rollout_start(self) -> None:
         if self._due(self._last_save, self.min_interval_steps):

@@ -292,3 +292,10 @@ def test_a_killed_and_resumed_run_ends_bit_identical_to_an_uninterrupted_one(tmp
     assert json.loads((whole / "best_model.json").read_text()) == json.loads(
         (part / "best_model.json").read_text()
     )
+    # TensorBoard: the same training points, the update before the kill included.
+    from sagin.experiments.runner import read_scalars
+
+    a, b = read_scalars(whole / "tb"), read_scalars(part / "tb")
+    for key in ("train/value_loss", "train/approx_kl", "train/policy_gradient_loss"):
+        np.testing.assert_array_equal(a[key][0], b[key][0], err_msg=key)  # steps
+        np.testing.assert_array_equal(a[key][1], b[key][1], err_msg=key)  # values
