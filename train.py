@@ -35,34 +35,30 @@ from typing import Any
 
 import yaml
 
-from sagin.config import PROFILES, Config, ConfigError, from_dict, load_config, to_dict
+from sagin import cli
+from sagin.config import Config, ConfigError, from_dict, to_dict
 from sagin.provenance import provenance
 from sagin.variants import VARIANTS, get_variant
+
+DEFAULT_ALGO = "mappo-rbhr-ckm"
+"""The variant ``train.py`` trains when ``--algo`` is not given: the paper's proposal."""
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(
         description="Train the paper's learned variants on SB3",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=cli.HelpFormatter,
     )
     ap.add_argument(
-        "--algo", default="mappo-rbhr-ckm", choices=list(VARIANTS), help="learned variant"
+        "--algo",
+        default=None,
+        choices=list(VARIANTS),
+        help=f"learned variant (default: {DEFAULT_ALGO})",
     )
-    ap.add_argument(
-        "--profile",
-        default="paper",
-        choices=list(PROFILES),
-        help="configuration profile (paper: Table III, about 2 h on 2 cores; quick: 3 min)",
-    )
-    ap.add_argument("--config", default=None, help="YAML file overriding the profile")
-    ap.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override one key, e.g. train.learning_rate=3e-4 (repeatable)",
-    )
+    cli.add_config_arguments(
+        ap, profile_help="configuration profile (paper: Table III, about 2 h on 2 cores; "
+        "quick: 3 min)",
+    )  # fmt: skip
     ap.add_argument("--seed", type=int, default=0, help="seed of the networks and the missions")
     ap.add_argument("--episodes", type=int, default=None, help="training missions (train.episodes)")
     ap.add_argument("--resume", default=None, metavar="RUN", help="continue this run folder")
@@ -119,28 +115,24 @@ def _check_device(device: str) -> None:
 
 
 def _new_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
-    overrides = list(args.overrides)
-    if args.episodes is not None:
-        overrides.append(f"train.episodes={args.episodes}")
-    cfg = load_config(args.profile, args.config, overrides)
-    from sagin.evaluate import training_seeds, validation_seeds
+    algo, profile = args.algo or DEFAULT_ALGO, cli.profile_of(args)
+    extra = [] if args.episodes is None else [f"train.episodes={args.episodes}"]
+    overrides = [*cli.overrides_of(args), *extra]
+    cfg = cli.config_from_args(args, extra)
+    from sagin.env.missions import training_seeds, validation_seeds
 
-    _check_updates(args.algo, cfg)  # before any folder
+    _check_updates(algo, cfg)  # before any folder
     validation_seeds(args.seed, cfg.train.episodes, args.eval_episodes)
-    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    run_dir = Path(args.logdir) / f"{args.algo}__{args.profile}__s{args.seed}__{stamp}"
-    if run_dir.exists():
-        raise FileExistsError(f"{run_dir} exists")
-    run_dir.mkdir(parents=True)
+    run_dir = cli.run_folder(None, args.logdir, algo, profile, f"s{args.seed}")
     missions = training_seeds(args.seed, cfg.train.episodes)
     meta = {
-        "algo": args.algo,
-        "profile": args.profile,
+        "algo": algo,
+        "profile": profile,
         "seed": args.seed,
         "training_missions": [missions[0], missions[-1]],
         "overrides": overrides,
         "config_file": args.config,
-        "created": stamp,
+        "created": run_dir.name.rsplit("__", 1)[1],
         "provenance": provenance(),
     }
     _write_atomic(run_dir / "config.yaml", yaml.safe_dump(to_dict(cfg), sort_keys=False))
@@ -148,17 +140,13 @@ def _new_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
     return run_dir, cfg, meta
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+_write_atomic = cli.write_text_atomic
 
 
 def _resumed_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
-    if args.overrides or args.config or args.profile != "paper" or args.algo != "mappo-rbhr-ckm":
-        raise ConfigError(
-            "--resume takes the run's own configuration: drop --set/--config/--profile/--algo"
-        )
+    given = [*cli.given_config_flags(args), *(["--algo"] if args.algo is not None else [])]
+    if given:
+        raise ConfigError(f"--resume takes the run's own configuration: drop {'/'.join(given)}")
     run_dir = Path(args.resume)
     meta = json.loads((run_dir / "run.json").read_text())
     cfg = from_dict(Config, yaml.safe_load((run_dir / "config.yaml").read_text()))
@@ -166,7 +154,7 @@ def _resumed_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]
         cfg = from_dict(
             Config, {**to_dict(cfg), "train": {**to_dict(cfg.train), "episodes": args.episodes}}
         )
-    from sagin.evaluate import validation_seeds
+    from sagin.env.missions import validation_seeds
 
     _check_updates(meta["algo"], cfg)
     validation_seeds(int(meta["seed"]), cfg.train.episodes, args.eval_episodes)
@@ -205,11 +193,11 @@ def main(argv: list[str] | None = None) -> int:
         save_atomic,
     )
     from policies.factory import algorithm_class, load_model, make_model
-    from sagin.ckm import CKMError, load_or_build
+    from sagin.ckm.map import CKMError, load_or_build
+    from sagin.env.missions import model_policy, run_missions, training_seeds, validation_seeds
     from sagin.env.swarm import SwarmEnv
     from sagin.env.vec import SwarmVecEnv
-    from sagin.evaluate import model_policy, run_missions, training_seeds, validation_seeds
-    from sagin.scenario import build_scenario
+    from sagin.phy.scenario import build_scenario
 
     torch.set_num_threads(max(1, args.torch_threads))
     variant = get_variant(meta["algo"])
@@ -244,9 +232,8 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         try:  # nothing in the file is unpickled (policies.factory.load_model)
             model = load_model(
-                variant.algorithm, latest, vec, cfg, scenario.num_bs, steps_per_mission,
-                device=args.device, tensorboard_log=tb,
-            )  # fmt: skip
+                variant.algorithm, latest, vec, cfg, device=args.device, tensorboard_log=tb
+            )
         except ValueError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
@@ -271,8 +258,6 @@ def main(argv: list[str] | None = None) -> int:
             variant.algorithm,
             vec,
             cfg,
-            scenario.num_bs,
-            steps_per_mission,
             seed=meta["seed"],
             device=args.device,
             tensorboard_log=tb,
@@ -349,8 +334,8 @@ def _warm_start(
     """Behaviour-clone the ``teacher`` into ``model`` on the seed's first training missions."""
     from policies.imitation import behaviour_clone, collect_demonstrations
     from sagin.baselines.greedy import GreedyPolicy
+    from sagin.env.missions import training_seeds
     from sagin.env.swarm import SwarmEnv
-    from sagin.evaluate import training_seeds
 
     if teacher != "greedy":
         raise ValueError(f"unknown warm start {teacher!r}")

@@ -22,12 +22,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_link import _best_time
 
-from sagin.channel import draw_fast_fading
-from sagin.ckm import load_or_build
+from sagin.ckm.csi import CKMCSI, PerfectCSI
+from sagin.ckm.map import load_or_build
 from sagin.config import load_config
-from sagin.csi import CKMCSI, PerfectCSI
-from sagin.link import slot_secrecy_rates
-from sagin.scenario import ABS, GBS, build_scenario
+from sagin.phy.channel import draw_fast_fading
+from sagin.phy.link import slot_secrecy_rates
+from sagin.phy.scenario import ABS, GBS, build_scenario
 
 
 def main() -> None:

@@ -43,11 +43,11 @@ from numpy.typing import NDArray
 from sb3_contrib import MaskablePPO
 from stable_baselines3.common.vec_env import VecEnv
 
-from sagin.ckm import ChannelKnowledgeMap, load_or_build
+from sagin.ckm.map import ChannelKnowledgeMap, load_or_build
 from sagin.config import Config, load_config
 from sagin.env import EnvOptions, SwarmEnv
 from sagin.env.actions import random_masked_actions
-from sagin.scenario import Scenario, build_scenario
+from sagin.phy.scenario import Scenario, build_scenario
 
 EPISODE_SLOTS = 40
 """Episode length of the zero-cost VecEnv (the paper's N = 40 slots)."""

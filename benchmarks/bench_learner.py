@@ -39,10 +39,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_env import ZeroCostVecEnv, time_learn, time_training
 
 from policies.factory import make_model
-from sagin.ckm import load_or_build
+from sagin.ckm.map import load_or_build
 from sagin.config import PROFILES, Config, load_config
 from sagin.env.vec import SwarmVecEnv
-from sagin.scenario import build_scenario
+from sagin.phy.scenario import build_scenario
 from sagin.variants import get_variant
 
 ZERO_COST_ENVS = ("slot-shared", "independent")

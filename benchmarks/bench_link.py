@@ -4,7 +4,7 @@ Evaluates all U UAVs' secrecy rates for one slot at N_ff realizations both ways 
 fast fading, checks that they agree, and prints the speed ratio measured in this run.
 Target: the vectorized path is >= 20x faster. Also prints, in the same run, what the path
 form of the channels (``LowRankChannels``, the hot path) gains over serving the expanded
-(M x K) matrices with the same code, and what the compiled kernel (``sagin.kernels``) gains
+(M x K) matrices with the same code, and what the compiled kernel (``sagin.phy.kernels``) gains
 over the NumPy path form.
 
     python benchmarks/bench_link.py [--uavs 20] [--realizations 100] [--repeats 5]
@@ -17,13 +17,13 @@ import time
 
 import numpy as np
 
-from sagin import kernels
-from sagin.channel import LowRankChannels, draw_fast_fading
+from sagin.ckm.csi import PerfectCSI
 from sagin.config import load_config
-from sagin.csi import PerfectCSI
-from sagin.link import slot_secrecy_rates
-from sagin.reference import slot_secrecy_rates_loop
-from sagin.scenario import build_scenario
+from sagin.phy import kernels
+from sagin.phy.channel import LowRankChannels, draw_fast_fading
+from sagin.phy.link import slot_secrecy_rates
+from sagin.phy.reference import slot_secrecy_rates_loop
+from sagin.phy.scenario import build_scenario
 
 
 def _setup(num_uavs: int, num_realizations: int, seed: int = 0):
@@ -86,10 +86,12 @@ def main() -> None:
     t_dense = _best_time(
         lambda: slot_secrecy_rates(sc, pos, links, ma, 0, fading, source=expanded), args.repeats
     )
-    print(f"expanded (M x K) matrices: {t_dense * 1e3:8.2f} ms/slot, max |path - expanded| = "
-          f"{err_d:.2e}; path form {t_dense / t_vec:.1f}x faster")
+    print(
+        f"expanded (M x K) matrices: {t_dense * 1e3:8.2f} ms/slot, max |path - expanded| = "
+        f"{err_d:.2e}; path form {t_dense / t_vec:.1f}x faster"
+    )
 
-    # The compiled kernel (sagin.kernels) against the NumPy path form it stands in for.
+    # The compiled kernel (sagin.phy.kernels) against the NumPy path form it stands in for.
     if not kernels.ENABLED:
         print("compiled kernel: off (SAGIN_NUMBA=0 or numba missing); the times above are NumPy's")
         return
@@ -102,8 +104,10 @@ def main() -> None:
     finally:
         kernels.ENABLED = True
     err_k = float(np.max(np.abs(vec - numpy_rate)))
-    print(f"NumPy path form (kernel off): {t_numpy * 1e3:8.2f} ms/slot, max |kernel - NumPy| = "
-          f"{err_k:.2e}; compiled kernel {t_numpy / t_vec:.1f}x faster")
+    print(
+        f"NumPy path form (kernel off): {t_numpy * 1e3:8.2f} ms/slot, max |kernel - NumPy| = "
+        f"{err_k:.2e}; compiled kernel {t_numpy / t_vec:.1f}x faster"
+    )
 
 
 class _ExpandOnTake(LowRankChannels):

@@ -37,10 +37,10 @@ from bench_env import time_learn, zero_cost_maskable_ppo
 from bench_learner import measure_learner, report
 
 from policies.factory import make_model
-from sagin.ckm import load_or_build
+from sagin.ckm.map import load_or_build
 from sagin.config import PROFILES, load_config
 from sagin.env.vec import SwarmVecEnv
-from sagin.scenario import build_scenario
+from sagin.phy.scenario import build_scenario
 from sagin.variants import get_variant
 
 

@@ -29,7 +29,7 @@ import torch as th
 from gymnasium import spaces
 from sb3_contrib.common.maskable.distributions import MaskableMultiCategoricalDistribution
 from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
@@ -37,14 +37,6 @@ from policies.distributions import VectorizedMaskableMultiCategoricalDistributio
 from policies.extractors import CentralCriticExtractor, LocalExtractor
 
 __all__ = ["MAPPOPolicy", "SplitMlpExtractor", "ValueNormalizer"]
-
-
-def _mlp(in_dim: int, widths: list[int], activation_fn: type[nn.Module]) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for w in widths:
-        layers += [nn.Linear(in_dim, w), activation_fn()]
-        in_dim = w
-    return nn.Sequential(*layers)
 
 
 class SplitMlpExtractor(nn.Module):
@@ -62,10 +54,11 @@ class SplitMlpExtractor(nn.Module):
         activation_fn: type[nn.Module],
     ) -> None:
         super().__init__()
-        self.policy_net = _mlp(pi_dim, list(net_arch["pi"]), activation_fn)
-        self.value_net = _mlp(vf_dim, list(net_arch["vf"]), activation_fn)
-        self.latent_dim_pi = net_arch["pi"][-1] if net_arch["pi"] else pi_dim
-        self.latent_dim_vf = net_arch["vf"][-1] if net_arch["vf"] else vf_dim
+        pi, vf = list(net_arch["pi"]), list(net_arch["vf"])
+        self.policy_net = nn.Sequential(*create_mlp(pi_dim, -1, pi, activation_fn))
+        self.value_net = nn.Sequential(*create_mlp(vf_dim, -1, vf, activation_fn))
+        self.latent_dim_pi = pi[-1] if pi else pi_dim
+        self.latent_dim_vf = vf[-1] if vf else vf_dim
 
     def forward(self, features: tuple[th.Tensor, th.Tensor]) -> tuple[th.Tensor, th.Tensor]:
         pi, vf = features

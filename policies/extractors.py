@@ -7,12 +7,65 @@ uav_state_feature) followed by the ``B`` BS loads, in the same order for every a
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp
+from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
-__all__ = ["CentralCriticExtractor", "LocalExtractor", "global_state_layout", "unique_rows"]
+__all__ = [
+    "LINK_HEAD",
+    "CentralCriticExtractor",
+    "LocalExtractor",
+    "SwarmDims",
+    "global_state_layout",
+    "swarm_dims",
+    "unique_rows",
+    "with_swarm_dims",
+]
+
+LINK_HEAD = 1
+"""Index of the link head in a UAV's MultiDiscrete action ``[K_dir, B, ...]`` (both MA modes,
+:class:`sagin.env.actions.ActionLayout`): one value per BS, so its size is ``B``."""
+
+
+class SwarmDims(NamedTuple):
+    """The sizes a centralized critic needs to read ``obs["global"]``."""
+
+    num_agents: int
+    """U, agents stacked in ``obs["global"]``."""
+    num_bs: int
+    """B, BS loads at the end of ``obs["global"]``."""
+
+
+def swarm_dims(env: VecEnv) -> SwarmDims:
+    """``(U, B)`` of a swarm VecEnv with one sub-environment per UAV (``SwarmVecEnv``).
+
+    ``U`` is ``num_envs``: a ``SwarmVecEnv`` holds one swarm, whose ``U`` UAVs are its
+    sub-environments. ``B`` is the size of the action's link head (:data:`LINK_HEAD`).
+
+    :raises ValueError: the action space is no MultiDiscrete with a link head.
+    """
+    action_space = env.action_space
+    if not isinstance(action_space, spaces.MultiDiscrete) or len(action_space.nvec) <= LINK_HEAD:
+        raise ValueError(
+            f"cannot infer the number of BSs from the action space {action_space} (expected "
+            "MultiDiscrete [K_dir, B, ...]): pass num_agents and num_bs explicitly"
+        )
+    return SwarmDims(int(env.num_envs), int(action_space.nvec[LINK_HEAD]))
+
+
+def with_swarm_dims(kwargs: dict[str, Any] | None, env: Any) -> dict[str, Any]:
+    """A copy of a critic's ``kwargs`` with ``num_agents`` and ``num_bs`` from
+    :func:`swarm_dims` where they are missing (given ones win); as given if ``env`` is no
+    VecEnv (a model being loaded has none yet)."""
+    kwargs = dict(kwargs or {})
+    if isinstance(env, VecEnv) and not {"num_agents", "num_bs"} <= kwargs.keys():
+        for name, value in swarm_dims(env)._asdict().items():
+            kwargs.setdefault(name, value)
+    return kwargs
 
 
 def global_state_layout(
@@ -69,11 +122,8 @@ class CentralCriticExtractor(BaseFeaturesExtractor):
     ) -> None:
         self.state_dim, d_local = global_state_layout(observation_space, num_agents, num_bs)
         self.num_agents, self.num_bs = num_agents, num_bs
-        layers: list[nn.Module] = []
-        last = self.state_dim
-        for width in encoder_dims:
-            layers += [nn.Linear(last, width), activation_fn()]
-            last = width
+        layers = create_mlp(self.state_dim, -1, list(encoder_dims), activation_fn)
+        last = encoder_dims[-1] if encoder_dims else self.state_dim
         super().__init__(observation_space, last + d_local + num_bs)
         self.encoder = nn.Sequential(*layers)
 

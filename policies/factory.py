@@ -52,19 +52,24 @@ def make_model(
     algorithm: str,
     env: VecEnv,
     config: Config,
-    num_bs: int,
-    steps_per_mission: int,
+    num_bs: int | None = None,
+    steps_per_mission: int | None = None,
     seed: int | None = None,
     device: str = "auto",
     tensorboard_log: str | None = None,
 ) -> BaseAlgorithm:
     """A fresh model of ``algorithm`` on ``env`` (one sub-env per UAV) from ``config``.
 
-    :param num_bs: B, for the centralized critic's view of the global state (MAPPO, MADDPG).
-    :param steps_per_mission: N slots; a PPO rollout is ``train.episodes_per_update`` missions.
+    Only the configuration is mapped here; the centralized critics' layout (U agents, B BSs)
+    is the algorithms' default, read from ``env`` (:func:`~policies.extractors.swarm_dims`).
+
+    :param num_bs: B for the centralized critics (MAPPO, MADDPG) in place of the env's.
+    :param steps_per_mission: N slots (``config.scenario.mission.num_slots`` if None); a PPO
+        rollout is ``train.episodes_per_update`` missions.
     """
+    critic_layout = {} if num_bs is None else {"num_bs": num_bs}
     if algorithm == "maddpg":
-        return _make_maddpg(env, config, num_bs, seed, device, tensorboard_log)
+        return _make_maddpg(env, config, critic_layout, seed, device, tensorboard_log)
     train = config.train
     cls = algorithm_class(algorithm)
     policy_kwargs: dict[str, Any] = {
@@ -72,8 +77,10 @@ def make_model(
         "activation_fn": _ACTIVATIONS[train.activation],
         "value_normalization": train.value_normalization,
     }
-    if cls is MAPPO:
-        policy_kwargs["critic_extractor_kwargs"] = {"num_agents": env.num_envs, "num_bs": num_bs}
+    if cls is MAPPO and critic_layout:
+        policy_kwargs["critic_extractor_kwargs"] = critic_layout
+    if steps_per_mission is None:
+        steps_per_mission = config.scenario.mission.num_slots
     learning_rate: float | LinearSchedule = train.learning_rate
     if train.learning_rate_final is not None:
         learning_rate = LinearSchedule(train.learning_rate, train.learning_rate_final, 1.0)
@@ -103,7 +110,7 @@ def make_model(
 def _make_maddpg(
     env: VecEnv,
     config: Config,
-    num_bs: int,
+    critic_layout: dict[str, int],
     seed: int | None,
     device: str,
     tensorboard_log: str | None,
@@ -126,8 +133,7 @@ def _make_maddpg(
         max_grad_norm=m.max_grad_norm,
         policy_kwargs={
             "net_arch": {"pi": list(m.actor_hidden), "qf": list(m.critic_hidden)},
-            "num_agents": u,
-            "num_bs": num_bs,
+            **critic_layout,
         },
         tensorboard_log=tensorboard_log,
         seed=seed,
@@ -156,8 +162,8 @@ def load_model(
     path: str | Path,
     env: VecEnv,
     config: Config,
-    num_bs: int,
-    steps_per_mission: int,
+    num_bs: int | None = None,
+    steps_per_mission: int | None = None,
     device: str = "auto",
     **load_kwargs: Any,
 ) -> BaseAlgorithm:
@@ -170,6 +176,7 @@ def load_model(
     unpickled; an entry the project does not build is refused. The weights are read by
     ``torch.load(weights_only=True)`` (SB3), which loads tensors only. What stays trusted:
     the file's plain JSON values (numbers, strings) and its tensors (README, "Trust").
+    ``num_bs`` and ``steps_per_mission`` as :func:`make_model`.
 
     :raises ValueError: not a model file, or an entry the project would have to unpickle.
     """
@@ -199,12 +206,4 @@ def load_variant_model(
     serialized_entries(path)  # a file that is no model fails before any environment is built
     variant = get_variant(variant_name)
     vec = SwarmVecEnv(config, variant.env_options(config, true_metrics=False))
-    return load_model(
-        variant.algorithm,
-        path,
-        vec,
-        config,
-        vec.swarm.scenario.num_bs,
-        config.scenario.mission.num_slots,
-        device=device,
-    )
+    return load_model(variant.algorithm, path, vec, config, device=device)

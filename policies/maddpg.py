@@ -44,6 +44,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_learning_rate
 
 from policies.buffers import SwarmReplayBuffer, SwarmReplayBufferSamples
+from policies.extractors import with_swarm_dims
 from policies.maddpg_policy import (
     CentralQCritic,
     MADDPGPolicy,
@@ -68,8 +69,10 @@ class MADDPG(OffPolicyAlgorithm):
     together; its ``action_masks`` (sb3-contrib's flattened layout) are always applied.
     Counting follows SB3: a timestep is one agent-step (a slot of the swarm is ``U``).
 
-    :param policy: ``"MultiInputPolicy"`` (:class:`~policies.maddpg_policy.MADDPGPolicy`);
-        pass ``policy_kwargs=dict(num_agents=U, num_bs=B)``.
+    :param policy: ``"MultiInputPolicy"`` (:class:`~policies.maddpg_policy.MADDPGPolicy`; the
+        observations are a Dict, so SB3 refuses ``"MlpPolicy"``). Its critic's layout
+        ``num_agents=U, num_bs=B`` defaults to the env's (:func:`~policies.extractors.swarm_dims`);
+        ``policy_kwargs`` given explicitly win.
     :param env: the swarm as a VecEnv, one sub-environment per agent.
     :param learning_rate: the actor's Adam learning rate (or schedule).
     :param critic_learning_rate: the critic's Adam learning rate (or schedule).
@@ -95,10 +98,7 @@ class MADDPG(OffPolicyAlgorithm):
     :param _init_setup_model: build the networks now (False when loading).
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
-        "MlpPolicy": MADDPGPolicy,
-        "MultiInputPolicy": MADDPGPolicy,
-    }
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MultiInputPolicy": MADDPGPolicy}
     policy: MADDPGPolicy
     actor: SharedActor
     actor_target: SharedActor
@@ -132,6 +132,12 @@ class MADDPG(OffPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
+        policy_class = (
+            self.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
+        )
+        if isinstance(policy_class, type) and issubclass(policy_class, MADDPGPolicy):
+            # MADDPG: the centralized critics read the env's layout unless told otherwise.
+            policy_kwargs = with_swarm_dims(policy_kwargs, env)
         super().__init__(
             policy,
             env,

@@ -24,6 +24,7 @@ import torch as th
 import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.torch_layers import create_mlp
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
@@ -101,14 +102,6 @@ def heads_entropy(logits: th.Tensor, nvec: list[int]) -> th.Tensor:
     return out
 
 
-def _mlp(in_dim: int, widths: list[int], activation_fn: type[nn.Module]) -> tuple[nn.Module, int]:
-    layers: list[nn.Module] = []
-    for w in widths:
-        layers += [nn.Linear(in_dim, w), activation_fn()]
-        in_dim = w
-    return nn.Sequential(*layers), in_dim
-
-
 # ---------------------------------------------------------------------- networks
 
 
@@ -131,8 +124,9 @@ class SharedActor(nn.Module):
         super().__init__()
         self.nvec = list(nvec)
         self.features_extractor = LocalExtractor(observation_space)
-        self.latent, last = _mlp(self.features_extractor.features_dim, net_arch, activation_fn)
-        self.logits_net = nn.Linear(last, sum(self.nvec))
+        d_local = self.features_extractor.features_dim
+        self.latent = nn.Sequential(*create_mlp(d_local, -1, net_arch, activation_fn))
+        self.logits_net = nn.Linear(net_arch[-1] if net_arch else d_local, sum(self.nvec))
 
     def forward(self, obs: PyTorchObs) -> th.Tensor:
         """(..., A) unmasked logits; ``obs["local"]`` is (..., D_local)."""
@@ -170,9 +164,12 @@ class CentralQCritic(nn.Module):
         self.state_dim, d_local = global_state_layout(observation_space, num_agents, num_bs)
         self.num_agents, self.num_bs = num_agents, num_bs
         action_dim = int(sum(nvec))
-        self.encoder, enc_dim = _mlp(self.state_dim + action_dim, encoder_dims, activation_fn)
-        head, last = _mlp(enc_dim + d_local + action_dim + num_bs, net_arch, activation_fn)
-        self.q_net = nn.Sequential(head, nn.Linear(last, 1))
+        enc_in = self.state_dim + action_dim
+        self.encoder = nn.Sequential(*create_mlp(enc_in, -1, encoder_dims, activation_fn))
+        head_in = (encoder_dims[-1] if encoder_dims else enc_in) + d_local + action_dim + num_bs
+        head = nn.Sequential(*create_mlp(head_in, -1, net_arch, activation_fn))
+        # Hidden layers and output in two levels (q_net.0.*, q_net.1.*), the saved models' keys.
+        self.q_net = nn.Sequential(head, nn.Linear(net_arch[-1] if net_arch else head_in, 1))
 
     def _split(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         assert isinstance(obs, dict)

@@ -31,10 +31,11 @@ import torch as th
 from gymnasium import spaces
 from sb3_contrib import MaskablePPO
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.utils import explained_variance
 
 from policies.actor_critic import MAPPOPolicy
-from policies.extractors import LocalExtractor
+from policies.extractors import CentralCriticExtractor, LocalExtractor, with_swarm_dims
 
 __all__ = ["IPPO", "MAPPO", "clipped_value_loss", "td_residuals"]
 
@@ -70,18 +71,43 @@ class MAPPO(MaskablePPO):
     """Multi-agent PPO with centralized training and decentralized execution.
 
     Parameters are those of :class:`sb3_contrib.MaskablePPO`. ``policy="MultiInputPolicy"``
-    is :class:`~policies.actor_critic.MAPPOPolicy`; pass the critic's layout through
-    ``policy_kwargs=dict(critic_extractor_kwargs=dict(num_agents=U, num_bs=B))``.
+    is :class:`~policies.actor_critic.MAPPOPolicy` (the observations are a Dict, so SB3
+    refuses ``"MlpPolicy"``). On a swarm VecEnv (one sub-environment per UAV,
+    ``SwarmVecEnv``) the centralized critic's layout defaults to the env's
+    (:func:`~policies.extractors.swarm_dims`), so ``MAPPO("MultiInputPolicy", env)`` works;
+    ``policy_kwargs=dict(critic_extractor_kwargs=dict(num_agents=U, num_bs=B))`` overrides it.
+
+    :param myopic_heads: per-head credit (departure 5; ``train.myopic_heads``).
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
-        "MlpPolicy": MAPPOPolicy,
-        "MultiInputPolicy": MAPPOPolicy,
-    }
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MultiInputPolicy": MAPPOPolicy}
 
-    def __init__(self, *args: Any, myopic_heads: bool = False, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        policy: str | type[MAPPOPolicy],
+        env: GymEnv | str,
+        *args: Any,
+        myopic_heads: bool = False,
+        policy_kwargs: dict[str, Any] | None = None,
+        **kwargs: Any,
+    ) -> None:
         self.myopic_heads = myopic_heads
-        super().__init__(*args, **kwargs)
+        policy_kwargs = dict(policy_kwargs or {})
+        policy_class = (
+            self.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
+        )
+        critic_class = policy_kwargs.get("critic_extractor_class", CentralCriticExtractor)
+        if (
+            isinstance(policy_class, type)
+            and issubclass(policy_class, MAPPOPolicy)
+            and isinstance(critic_class, type)
+            and issubclass(critic_class, CentralCriticExtractor)
+        ):
+            # MAPPO: the centralized critic reads the env's layout unless told otherwise.
+            policy_kwargs["critic_extractor_kwargs"] = with_swarm_dims(
+                policy_kwargs.get("critic_extractor_kwargs"), env
+            )
+        super().__init__(policy, env, *args, policy_kwargs=policy_kwargs, **kwargs)
 
     def _pack_head_credit(self) -> int:
         """Per-head credit (departure 5): replace the buffer's ``advantages`` (n_steps, n_envs)
@@ -182,17 +208,12 @@ class MAPPO(MaskablePPO):
                 clip_fractions.append(th.mean((th.abs(ratio - 1) > clip_range).float()).item())
 
                 # MAPPO (1) + (2): eq. vf, max of unclipped and clipped squared errors.
-                v, v_old, target = (
+                value_loss = clipped_value_loss(
                     norm(values),
                     norm(rollout_data.old_values),
                     norm(rollout_data.returns),
+                    clip_range_vf,
                 )
-                loss_unclipped = (v - target) ** 2
-                if clip_range_vf is None:
-                    value_loss = loss_unclipped.mean()
-                else:
-                    v_clipped = v_old + th.clamp(v - v_old, -clip_range_vf, clip_range_vf)
-                    value_loss = th.max(loss_unclipped, (v_clipped - target) ** 2).mean()
                 value_losses.append(value_loss.item())
 
                 entropy_loss = -th.mean(-log_prob) if entropy is None else -th.mean(entropy)

@@ -531,7 +531,7 @@ class ScenarioConfig:
             "scenario.mission.num_slots",
             f"the longest start-goal distance {longest:.1f} m exceeds v*N*delta_D = {reach:.1f} m",
         )
-        if m.layout == "random":  # sagin.scenario.random_start_goal_layout
+        if m.layout == "random":  # sagin.phy.scenario.random_start_goal_layout
             diagonal = math.hypot(a.x_max_m - a.x_min_m - 2 * u.edge_margin_m, line)
             _require(
                 diagonal <= reach,

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from sagin.config import Config, load_config
-from sagin.scenario import Scenario, build_scenario
+from sagin.phy.scenario import Scenario, build_scenario
 
 
 @pytest.fixture(scope="session")

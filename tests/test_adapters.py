@@ -25,7 +25,7 @@ from sagin.env import EnvOptions, SwarmEnv
 from sagin.env.actions import InvalidActionError, random_masked_actions
 from sagin.env.parallel import PER_UAV_INFO_KEYS, SwarmParallelEnv, parallel_env, split_info
 from sagin.env.vec import SwarmVecEnv
-from sagin.scenario import Scenario, build_scenario
+from sagin.phy.scenario import Scenario, build_scenario
 
 PERFECT = EnvOptions(csi="perfect")
 

@@ -14,12 +14,12 @@ from sagin.baselines.ao import (
     evaluate_ao,
     get_ao_variant,
     link_layer_multiplications,
-    main,
 )
+from sagin.baselines.ao.__main__ import main
 from sagin.config import ConfigError, load_config
+from sagin.env.missions import random_policy, run_missions
 from sagin.env.swarm import EnvOptions, SwarmEnv
-from sagin.evaluate import random_policy, run_missions
-from sagin.scenario import GBS
+from sagin.phy.scenario import GBS
 
 SMALL = [
     "scenario.channel.num_realizations=4",

@@ -1,6 +1,6 @@
 """Array geometries and steering vectors (Sec. II-B) against closed forms.
 
-Convention (module docstring of ``sagin.arrays`` and the paper's a_t, a_r): a plane wave
+Convention (module docstring of ``sagin.phy.arrays`` and the paper's a_t, a_r): a plane wave
 propagating along the unit vector u has, at element position t, the phase
 exp(-j 2 pi / lambda u^T t) relative to the array reference point.
 """
@@ -15,9 +15,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sagin import arrays
 from sagin.config import MAConfig
-from sagin.units import SPEED_OF_LIGHT_MPS
+from sagin.phy import arrays
+from sagin.phy.units import SPEED_OF_LIGHT_MPS
 
 HYP = settings(derandomize=True, deadline=None, max_examples=50)
 
@@ -292,7 +292,7 @@ def test_nadir_upa_batched_and_straight_down_is_horizontal():
 def test_scenario_satellite_arrays_point_at_the_earth_centre(scenario):
     """Every slot's satellite UPA lies in the plane perpendicular to the satellite -> Earth-
     centre line; the Earth centre in ENU is about R_E = 6371 km below the origin."""
-    from sagin.ephemeris import ecef_to_enu_m
+    from sagin.phy.ephemeris import ecef_to_enu_m
 
     a = scenario.config.area
     centre = ecef_to_enu_m(np.zeros(3), a.latitude_deg, a.longitude_deg, a.altitude_m)

@@ -10,10 +10,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sagin import arrays, channel
 from sagin.config import ChannelConfig
-from sagin.scenario import ABS, GBS, LEO0
-from sagin.units import SPEED_OF_LIGHT_MPS
+from sagin.phy import arrays, channel
+from sagin.phy.scenario import ABS, GBS, LEO0
+from sagin.phy.units import SPEED_OF_LIGHT_MPS
 
 HYP = settings(derandomize=True, deadline=None, max_examples=40)
 

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import sagin.ckm as ckm_module
-from sagin import channel, ckm_report, link
-from sagin.ckm import (
+import sagin.ckm.map as ckm_module
+from sagin.ckm import report as ckm_report
+from sagin.ckm.map import (
     FORMAT_VERSION,
     ChannelKnowledgeMap,
     CKMError,
@@ -36,7 +36,8 @@ from sagin.ckm import (
     paths_from_features,
 )
 from sagin.config import CKMConfig, load_config
-from sagin.scenario import ABS, GBS, LEO0, build_scenario
+from sagin.phy import channel, link
+from sagin.phy.scenario import ABS, GBS, LEO0, build_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 GROUPS = ("gain_db", "fraction", "excess_m", "aod", "aoa")
@@ -732,7 +733,7 @@ def test_query_all_features_equals_per_bs_queries(map50, batch):
 
 
 def test_ckm_csi_memo_serves_both_bss_from_one_query(scenario, map50, rng):
-    from sagin.csi import CKMCSI
+    from sagin.ckm.csi import CKMCSI
 
     csi = CKMCSI(scenario, map50)
     pos = rng.uniform(0.0, 500.0, (scenario.num_uavs, 2))
@@ -753,7 +754,7 @@ def test_kriging_window_larger_than_the_data_uses_all_of_it():
     # (a 6 x 6 measurement grid with ckm.n_closest_points = 49 aborted the process).
     from pykrige.ok import OrdinaryKriging
 
-    from sagin.ckm import _krige
+    from sagin.ckm.map import _krige
 
     rng = np.random.default_rng(0)
     x, y = rng.uniform(0, 100, 20), rng.uniform(0, 100, 20)

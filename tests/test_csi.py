@@ -14,12 +14,12 @@ import math
 import numpy as np
 import pytest
 
-from sagin import channel, link
-from sagin.ckm import ChannelKnowledgeMap, CKMError, VariogramFit, load_or_build, path_features
+from sagin.ckm.csi import CKMCSI, PerfectCSI
+from sagin.ckm.map import ChannelKnowledgeMap, CKMError, VariogramFit, load_or_build, path_features
 from sagin.config import load_config
-from sagin.csi import CKMCSI, PerfectCSI
-from sagin.scenario import ABS, GBS, LEO0, build_scenario
-from sagin.units import SPEED_OF_LIGHT_MPS
+from sagin.phy import channel, link
+from sagin.phy.scenario import ABS, GBS, LEO0, build_scenario
+from sagin.phy.units import SPEED_OF_LIGHT_MPS
 
 
 @pytest.fixture(scope="session")

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sagin import energy
 from sagin.config import PropulsionConfig
+from sagin.phy import energy
 
 HYP = settings(derandomize=True, deadline=None, max_examples=60)
 

@@ -28,13 +28,13 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
+from sagin.ckm.csi import PerfectCSI
 from sagin.config import ConfigError, load_config
-from sagin.csi import PerfectCSI
-from sagin.energy import propulsion_power_w
 from sagin.env.actions import InvalidActionError
 from sagin.env.swarm import EnvOptions, SwarmEnv
-from sagin.link import satellite_elevations_deg
-from sagin.scenario import GBS
+from sagin.phy.energy import propulsion_power_w
+from sagin.phy.link import satellite_elevations_deg
+from sagin.phy.scenario import GBS
 
 FAST = ("scenario.channel.num_realizations=2",)
 """The physical model as configured, with 2 fast-fading realizations."""

@@ -350,8 +350,8 @@ def test_invalid_actions_raise_and_change_nothing(u, options, steps, where, bad,
 )
 def test_every_allowed_physical_corner_gives_finite_rewards_and_observations(corner):
     from sagin.config import load_config
+    from sagin.env.missions import random_policy
     from sagin.env.swarm import EnvOptions, SwarmEnv
-    from sagin.evaluate import random_policy
 
     c = corner
     cfg = load_config(
@@ -377,10 +377,10 @@ def test_every_allowed_physical_corner_gives_finite_rewards_and_observations(cor
 
 
 def test_a_non_finite_reward_is_refused_with_its_slot_and_uav(monkeypatch):
-    from sagin import link
     from sagin.config import load_config
+    from sagin.env.missions import random_policy
     from sagin.env.swarm import EnvOptions, SwarmEnv
-    from sagin.evaluate import random_policy
+    from sagin.phy import link
 
     cfg = load_config(
         "quick", overrides=["scenario.uav.count=2", "scenario.channel.num_realizations=2"]
@@ -422,8 +422,8 @@ def test_the_paper_instant_check_lets_uavs_pass_closer_than_d_min_mid_slot():
     """Measures the defect of eq. mobility_collision's instant check (issue 14 item 13)."""
     from sagin.config import load_config
     from sagin.env.actions import closest_approach_m
+    from sagin.env.missions import random_policy
     from sagin.env.swarm import EnvOptions, SwarmEnv
-    from sagin.evaluate import random_policy
 
     cfg = load_config(
         "quick", overrides=["scenario.uav.count=20", "scenario.channel.num_realizations=1"]

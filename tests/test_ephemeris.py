@@ -1,4 +1,4 @@
-"""Tests of sagin.ephemeris: TLE generation and parsing, frames, and SGP4 -> ENU positions."""
+"""Tests of sagin.phy.ephemeris: TLE generation and parsing, frames, and SGP4 -> ENU positions."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from sgp4.api import Satrec
 from sgp4.propagation import gstime
 
 from sagin.config import ScenarioConfig, load_config, parse_epoch_utc
-from sagin.ephemeris import (
+from sagin.phy.ephemeris import (
     circular_orbit_tle,
     ecef_to_enu_m,
     elevation_deg,

@@ -29,11 +29,11 @@ from sagin.experiments import (
     run_experiment,
 )
 from sagin.experiments.__main__ import main as cli
-from sagin.experiments.aggregate import band, moving_average
 from sagin.experiments.driver import MixedRunError
 from sagin.experiments.measure import count_multiplications
 from sagin.experiments.registry import BASELINE_KINDS, Arm, Experiment
 from sagin.experiments.runner import read_evaluation, write_json_atomic
+from sagin.stats import band, moving_average
 
 TINY = (
     "scenario.uav.count=2",
@@ -210,9 +210,10 @@ def test_execute_run_redoes_an_unfinished_folder(tmp_path):
 
 @pytest.fixture
 def fake_ao(monkeypatch):
-    """A stand-in for ``sagin.baselines.ao`` with its command-line contract and known SEE values,
-    so the aggregation test is fast and checks exact numbers (the real module: test_ao.py)."""
-    module = types.ModuleType("sagin.baselines.ao")
+    """A stand-in for ``python -m sagin.baselines.ao`` (its ``__main__``) with its command-line
+    contract and known SEE values, so the aggregation test is fast and checks exact numbers
+    (the real module: test_ao.py)."""
+    module = types.ModuleType("sagin.baselines.ao.__main__")
 
     def main(argv: list[str]) -> int:
         ap = argparse.ArgumentParser()
@@ -241,10 +242,7 @@ def fake_ao(monkeypatch):
         return 0
 
     module.main = main  # type: ignore[attr-defined]
-    package = types.ModuleType("sagin.baselines")
-    package.ao = module  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "sagin.baselines", package)
-    monkeypatch.setitem(sys.modules, "sagin.baselines.ao", module)
+    monkeypatch.setitem(sys.modules, "sagin.baselines.ao.__main__", module)
     return module
 
 

@@ -9,8 +9,7 @@ import pytest
 
 from sagin.baselines.greedy import GREEDY_OPTIONS, GreedyPolicy, greedy_scores, main
 from sagin.config import ConfigError, load_config
-from sagin.env.swarm import EnvOptions, SwarmEnv
-from sagin.evaluate import (
+from sagin.env.missions import (
     TEST_SEED,
     VALIDATION_SEED,
     random_policy,
@@ -18,6 +17,7 @@ from sagin.evaluate import (
     training_seeds,
     validation_seeds,
 )
+from sagin.env.swarm import EnvOptions, SwarmEnv
 
 
 @pytest.fixture(scope="module")
@@ -210,10 +210,10 @@ def test_random_layouts_differ_per_mission_repeat_per_seed_and_keep_constraints(
 def test_slot_bound_is_the_best_assignment_by_brute_force():
     import itertools
 
-    from sagin import channel
     from sagin.baselines.bound import slot_bound
-    from sagin.csi import PerfectCSI
-    from sagin.link import slot_secrecy_rates
+    from sagin.ckm.csi import PerfectCSI
+    from sagin.phy import channel
+    from sagin.phy.link import slot_secrecy_rates
 
     cfg3 = load_config(
         "quick",
@@ -232,7 +232,7 @@ def test_slot_bound_is_the_best_assignment_by_brute_force():
     res = slot_bound(sc, csi, pos, 5, fading, cfg3.scenario.leo.min_elevation_deg)
     shifted = sc.ma_nominal_m[None] + sc.ma_shifts_m[:, None, :]
     best = np.argmax(csi.candidate_gains(pos, 5, shifted, agents=[]), axis=2)
-    vis = env._visible(pos, 5)
+    vis = env.visible_links(pos, 5)
     top = -np.inf
     for links in itertools.product(range(-1, sc.num_bs), repeat=3):
         links = np.array(links)
@@ -289,16 +289,16 @@ def test_random_layouts_that_cannot_fit_are_refused_at_configuration():
 def test_relaxed_bound_is_the_brute_force_optimum_of_its_table_and_above_the_exhaustive():
     import itertools
 
-    from sagin import channel
     from sagin.baselines.bound import (
-        _visibility,
         achieved_rate_sum,
         local_search_slot,
         relaxed_slot_bound,
         single_user_rate_table,
         slot_bound,
     )
-    from sagin.csi import PerfectCSI
+    from sagin.ckm.csi import PerfectCSI
+    from sagin.phy import channel
+    from sagin.phy.link import visible_links
 
     cfg4 = load_config(
         "quick",
@@ -323,7 +323,7 @@ def test_relaxed_bound_is_the_brute_force_optimum_of_its_table_and_above_the_exh
         assert relaxed.rate_sum_bps_hz >= exact.rate_sum_bps_hz * (1 - 1e-12)
         # Exact on its own table: brute force over every assignment.
         v = single_user_rate_table(sc, csi, pos, slot, fading)
-        vis = _visibility(sc, pos, slot, min_elev)
+        vis = visible_links(sc, pos, slot, min_elev)
         top = 0.0
         for links in itertools.product(range(-1, sc.num_bs), repeat=4):
             links = np.array(links)
@@ -357,7 +357,7 @@ def test_relaxed_bound_is_the_brute_force_optimum_of_its_table_and_above_the_exh
 
 
 def test_eve_margins_match_the_svd_of_the_static_channel(cfg):
-    from sagin.csi import PerfectCSI
+    from sagin.ckm.csi import PerfectCSI
 
     env = SwarmEnv(cfg, EnvOptions(csi="perfect", eve_feature=True))
     env.reset(seed=3)
@@ -385,7 +385,7 @@ def test_eve_margins_match_the_svd_of_the_static_channel(cfg):
 
 
 def test_random_eve_moves_per_mission_and_the_channel_follows(cfg):
-    from sagin import channel
+    from sagin.phy import channel
 
     rnd = dataclasses.replace(
         cfg,
@@ -414,7 +414,7 @@ def test_random_eve_moves_per_mission_and_the_channel_follows(cfg):
 
 
 def test_reward_position_current_scores_the_decision_where_the_uav_is(cfg):
-    from sagin.evaluate import random_policy
+    from sagin.env.missions import random_policy
 
     opts = dict(csi="perfect", reward_beta=1.0)
     nxt = SwarmEnv(cfg, EnvOptions(**opts))

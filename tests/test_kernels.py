@@ -1,4 +1,4 @@
-"""The compiled link-layer kernel (sagin.kernels) against the NumPy link layer."""
+"""The compiled link-layer kernel (sagin.phy.kernels) against the NumPy link layer."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sagin import channel, kernels, link
 from sagin.config import LinkConfig
+from sagin.phy import channel, kernels, link
 
 pytestmark = pytest.mark.skipif(not kernels.ENABLED, reason="numba kernel disabled")
 
@@ -146,7 +146,7 @@ def test_serve_users_still_requires_eve_noise(rng):
 def test_environment_variable_turns_the_kernel_off():
     env = {**os.environ, "SAGIN_NUMBA": "0"}
     out = subprocess.run(
-        [sys.executable, "-c", "from sagin import kernels; print(kernels.ENABLED)"],
+        [sys.executable, "-c", "from sagin.phy import kernels; print(kernels.ENABLED)"],
         env=env,
         capture_output=True,
         text=True,

@@ -1,4 +1,4 @@
-"""Closed-form small Hermitian eigenproblems (sagin.linalg) against LAPACK (numpy.linalg)."""
+"""Closed-form small Hermitian eigenproblems (sagin.phy.linalg) against LAPACK (numpy.linalg)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sagin import linalg
+from sagin.phy import linalg
 
 HYP = settings(derandomize=True, deadline=None, max_examples=80)
 

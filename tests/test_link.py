@@ -9,10 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sagin import channel, link
 from sagin.config import LinkConfig, load_config
-from sagin.scenario import ABS, GBS, LEO0, build_scenario
-from sagin.units import SPEED_OF_LIGHT_MPS
+from sagin.phy import channel, link
+from sagin.phy.scenario import ABS, GBS, LEO0, build_scenario
+from sagin.phy.units import SPEED_OF_LIGHT_MPS
 
 HYP = settings(derandomize=True, deadline=None, max_examples=60)
 

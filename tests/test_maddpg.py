@@ -23,9 +23,9 @@ from policies.maddpg_policy import (
     sample_masked,
 )
 from sagin.config import load_config
+from sagin.env.missions import model_policy, random_policy, run_missions
 from sagin.env.swarm import SwarmEnv
 from sagin.env.vec import SwarmVecEnv
-from sagin.evaluate import model_policy, random_policy, run_missions
 from sagin.variants import get_variant
 
 ROOT = Path(__file__).resolve().parents[1]

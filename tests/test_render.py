@@ -1,4 +1,5 @@
-"""Figures of :mod:`sagin.env.render`: valid PNGs from a tiny episode, clear errors on bad input."""
+"""Figures of :mod:`sagin.plots.render`: valid PNGs from a tiny episode; clear errors on bad
+input."""
 
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ import pytest
 from sagin.config import load_config
 from sagin.env import EnvOptions, SwarmEnv
 from sagin.env.actions import random_masked_actions
-from sagin.env.render import (
+from sagin.phy.scenario import GBS
+from sagin.plots.render import (
     coverage_map,
     plot_ma_positions,
     plot_scenario,
@@ -18,7 +20,6 @@ from sagin.env.render import (
     render_episode,
     sky_tracks_deg,
 )
-from sagin.scenario import GBS
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 MIN_PNG_BYTES = 20_000

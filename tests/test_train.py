@@ -143,7 +143,7 @@ def test_train_rejects_bad_input(tmp_path):
 def test_each_seed_trains_on_its_own_block_of_missions(tmp_path):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    from sagin.evaluate import TRAIN_SEED, TRAIN_SEED_STRIDE
+    from sagin.env.missions import TRAIN_SEED, TRAIN_SEED_STRIDE
 
     logdir = tmp_path / "logs"
     args = [str(ROOT / "train.py"), "--algo", "mappo-rbhr-csi", *TINY, "--episodes", "2"]
@@ -188,7 +188,7 @@ def test_save_atomic_keeps_the_old_file_when_the_save_dies(tmp_path):
 def test_evaluate_never_loads_a_temporary_checkpoint(tmp_path):
     import os
 
-    from sagin.evaluate import resolve_run
+    from sagin.env.missions import resolve_run
 
     run = tmp_path / "run"
     (run / "checkpoints").mkdir(parents=True)

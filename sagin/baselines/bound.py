@@ -9,7 +9,7 @@ best ones for the positions it flew, on the true channel:
 - **links: exhaustive.** Every assignment of the U UAVs to the B base stations or to none
   that respects the capacities and the satellites' visibility, ``(B + 1)^U`` of them; the
   value of an assignment is the sum of its served sets' ergodic secrecy rates, each served
-  set evaluated by the link layer (:func:`sagin.link.slot_secrecy_rates`; RZF, MMSE, Eve),
+  set evaluated by the link layer (:func:`sagin.phy.link.slot_secrecy_rates`; RZF, MMSE, Eve),
   so each of the ``B 2^U`` sets is evaluated once and the assignments are sums of table
   entries;
 - **MA: per UAV and BS**, the rigid-body shift of largest static beamforming gain toward
@@ -59,13 +59,14 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from sagin import channel, linalg
-from sagin.config import PROFILES, ConfigError, load_config
-from sagin.csi import PerfectCSI
+from sagin import cli
+from sagin.ckm.csi import PerfectCSI
+from sagin.config import ConfigError, load_config
+from sagin.env.missions import Policy
 from sagin.env.swarm import SwarmEnv
-from sagin.evaluate import Policy
-from sagin.link import satellite_elevations_deg, slot_secrecy_rates
-from sagin.scenario import ABS, GBS, LEO0, Scenario
+from sagin.phy import channel, linalg
+from sagin.phy.link import satellite_elevations_deg, slot_secrecy_rates, visible_links
+from sagin.phy.scenario import ABS, GBS, LEO0, Scenario
 
 __all__ = [
     "MAX_UAVS",
@@ -113,7 +114,7 @@ def slot_bound(
     shifted = sc.ma_nominal_m[None] + sc.ma_shifts_m[:, None, :]  # (S, M, 2)
     gains = csi.candidate_gains(positions_m, slot, shifted, agents=[])  # (U, B, S)
     best_shift = np.argmax(gains, axis=2)  # (U, B)
-    visible = _visibility(sc, positions_m, slot, min_elevation_deg)
+    visible = visible_links(sc, positions_m, slot, min_elevation_deg)
     masks = np.arange(1 << u)
     members = (masks[:, None] >> np.arange(u)[None]) & 1  # (2^U, U)
     size = members.sum(1)
@@ -143,16 +144,6 @@ def slot_bound(
         m = int(((best == b) * weights).sum())
         per_uav += rates[b, m]
     return SlotBound(float(total[k]), best, per_uav)
-
-
-def _visibility(
-    scenario: Scenario, positions_m: NDArray[np.float64], slot: int, min_elevation_deg: float
-) -> NDArray[np.bool_]:
-    """(U, B) links a UAV may request: every A2G BS, the satellites above the mask angle."""
-    visible = np.ones((len(positions_m), scenario.num_bs), bool)
-    elev = satellite_elevations_deg(scenario, slot, positions_m)  # (S_sat, U)
-    visible[:, LEO0:] = (elev >= min_elevation_deg).T
-    return visible
 
 
 def single_user_rate_table(
@@ -208,7 +199,7 @@ def relaxed_slot_bound(
     sc = scenario
     u, b_count = len(positions_m), sc.num_bs
     v = single_user_rate_table(sc, csi, positions_m, slot, fading)  # (U, B, C)
-    visible = _visibility(sc, positions_m, slot, min_elevation_deg)
+    visible = visible_links(sc, positions_m, slot, min_elevation_deg)
     v = np.where(visible[..., None], v, -np.inf)
     caps = np.minimum(sc.capacity, visible.sum(0))  # (B,)
     # Optimistic value of each load vector: BS b's n_b best UAVs at load n_b, independently.
@@ -292,7 +283,7 @@ def local_search_slot(
     shifted = sc.ma_nominal_m[None] + sc.ma_shifts_m[:, None, :]
     gains = csi.candidate_gains(positions_m, slot, shifted, agents=[])
     best_shift = np.argmax(gains, axis=2)  # (U, B)
-    visible = _visibility(sc, positions_m, slot, min_elevation_deg)
+    visible = visible_links(sc, positions_m, slot, min_elevation_deg)
     memo: dict[tuple[int, tuple[int, ...]], NDArray[np.float64]] = {}
 
     def served(b: int, members: tuple[int, ...]) -> NDArray[np.float64]:
@@ -399,7 +390,7 @@ def mission_bound(
     :param allow_unserved: whether the relaxed method's local search may leave a UAV
         unserved (:func:`local_search_slot`).
     """
-    from sagin.evaluate import run_missions
+    from sagin.env.missions import run_missions
 
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -468,12 +459,12 @@ def mission_bound(
 
 
 def write_bound_evaluation(out: Path, name: str, res: BoundResult) -> None:
-    """``evaluation.csv`` / ``.md`` in :func:`sagin.evaluate.write_results`' layout, one row per
+    """``evaluation.csv`` / ``.md`` in :func:`sagin.env.missions.write_results`' layout, one row per
     mission: the best known feasible SEE (``achieved_see_bpj``: the exhaustive optimum, or the
     best decision found), so that the experiments read a bound like any other arm."""
     import csv
 
-    from sagin.evaluate import mean_ci95
+    from sagin.stats import mean_ci95
 
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "evaluation.csv", "w", newline="") as fh:
@@ -557,7 +548,7 @@ def _along(arg: str, profile: str | None, overrides: list[str]) -> tuple[SwarmEn
         cfg = load_config(profile or "quick", None, overrides)
         env = SwarmEnv(cfg, GREEDY_OPTIONS)
         return env, GreedyPolicy(env)
-    from sagin.evaluate import model_policy, resolve_run
+    from sagin.env.missions import model_policy, resolve_run
     from sagin.variants import get_variant
 
     if profile is not None or overrides:
@@ -582,15 +573,17 @@ def _along(arg: str, profile: str | None, overrides: list[str]) -> tuple[SwarmEn
 def main(argv: list[str] | None = None) -> int:
     """Bound the link and MA decisions along the missions a reference policy flies."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from sagin.evaluate import TEST_SEED, mean_ci95
+    from sagin.env.missions import TEST_SEED
+    from sagin.stats import mean_ci95
 
     ap = argparse.ArgumentParser(
-        prog="python -m sagin.baselines.bound", description=__doc__.splitlines()[0]
+        prog="python -m sagin.baselines.bound",
+        description=__doc__.splitlines()[0],
+        formatter_class=cli.HelpFormatter,
     )
-    ap.add_argument(
-        "--profile", default=None, choices=list(PROFILES), help="with greedy-ckm (default quick)"
+    cli.add_config_arguments(
+        ap, default_profile="quick", profile_help="with --along greedy-ckm", config=False
     )
-    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--episodes", type=int, default=5, help="missions (one per seed)")
     ap.add_argument("--eval-seed", type=int, default=TEST_SEED, help="first mission seed")
     ap.add_argument(
@@ -632,7 +625,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.episodes < 1:
             raise ConfigError(f"--episodes: must be >= 1, got {args.episodes}")
-        env, policy = _along(args.along, args.profile, args.overrides)
+        env, policy = _along(args.along, args.profile, cli.overrides_of(args))
         u = env.scenario.num_uavs
         method = args.method
         if method == "auto":
@@ -642,8 +635,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"--method exhaustive: for at most {MAX_UAVS} UAVs, got {u} (use relaxed)"
             )
     except ConfigError as exc:
-        print(f"invalid configuration: {exc}", file=sys.stderr)
-        return 2
+        return cli.refuse(exc)
     seeds = list(range(args.eval_seed, args.eval_seed + args.episodes))
     t0 = time.perf_counter()
     res = mission_bound(env, policy, seeds, method, allow_unserved=not args.served_only)
@@ -684,7 +676,7 @@ def main(argv: list[str] | None = None) -> int:
             "method": method,
             "served_only": args.served_only,
             "profile": args.profile,
-            "overrides": args.overrides,
+            "overrides": cli.overrides_of(args),
             "seeds": res.seeds,
             "bound_see_bpj": res.see_bpj.tolist(),
             "achieved_see_bpj": res.achieved_see_bpj.tolist(),

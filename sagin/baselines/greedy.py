@@ -16,7 +16,7 @@ A2G BSs, the LoS gain from the ephemerides for the satellites) and ``c_b[n-1]`` 
 observation shows. It takes the argmax. It uses no CSI acquisition (the map and the
 ephemerides only), no eavesdropper knowledge and no interference model: the RZF precoder
 suppresses the interference, the power split is the equal split of the link layer
-(:func:`sagin.link.serve_users`). Collisions and capacity overflow go to the environment's
+(:func:`sagin.phy.link.serve_users`). Collisions and capacity overflow go to the environment's
 resolver like every other method's requests.
 
 The rule depends only on what a UAV observes (its look-ahead gains and the loads), so the
@@ -29,15 +29,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from sagin.config import PROFILES, Config, ConfigError, load_config, to_dict
+from sagin import cli
+from sagin.config import Config, ConfigError, to_dict
 from sagin.env.swarm import EnvOptions, SwarmEnv
 
 __all__ = ["GREEDY_OPTIONS", "GreedyPolicy", "greedy_scores", "main"]
@@ -98,32 +97,30 @@ class GreedyPolicy:
 def main(argv: list[str] | None = None) -> int:
     """Fly evaluation missions with Greedy-CKM and write the evaluation outputs."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from sagin.evaluate import TEST_SEED, run_missions, write_results
+    from sagin.env.missions import TEST_SEED, run_missions, write_results
 
     ap = argparse.ArgumentParser(
-        prog="python -m sagin.baselines.greedy", description=__doc__.splitlines()[0]
+        prog="python -m sagin.baselines.greedy",
+        description=__doc__.splitlines()[0],
+        formatter_class=cli.HelpFormatter,
     )
-    ap.add_argument("--profile", default="paper", choices=list(PROFILES))
-    ap.add_argument("--config", default=None, help="YAML file overriding the profile")
-    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    cli.add_config_arguments(ap)
     ap.add_argument("--episodes", type=int, default=5, help="missions (one per seed)")
     ap.add_argument("--eval-seed", type=int, default=TEST_SEED, help="first mission seed")
     ap.add_argument("--out", default=None, help="run folder (default logs/greedy-ckm__...)")
     args = ap.parse_args(argv)
     try:
-        cfg: Config = load_config(args.profile, args.config, args.overrides)
+        cfg: Config = cli.config_from_args(args)
         if args.episodes < 1:
             raise ConfigError(f"--episodes: must be >= 1, got {args.episodes}")
         env = SwarmEnv(cfg, GREEDY_OPTIONS)
         policy = GreedyPolicy(env)
     except ConfigError as exc:
-        print(f"invalid configuration: {exc}", file=sys.stderr)
-        return 2
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    out = Path(args.out or f"logs/greedy-ckm__{args.profile}__{stamp}")
-    out.mkdir(parents=True, exist_ok=True)
+        return cli.refuse(exc)
+    profile = cli.profile_of(args)
+    out = cli.run_folder(args.out, "logs", "greedy-ckm", profile)
     (out / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
-    meta = {"algo": "greedy-ckm", "profile": args.profile, "overrides": args.overrides}
+    meta = {"algo": "greedy-ckm", "profile": profile, "overrides": cli.overrides_of(args)}
     (out / "run.json").write_text(json.dumps(meta, indent=2))
     seeds = list(range(args.eval_seed, args.eval_seed + args.episodes))
     t0 = time.perf_counter()

@@ -60,11 +60,11 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from sagin.ckm import ChannelKnowledgeMap
+from sagin.ckm.map import ChannelKnowledgeMap
 from sagin.config import Config
 from sagin.env.actions import InvalidActionError
 from sagin.env.swarm import EnvOptions, SwarmEnv
-from sagin.scenario import Scenario
+from sagin.phy.scenario import Scenario
 
 __all__ = ["PER_UAV_INFO_KEYS", "SwarmParallelEnv", "parallel_env", "split_info"]
 

@@ -41,19 +41,19 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from sagin import channel
-from sagin.ckm import ChannelKnowledgeMap, load_or_build
+from sagin.ckm.csi import CKMCSI, CSISource, PerfectCSI
+from sagin.ckm.map import ChannelKnowledgeMap, load_or_build
 from sagin.config import Config, ConfigError
-from sagin.csi import CKMCSI, CSISource, PerfectCSI
-from sagin.energy import propulsion_power_w
 from sagin.env import actions as act
-from sagin.link import (
+from sagin.phy import channel
+from sagin.phy.energy import propulsion_power_w
+from sagin.phy.link import (
     dominant_left_singular_vectors,
     effective_channels,
-    satellite_elevations_deg,
     slot_secrecy_rates,
+    visible_links,
 )
-from sagin.scenario import GBS, LEO0, Scenario, build_scenario, random_start_goal_layout
+from sagin.phy.scenario import GBS, Scenario, build_scenario, random_start_goal_layout
 
 __all__ = ["EnvOptions", "SlotPlan", "SwarmEnv", "power_share_externality"]
 
@@ -66,7 +66,7 @@ def power_share_externality(
 ) -> NDArray[np.float64]:
     """(U,) rate the UAVs served with each UAV would gain without it [bit/s/Hz].
 
-    A BS splits its power equally over its ``n`` served UAVs (:func:`sagin.link.serve_users`);
+    A BS splits its power equally over its ``n`` served UAVs (:func:`sagin.phy.link.serve_users`);
     with one UAV fewer each of the others gets ``P_b / (n - 1)``. In the single-user model of
     that split (interference suppressed by the RZF precoder) UAV ``v`` gains
     ``d_v = log2(1 + s_v / (n - 1)) - log2(1 + s_v / n)``, ``s_v`` its single-user SNR; the
@@ -175,7 +175,7 @@ class SwarmEnv:
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
     render_mode: str | None = None
-    """No interactive rendering; PNG plots are in :mod:`sagin.env.render`."""
+    """No interactive rendering; PNG plots are in :mod:`sagin.plots.render`."""
 
     def __init__(
         self,
@@ -224,7 +224,8 @@ class SwarmEnv:
         shifted = sc.ma_nominal_m[None] + sc.ma_shifts_m[:, None, :]
         self._shift_ok = np.all(np.abs(shifted) <= half, axis=(1, 2))  # eq. mask_ma
         self._grid_ok = np.all(np.abs(sc.ma_grid_m) <= half, axis=1)
-        self._zero_shift = int(np.argmin(np.linalg.norm(sc.ma_shifts_m, axis=1)))
+        self.nominal_shift = int(np.argmin(np.linalg.norm(sc.ma_shifts_m, axis=1)))
+        """Index of the rigid-body shift closest to zero: the array at its nominal place."""
         self._set_layout(sc.starts_m, sc.goals_m)
         self._reserve_m = act.slack_reserve_m(s_cfg.uav.min_separation_m)
         self._nominal_grid = np.argmin(
@@ -302,7 +303,7 @@ class SwarmEnv:
         self.links = np.full(u, -1, np.int64)
         self.load = np.zeros(sc.num_bs, np.int64)
         if self.options.ma_mode == "shift":
-            self.ma_index = np.full((u, 1), self._zero_shift, np.int64)
+            self.ma_index = np.full((u, 1), self.nominal_shift, np.int64)
         else:
             self.ma_index = np.broadcast_to(
                 self._nominal_grid, (u, self.layout.num_antennas)
@@ -417,6 +418,21 @@ class SwarmEnv:
         return self._obs(), rewards, False, truncated, info
 
     # ------------------------------------------------------------------ for optimizers
+    # The planning API: what an optimizer or a heuristic may read besides the observation
+    # (masks, positions, links, loads and the attributes above are public too):
+    # :meth:`preview`, :meth:`visible_links`, :attr:`candidate_gains`, :attr:`nominal_shift`,
+    # :meth:`lookahead_positions`, :meth:`lookahead_gains`, :meth:`proposed_positions`.
+
+    @property
+    def candidate_gains(self) -> NDArray[np.float64]:
+        """(U, B, N_sh) static beamforming gain (linear) of every (link, rigid-body shift) at
+        the current positions, as the UAVs know it (the map under the CKM, the true channel
+        under perfect CSI): what the observation's features are made of. Read-only."""
+        if not self._started:
+            raise RuntimeError("call reset() before candidate_gains")
+        view = self._feats.view()
+        view.flags.writeable = False
+        return view
 
     def preview(self, actions: NDArray[np.int64]) -> SlotPlan:
         """What :meth:`step` would execute for ``actions``, without committing anything.
@@ -446,7 +462,7 @@ class SwarmEnv:
     def lookahead_gains(self, acquire: bool = True) -> NDArray[np.float64]:
         """(U, K_dir, B, N_sh) candidate gains of every (link, rigid-body shift) at the position
         each heading leads to, from the environment's CSI source (linear, as
-        :meth:`sagin.csi.CSISource.candidate_gains`).
+        :meth:`sagin.ckm.csi.CSISource.candidate_gains`).
 
         What a one-step look-ahead needs: the reward of a slot is scored at the next position.
         Under the CKM this reads the map only; under perfect CSI it counts ``K_dir``
@@ -594,7 +610,7 @@ class SwarmEnv:
                 nxt, n_next, self._probe_configs, agents=None if acquire else []
             )  # (U, B, S)
         chosen_gain = self._config_gains(nxt, n_next, ma_index, ma_pos, feats_next)
-        visible = self._visible(nxt, n_next)
+        visible = self.visible_links(nxt, n_next)
         requested = np.full(self.num_agents, GBS, np.int64) if opt.link == "gbs" else a[:, 1]
         links, link_changed = act.resolve_capacity(
             requested,
@@ -637,12 +653,11 @@ class SwarmEnv:
         norm = np.linalg.norm(line, axis=1, keepdims=True)
         self._line_dir = np.where(norm > 0, line / np.maximum(norm, 1e-300), [1.0, 0.0])
 
-    def _visible(self, positions: NDArray[np.float64], slot: int) -> NDArray[np.bool_]:
+    def visible_links(self, positions: NDArray[np.float64], slot: int) -> NDArray[np.bool_]:
+        """(U, B) bool: which BSs UAVs at ``positions`` (U, 2) [m] can be served by at ``slot``
+        (:func:`sagin.phy.link.visible_links` at this scenario's minimum elevation)."""
         sc = self.scenario
-        vis = np.ones((self.num_agents, sc.num_bs), bool)
-        elev = satellite_elevations_deg(sc, slot, positions)  # (S, U)
-        vis[:, LEO0:] = (elev >= sc.config.leo.min_elevation_deg).T
-        return vis
+        return visible_links(sc, positions, slot, sc.config.leo.min_elevation_deg)
 
     def _observe(self, feats: NDArray[np.float64] | None = None) -> None:
         """Masks and features of the current slot (CKM/CSI features at the current position)."""
@@ -665,7 +680,7 @@ class SwarmEnv:
             h_mask = np.zeros_like(h_mask)
             h_mask[:, 0] = True  # the heading is ignored: one valid placeholder
         self._link_mask = act.link_masks(
-            self.links, self.load, sc.capacity, self._visible(self.positions, self.slot)
+            self.links, self.load, sc.capacity, self.visible_links(self.positions, self.slot)
         )
         l_mask = self._link_mask.copy()
         if self.options.link == "gbs":
@@ -676,7 +691,7 @@ class SwarmEnv:
             m_mask = np.broadcast_to(self._shift_ok, (u, self.layout.num_shifts))
             if self.options.ma == "fixed":
                 m_mask = np.zeros_like(m_mask)
-                m_mask[:, self._zero_shift] = True
+                m_mask[:, self.nominal_shift] = True
             parts = [h_mask, l_mask, m_mask]
         else:
             g = np.broadcast_to(self._grid_ok, (u, self.layout.num_grid_points))

@@ -48,11 +48,11 @@ from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
-from sagin.ckm import ChannelKnowledgeMap
+from sagin.ckm.map import ChannelKnowledgeMap
 from sagin.config import Config
 from sagin.env.parallel import split_info
 from sagin.env.swarm import EnvOptions, SwarmEnv
-from sagin.scenario import Scenario
+from sagin.phy.scenario import Scenario
 
 __all__ = ["PER_AGENT_METHODS", "SwarmVecEnv"]
 

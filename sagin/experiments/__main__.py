@@ -24,15 +24,17 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from sagin.experiments.registry import EXPERIMENTS, PROFILES, get_experiment  # noqa: E402
+from sagin import cli  # noqa: E402
+from sagin.experiments.registry import EXPERIMENTS, get_experiment  # noqa: E402
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(
-        prog="python -m sagin.experiments", description=__doc__.splitlines()[0]
+        prog="python -m sagin.experiments",
+        description=__doc__.splitlines()[0],
+        formatter_class=cli.HelpFormatter,
     )
     ap.add_argument("name", choices=[*EXPERIMENTS, "list"], help="experiment (or 'list')")
-    ap.add_argument("--profile", default="quick", choices=list(PROFILES))
     ap.add_argument(
         "--seeds", type=int, default=None, help="seeds 0..N-1 (default: train.num_seeds)"
     )
@@ -47,13 +49,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--root", default=None, help="experiment folder (default: logs/experiments/"
                     "<name>/<profile>)")  # fmt: skip
     ap.add_argument("--only", default="", help="comma-separated arm labels to run")
-    ap.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override for every run (changes the runs: use another --root)",
+    cli.add_config_arguments(
+        ap,
+        default_profile="quick",
+        profile_help="experiment profile",
+        config=False,
+        set_help="override for every run (changes the runs: use another --root)",
     )
     ap.add_argument("--dry-run", action="store_true", help="list the runs and their status")
     ap.add_argument("--aggregate-only", action="store_true", help="only rebuild the results")
@@ -73,7 +74,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         "them there (results as data; runs nothing)",
     )
     ap.add_argument("--no-progress", action="store_true")
-    return ap.parse_args(argv)
+    args = ap.parse_args(argv)
+    args.profile, args.overrides = cli.profile_of(args, "quick"), cli.overrides_of(args)
+    return args
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,122 +24,23 @@ Outputs in ``<experiment>/results/``:
 
 from __future__ import annotations
 
-import csv
-import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
-from scipy import stats
 
-from sagin.evaluate import mean_ci95
-from sagin.experiments.registry import Experiment, RunSpec
-from sagin.experiments.runner import is_finished, read_done, read_evaluation, read_training
+from sagin.experiments import tables
+from sagin.experiments.records import RunRecord, load_runs, write_csv
+from sagin.experiments.registry import BASELINE_KINDS, Experiment, RunSpec
+from sagin.plots import experiments as plots
+from sagin.stats import Band, band, mean_ci95, moving_average
 
-__all__ = [
-    "Band",
-    "RunRecord",
-    "aggregate",
-    "band",
-    "load_runs",
-    "moving_average",
-    "write_csv",
-]
-
-
-class RunRecord(NamedTuple):
-    """A finished run as read back from its folder."""
-
-    spec: RunSpec
-    run_dir: Path
-    done: dict[str, Any]
-    see_bpj: NDArray[np.float64] | None
-    """(K,) SEE of each evaluation mission [bit/J] (None for probes)."""
-    training: dict[str, NDArray[np.float64]] | None
-    """``training.csv`` columns (learned runs)."""
-    counters: dict[str, Any] | None
-
-
-class Band(NamedTuple):
-    """Mean and 95 % CI half-width across seeds at each x."""
-
-    x: NDArray[np.float64]
-    mean: NDArray[np.float64]
-    half: NDArray[np.float64]
-    n: NDArray[np.int64]
-    """Seeds with a value at each x."""
-
-
-def band(x: NDArray[np.float64], rows: Sequence[tuple[NDArray[Any], NDArray[Any]]]) -> Band:
-    """Mean and Student-t 95 % CI over seeds of curves ``(x_s, y_s)`` aligned on ``x``.
-
-    :param x: (X,) the union of the curves' x values (sorted).
-    :param rows: one ``(x_s, y_s)`` per seed; NaN values are missing.
-    """
-    mat = np.full((len(rows), len(x)), np.nan)
-    index = {float(v): i for i, v in enumerate(x)}
-    for s, (xs, ys) in enumerate(rows):
-        for xv, yv in zip(xs, ys, strict=True):
-            mat[s, index[float(xv)]] = yv
-    ok = np.isfinite(mat)
-    n = ok.sum(axis=0)
-    safe = np.where(ok, mat, 0.0)
-    mean = np.where(n > 0, safe.sum(axis=0) / np.maximum(n, 1), np.nan)
-    dev = np.where(ok, mat - mean, 0.0)
-    var = (dev**2).sum(axis=0) / np.maximum(n - 1, 1)
-    tq = stats.t.ppf(0.975, np.maximum(n - 1, 1))
-    half = np.where(n >= 2, tq * np.sqrt(var / np.maximum(n, 1)), 0.0)
-    return Band(np.asarray(x, np.float64), mean, half, n.astype(np.int64))
-
-
-def moving_average(y: NDArray[np.float64], window: int) -> NDArray[np.float64]:
-    """Trailing mean over the last ``window`` finite values (shorter at the start)."""
-    y = np.asarray(y, np.float64)
-    ok = np.isfinite(y)
-    c = np.concatenate([[0.0], np.cumsum(np.where(ok, y, 0.0))])
-    k = np.concatenate([[0], np.cumsum(ok)])
-    idx = np.arange(1, len(y) + 1)
-    lo = np.maximum(idx - window, 0)
-    cnt = k[idx] - k[lo]
-    return np.where(cnt > 0, (c[idx] - c[lo]) / np.maximum(cnt, 1), np.nan)
-
-
-def load_runs(root: Path, specs: Sequence[RunSpec]) -> list[RunRecord]:
-    """The finished runs among ``specs`` (unfinished ones are left out)."""
-    records = []
-    for spec in specs:
-        run_dir = root / spec.run_name
-        if not is_finished(run_dir):
-            continue
-        done = read_done(run_dir)
-        ev = run_dir / "evaluation" / "evaluation.csv"
-        tr = run_dir / "training.csv"
-        co = run_dir / "counters.json"
-        records.append(
-            RunRecord(
-                spec,
-                run_dir,
-                done,
-                read_evaluation(ev) if ev.is_file() else None,
-                read_training(tr) if tr.is_file() else None,
-                json.loads(co.read_text()) if co.is_file() else None,
-            )
-        )
-    return records
+__all__ = ["aggregate", "curves", "summarize"]
 
 
 # ---------------------------------------------------------------------------- writing
-
-
-def write_csv(path: Path, header: list[str], rows: list[list[Any]]) -> Path:
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        w.writerows(rows)
-    return path
 
 
 def _fmt(x: float, digits: int = 1) -> str:
@@ -244,6 +145,10 @@ def curves(records: Sequence[RunRecord], smooth: bool = True) -> dict[tuple[str,
     return out
 
 
+def _title(experiment: Experiment) -> str:
+    return f"{experiment.paper_ref}: {experiment.title}"
+
+
 def aggregate(
     experiment: Experiment, root: Path, specs: Sequence[RunSpec], profile: str
 ) -> list[Path]:
@@ -282,8 +187,6 @@ def aggregate(
         )
     ]
     if experiment.output in ("complexity", "overhead"):
-        from sagin.experiments import tables
-
         written += tables.write_table(experiment, records, specs, profile, out)
         return written
     rows = summarize(experiment, specs, records)
@@ -315,12 +218,16 @@ def aggregate(
             ],
         )
     )
-    from sagin.experiments import plots
-
     if experiment.output == "training":
-        written.append(plots.training_figure(bands, out / "training.png", experiment))
+        written.append(plots.training_figure(bands, out / "training.png", _title(experiment)))
     written.append(
-        plots.curves_figure(bands, rows, out / f"{experiment.name}_curves.png", experiment)
+        plots.curves_figure(
+            bands, rows, out / f"{experiment.name}_curves.png", _title(experiment), BASELINE_KINDS
+        )
     )
-    written.append(plots.final_figure(rows, out / f"{experiment.name}_final.png", experiment))
+    written.append(
+        plots.final_figure(
+            rows, out / f"{experiment.name}_final.png", experiment.paper_ref, BASELINE_KINDS
+        )
+    )
     return written

@@ -120,9 +120,9 @@ def prepare_ckms(specs: Sequence[RunSpec]) -> int:
 
     :returns: the number of distinct maps.
     """
-    from sagin.ckm import cache_path, load_or_build
+    from sagin.ckm.map import cache_path, load_or_build
     from sagin.config import load_config
-    from sagin.scenario import build_scenario
+    from sagin.phy.scenario import build_scenario
     from sagin.variants import VARIANTS
 
     seen: set[Path] = set()

@@ -9,7 +9,7 @@
   observations (without the hooks) over max(N, 20) calls.
 * CSI acquisitions per mission come from the CSI source's counters after one mission of the
   variant's *training* environment (the one ``train.py`` builds): one acquisition is one agent
-  obtaining instantaneous CSI (``sagin.csi``); CKM sources count none.
+  obtaining instantaneous CSI (``sagin.ckm.csi``); CKM sources count none.
 """
 
 from __future__ import annotations

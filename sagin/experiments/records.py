@@ -1,4 +1,5 @@
-"""Results as data: the small artifacts of finished runs, copied where git can keep them.
+"""Run records: finished run folders read back (:class:`RunRecord`), and results as data, the
+small artifacts of finished runs copied where git can keep them.
 
     python -m sagin.experiments compare --profile quick --export results
 
@@ -14,15 +15,21 @@ replaced only by a finished run of the same spec and the same resolved configura
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import shutil
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
 
 from sagin.experiments.registry import RunSpec
+from sagin.experiments.runner import is_finished, read_done, read_evaluation, read_training
 
-__all__ = ["KEPT", "MAX_MODEL_BYTES", "export_runs"]
+__all__ = ["KEPT", "MAX_MODEL_BYTES", "RunRecord", "export_runs", "load_runs", "write_csv"]
 
 KEPT = (
     "done.json",
@@ -91,3 +98,49 @@ def export_runs(root: Path, dest: Path, specs: Sequence[RunSpec]) -> list[Path]:
                 _copy_atomic(run / name, target / name)
         out.append(target)
     return out
+
+
+class RunRecord(NamedTuple):
+    """A finished run as read back from its folder."""
+
+    spec: RunSpec
+    run_dir: Path
+    done: dict[str, Any]
+    see_bpj: NDArray[np.float64] | None
+    """(K,) SEE of each evaluation mission [bit/J] (None for probes)."""
+    training: dict[str, NDArray[np.float64]] | None
+    """``training.csv`` columns (learned runs)."""
+    counters: dict[str, Any] | None
+
+
+def load_runs(root: Path, specs: Sequence[RunSpec]) -> list[RunRecord]:
+    """The finished runs among ``specs`` (unfinished ones are left out)."""
+    records = []
+    for spec in specs:
+        run_dir = root / spec.run_name
+        if not is_finished(run_dir):
+            continue
+        done = read_done(run_dir)
+        ev = run_dir / "evaluation" / "evaluation.csv"
+        tr = run_dir / "training.csv"
+        co = run_dir / "counters.json"
+        records.append(
+            RunRecord(
+                spec,
+                run_dir,
+                done,
+                read_evaluation(ev) if ev.is_file() else None,
+                read_training(tr) if tr.is_file() else None,
+                json.loads(co.read_text()) if co.is_file() else None,
+            )
+        )
+    return records
+
+
+def write_csv(path: Path, header: list[str], rows: list[list[Any]]) -> Path:
+    """A CSV file of ``header`` and ``rows``."""
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        w.writerows(rows)
+    return path

@@ -31,7 +31,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal, NamedTuple
 
-from sagin.evaluate import TEST_SEED
+from sagin.env.missions import TEST_SEED
 
 __all__ = [
     "AO_VARIANTS",
@@ -59,7 +59,7 @@ BASELINE_KINDS = ("ao", "greedy", "bound")
 AO_VARIANTS = ("ao-joint-csi", "ao-fpa-csi", "ao-gn-csi", "ao-straight-csi")
 
 EVAL_SEED = TEST_SEED
-"""First mission seed of the final evaluations (:data:`sagin.evaluate.TEST_SEED`)."""
+"""First mission seed of the final evaluations (:data:`sagin.env.missions.TEST_SEED`)."""
 COUNTER_SEED = 30_000
 """First mission seed of the counter and timing missions (``complexity``, ``overhead``): apart
 from training, model selection and the final evaluations."""

@@ -295,11 +295,11 @@ def _execute(spec: RunSpec, run_dir: Path, staging: Path) -> dict[str, float]:
         write_json_atomic(run_dir / "counters.json", measure_learned(run_dir))
         phases["measure_s"] = time.perf_counter() - t
     elif spec.kind == "ao":
-        from sagin.baselines import ao
+        from sagin.baselines.ao.__main__ import main as ao_main
 
         out = staging / "run"
         _call(
-            ao.main,
+            ao_main,
             [
                 spec.variant,
                 "--profile", spec.profile,
@@ -376,7 +376,7 @@ def _summary(run_dir: Path) -> dict[str, Any]:
     path = run_dir / "evaluation" / "evaluation.csv"
     if not path.is_file():
         return {}
-    from sagin.evaluate import mean_ci95
+    from sagin.stats import mean_ci95
 
     see = read_evaluation(path)
     mean, ci = mean_ci95(see)

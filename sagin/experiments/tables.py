@@ -10,11 +10,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:
-    from sagin.experiments.aggregate import RunRecord
-    from sagin.experiments.registry import Experiment, RunSpec
+from sagin.experiments.records import RunRecord, write_csv
+from sagin.experiments.registry import Experiment, RunSpec
 
 __all__ = ["COMPLEXITY_FORMULAS", "OVERHEAD_FORMULAS", "write_table"]
 
@@ -127,8 +126,6 @@ def write_table(
     out: Path,
 ) -> list[Path]:
     """Write ``<name>.csv`` and ``<name>.md`` for the complexity or overhead experiment."""
-    from sagin.experiments.aggregate import write_csv
-
     notes = experiment.paper_notes
     if experiment.output == "complexity":
         rows = complexity_rows(records, specs)
@@ -159,7 +156,7 @@ def write_table(
             f"# {experiment.paper_ref}: {experiment.title}, profile {profile}",
             "",
             "One acquisition is one agent obtaining instantaneous CSI via one interaction, "
-            "counted by the CSI source (sagin.csi). Learned methods: the training env's "
+            "counted by the CSI source (sagin.ckm.csi). Learned methods: the training env's "
             "per-mission count x training missions (a CSI-trained policy acquires the same "
             "count again in each deployed mission); AO: one deployed mission.",
             "",

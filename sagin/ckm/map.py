@@ -7,7 +7,7 @@ fitted from the data and checked) onto a dense grid; the grid is the stored map.
 
 Online: a query interpolates the stored grid (cubic spline) at the UAV's location; no Kriging runs.
 The paper keys the map by (location, MA configuration); here the MA configuration enters
-analytically: the map returns the paths, and :func:`sagin.channel.a2g_channels_from_paths`
+analytically: the map returns the paths, and :func:`sagin.phy.channel.a2g_channels_from_paths`
 builds the channel for any MA positions (``docs/MODEL.md`` explains why: the per-shift channel
 gain varies on the scale of a wavelength, the path parameters on the scale of metres).
 
@@ -49,9 +49,9 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import interpolate
 from tqdm import tqdm
 
-from sagin.channel import A2GPaths, a2g_paths
-from sagin.config import PROFILES, CKMConfig, to_dict
-from sagin.scenario import ABS, GBS, Scenario
+from sagin.config import CKMConfig, to_dict
+from sagin.phy.channel import A2GPaths, a2g_paths
+from sagin.phy.scenario import ABS, GBS, Scenario
 
 __all__ = [
     "FORMAT_VERSION",
@@ -636,68 +636,3 @@ def load_or_build(
         # Another process built the same map meanwhile: use its file (the same map).
         return load_or_build(scenario, cfg, progress=progress)
     return ckm
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m sagin.ckm {build,report}``: build/cache a map, or the accuracy report."""
-    import argparse
-    import sys
-
-    from sagin.config import ConfigError, load_config
-    from sagin.scenario import build_scenario
-
-    ap = argparse.ArgumentParser(prog="python -m sagin.ckm", description=__doc__.splitlines()[0])
-    sub = ap.add_subparsers(dest="command", required=True)
-    for name in ("build", "report"):
-        p = sub.add_parser(name)
-        p.add_argument("--profile", default="paper", choices=list(PROFILES))
-        p.add_argument("--config", default=None, help="YAML file overriding the profile")
-        p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-        if name == "build":
-            p.add_argument(
-                "--force",
-                action="store_true",
-                help="rebuild and replace the cached map (e.g. a corrupt or foreign file)",
-            )
-        if name == "report":
-            p.add_argument(
-                "--spacings",
-                type=float,
-                nargs="+",
-                default=[50.0, 25.0, 12.5],
-                help="measurement grid spacings [m] to compare",
-            )
-            p.add_argument("--out", default="logs/ckm-report", help="output folder")
-    args = ap.parse_args(argv)
-    try:
-        cfg = load_config(args.profile, args.config, args.overrides)
-    except ConfigError as exc:
-        print(f"invalid configuration: {exc}", file=sys.stderr)
-        return 2
-    scenario = build_scenario(cfg.scenario)
-    if args.command == "build":
-        path = cache_path(scenario, cfg.ckm)
-        try:
-            ckm = load_or_build(scenario, cfg.ckm, force=args.force)
-        except CKMError as exc:
-            hint = "" if args.force else " (--force rebuilds and replaces the cached map)"
-            print(f"error: {exc}{hint}", file=sys.stderr)
-            return 2
-        took = "cached" if math.isnan(ckm.build_seconds) else f"built in {ckm.build_seconds:.1f} s"
-        print(f"{path} ({took})")
-        return 0
-    from sagin.ckm_report import format_rows, run_report
-
-    out = Path(args.out)
-    try:
-        rows = run_report(scenario, cfg.ckm, args.spacings, out)
-    except CKMError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(format_rows(rows))
-    print(f"default spacing {cfg.ckm.spacing_m:g} m; tables and PNGs in {out}/")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

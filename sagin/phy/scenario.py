@@ -20,10 +20,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from sagin import arrays
 from sagin.config import RANDOM_LAYOUT_GAP, ScenarioConfig, to_dict
-from sagin.ephemeris import ecef_to_enu_m, scenario_ephemeris_enu_m
-from sagin.units import dbm_to_w, linear_to_db, wavelength_m
+from sagin.phy import arrays
+from sagin.phy.ephemeris import ecef_to_enu_m, scenario_ephemeris_enu_m
+from sagin.phy.units import dbm_to_w, linear_to_db, wavelength_m
 
 __all__ = ["ABS", "GBS", "LEO0", "Scenario", "build_scenario", "scenario_hash"]
 

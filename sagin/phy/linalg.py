@@ -14,7 +14,7 @@ problem is small:
 
 Every eigenvector is checked by its residual ``||G v - lambda v|| <= 1e-10 lambda_1``;
 entries that fail (near-degenerate top eigenvalues, where no method is well conditioned) are
-recomputed by ``numpy.linalg.eigh``. The path form of the channels (:class:`sagin.channel.
+recomputed by ``numpy.linalg.eigh``. The path form of the channels (:class:`sagin.phy.channel.
 LowRankChannels`) brings the A2G problems down to ``d = L = 3`` paths and the A2S ones to
 ``d = 1``.
 """

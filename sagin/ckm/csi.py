@@ -3,7 +3,7 @@
 One interface, two sources:
 
 ``PerfectCSI``
-    The true channel (the physical world of :mod:`sagin.channel`). Every acquisition is
+    The true channel (the physical world of :mod:`sagin.phy.channel`). Every acquisition is
     counted per agent: one acquisition is one agent obtaining instantaneous CSI for one
     interaction (Sec. V-E, Table csi_overhead2). :meth:`CSISource.candidate_gains` counts one
     per agent it is asked about; a baseline that probes more (AO's candidate headings and
@@ -26,10 +26,10 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sagin import channel, link
-from sagin.channel import A2GPaths, FastFading, LowRankChannels
-from sagin.ckm import ChannelKnowledgeMap
-from sagin.scenario import ABS, GBS, LEO0, Scenario
+from sagin.ckm.map import ChannelKnowledgeMap
+from sagin.phy import channel, link
+from sagin.phy.channel import A2GPaths, FastFading, LowRankChannels
+from sagin.phy.scenario import ABS, GBS, LEO0, Scenario
 
 __all__ = ["CKMCSI", "CSISource", "PerfectCSI"]
 
@@ -103,7 +103,7 @@ class CSISource(ABC):
     def a2g_factors(
         self, bs: int, uav_positions_m: ArrayLike, ma_positions_m: ArrayLike, fading: ArrayLike
     ) -> LowRankChannels:
-        """A2G channels in path form; see :func:`sagin.channel.a2g_factors`."""
+        """A2G channels in path form; see :func:`sagin.phy.channel.a2g_factors`."""
         sc = self.scenario
         return channel.a2g_factors_from_paths(
             self.paths(bs, uav_positions_m),
@@ -116,7 +116,7 @@ class CSISource(ABC):
     def a2g_channels(
         self, bs: int, uav_positions_m: ArrayLike, ma_positions_m: ArrayLike, fading: ArrayLike
     ) -> NDArray[np.complex128]:
-        """(R, n, M, K) A2G channels; see :func:`sagin.channel.a2g_channels`."""
+        """(R, n, M, K) A2G channels; see :func:`sagin.phy.channel.a2g_channels`."""
         return self.a2g_factors(bs, uav_positions_m, ma_positions_m, fading).dense()
 
     def a2s_factors(self, bs: int, slot: int, uav_positions_m: ArrayLike) -> LowRankChannels:
@@ -156,7 +156,7 @@ class CSISource(ABC):
         """Channel gain of every candidate (link, MA configuration) of every UAV.
 
         A2G links: the static beamforming gain ``sigma_max^2`` of each candidate MA
-        configuration (:func:`sagin.channel.static_channel_gain`); LEO links: ``beta K_u K_s``
+        configuration (:func:`sagin.phy.channel.static_channel_gain`); LEO links: ``beta K_u K_s``
         of the LoS channel (the upper ULA does not move), zero below the horizon.
         Counts one acquisition per agent asked about (PerfectCSI).
 

@@ -1,16 +1,16 @@
 """Compiled (numba) kernels of the A2G link layer's hot path (Sec. II-C, Sec. V-E).
 
 :func:`static_gains`: the observations' candidate gains ``sigma_max^2`` of every MA
-configuration (:func:`sagin.channel.static_channel_gain`), with the MA steering vectors.
+configuration (:func:`sagin.phy.channel.static_channel_gain`), with the MA steering vectors.
 
-:func:`serve_paths` computes what :func:`sagin.link.serve_users` computes for one base
+:func:`serve_paths` computes what :func:`sagin.phy.link.serve_users` computes for one base
 station serving ``n`` UAVs over multipath channels in path form
-(:class:`~sagin.channel.LowRankChannels`), one fast-fading realization at a time, with
+(:class:`~sagin.phy.channel.LowRankChannels`), one fast-fading realization at a time, with
 every intermediate in a few registers-sized buffers:
 
 1. ``E = A_r diag(g) R_t^H`` (``A_t = Q_t R_t``, :meth:`LowRankChannels.compressed`), the top
    eigenvector ``y`` of its (q x q, q <= 3) Gram in closed form (the trigonometric cubic of
-   :func:`sagin.linalg.largest_eigenvalues` and a cross product, residual-checked), and the
+   :func:`sagin.phy.linalg.largest_eigenvalues` and a cross product, residual-checked), and the
    dominant left singular vector ``v0 = E y / ||E y||`` (the SVD step);
 2. the effective channel ``h_u = v0^H H_u`` (eq. received signal after combining);
 3. RZF/MMSE precoders ``W = Heff^H (Heff Heff^H + alpha I)^-1`` with unit-norm columns, by a
@@ -20,7 +20,7 @@ every intermediate in a few registers-sized buffers:
    ``gamma_u = t_u^H (I + sum_{k != u} t_k t_k^H)^-1 t_u``, or with ``v0`` (SVD combining);
 5. Eve's SINR for every message (eq. for gamma_e).
 
-The NumPy implementation in :mod:`sagin.link` does the same batched over realizations, ~60
+The NumPy implementation in :mod:`sagin.phy.link` does the same batched over realizations, ~60
 array operations per BS whose cost is their memory traffic: the kernel is 2-3x faster
 (``benchmarks/bench_link.py``). It is the reference's twin, not a replacement: the tests
 compare the two (and both with the expanded matrices) to rounding, and any entry where the
@@ -46,10 +46,10 @@ except ImportError:  # pragma: no cover - exercised only without numba
     numba = None
 
 ENABLED = numba is not None and os.environ.get("SAGIN_NUMBA", "1") != "0"
-"""Whether :func:`sagin.link.serve_users` uses the compiled kernel."""
+"""Whether :func:`sagin.phy.link.serve_users` uses the compiled kernel."""
 
 RESIDUAL_TOLERANCE = 1e-10
-"""As :data:`sagin.linalg.RESIDUAL_TOLERANCE`: relative eigenvector residual accepted."""
+"""As :data:`sagin.phy.linalg.RESIDUAL_TOLERANCE`: relative eigenvector residual accepted."""
 
 PIVOT_TOLERANCE = 8 * np.finfo(np.float64).eps
 """A Cholesky pivot must exceed this times the matrix size times its diagonal entry."""
@@ -98,7 +98,7 @@ def _largest_eigenvalue(g):  # type: ignore[no-untyped-def]
 def _top_eigenvector(g, out):  # type: ignore[no-untyped-def]
     """Unit top eigenvector of the (q, q) Hermitian ``g`` (q <= 3) into ``out``.
 
-    Closed form (as :func:`sagin.linalg.dominant_eigenvectors`); returns False where the
+    Closed form (as :func:`sagin.phy.linalg.dominant_eigenvectors`); returns False where the
     residual ``||g v - (v^H g v) v||`` exceeds :data:`RESIDUAL_TOLERANCE` of ``v^H g v``
     (near-degenerate top eigenvalues), leaving ``out`` undefined.
     """
@@ -379,7 +379,7 @@ def static_gains(
     """``sigma_max^2`` of ``E = A_r(candidate) X`` for every UAV and MA candidate, or None
     where the kernel does not apply (numba off, more than 3 effective paths).
 
-    The compiled twin of :func:`sagin.channel.static_channel_gain` after its QR step; NaN
+    The compiled twin of :func:`sagin.phy.channel.static_channel_gain` after its QR step; NaN
     marks an entry whose closed form is ill-conditioned (the caller recomputes it).
 
     :param rx_directions: (n, L, 3) arrival directions. :param ma_positions_m: (n, S, M, 2).

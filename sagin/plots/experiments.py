@@ -1,10 +1,16 @@
-"""PNG figures of an experiment: mean curves with 95 % CI bands over seeds (matplotlib, Agg)."""
+"""PNG figures of an experiment: mean curves with 95 % CI bands over seeds (matplotlib, Agg).
+
+The figures take plain data (bands, summary rows, titles), so plotting knows nothing of the
+experiment registry: ``level_kinds`` names the run kinds without training (AO, heuristics,
+bounds), drawn as horizontal levels and orange bars.
+"""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import matplotlib
 
@@ -12,11 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from sagin.experiments.registry import BASELINE_KINDS
-
-if TYPE_CHECKING:
-    from sagin.experiments.aggregate import Band
-    from sagin.experiments.registry import Experiment
+from sagin.stats import Band
 
 __all__ = ["curves_figure", "final_figure", "training_figure"]
 
@@ -30,12 +32,13 @@ def curves_figure(
     bands: dict[tuple[str, str], Band],
     rows: list[dict[str, Any]],
     path: Path,
-    experiment: Experiment,
+    title: str,
+    level_kinds: Collection[str],
 ) -> Path:
     """SEE vs training episode: (a) evaluation on the true channel, (b) training missions.
 
-    Learned arms are curves with bands; arms without training (AO) are horizontal levels at
-    their final SEE with its band, over the whole episode range.
+    Learned arms are curves with bands; arms of ``level_kinds`` (no training: AO) are
+    horizontal levels at their final SEE with its band, over the whole episode range.
     """
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=False)
     colors = plt.get_cmap("tab10")
@@ -46,7 +49,7 @@ def curves_figure(
             b = bands.get((label, metric))
             if b is not None:
                 _draw(ax, b, label, color)
-            elif row["kind"] in BASELINE_KINDS and math.isfinite(row["see_mean_bpj"]):
+            elif row["kind"] in level_kinds and math.isfinite(row["see_mean_bpj"]):
                 m, h = row["see_mean_bpj"], row["see_ci95_bpj"]
                 ax.plot([0, x_max], [m, m], ls="--", color=color, lw=1.2, label=label)
                 ax.fill_between([0, x_max], m - h, m + h, color=color, alpha=0.12, lw=0)
@@ -67,19 +70,21 @@ def curves_figure(
         ax.grid(alpha=0.3)
     if axes[0].get_legend_handles_labels()[0]:
         axes[0].legend(fontsize=7, loc="lower right")
-    fig.suptitle(f"{experiment.paper_ref}: {experiment.title} (mean, 95 % CI over seeds)")
+    fig.suptitle(f"{title} (mean, 95 % CI over seeds)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
 
 
-def final_figure(rows: list[dict[str, Any]], path: Path, experiment: Experiment) -> Path:
+def final_figure(
+    rows: list[dict[str, Any]], path: Path, paper_ref: str, level_kinds: Collection[str]
+) -> Path:
     """Final SEE of every arm with its 95 % CI over seeds."""
     rows = [r for r in rows if math.isfinite(r["see_mean_bpj"])]
     fig, ax = plt.subplots(figsize=(max(5.0, 0.9 * len(rows) + 2), 4.2))
     x = np.arange(len(rows))
-    colors = ["tab:orange" if r["kind"] in BASELINE_KINDS else "tab:blue" for r in rows]
+    colors = ["tab:orange" if r["kind"] in level_kinds else "tab:blue" for r in rows]
     ax.bar(
         x,
         [r["see_mean_bpj"] for r in rows],
@@ -90,7 +95,7 @@ def final_figure(rows: list[dict[str, Any]], path: Path, experiment: Experiment)
     ax.set_xticks(x, [f"{r['label']}\n({r['seeds']} seeds)" for r in rows], rotation=30,
                   ha="right", fontsize=8)  # fmt: skip
     ax.set_ylabel("final SEE [bit/J]")
-    ax.set_title(f"{experiment.paper_ref}: final SEE (mean, 95 % CI over seeds)")
+    ax.set_title(f"{paper_ref}: final SEE (mean, 95 % CI over seeds)")
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -98,7 +103,7 @@ def final_figure(rows: list[dict[str, Any]], path: Path, experiment: Experiment)
     return path
 
 
-def training_figure(bands: dict[tuple[str, str], Band], path: Path, experiment: Experiment) -> Path:
+def training_figure(bands: dict[tuple[str, str], Band], path: Path, title: str) -> Path:
     """Fig. fig3: episode return, SEE and critic loss of each arm vs training episode."""
     panels = (
         ("episode_return", "episode return (mean over UAVs)"),
@@ -123,7 +128,7 @@ def training_figure(bands: dict[tuple[str, str], Band], path: Path, experiment: 
         ax.grid(alpha=0.3)
     if axes[1].get_legend_handles_labels()[0]:
         axes[1].legend(fontsize=7)
-    fig.suptitle(f"{experiment.paper_ref}: {experiment.title} (mean, 95 % CI over seeds)")
+    fig.suptitle(f"{title} (mean, 95 % CI over seeds)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -25,10 +25,10 @@ from typing import NamedTuple, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sagin import channel, kernels, linalg
-from sagin.channel import FastFading, LowRankChannels
 from sagin.config import LinkConfig
-from sagin.scenario import ABS, GBS, LEO0, Scenario
+from sagin.phy import channel, kernels, linalg
+from sagin.phy.channel import FastFading, LowRankChannels
+from sagin.phy.scenario import ABS, GBS, LEO0, Scenario
 
 __all__ = [
     "BSLinkResult",
@@ -51,7 +51,7 @@ __all__ = [
 
 
 class ChannelSource(Protocol):
-    """Anything that supplies channels to the link layer (see :mod:`sagin.csi`)."""
+    """Anything that supplies channels to the link layer (see :mod:`sagin.ckm.csi`)."""
 
     def a2g_factors(
         self, bs: int, uav_positions_m: ArrayLike, ma_positions_m: ArrayLike, fading: ArrayLike
@@ -66,12 +66,12 @@ def dominant_left_singular_vectors(h: ArrayLike | LowRankChannels) -> NDArray[np
     """Unit dominant left singular vector ``v0`` of each channel matrix.
 
     The dominant eigenvector of the smaller Gram matrix (``H H^H`` or ``H^H H``), computed by
-    :func:`sagin.linalg.dominant_eigenvectors` (exact to ~1e-10, ``eigh`` where eigenvalues
+    :func:`sagin.phy.linalg.dominant_eigenvectors` (exact to ~1e-10, ``eigh`` where eigenvalues
     are close). Channels in path form are first compressed to ``E`` (M x L, same left
-    singular vectors; :meth:`~sagin.channel.LowRankChannels.compressed`), which puts the A2G
+    singular vectors; :meth:`~sagin.phy.channel.LowRankChannels.compressed`), which puts the A2G
     problems in closed form (L = 3) and the A2S ones at L = 1.
 
-    :param h: (..., M, K) channels, or a :class:`~sagin.channel.LowRankChannels` (R, n).
+    :param h: (..., M, K) channels, or a :class:`~sagin.phy.channel.LowRankChannels` (R, n).
     :return: (..., M) complex128 with ``||v0|| = 1``; ``|v0^H H|`` equals the largest
         singular value.
     """
@@ -83,7 +83,7 @@ def dominant_left_singular_vectors(h: ArrayLike | LowRankChannels) -> NDArray[np
 def effective_channels(h: ArrayLike | LowRankChannels, v: ArrayLike) -> NDArray[np.complex128]:
     """Effective (combined) channel rows ``v^H H``.
 
-    :param h: (..., M, K), or a :class:`~sagin.channel.LowRankChannels` (R, n) with ``v``
+    :param h: (..., M, K), or a :class:`~sagin.phy.channel.LowRankChannels` (R, n) with ``v``
         (R, n, M). :param v: (..., M). :return: (..., K) complex128.
     """
     if isinstance(h, LowRankChannels):
@@ -129,7 +129,7 @@ def rzf_precoders(
 def beamformed_channels(h: ArrayLike | LowRankChannels, w: ArrayLike) -> NDArray[np.complex128]:
     """``T[u, :, k] = H_u w_k``: every served UAV's view of every precoder.
 
-    :param h: (..., n, M, K), or a :class:`~sagin.channel.LowRankChannels` (R, n) with ``w``
+    :param h: (..., n, M, K), or a :class:`~sagin.phy.channel.LowRankChannels` (R, n) with ``w``
         (R, K, n). :param w: (..., K, n). :return: (..., n, M, n) complex128.
     """
     if isinstance(h, LowRankChannels):
@@ -269,14 +269,14 @@ def serve_users(
     """Precoding, combining and rates of one BS serving ``n`` UAVs with equal power split.
 
     :param h: (R, n, M, K) channels of the served UAVs (R may be 1 and broadcasts), or the
-        same channels in path form (:class:`~sagin.channel.LowRankChannels`; the same result
+        same channels in path form (:class:`~sagin.phy.channel.LowRankChannels`; the same result
         to rounding, about 2x faster: `benchmarks/bench_link.py`).
     :param g_eve: (R, K) row channel to Eve, or None if the link has no eavesdropper.
     """
     if isinstance(h, LowRankChannels):
         n = h.rx.shape[0]
     else:
-        h = np.ascontiguousarray(h)  # see sagin.linalg.dominant_left_singular_vectors
+        h = np.ascontiguousarray(h)  # see sagin.phy.linalg.dominant_left_singular_vectors
         n = h.shape[-3]
     power = np.full(n, total_power_w / n)
     if isinstance(h, LowRankChannels) and h.rx.shape[1] == 1:
@@ -290,7 +290,7 @@ def serve_users(
         sinr = received_sinr(views, np.ones(views.shape[:-1]), power, noise_w)
         return _with_eve(sinr, w, power, g_eve, eve_noise_w)
     if isinstance(h, LowRankChannels):
-        # The compiled twin of the NumPy code below (sagin.kernels), where it applies.
+        # The compiled twin of the NumPy code below (sagin.phy.kernels), where it applies.
         alpha = rzf_regularization(n, noise_w, total_power_w, link.rzf_regularization)
         if g_eve is not None and eve_noise_w is None:
             raise ValueError("eve_noise_w is required with g_eve")
@@ -356,6 +356,18 @@ def satellite_elevations_deg(
     return np.degrees(np.arcsin(d[..., 2] / np.linalg.norm(d, axis=-1)))
 
 
+def visible_links(
+    scenario: Scenario, uav_positions_m: ArrayLike, slot: int, min_elevation_deg: float
+) -> NDArray[np.bool_]:
+    """(U, B) bool: the BSs that can serve UAVs at ``uav_positions_m`` (U, 2) [m] at slot
+    instant ``slot``: every A2G BS, and each satellite at least ``min_elevation_deg`` above the
+    UAV's horizon (the visibility part of eq. mask_link)."""
+    pos = np.asarray(uav_positions_m)
+    vis = np.ones((len(pos), scenario.num_bs), bool)
+    vis[:, LEO0:] = (satellite_elevations_deg(scenario, slot, pos) >= min_elevation_deg).T
+    return vis
+
+
 def slot_secrecy_rates(
     scenario: Scenario,
     uav_positions_m: ArrayLike,
@@ -373,9 +385,9 @@ def slot_secrecy_rates(
     :param links: (U,) int serving BS per UAV, ``-1`` for none.
     :param ma_positions_m: (U, M, 2) MA positions [m].
     :param slot: slot instant index (satellite positions).
-    :param fading: this slot's :class:`~sagin.channel.FastFading`.
-    :param source: where the channels come from (a :class:`~sagin.csi.CSISource`); the true
-        channel of :mod:`sagin.channel` when None.
+    :param fading: this slot's :class:`~sagin.phy.channel.FastFading`.
+    :param source: where the channels come from (a :class:`~sagin.ckm.csi.CSISource`); the true
+        channel of :mod:`sagin.phy.channel` when None.
     :raises ValueError: a link index out of range or a BS over its capacity (the environment's
         resolver must prevent both).
     """

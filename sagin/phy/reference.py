@@ -1,6 +1,6 @@
 """A straightforward per-UAV, per-realization implementation of one slot's secrecy rates.
 
-Written independently of the batched code in :mod:`sagin.channel` and :mod:`sagin.link`
+Written independently of the batched code in :mod:`sagin.phy.channel` and :mod:`sagin.phy.link`
 (one matrix at a time, Python loops over realizations, base stations and UAVs, the paper's
 equations spelled out). It is the reference the vectorized path is tested against and the
 baseline of ``benchmarks/bench_link.py``; it is far too slow for the environment.
@@ -13,8 +13,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from sagin.channel import FastFading
-from sagin.scenario import ABS, GBS, LEO0, Scenario
+from sagin.phy.channel import FastFading
+from sagin.phy.scenario import ABS, GBS, LEO0, Scenario
 
 __all__ = ["slot_secrecy_rates_loop"]
 
@@ -85,7 +85,7 @@ def slot_secrecy_rates_loop(
     slot: int,
     fading: FastFading,
 ) -> NDArray[np.float64]:
-    """(R, U) secrecy rates [bit/s/Hz], same contract as :func:`sagin.link.slot_secrecy_rates`."""
+    """(R, U) secrecy rates [bit/s/Hz], as :func:`sagin.phy.link.slot_secrecy_rates` returns."""
     cfg = scenario.config
     r_count = fading.num_realizations
     u_count = len(links)

@@ -1,6 +1,6 @@
 """A2G and A2S channel models, batched (Sec. II-B).
 
-Generating a channel is separate from using it (link layer: :mod:`sagin.link`).
+Generating a channel is separate from using it (link layer: :mod:`sagin.phy.link`).
 
 A2G (GBS/ABS -> UAV MA array, and GBS -> Eve)
     ``H = sqrt(beta(d, theta)) sum_l alpha_l a_r(R_u, u_{r,l}) a_t^H(u_{t,l})`` (eq. H^A2G).
@@ -29,10 +29,10 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sagin import arrays, kernels, linalg
 from sagin.config import ChannelConfig
-from sagin.scenario import ABS, GBS, LEO0, Scenario
-from sagin.units import db_to_linear
+from sagin.phy import arrays, kernels, linalg
+from sagin.phy.scenario import ABS, GBS, LEO0, Scenario
+from sagin.phy.units import db_to_linear
 
 __all__ = [
     "A2GPaths",
@@ -218,7 +218,7 @@ class LowRankChannels(NamedTuple):
     Every channel of the model is a sum of ``L`` rank-one path terms (eq. H^A2G with its
     ``L`` paths, eq. H^A2S with one): this is that sum before it is expanded. The steering
     vectors do not change across fast-fading realizations, only the path gains do, so the link
-    layer can work in the ``L``-dimensional path domain (:func:`sagin.link.serve_users`)
+    layer can work in the ``L``-dimensional path domain (:func:`sagin.phy.link.serve_users`)
     instead of on the (M x K) matrices, with the same result to rounding.
     """
 
@@ -479,7 +479,7 @@ def static_channel_gain(
     r = np.linalg.qr(np.swapaxes(a_t, -1, -2), mode="r")  # (n, q, L)
     x = static[:, :, None] * np.conj(np.swapaxes(r, -1, -2))  # (n, L, q)
     if ma.ndim == 4 and paths.rx_directions.shape[:-2] == ma.shape[:1]:
-        # The compiled twin of the rest (sagin.kernels); NaN where its closed form declines.
+        # The compiled twin of the rest (sagin.phy.kernels); NaN where its closed form declines.
         fast = kernels.static_gains(paths.rx_directions, ma, wavelength_m, x)
         if fast is not None:
             bad = np.isnan(fast)

@@ -17,7 +17,7 @@ and returns the path. Figures are built on :class:`matplotlib.figure.Figure` wit
 canvas, never through ``pyplot``: nothing is registered as an open figure, no display is
 needed, and the caller's global backend is left alone.
 
-The coverage map uses the true static channel (:meth:`sagin.csi.PerfectCSI.candidate_gains`
+The coverage map uses the true static channel (:meth:`sagin.ckm.csi.PerfectCSI.candidate_gains`
 with the nominal MA configuration, fast fading set to 1): ``SNR_b = sigma_max^2 P_b / sigma^2``
 is what one UAV alone would get from BS ``b`` at full power with the best beams, no
 interference, no eavesdropper. Satellites below the horizon give ``-inf`` dB (drawn as the
@@ -41,8 +41,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 from numpy.typing import ArrayLike, NDArray
 
-from sagin.csi import PerfectCSI
-from sagin.scenario import ABS, GBS, LEO0, Scenario
+from sagin.ckm.csi import PerfectCSI
+from sagin.phy.scenario import ABS, GBS, LEO0, Scenario
 
 if TYPE_CHECKING:
     from sagin.env.swarm import SwarmEnv

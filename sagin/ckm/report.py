@@ -21,11 +21,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from sagin import channel
-from sagin.ckm import ChannelKnowledgeMap, build_map, measurement_locations, path_features
+from sagin.ckm.csi import CKMCSI, PerfectCSI
+from sagin.ckm.map import ChannelKnowledgeMap, build_map, measurement_locations, path_features
 from sagin.config import CKMConfig
-from sagin.csi import CKMCSI, PerfectCSI
-from sagin.scenario import ABS, GBS, Scenario
+from sagin.phy import channel
+from sagin.phy.scenario import ABS, GBS, Scenario
 
 __all__ = ["AccuracyRow", "evaluate_map", "plot_map_error", "run_report"]
 

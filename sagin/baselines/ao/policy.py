@@ -43,36 +43,36 @@ the wall time of the decision.
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
 import time
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from sagin import channel
-from sagin.config import PROFILES, AOConfig, Config, ConfigError, load_config, to_dict
-from sagin.energy import propulsion_power_w
+from sagin.config import AOConfig, Config, ConfigError
 from sagin.env.actions import random_masked_actions
+from sagin.env.missions import TEST_SEED, EvalResult, run_missions
 from sagin.env.swarm import EnvOptions, SlotPlan, SwarmEnv
-from sagin.evaluate import TEST_SEED
-from sagin.link import satellite_elevations_deg, serve_users
-from sagin.scenario import ABS, GBS, LEO0
+from sagin.phy import channel
+from sagin.phy.energy import propulsion_power_w
+from sagin.phy.link import (
+    achievable_rate,
+    satellite_elevations_deg,
+    secrecy_rate,
+    serve_users,
+)
+from sagin.phy.scenario import ABS, GBS, LEO0
 
 __all__ = [
     "AO_VARIANTS",
     "AOCounters",
     "AOPolicy",
     "AOVariant",
+    "evaluate_ao",
     "get_ao_variant",
     "link_layer_multiplications",
-    "main",
 ]
 
 
@@ -167,7 +167,7 @@ class AOCounters(NamedTuple):
 class AOPolicy:
     """Per-slot alternating optimization of one AO variant, driving a :class:`SwarmEnv`.
 
-    Call it like any policy of :func:`sagin.evaluate.run_missions`: ``policy(obs, masks)``
+    Call it like any policy of :func:`sagin.env.missions.run_missions`: ``policy(obs, masks)``
     returns the (U, 2 + M) action of the current slot of ``env``; ``reset(seed)`` starts a
     mission (seeding the restarts and AO's fast-fading draws from ``(config.seed, seed)``).
 
@@ -301,7 +301,7 @@ class AOPolicy:
         lmask = self._segment(masks, 1)
         prev = env.links
         keep = (prev >= 0) & lmask[np.arange(u), np.maximum(prev, 0)]
-        gain = env._feats[:, :, env._zero_shift]  # nominal-array gains at the current position
+        gain = env.candidate_gains[:, :, env.nominal_shift]  # nominal array, current position
         a[:, 1] = np.where(keep, prev, np.argmax(np.where(lmask, gain, -np.inf), axis=1))
         a[:, 2:] = env.ma_index
         for m in range(self._m):
@@ -368,9 +368,10 @@ class AOPolicy:
             )
             share = load[b] + (links != b)  # (U,) UAVs sharing the power if u joins
             sinr = res.sinr.reshape(r, u) / share
-            rate = np.log2(1.0 + sinr)
-            if res.eve_sinr is not None:
-                rate = np.maximum(rate - np.log2(1.0 + res.eve_sinr.reshape(r, u) / share), 0.0)
+            if res.eve_sinr is None:
+                rate = achievable_rate(sinr)
+            else:
+                rate = secrecy_rate(sinr, res.eve_sinr.reshape(r, u) / share)
             out[:, b] = rate.mean(axis=0)
             m_b, n_b = self._dims[b]
             self._mults += float(self._reals[b] * u * (m_b**2 * n_b + m_b * n_b))
@@ -389,7 +390,7 @@ class AOPolicy:
             return None
         sc = env.scenario
         u = env.num_agents
-        allowed = self._segment(masks, 1) & env._visible(plan.positions_m, env.slot + 1)
+        allowed = self._segment(masks, 1) & env.visible_links(plan.positions_m, env.slot + 1)
         util = self._single_user_rates(plan, fading)
         util[np.arange(u), np.maximum(a[:, 1], 0)] += 1e-12  # ties keep the current request
         cols = np.repeat(np.arange(sc.num_bs), sc.capacity)  # C_b slots of every BS
@@ -446,75 +447,6 @@ class AOPolicy:
 # ---------------------------------------------------------------------- command line
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Fly evaluation missions with one AO variant and write the evaluation outputs."""
-    import os
-
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    ap = argparse.ArgumentParser(
-        prog="python -m sagin.baselines.ao", description=__doc__.splitlines()[0]
-    )
-    ap.add_argument("variant", choices=list(AO_VARIANTS))
-    ap.add_argument("--profile", default="paper", choices=list(PROFILES))
-    ap.add_argument("--config", default=None, help="YAML file overriding the profile")
-    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    ap.add_argument("--seed", type=int, default=None, help="AO's own seed (ao.seed; default 0)")
-    ap.add_argument("--episodes", type=int, default=5, help="missions (one per seed)")
-    ap.add_argument("--eval-seed", type=int, default=TEST_SEED, help="first mission seed")
-    ap.add_argument("--out", default=None, help="run folder (default logs/<variant>__...)")
-    ap.add_argument("--no-plots", action="store_true")
-    args = ap.parse_args(argv)
-    try:
-        seed_set = [f"ao.seed={args.seed}"] if args.seed is not None else []
-        if seed_set and any(o.split("=", 1)[0].strip() == "ao.seed" for o in args.overrides):
-            raise ConfigError("ao.seed: given both by --seed and by --set; pass one")
-        cfg = load_config(args.profile, args.config, [*args.overrides, *seed_set])
-        if args.episodes < 1:
-            raise ConfigError(f"--episodes: must be >= 1, got {args.episodes}")
-    except ConfigError as exc:
-        print(f"invalid configuration: {exc}", file=sys.stderr)
-        return 2
-    variant = AO_VARIANTS[args.variant]
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    out = Path(args.out or f"logs/{args.variant}__{args.profile}__s{cfg.ao.seed}__{stamp}")
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
-    meta = {
-        "algo": args.variant,
-        "profile": args.profile,
-        "seed": cfg.ao.seed,
-        "overrides": args.overrides,
-        "config_file": args.config,
-        "created": stamp,
-    }
-    (out / "run.json").write_text(json.dumps(meta, indent=2))
-    res, counters = evaluate_ao(cfg, variant, args.episodes, args.eval_seed, progress=True)
-    from sagin.evaluate import write_results
-
-    write_results(out / "evaluation", [(args.variant, res)])
-    summary = {
-        **counters,
-        "iterations": cfg.ao.iterations,
-        "restarts": cfg.ao.restarts,
-    }
-    (out / "counters.json").write_text(json.dumps(summary, indent=2))
-    m, h = res.mean_ci
-    print(f"{args.variant}: SEE {m:.1f} ± {h:.1f} bit/J over {len(res.seeds)} missions (95 % CI)")
-    print(
-        f"per slot: {summary['inference_s_per_slot'] * 1e3:.0f} ms, "
-        f"{summary['multiplications_per_slot']:.3g} multiplications; "
-        f"{summary['acquisitions_per_mission']:.0f} CSI acquisitions per mission"
-    )
-    if not args.no_plots:
-        from sagin.env import render
-        from sagin.scenario import build_scenario
-
-        sc = build_scenario(cfg.scenario)
-        render.plot_trajectories(sc, res.first_history, out / "evaluation" / "trajectories.png")
-    print(f"results in {out}/")
-    return 0
-
-
 def evaluate_ao(
     cfg: Config,
     variant: AOVariant,
@@ -523,8 +455,6 @@ def evaluate_ao(
     progress: bool = False,
 ) -> tuple[Any, dict[str, float]]:
     """Fly ``episodes`` missions with ``variant``; ``(EvalResult, mean counters per mission)``."""
-    from sagin.evaluate import run_missions
-
     env = SwarmEnv(cfg, variant.options)
     policy = AOPolicy(env, variant, cfg.ao)
     summaries: list[dict[str, float]] = []
@@ -540,8 +470,6 @@ def evaluate_ao(
                 f"{res.see_bpj[0]:.1f} bit/J [{time.perf_counter() - t0:.1f} s]",
                 flush=True,
             )
-    from sagin.evaluate import EvalResult
-
     merged = EvalResult(
         [s for r in results for s in r.seeds],
         np.concatenate([r.see_bpj for r in results]),
@@ -550,7 +478,3 @@ def evaluate_ao(
     )
     mean = {key: float(np.mean([s[key] for s in summaries])) for key in summaries[0]}
     return merged, mean
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

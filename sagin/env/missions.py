@@ -1,0 +1,220 @@
+"""Missions flown by a policy on the true channel, their seeds, and the evaluation files.
+
+A *policy* is any callable ``policy(obs, masks) -> actions`` on :class:`~sagin.env.swarm.SwarmEnv`'s
+arrays (``(U, 3)`` int actions); a stateful one (an optimizer such as the AO baselines) may also
+have ``reset(seed)``. :func:`model_policy` adapts any model with SB3's
+``predict(obs, action_masks=...)``, so this module needs no learner.
+
+Mission seeds are split into disjoint blocks (issue 13): training seed ``s`` flies
+:func:`training_seeds`, model selection :func:`validation_seeds` (``VALIDATION_SEED ..``), and
+every reported number the test missions ``TEST_SEED ..``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from sagin.config import Config, ConfigError, from_dict
+from sagin.env.actions import random_masked_actions
+from sagin.env.swarm import SwarmEnv
+from sagin.stats import mean_ci95
+
+__all__ = [
+    "TEST_SEED",
+    "TRAIN_SEED",
+    "TRAIN_SEED_STRIDE",
+    "VALIDATION_SEED",
+    "EvalResult",
+    "Policy",
+    "RunFiles",
+    "model_policy",
+    "random_policy",
+    "resolve_run",
+    "run_missions",
+    "training_seeds",
+    "validation_seeds",
+    "write_results",
+]
+
+VALIDATION_SEED = 10_000
+"""First mission seed of ``train.py``'s periodic evaluations (which pick ``best_model.zip``)."""
+TEST_SEED = 20_000
+"""First mission seed of the final evaluations: distinct from the training missions and from
+the model-selection missions, so a reported SEE is not biased by the choice of the model."""
+TRAIN_SEED = 1_000_000
+"""First mission seed of training seed 0; training seed ``s`` flies missions
+``TRAIN_SEED + s * TRAIN_SEED_STRIDE + k``: a block of its own per seed (issue 13)."""
+TRAIN_SEED_STRIDE = 1_000_000
+"""Missions reserved for each training seed (more than any run trains on)."""
+
+
+def training_seeds(train_seed: int, missions: int) -> range:
+    """Mission seeds ``train.py`` trains seed ``train_seed`` on: its own block, disjoint from
+    every other training seed's, from the validation missions and from the test missions.
+
+    :raises ConfigError: a negative seed, or more missions than a seed's block holds.
+    """
+    if train_seed < 0:
+        raise ConfigError(f"--seed: must be >= 0, got {train_seed}")
+    if missions > TRAIN_SEED_STRIDE:
+        raise ConfigError(
+            f"train.episodes: {missions} missions exceed a seed's block of {TRAIN_SEED_STRIDE}"
+        )
+    first = TRAIN_SEED + train_seed * TRAIN_SEED_STRIDE
+    return range(first, first + missions)
+
+
+def validation_seeds(train_seed: int, missions: int, count: int) -> list[int]:
+    """Seeds of ``train.py``'s model-selection missions: ``VALIDATION_SEED ..``, disjoint from
+    every seed's training missions (:func:`training_seeds`) and from the test missions.
+
+    :raises ConfigError: the training missions do not fit their block, or the selection
+        missions would reach the test missions (``TEST_SEED ..``), which must stay unseen.
+    """
+    training_seeds(train_seed, missions)
+    if VALIDATION_SEED + count > TEST_SEED:
+        raise ConfigError(
+            f"--eval-episodes: {count} model-selection missions from {VALIDATION_SEED} would "
+            f"reach the evaluation missions {TEST_SEED}+"
+        )
+    return list(range(VALIDATION_SEED, VALIDATION_SEED + count))
+
+
+Policy = Callable[[dict[str, NDArray[np.float32]], NDArray[np.bool_]], NDArray[np.int64]]
+
+
+class EvalResult(NamedTuple):
+    """Missions evaluated on the true channel."""
+
+    seeds: list[int]
+    see_bpj: NDArray[np.float64]
+    """(K,) swarm SEE of each mission [bit/J]."""
+    episodes: list[dict[str, Any]]
+    """The SwarmEnv ``info["episode"]`` of each mission."""
+    first_history: dict[str, NDArray[Any]]
+    """History of the first mission (for plots)."""
+
+    @property
+    def mean_ci(self) -> tuple[float, float]:
+        """(mean, half-width of the 95 % CI) of the SEE."""
+        return mean_ci95(self.see_bpj)
+
+
+def model_policy(model: Any, deterministic: bool = True) -> Policy:
+    """A policy from an SB3 model with ``predict(obs, action_masks=...)``."""
+
+    def act(obs: dict[str, NDArray[np.float32]], masks: NDArray[np.bool_]) -> NDArray[np.int64]:
+        actions, _ = model.predict(obs, action_masks=masks, deterministic=deterministic)
+        return np.asarray(actions, dtype=np.int64)
+
+    return act
+
+
+def random_policy(nvec: NDArray[np.int64], seed: int = 0) -> Policy:
+    """Uniformly random among the allowed values of every action dimension."""
+    rng = np.random.default_rng(seed)
+
+    def act(obs: dict[str, NDArray[np.float32]], masks: NDArray[np.bool_]) -> NDArray[np.int64]:
+        del obs
+        return random_masked_actions(masks, nvec, rng)
+
+    return act
+
+
+def run_missions(env: SwarmEnv, policy: Policy, seeds: Sequence[int]) -> EvalResult:
+    """Fly one mission per seed with ``policy``; metrics on the true channel.
+
+    A policy with a ``reset(seed)`` method (a stateful optimizer such as the AO baselines) is
+    told each mission's seed before its first slot.
+    """
+    if not env.options.true_metrics:
+        raise ValueError("evaluation needs EnvOptions(true_metrics=True)")
+    see, episodes, first = [], [], {}
+    for k, seed in enumerate(seeds):
+        obs, _ = env.reset(seed=int(seed))
+        reset = getattr(policy, "reset", None)
+        if callable(reset):
+            reset(int(seed))
+        while True:
+            obs, _, _, truncated, info = env.step(policy(obs, env.action_masks()))
+            if truncated:
+                break
+        episodes.append(info["episode"])
+        see.append(info["episode"]["see_swarm_bpj"])
+        if k == 0:
+            first = env.history()
+    return EvalResult(list(map(int, seeds)), np.array(see), episodes, first)
+
+
+class RunFiles(NamedTuple):
+    """What a run folder holds."""
+
+    run_dir: Path
+    model_path: Path | None
+    config: Config
+    variant: str
+
+
+def resolve_run(path: str | Path) -> RunFiles:
+    """Find the config, variant and model of a run folder or of a model ``.zip`` in it."""
+    p = Path(path)
+    if p.is_dir():
+        run_dir = p
+        model = next(
+            (run_dir / n for n in ("best_model.zip", "final_model.zip") if (run_dir / n).is_file()),
+            None,
+        )
+        if model is None:
+            # The newest complete checkpoint; temporary files of an interrupted save
+            # (``*.tmp.zip``, policies.callbacks.save_atomic) are never models.
+            ckpts = sorted(
+                (f for f in (run_dir / "checkpoints").glob("*.zip") if not f.stem.endswith(".tmp")),
+                key=lambda f: f.stat().st_mtime,
+            )
+            model = ckpts[-1] if ckpts else None
+    elif p.is_file() and p.suffix == ".zip":
+        model = p
+        run_dir = p.parent.parent if p.parent.name == "checkpoints" else p.parent
+    else:
+        raise FileNotFoundError(f"{p}: neither a run folder nor a model .zip")
+    cfg_file, meta_file = run_dir / "config.yaml", run_dir / "run.json"
+    if not cfg_file.is_file() or not meta_file.is_file():
+        raise FileNotFoundError(
+            f"{run_dir}: no config.yaml/run.json (not a run folder of train.py)"
+        )
+    config = from_dict(Config, yaml.safe_load(cfg_file.read_text()))
+    variant = json.loads(meta_file.read_text())["algo"]
+    return RunFiles(run_dir, model, config, variant)
+
+
+def write_results(out_dir: Path, rows: list[tuple[str, EvalResult]]) -> None:
+    """``evaluation.csv`` (one row per mission) and ``evaluation.md`` (mean and 95 % CI)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / "evaluation.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["policy", "seed", "see_bpj", "secrecy_bits", "energy_j", "arrival_error_m"])
+        for name, res in rows:
+            for seed, ep in zip(res.seeds, res.episodes, strict=True):
+                w.writerow(
+                    [
+                        name,
+                        seed,
+                        ep["see_swarm_bpj"],
+                        ep["secrecy_bits_total"],
+                        ep["energy_j_total"],
+                        ep["arrival_error_m"],
+                    ]
+                )
+    lines = ["| policy | missions | SEE mean [bit/J] | 95 % CI |", "|---|---|---|---|"]
+    for name, res in rows:
+        m, h = res.mean_ci
+        lines.append(f"| {name} | {len(res.seeds)} | {m:.1f} | ± {h:.1f} |")
+    (out_dir / "evaluation.md").write_text("\n".join(lines) + "\n")

@@ -1,0 +1,87 @@
+"""The planning API of :class:`SwarmEnv` (issue 15 item 4): what an optimizer or a heuristic
+reads besides the observation. A new baseline is written against it in a few lines, with no
+private member of the environment."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from sagin.config import load_config
+from sagin.env.missions import TEST_SEED, random_policy, run_missions
+from sagin.env.swarm import EnvOptions, SwarmEnv
+
+
+def goal_and_gain_heuristic(env: SwarmEnv):
+    """Fly towards the goal; take the visible BS of the best nominal-array gain; keep the array
+    at its nominal place. A complete baseline on the public planning API."""
+    k, b = (int(n) for n in env.layout.nvec[:2])
+
+    def act(obs, masks):
+        h_mask, l_mask = masks[:, :k], masks[:, k : k + b]
+        toward_goal = (env.scenario.goals_m - env.positions) @ env.directions.T  # (U, K)
+        heading = np.argmax(np.where(h_mask, toward_goal, -np.inf), axis=1)
+        nxt = env.proposed_positions(heading)
+        ok = l_mask & env.visible_links(nxt, env.slot + 1)
+        gain = np.where(ok, env.candidate_gains[:, :, env.nominal_shift], -np.inf)
+        link = np.where(ok.any(axis=1), np.argmax(gain, axis=1), np.argmax(l_mask, axis=1))
+        shift = np.full_like(heading, env.nominal_shift)
+        return np.stack([heading, link, shift], axis=1)
+
+    return act
+
+
+@pytest.fixture(scope="module")
+def env(tmp_path_factory) -> SwarmEnv:
+    base = load_config("quick", overrides=["scenario.channel.num_realizations=4"])
+    cfg = dataclasses.replace(
+        base,
+        ckm=dataclasses.replace(
+            base.ckm, spacing_m=50.0, map_spacing_m=10.0,
+            cache_dir=str(tmp_path_factory.mktemp("ckm")),
+        ),
+    )  # fmt: skip
+    return SwarmEnv(cfg, EnvOptions(csi="ckm", true_metrics=True))
+
+
+def test_a_heuristic_on_the_planning_api_keeps_every_constraint_and_beats_random(env):
+    policy = goal_and_gain_heuristic(env)
+    obs, _ = env.reset(seed=TEST_SEED)
+    while True:
+        masks = env.action_masks()
+        a = policy(obs, masks)
+        assert masks[np.arange(len(a))[:, None], env.layout.offsets[None] + a].all()
+        plan = env.preview(a)
+        obs, _, _, truncated, info = env.step(a)
+        # preview is what step executes
+        np.testing.assert_array_equal(plan.links, env.links)
+        np.testing.assert_allclose(plan.positions_m, env.positions)
+        assert sum(info["violations"].values()) == 0
+        if truncated:
+            break
+    seeds = [TEST_SEED, TEST_SEED + 1]
+    mine = run_missions(env, policy, seeds).see_bpj.mean()
+    rand = run_missions(env, random_policy(env.layout.nvec, 1), seeds).see_bpj.mean()
+    assert mine > rand
+
+
+def test_planning_reads_are_consistent_and_read_only(env):
+    env.reset(seed=3)
+    gains = env.candidate_gains
+    u, b = env.num_agents, env.scenario.num_bs
+    assert gains.shape == (u, b, len(env.scenario.ma_shifts_m))
+    with pytest.raises(ValueError):
+        gains[0, 0, 0] = 1.0
+    assert np.linalg.norm(env.scenario.ma_shifts_m[env.nominal_shift]) == pytest.approx(0.0)
+    vis = env.visible_links(env.positions, env.slot)
+    assert vis.shape == (u, b) and vis[:, :2].all()  # the A2G BSs are always visible
+    # the look-ahead at a heading is the candidate gain where the heading led (A2G BSs)
+    heading = np.argmax(env.action_masks()[:, : env.layout.nvec[0]], axis=1)
+    ahead = env.lookahead_gains()[np.arange(u), heading]
+    target = env.proposed_positions(heading)
+    env.step(np.stack([heading, np.zeros(u, int), np.full(u, env.nominal_shift)], axis=1))
+    moved = np.all(np.isclose(env.positions, target), axis=1)
+    assert moved.any()
+    np.testing.assert_allclose(env.candidate_gains[moved, :2], ahead[moved, :2], rtol=1e-9)
