@@ -18,11 +18,9 @@ import functools
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
-# pytest puts tests/ on sys.path (rootdir conftest, no package), so test_env imports directly.
-from test_env import (
+# pytest puts tests/ on sys.path (rootdir conftest, no package), so envcheck imports directly.
+from envcheck import (
     CHEAP,
     FAST,
     Checker,
@@ -37,6 +35,8 @@ from test_env import (
     snapshot,
     steer,
 )
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from sagin.env.actions import InvalidActionError
 from sagin.env.swarm import SwarmEnv

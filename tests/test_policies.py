@@ -361,20 +361,12 @@ def test_training_logs_losses(vec):
     assert logged["train/value_loss"] > 0
 
 
-def test_train_save_load_identical_deterministic_actions(tmp_path, vec):
+def test_value_normalization_statistics_travel_with_the_model(tmp_path, vec):
+    """(Same actions after save/load, for every algorithm: test_algorithms.py.)"""
     model = _model(vec)
     model.learn(80 * vec.num_envs)
-    obs = vec.reset()
-    masks = get_action_masks(vec)
-    a1, _ = model.predict(obs, action_masks=masks, deterministic=True)
     model.save(tmp_path / "m.zip")
     loaded = MAPPO.load(tmp_path / "m.zip", device="cpu")
-    a2, _ = loaded.predict(obs, action_masks=masks, deterministic=True)
-    np.testing.assert_array_equal(a1, a2)
-    # masks respected
-    offsets = np.concatenate([[0], np.cumsum(vec.action_space.nvec)[:-1]])
-    assert np.all(masks[np.arange(len(a2))[:, None], offsets + a2])
-    # value normalization statistics travel with the model
     m1, s1 = model.policy.value_normalizer.stats()
     m2, s2 = loaded.policy.value_normalizer.stats()
     assert float(m1) == float(m2) and float(s1) == float(s2) and float(s1) != 1.0
