@@ -24,7 +24,7 @@ train: $(STAMP)
 	$(PY) train.py
 
 bench: $(STAMP)
-	$(PY) benchmarks/bench_link.py
+	$(PY) benchmarks/report.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from summary import emit  # benchmarks/summary.py (the script's folder)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_link import _best_time
@@ -84,6 +85,15 @@ def main() -> None:
         f"query / slot = {100 * ratio:.2f} % (target <= 5 %): {'PASS' if ratio <= 0.05 else 'FAIL'}"
     )
     print(f"candidate gains (CKM) / slot = {100 * t_feat_ckm / t_slot:.2f} %")
+    emit(
+        "bench_ckm",
+        uavs=args.uavs,
+        realizations=args.realizations,
+        query_ms=t_query * 1e3,
+        slot_ms=t_slot * 1e3,
+        query_share_pct=100 * ratio,
+        candidate_gains_share_pct=100 * t_feat_ckm / t_slot,
+    )
 
 
 if __name__ == "__main__":

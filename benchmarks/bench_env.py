@@ -42,6 +42,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from sb3_contrib import MaskablePPO
 from stable_baselines3.common.vec_env import VecEnv
+from summary import emit  # benchmarks/summary.py (the script's folder)
 
 from sagin.ckm.map import ChannelKnowledgeMap, load_or_build
 from sagin.config import Config, load_config
@@ -360,12 +361,25 @@ def main() -> None:
 
     print(f"\nstep cost vs U (csi=perfect, N_ff={scaling_n_ff}, median of {scaling_steps} steps):")
     print(f"  {'U':>5s} {'ms/step':>10s} {'ms/agent-step':>14s}")
+    scaling: dict[int, float] = {}
     for u in scaling_uavs:
         c = _config(u, scaling_n_ff, q)
         t = time_env(SwarmEnv(c, EnvOptions(csi="perfect")), scaling_steps)
+        scaling[u] = 1e3 * t.median_s
         print(f"  {u:5d} {1e3 * t.median_s:10.1f} {1e3 * t.median_s / u:14.2f}")
 
     print(f"\nload average {os.getloadavg()[0]:.1f} at the end (other processes skew the timings)")
+    emit(
+        "bench_env",
+        uavs=uavs,
+        realizations=n_ff,
+        perfect_agent_steps_per_s=env_rate["csi=perfect"],
+        ckm_agent_steps_per_s=env_rate["csi=ckm, true_metrics=True"],
+        ckm_train_agent_steps_per_s=env_rate["csi=ckm, true_metrics=False"],
+        maskable_ppo_agent_steps_per_s=train_rate,
+        env_vs_training=env_rate["csi=perfect"] / train_rate,
+        **{f"ms_per_step_u{u}": ms for u, ms in scaling.items()},
+    )
     if args.profile:
         for name in ("csi=perfect", "csi=ckm, true_metrics=True"):
             print(f"\ncProfile, {name}, {min(steps, 10)} steps:")

@@ -16,6 +16,7 @@ import argparse
 import time
 
 import numpy as np
+from summary import emit  # benchmarks/summary.py (the script's folder)
 
 from sagin.ckm.csi import PerfectCSI
 from sagin.config import load_config
@@ -92,8 +93,18 @@ def main() -> None:
     )
 
     # The compiled kernel (sagin.phy.kernels) against the NumPy path form it stands in for.
+    figures = {
+        "uavs": args.uavs,
+        "realizations": args.realizations,
+        "vectorized_ms": t_vec * 1e3,
+        "loop_ms": t_loop * 1e3,
+        "vectorized_vs_loop": ratio,
+        "path_vs_expanded": t_dense / t_vec,
+        "max_error_bit_s_hz": max(err, err_d),
+    }
     if not kernels.ENABLED:
         print("compiled kernel: off (SAGIN_NUMBA=0 or numba missing); the times above are NumPy's")
+        emit("bench_link", **figures, kernel_vs_numpy=None)
         return
     kernels.ENABLED = False
     try:
@@ -108,6 +119,7 @@ def main() -> None:
         f"NumPy path form (kernel off): {t_numpy * 1e3:8.2f} ms/slot, max |kernel - NumPy| = "
         f"{err_k:.2e}; compiled kernel {t_numpy / t_vec:.1f}x faster"
     )
+    emit("bench_link", **figures, kernel_vs_numpy=t_numpy / t_vec)
 
 
 class _ExpandOnTake(LowRankChannels):

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from summary import emit  # benchmarks/summary.py (the script's folder)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_env import time_learn, zero_cost_maskable_ppo
@@ -121,6 +122,18 @@ def main() -> None:
     print(
         f"expected wall time of {tr.episodes} missions: {hours:.1f} h "
         f"(+ evaluations and checkpoints), from {args.updates} measured updates"
+    )
+    emit(
+        "bench_train",
+        algo=args.algo,
+        profile=args.profile,
+        uavs=u,
+        s_per_mission=t_full,
+        agent_steps_per_s=thr_full,
+        maskable_ppo_agent_steps_per_s=thr_zero,
+        ratio=ratio,
+        cpu_time_ratio=cpu_ratio,
+        hours_per_run=hours,
     )
     if variant.algorithm == "maddpg" or args.learner_rounds < 1:
         return

@@ -1,5 +1,15 @@
-"""Statistics of the reported numbers: means and Student-t 95 % confidence intervals, over
-missions (one run) or over seeds (curves of an experiment, :class:`Band`)."""
+"""Statistics of the reported numbers.
+
+* Means and Student-t 95 % confidence intervals, over missions (one run) or over seeds (curves
+  of an experiment, :class:`Band`).
+* The robust summaries the RL-evaluation literature recommends beside them (Agarwal et al.,
+  "Deep RL at the edge of the statistical precipice", NeurIPS 2021; Gorsane et al., "Towards a
+  standardised performance evaluation protocol for cooperative MARL", NeurIPS 2022), on a score
+  matrix ``(S seeds, K missions)`` per arm, the missions playing the part of the tasks:
+  :func:`iqm` (interquartile mean), :func:`stratified_bootstrap_ci` (seeds resampled within
+  each mission, :func:`scipy.stats.bootstrap` with one sample per mission) and
+  :func:`probability_of_improvement` (``P(X > Y)`` per mission, averaged over missions).
+"""
 
 from __future__ import annotations
 
@@ -8,10 +18,19 @@ from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 
-__all__ = ["Band", "band", "mean_ci95", "moving_average"]
+__all__ = [
+    "Band",
+    "BootstrapCI",
+    "band",
+    "iqm",
+    "mean_ci95",
+    "moving_average",
+    "probability_of_improvement",
+    "stratified_bootstrap_ci",
+]
 
 
 def mean_ci95(x: Sequence[float] | NDArray[np.float64]) -> tuple[float, float]:
@@ -65,3 +84,117 @@ def moving_average(y: NDArray[np.float64], window: int) -> NDArray[np.float64]:
     lo = np.maximum(idx - window, 0)
     cnt = k[idx] - k[lo]
     return np.where(cnt > 0, (c[idx] - c[lo]) / np.maximum(cnt, 1), np.nan)
+
+
+# ---------------------------------------------------------------------------- robust summaries
+
+
+class BootstrapCI(NamedTuple):
+    """A point estimate with its bootstrap confidence interval."""
+
+    estimate: float
+    low: float
+    high: float
+
+
+def iqm(x: ArrayLike, axis: int | None = None) -> NDArray[np.float64] | float:
+    """Interquartile mean: the mean of the middle 50 % of the values (25 % trimmed from each
+    end, :func:`scipy.stats.trim_mean`); over all values when ``axis`` is None."""
+    a = np.asarray(x, dtype=np.float64)
+    if axis is None:
+        return float(stats.trim_mean(a.ravel(), 0.25))
+    return np.asarray(stats.trim_mean(a, 0.25, axis=axis), dtype=np.float64)
+
+
+def _columns(scores: ArrayLike, name: str) -> NDArray[np.float64]:
+    a = np.asarray(scores, dtype=np.float64)
+    if a.ndim != 2 or a.shape[0] < 1 or a.shape[1] < 1:
+        raise ValueError(f"{name}: a (seeds, missions) matrix is needed, got shape {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name}: non-finite scores")
+    return a
+
+
+def stratified_bootstrap_ci(
+    scores: ArrayLike,
+    statistic: str = "iqm",
+    confidence: float = 0.95,
+    n_resamples: int = 2000,
+    seed: int = 0,
+) -> BootstrapCI:
+    """``statistic`` (``"iqm"`` or ``"mean"``) of a ``(S, K)`` score matrix (S seeds, K
+    missions) with its stratified bootstrap percentile interval: each bootstrap draws S seeds
+    with replacement independently for every mission (rliable's stratification by task).
+
+    With one seed the interval has zero width (nothing to resample).
+    """
+    a = _columns(scores, "scores")
+    reduce = {"iqm": iqm, "mean": None}
+    if statistic not in reduce:
+        raise ValueError(f"statistic must be 'iqm' or 'mean', got {statistic!r}")
+
+    def stat(*cols: NDArray[np.float64], axis: int = -1) -> NDArray[np.float64]:
+        stacked = np.concatenate(cols, axis=axis)
+        if statistic == "mean":
+            return np.asarray(stacked.mean(axis=axis))
+        return np.asarray(iqm(stacked, axis=axis))
+
+    estimate = float(np.asarray(stat(*a.T[:, None, :], axis=-1)).ravel()[0])
+    if a.shape[0] < 2:
+        return BootstrapCI(estimate, estimate, estimate)
+    res = stats.bootstrap(
+        tuple(a.T),
+        stat,
+        n_resamples=n_resamples,
+        confidence_level=confidence,
+        method="percentile",
+        vectorized=True,
+        rng=np.random.default_rng(seed),
+    )
+    ci = res.confidence_interval
+    return BootstrapCI(estimate, float(ci.low), float(ci.high))
+
+
+def _poi(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Mann-Whitney ``P(X > Y) + P(X = Y) / 2`` along the last axis of ``(..., S)`` and
+    ``(..., S')``."""
+    gt = (x[..., :, None] > y[..., None, :]).mean(axis=(-2, -1))
+    eq = (x[..., :, None] == y[..., None, :]).mean(axis=(-2, -1))
+    return gt + 0.5 * eq
+
+
+def probability_of_improvement(
+    x: ArrayLike,
+    y: ArrayLike,
+    confidence: float = 0.95,
+    n_resamples: int = 2000,
+    seed: int = 0,
+) -> BootstrapCI:
+    """Probability that a run of method X scores above a run of method Y on a mission,
+    averaged over the K missions both were evaluated on (``x`` (S, K), ``y`` (S', K)), with
+    its stratified bootstrap percentile interval (seeds of each method resampled per mission).
+    0.5 means no difference; ties count half."""
+    a, b = _columns(x, "x"), _columns(y, "y")
+    if a.shape[1] != b.shape[1]:
+        raise ValueError(f"x and y need the same missions, got {a.shape[1]} and {b.shape[1]}")
+    k = a.shape[1]
+    estimate = float(_poi(a.T, b.T).mean())
+    if a.shape[0] < 2 and b.shape[0] < 2:
+        return BootstrapCI(estimate, estimate, estimate)
+
+    def stat(*cols: NDArray[np.float64], axis: int = -1) -> NDArray[np.float64]:
+        xs = np.stack(cols[:k], axis=-2)  # (..., K, S)
+        ys = np.stack(cols[k:], axis=-2)  # (..., K, S')
+        return np.asarray(_poi(xs, ys).mean(axis=-1))
+
+    res = stats.bootstrap(
+        (*a.T, *b.T),
+        stat,
+        n_resamples=n_resamples,
+        confidence_level=confidence,
+        method="percentile",
+        vectorized=True,
+        rng=np.random.default_rng(seed),
+    )
+    ci = res.confidence_interval
+    return BootstrapCI(estimate, float(ci.low), float(ci.high))
