@@ -1,0 +1,114 @@
+"""SwarmGymEnv: the whole swarm as one Gymnasium agent, for single-agent tools.
+
+==================== ===================================================================
+make                 ``gymnasium.make("sagin/Swarm-v0", profile="quick")`` after
+                     ``import sagin.env`` (which registers it), or in one call
+                     ``gymnasium.make("sagin.env:sagin/Swarm-v0")``
+agent                one: the swarm's joint decision (a centralized controller)
+action               MultiDiscrete ``tile(nvec, U)``, int64, shape ``(U * len(nvec),)``:
+                     UAV ``u``'s heading, BS and MA indices at ``u * len(nvec) + (0, 1, 2)``
+                     (:mod:`sagin.env.actions`)
+observation          Dict ``{"local": (U * D_local,), "global": (D_global,)}`` float32: every
+                     UAV's local observation of :class:`~sagin.env.swarm.SwarmEnv`, UAV-major,
+                     and the global state once (it is the same for every UAV)
+reward               the team reward: mean over UAVs of the hybrid reward (dimensionless)
+termination          never; ``truncated`` after the mission's N-th slot
+info                 SwarmEnv's ``info`` (per-UAV arrays kept whole)
+action masks         :meth:`action_masks`: ``(U * sum(nvec),)`` bool in sb3-contrib's flat
+                     layout, so ``sb3_contrib.MaskablePPO("MultiInputPolicy", env)`` trains it
+==================== ===================================================================
+
+Masked-out sub-actions: a single-agent tool samples without masks (SB3's ``check_env``, plain
+PPO), so this view resolves them by default (``invalid_action="resolve"``: the allowed value
+nearest to the one asked, counted in ``info["overrides"]["invalid"]``); pass
+``invalid_action="raise"`` to refuse them as :class:`SwarmEnv` does by default.
+
+Keyword arguments of ``gymnasium.make``: ``profile`` (default ``quick``), ``overrides``
+(``--set`` style ``KEY=VALUE`` strings), or ``config`` (a :class:`~sagin.config.Config`), and
+any :class:`~sagin.env.swarm.EnvOptions` field (``csi`` defaults to ``perfect`` here, so that
+nothing needs a channel knowledge map to be built first).
+
+Version history: v0 (this), first release.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from sagin.config import Config, load_config
+from sagin.env.swarm import EnvOptions, SwarmEnv
+
+__all__ = ["ENV_ID", "SwarmGymEnv", "register_envs"]
+
+ENV_ID = "sagin/Swarm-v0"
+"""Gymnasium id of :class:`SwarmGymEnv`."""
+
+
+class SwarmGymEnv(gymnasium.Env[dict[str, NDArray[np.float32]], NDArray[np.int64]]):
+    """The swarm as one agent (see the module docstring for spaces, reward and arguments)."""
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+
+    def __init__(
+        self,
+        profile: str = "quick",
+        overrides: Sequence[str] = (),
+        config: Config | None = None,
+        render_mode: str | None = None,
+        **options: Any,
+    ) -> None:
+        if render_mode is not None:
+            raise ValueError(f"render_mode: only None is supported, got {render_mode!r}")
+        cfg = config if config is not None else load_config(profile, overrides=list(overrides))
+        options = {"csi": "perfect", "invalid_action": "resolve", **options}
+        self.swarm = SwarmEnv(cfg, EnvOptions(**options))
+        u, nvec = self.swarm.num_agents, self.swarm.layout.nvec
+        self._shape = (u, len(nvec))
+        # Spaces, built once and returned as the same objects.
+        self.action_space = spaces.MultiDiscrete(np.tile(nvec, u))
+        d_local = self.swarm.observation_space["local"].shape[0]
+        d_global = self.swarm.observation_space["global"].shape[0]
+        self.observation_space = spaces.Dict(
+            {
+                "local": spaces.Box(-np.inf, np.inf, (u * d_local,), np.float32),
+                "global": spaces.Box(-np.inf, np.inf, (d_global,), np.float32),
+            }
+        )
+
+    @staticmethod
+    def _flat(obs: dict[str, NDArray[np.float32]]) -> dict[str, NDArray[np.float32]]:
+        return {"local": obs["local"].reshape(-1), "global": obs["global"][0]}
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, NDArray[np.float32]], dict[str, Any]]:
+        super().reset(seed=seed)
+        obs, info = self.swarm.reset(seed=seed, options=options)
+        return self._flat(obs), info
+
+    def step(
+        self, action: NDArray[np.int64]
+    ) -> tuple[dict[str, NDArray[np.float32]], float, bool, bool, dict[str, Any]]:
+        obs, rewards, terminated, truncated, info = self.swarm.step(
+            np.asarray(action, dtype=np.int64).reshape(self._shape)
+        )
+        return self._flat(obs), float(np.mean(rewards)), terminated, truncated, info
+
+    def action_masks(self) -> NDArray[np.bool_]:
+        """``(U * sum(nvec),)`` bool: every UAV's masks, UAV-major (sb3-contrib's layout)."""
+        return self.swarm.action_masks().reshape(-1)
+
+    def close(self) -> None:
+        self.swarm.close()
+
+
+def register_envs() -> None:
+    """Register :data:`ENV_ID` with Gymnasium (idempotent)."""
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(ENV_ID, entry_point="sagin.env.single:SwarmGymEnv")
