@@ -78,6 +78,11 @@ class ValueNormalizer(nn.Module):
     :param min_var: floor of the variance estimate.
     """
 
+    running_mean: th.Tensor
+    running_mean_sq: th.Tensor
+    debiasing: th.Tensor
+    """The buffers (registered in ``__init__``, saved with the model)."""
+
     def __init__(self, beta: float = 0.99999, min_var: float = 1e-2) -> None:
         super().__init__()
         self.beta, self.min_var = beta, min_var
@@ -141,7 +146,7 @@ class MAPPOPolicy(MaskableActorCriticPolicy):
     def __init__(
         self,
         observation_space: spaces.Dict,
-        action_space: spaces.Space,
+        action_space: spaces.Space[Any],
         lr_schedule: Schedule,
         net_arch: dict[str, list[int]] | None = None,
         activation_fn: type[nn.Module] = nn.Tanh,
@@ -192,7 +197,8 @@ class MAPPOPolicy(MaskableActorCriticPolicy):
             # Departure 3: wrap the value head (after the parent's orthogonal init).
             self.value_normalizer: ValueNormalizer | None = ValueNormalizer()
             # Same parameters (the normalizer holds buffers only): the optimizer is unchanged.
-            self.value_net = _DenormalizedValueHead(self.value_net, self.value_normalizer)
+            # The ignore: SB3 types value_net as the nn.Linear it builds; any module serves.
+            self.value_net = _DenormalizedValueHead(self.value_net, self.value_normalizer)  # type: ignore[assignment]
         else:
             self.value_normalizer = None
 
@@ -209,7 +215,7 @@ class MAPPOPolicy(MaskableActorCriticPolicy):
 
     def evaluate_actions_per_head(
         self, obs: Any, actions: th.Tensor, action_masks: th.Tensor | None = None
-    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor | None]:
         """:meth:`evaluate_actions` with the log-probability of each action head apart:
         ``(values, (batch, heads) log-probabilities, entropy)`` (per-head credit,
         ``MAPPO(myopic_heads=True)``)."""

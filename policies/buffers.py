@@ -101,10 +101,11 @@ class SwarmReplayBuffer(DictReplayBuffer):
         self.observation_space = observation_space
         rows = self.buffer_size
         # Swarm (2): one copy of each shared key per row.
-        self.shared_observations = {
-            k: np.zeros((rows, *observation_space[k].shape), observation_space[k].dtype)
-            for k in self.shared_keys
-        }
+        self.shared_observations: dict[str, NDArray[Any]] = {}
+        for k in self.shared_keys:
+            shape = observation_space[k].shape
+            assert shape is not None  # a Box always has one
+            self.shared_observations[k] = np.zeros((rows, *shape), observation_space[k].dtype)
         self.shared_next_observations = {
             k: np.zeros_like(v) for k, v in self.shared_observations.items()
         }
@@ -164,12 +165,14 @@ class SwarmReplayBuffer(DictReplayBuffer):
         self, batch_inds: NDArray[np.int64], env: VecNormalize | None = None
     ) -> SwarmReplayBufferSamples:
         # Swarm (1): every agent of each sampled row, where the parent draws one env per row.
-        def observations(per_agent: dict[str, NDArray[Any]], shared: dict[str, NDArray[Any]]):
+        def observations(
+            per_agent: dict[str, NDArray[Any]], shared: dict[str, NDArray[Any]]
+        ) -> TensorDict:
             out = {k: v[batch_inds] for k, v in per_agent.items()}
             out.update({k: v[batch_inds] for k, v in shared.items()})
-            out = self._normalize_obs(out, env)
-            assert isinstance(out, dict)
-            return {k: self.to_torch(out[k]) for k in self.observation_space.spaces}
+            normalized = self._normalize_obs(out, env)
+            assert isinstance(normalized, dict)
+            return {k: self.to_torch(normalized[k]) for k in self.observation_space.spaces}
 
         def unpack(packed: NDArray[np.uint8]) -> th.Tensor:
             bits = np.unpackbits(packed[batch_inds], axis=-1, count=self.mask_dim)
@@ -203,7 +206,8 @@ class SwarmReplayBuffer(DictReplayBuffer):
         """Write the filled rows as ``.npz`` (no pickle): every row array, the position, and
         the shape facts :meth:`load_npz` checks."""
         rows = self.buffer_size if self.full else self.pos
-        arrays: dict[str, NDArray[Any]] = {
+        # Any, not NDArray | np.generic: np.savez checks **arrays against its allow_pickle: bool.
+        arrays: dict[str, Any] = {
             "format": np.int64(self._FORMAT),
             "pos": np.int64(self.pos),
             "full": np.bool_(self.full),

@@ -27,7 +27,7 @@ TMP_INFIX = ".tmp"
 a model a reader should pick up (``sagin.evaluate`` skips them)."""
 
 
-def save_atomic(path: str | Path, save: Callable[[Path], None]) -> Path:
+def save_atomic(path: str | Path, save: Callable[[Path], object]) -> Path:
     """Write ``path`` through ``save`` so that a kill at any moment leaves the old file or the
     new one, never a partial file: ``save`` writes a temporary file in the same folder, which
     is flushed to disk (fsync) and renamed over ``path`` (``os.replace``, atomic on POSIX).

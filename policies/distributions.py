@@ -67,7 +67,7 @@ class VectorizedMaskableMultiCategoricalDistribution(MaskableMultiCategoricalDis
 
     # ------------------------------------------------------------------ parameters and masks
 
-    def proba_distribution(  # type: ignore[override]
+    def proba_distribution(
         self, action_logits: th.Tensor
     ) -> VectorizedMaskableMultiCategoricalDistribution:
         # Departure from the parent: store the logits; no per-head Categorical.
@@ -153,7 +153,7 @@ class VectorizedMaskableMultiCategoricalDistribution(MaskableMultiCategoricalDis
     def mode(self) -> th.Tensor:
         return th.argmax(self.log_probs().exp(), dim=-1)
 
-    @property  # type: ignore[override]
+    @property
     def distributions(self) -> list[MaskableCategorical]:
         """sb3-contrib's per-head masked categoricals of the current logits and masks."""
         if self._logits is None:

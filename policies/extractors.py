@@ -68,6 +68,13 @@ def with_swarm_dims(kwargs: dict[str, Any] | None, env: Any) -> dict[str, Any]:
     return kwargs
 
 
+def _width(observation_space: spaces.Dict, key: str) -> int:
+    """The size of the flat Box ``observation_space[key]``."""
+    shape = observation_space[key].shape
+    assert shape is not None  # a Box always has one
+    return int(shape[0])
+
+
 def global_state_layout(
     observation_space: spaces.Dict, num_agents: int, num_bs: int
 ) -> tuple[int, int]:
@@ -75,8 +82,8 @@ def global_state_layout(
 
     :raises ValueError: ``global`` is not ``num_agents`` states followed by ``num_bs`` loads.
     """
-    d_global = int(observation_space["global"].shape[0])
-    d_local = int(observation_space["local"].shape[0])
+    d_global = _width(observation_space, "global")
+    d_local = _width(observation_space, "local")
     if num_agents < 1 or (d_global - num_bs) % num_agents != 0:
         raise ValueError(
             f"global state of size {d_global} is not {num_agents} agents x D_x + {num_bs} loads"
@@ -88,7 +95,7 @@ class LocalExtractor(BaseFeaturesExtractor):
     """Decentralized execution: only ``obs["local"]`` (eq. uav_observation_feature) passes."""
 
     def __init__(self, observation_space: spaces.Dict) -> None:
-        super().__init__(observation_space, int(observation_space["local"].shape[0]))
+        super().__init__(observation_space, _width(observation_space, "local"))
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
         return observations["local"]

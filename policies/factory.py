@@ -72,6 +72,7 @@ def make_model(
         return _make_maddpg(env, config, critic_layout, seed, device, tensorboard_log)
     train = config.train
     cls = algorithm_class(algorithm)
+    assert issubclass(cls, MAPPO)  # MAPPO or IPPO: MADDPG was built above
     policy_kwargs: dict[str, Any] = {
         "net_arch": {"pi": list(train.actor_hidden), "vf": list(train.critic_hidden)},
         "activation_fn": _ACTIVATIONS[train.activation],

@@ -104,7 +104,7 @@ class MADDPG(OffPolicyAlgorithm):
     actor_target: SharedActor
     critic: CentralQCritic
     critic_target: CentralQCritic
-    replay_buffer: SwarmReplayBuffer  # type: ignore[assignment]
+    replay_buffer: SwarmReplayBuffer
 
     def __init__(
         self,
@@ -199,6 +199,7 @@ class MADDPG(OffPolicyAlgorithm):
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
         # MADDPG: the masks of the observation the next action is taken from.
+        assert self.env is not None  # SB3's _setup_learn has reset it
         self._last_masks = get_action_masks(self.env)
         return out
 
@@ -236,7 +237,7 @@ class MADDPG(OffPolicyAlgorithm):
 
     # ------------------------------------------------------------------ acting
 
-    def predict(  # type: ignore[override]
+    def predict(
         self,
         observation: np.ndarray | dict[str, np.ndarray],
         state: tuple[np.ndarray, ...] | None = None,
@@ -268,7 +269,7 @@ class MADDPG(OffPolicyAlgorithm):
         else:
             assert self._last_obs is not None, "self._last_obs was not set"
             actions, _ = self.predict(
-                self._last_obs,  # type: ignore[arg-type]
+                self._last_obs,
                 deterministic=False,
                 action_masks=self._last_masks,
             )
@@ -351,7 +352,7 @@ class MADDPG(OffPolicyAlgorithm):
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/critic_learning_rate", critic_lr)
 
-    def learn(  # type: ignore[override]
+    def learn(
         self: SelfMADDPG,
         total_timesteps: int,
         callback: MaybeCallback = None,

@@ -114,6 +114,9 @@ class SharedActor(nn.Module):
     :param activation_fn: hidden activation.
     """
 
+    optimizer: th.optim.Optimizer
+    """Set by :class:`MADDPGPolicy` (each network has its own)."""
+
     def __init__(
         self,
         observation_space: spaces.Dict,
@@ -149,6 +152,9 @@ class CentralQCritic(nn.Module):
     :param net_arch: widths of the Q head.
     :param activation_fn: hidden activation.
     """
+
+    optimizer: th.optim.Optimizer
+    """Set by :class:`MADDPGPolicy` (each network has its own)."""
 
     def __init__(
         self,
@@ -228,6 +234,7 @@ class MADDPGPolicy(BasePolicy):
     :param optimizer_kwargs: its extra keyword arguments.
     """
 
+    action_space: spaces.MultiDiscrete
     actor: SharedActor
     actor_target: SharedActor
     critic: CentralQCritic
@@ -288,7 +295,8 @@ class MADDPGPolicy(BasePolicy):
             target.load_state_dict(net.state_dict())
             target.requires_grad_(False)  # moved by polyak updates only
             target.train(False)
-            net.optimizer = self.optimizer_class(  # type: ignore[assignment]
+            # The ignore, as SB3's own: torch's base Optimizer takes no lr, its subclasses do.
+            net.optimizer = self.optimizer_class(  # type: ignore[call-arg]
                 net.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
             )
 
@@ -314,7 +322,7 @@ class MADDPGPolicy(BasePolicy):
     def forward(self, obs: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self._predict(obs, deterministic=deterministic)
 
-    def _predict(  # type: ignore[override]
+    def _predict(
         self,
         observation: PyTorchObs,
         deterministic: bool = False,
@@ -326,7 +334,7 @@ class MADDPGPolicy(BasePolicy):
             masked_argmax(logits, self.nvec) if deterministic else sample_masked(logits, self.nvec)
         )
 
-    def predict(  # type: ignore[override]
+    def predict(
         self,
         observation: np.ndarray | dict[str, np.ndarray],
         state: tuple[np.ndarray, ...] | None = None,
@@ -345,7 +353,7 @@ class MADDPGPolicy(BasePolicy):
             masks = masks.reshape(-1, sum(self.nvec)).bool()
         with th.no_grad():
             actions = self._predict(obs_tensor, deterministic=deterministic, action_masks=masks)
-        out = actions.cpu().numpy().reshape((-1, *self.action_space.shape))  # type: ignore[misc]
+        out = actions.cpu().numpy().reshape((-1, *self.action_space.shape))
         if not vectorized_env:
             out = out.squeeze(axis=0)
         return out, state

@@ -81,6 +81,7 @@ class MAPPO(MaskablePPO):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MultiInputPolicy": MAPPOPolicy}
+    policy: MAPPOPolicy
 
     def __init__(
         self,
@@ -107,7 +108,10 @@ class MAPPO(MaskablePPO):
             policy_kwargs["critic_extractor_kwargs"] = with_swarm_dims(
                 policy_kwargs.get("critic_extractor_kwargs"), env
             )
-        super().__init__(policy, env, *args, policy_kwargs=policy_kwargs, **kwargs)
+        # policy_kwargs through kwargs: MaskablePPO's parameter is positional too, which mypy
+        # cannot rule out for *args.
+        kwargs["policy_kwargs"] = policy_kwargs
+        super().__init__(policy, env, *args, **kwargs)
 
     def _pack_head_credit(self) -> int:
         """Per-head credit (departure 5): replace the buffer's ``advantages`` (n_steps, n_envs)
@@ -124,6 +128,7 @@ class MAPPO(MaskablePPO):
         delta = td_residuals(adv, buf.episode_starts, self.gamma, self.gae_lambda)
         n_steps, n_envs = adv.shape
         heads = len(self.action_space.nvec)  # type: ignore[attr-defined]
+        assert isinstance(buf.observations, dict)  # a Dict observation space's buffer
         obs = {
             k: th.as_tensor(v.reshape(n_steps * n_envs, *v.shape[2:]), device=self.device)
             for k, v in buf.observations.items()
@@ -131,7 +136,7 @@ class MAPPO(MaskablePPO):
         actions = th.as_tensor(buf.actions.reshape(n_steps * n_envs, -1), device=self.device)
         masks = th.as_tensor(buf.action_masks.reshape(n_steps * n_envs, -1), device=self.device)
         with th.no_grad():
-            _, old, _ = self.policy.evaluate_actions_per_head(obs, actions, action_masks=masks)  # type: ignore[attr-defined]
+            _, old, _ = self.policy.evaluate_actions_per_head(obs, actions, action_masks=masks)
         old_np = old.cpu().numpy().reshape(n_steps, n_envs, heads)
         buf.advantages = np.concatenate([adv[..., None], delta[..., None], old_np], axis=-1).astype(
             np.float32
@@ -169,7 +174,7 @@ class MAPPO(MaskablePPO):
                     actions = rollout_data.actions.long().flatten()
                 if heads:
                     # MAPPO (5): per-head credit and one clipped surrogate per head.
-                    values, head_lp, entropy = self.policy.evaluate_actions_per_head(  # type: ignore[attr-defined]
+                    values, head_lp, entropy = self.policy.evaluate_actions_per_head(
                         rollout_data.observations,
                         actions,
                         action_masks=rollout_data.action_masks,

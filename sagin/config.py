@@ -23,7 +23,7 @@ import re
 import types
 import typing
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from importlib import resources
 from pathlib import Path
 from typing import Any, ClassVar, Literal, TypeVar, Union, get_args, get_origin
@@ -464,7 +464,7 @@ def parse_epoch_utc(text: str) -> datetime:
     """Parse an ISO 8601 UTC time (naive times are taken as UTC)."""
 
     dt = datetime.fromisoformat(text.replace("Z", "+00:00"))
-    return dt.replace(tzinfo=timezone.utc) if dt.tzinfo is None else dt.astimezone(timezone.utc)
+    return dt.replace(tzinfo=UTC) if dt.tzinfo is None else dt.astimezone(UTC)
 
 
 @dataclass(frozen=True)
@@ -790,7 +790,7 @@ def _type_name(tp: Any) -> str:
 def _convert(tp: Any, value: Any, key: str) -> Any:
     """Check ``value`` against the type hint ``tp`` and convert lists to tuples."""
     origin = get_origin(tp)
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):  # a hint: a class, not an instance
         if not isinstance(value, dict):
             raise ConfigError(f"{key}: expected a mapping, got {type(value).__name__}")
         return _build(tp, value, key)
@@ -917,7 +917,8 @@ class _Loader(yaml.SafeLoader):
     ``datetime``); and refuses a key given twice in one mapping (YAML's last-wins would drop
     the first value silently)."""
 
-    yaml_implicit_resolvers: ClassVar[dict[Any, list[Any]]] = {
+    # The ignore: types-PyYAML declares this class attribute of PyYAML's as an instance one.
+    yaml_implicit_resolvers: ClassVar[dict[Any, list[Any]]] = {  # type: ignore[misc]
         first: [(tag, rx) for tag, rx in resolvers if tag != "tag:yaml.org,2002:timestamp"]
         for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
     }

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import re
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -73,9 +73,9 @@ def test_generated_tles_are_valid_and_at_the_right_altitude(cfg: ScenarioConfig)
 @pytest.mark.parametrize(
     ("epoch", "lat_deg", "lon_deg", "inc_deg"),
     [
-        (datetime(2026, 3, 20, 4, tzinfo=timezone.utc), 32.06, 118.79, 53.0),
-        (datetime(2031, 11, 2, 17, 33, 7, tzinfo=timezone.utc), -41.3, -72.9, 97.6),
-        (datetime(2024, 2, 29, 23, 59, 30, tzinfo=timezone.utc), 0.0, 0.0, 0.0),
+        (datetime(2026, 3, 20, 4, tzinfo=UTC), 32.06, 118.79, 53.0),
+        (datetime(2031, 11, 2, 17, 33, 7, tzinfo=UTC), -41.3, -72.9, 97.6),
+        (datetime(2024, 2, 29, 23, 59, 30, tzinfo=UTC), 0.0, 0.0, 0.0),
     ],
 )
 def test_pass_offset_geometry(
@@ -107,7 +107,7 @@ def test_checksum_of_a_published_tle() -> None:
 
 
 def test_unreachable_latitude_is_refused() -> None:
-    epoch = datetime(2026, 3, 20, tzinfo=timezone.utc)
+    epoch = datetime(2026, 3, 20, tzinfo=UTC)
     with pytest.raises(ValueError, match=r"latitude 60\.0 deg is out of reach"):
         circular_orbit_tle(epoch, 550e3, 53.0, 60.0, 10.0)
 
@@ -179,7 +179,7 @@ def test_skyfield_agrees(cfg: ScenarioConfig) -> None:
 
 
 def test_propagation_failure_is_reported() -> None:
-    epoch = datetime(2026, 3, 20, tzinfo=timezone.utc)
+    epoch = datetime(2026, 3, 20, tzinfo=UTC)
     l1, l2 = circular_orbit_tle(epoch, 550e3, 53.0, 32.0, 118.0)
     draggy = l1[:53] + " 50000-0" + l1[61:68]  # BSTAR 0.5 / earth radii: decays in days
     tles = [(l1, l2), (draggy + str(tle_checksum(draggy)), l2)]

@@ -53,7 +53,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -487,7 +487,7 @@ def summary_table(root: Path) -> str:
     A policy's folder holds the exhaustive (or relaxed) result; ``relaxed/`` and
     ``served-only/`` below it hold the other methods' results for the same missions.
     """
-    rows: dict[Path, dict[str, dict[str, object]]] = {}
+    rows: dict[Path, dict[str, dict[str, Any]]] = {}  # folder -> method -> bound.json
     for f in sorted(root.rglob("bound.json")):
         d = json.loads(f.read_text())
         folder = f.parent
@@ -496,8 +496,8 @@ def summary_table(root: Path) -> str:
             folder = folder.parent
         rows.setdefault(folder, {})[kind] = d
 
-    def mean(d: dict[str, object] | None, key: str) -> float | None:
-        return None if d is None else float(np.mean(d[key]))  # type: ignore[arg-type]
+    def mean(d: dict[str, Any] | None, key: str) -> float | None:
+        return None if d is None else float(np.mean(d[key]))
 
     def fmt(x: float | None) -> str:
         return "—" if x is None else f"{x:,.0f}".replace(",", " ")
@@ -535,7 +535,7 @@ def summary_table(root: Path) -> str:
             f"{fmt(mean(rel, 'bound_see_bpj'))} | {fmt(feasible)} | "
             f"{fmt(mean(so, 'achieved_see_bpj'))} | "
             f"{(policy / best) if policy and best else float('nan'):.3f} | "
-            f"{shares(any_['policy_link_shares'])} → {shares(best_shares)} |"  # type: ignore[arg-type]
+            f"{shares(any_['policy_link_shares'])} → {shares(best_shares)} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -40,9 +40,9 @@ import secrets
 import time
 import warnings
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -76,7 +76,9 @@ FORMAT_VERSION = 1
 A2G_BS = (GBS, ABS)
 
 
-def _cubic_basis(x: NDArray[np.float64], knots: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+def _cubic_basis(
+    x: NDArray[np.float64], knots: NDArray[np.float64]
+) -> tuple[NDArray[np.integer[Any]], NDArray[np.float64]]:
     """Indices and values (P, 4) of the 4 cubic B-splines that are nonzero at each point."""
     b = interpolate.BSpline.design_matrix(x, knots, 3, extrapolate=True)
     if not np.all(np.diff(b.indptr) == 4):
@@ -163,7 +165,7 @@ def measurement_locations(scenario: Scenario, cfg: CKMConfig) -> NDArray[np.floa
 
 def _axis(lo: float, hi: float, step: float) -> NDArray[np.float64]:
     n = max(2, math.floor((hi - lo) / step + 1e-9) + 1)
-    ax = lo + step * np.arange(n)
+    ax = cast(NDArray[np.float64], lo + step * np.arange(n))
     return ax if math.isclose(ax[-1], hi) else np.append(ax, hi)
 
 
@@ -202,7 +204,13 @@ class VariogramFit(NamedTuple):
     """RMSE on 10 % held-out measurements / std of the data (must be < HOLDOUT_NRMSE_MAX)."""
 
 
-def _fit_ordinary_kriging(x, y, z, model: str, noise_var: float):
+def _fit_ordinary_kriging(
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    z: NDArray[np.float64],
+    model: str,
+    noise_var: float,
+) -> Any:  # pykrige.ok.OrdinaryKriging (pykrige has no type information)
     from pykrige.ok import OrdinaryKriging
 
     with warnings.catch_warnings():
@@ -226,7 +234,9 @@ def _fit_ordinary_kriging(x, y, z, model: str, noise_var: float):
     return ok
 
 
-def _krige(ok, xq, yq, n_closest: int, style: str) -> NDArray[np.float64]:
+def _krige(
+    ok: Any, xq: NDArray[np.float64], yq: NDArray[np.float64], n_closest: int, style: str
+) -> NDArray[np.float64]:
     # The moving window of the n closest measurements holds all of them when there are fewer:
     # pykrige's C backend does not check, and writes past its buffers (heap corruption,
     # measured with a 6 x 6 grid and 49 points) when asked for more neighbours than exist.
@@ -288,6 +298,9 @@ def krige_feature(
 # --------------------------------------------------------------------------------------
 
 
+_StackedSplines = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None, bool]
+
+
 @dataclass(frozen=True, eq=False)
 class ChannelKnowledgeMap:
     """A built CKM: path features of the GBS and ABS on a dense grid at the flight altitude."""
@@ -308,6 +321,13 @@ class ChannelKnowledgeMap:
     """(2, F) variogram fits."""
     build_seconds: float = float("nan")
     """Wall time of the build (NaN when loaded)."""
+    _splines: tuple[tuple[interpolate.RectBivariateSpline, ...], ...] = field(
+        init=False, repr=False, compare=False
+    )
+    """(2, F) bicubic splines of the feature grids, built by ``__post_init__``."""
+    _stacked: _StackedSplines = field(init=False, repr=False, compare=False)
+    """``(t_y, t_x, coef, square)``: the splines' shared knots, their coefficients side by side
+    (None where the knots differ) and whether both knot vectors are the same."""
 
     def __post_init__(self) -> None:
         # Interpolating bicubic splines of every feature grid (FITPACK, not-a-knot ends, so
@@ -462,7 +482,7 @@ class ChannelKnowledgeMap:
         )
 
     @classmethod
-    def _from_arrays(cls, arrays: dict[str, NDArray], path: Path) -> ChannelKnowledgeMap:
+    def _from_arrays(cls, arrays: dict[str, NDArray[Any]], path: Path) -> ChannelKnowledgeMap:
         """Validate the members of a map file and build the map (see :meth:`load`)."""
         if arrays["format"].shape != () or str(arrays["format"]) != FORMAT:
             raise CKMError(f"{path}: format {str(arrays['format'])!r} is not {FORMAT!r}")
@@ -556,7 +576,7 @@ class ChannelKnowledgeMap:
         return ckm
 
 
-def _check_array(path: Path, name: str, a: NDArray, shape: tuple[int, ...], kind: str) -> None:
+def _check_array(path: Path, name: str, a: NDArray[Any], shape: tuple[int, ...], kind: str) -> None:
     if a.shape != shape or a.dtype.kind not in kind:
         raise CKMError(
             f"{path}: {name} has shape {a.shape} and dtype {a.dtype}, "

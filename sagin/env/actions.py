@@ -51,7 +51,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -173,7 +173,9 @@ def heading_vectors(num_headings: int) -> NDArray[np.float64]:
     return np.stack([np.cos(theta), np.sin(theta)], -1)
 
 
-def _inside(p: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]):
+def _inside(
+    p: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]
+) -> NDArray[np.bool_]:
     return np.all((p >= lo - TOL_M) & (p <= hi + TOL_M), axis=-1)
 
 
@@ -213,7 +215,7 @@ def heading_masks(
     reach = (num_slots - slot - 1) * step_m
     ok = _inside(nxt, area_lo, area_hi)
     ok &= np.linalg.norm(nxt - goals_m[:, None, :], axis=-1) <= reach - reserve_m + TOL_M
-    fallback = ~ok.any(axis=1)
+    fallback = cast(NDArray[np.bool_], ~ok.any(axis=1))  # numpy's stubs allow a scalar here
     ok[fallback, nearest[fallback]] = True
     return ok, fallback
 
@@ -313,7 +315,9 @@ def resolve_collisions(
         for i in order:
             others = nxt[placed]
 
-            def clear(p: NDArray[np.float64], others=others) -> NDArray[np.bool_]:
+            def clear(
+                p: NDArray[np.float64], others: NDArray[np.float64] = others
+            ) -> NDArray[np.bool_]:
                 if len(others) == 0:
                     return np.ones(len(p), bool)
                 return np.min(np.linalg.norm(p[:, None] - others[None], axis=-1), axis=1) >= (

@@ -267,7 +267,7 @@ def parallel_env(
     return SwarmParallelEnv(config, options, scenario, ckm, render_mode)
 
 
-def _copy_box(box: spaces.Space) -> spaces.Box:
+def _copy_box(box: spaces.Space[Any]) -> spaces.Box:
     """A new Box equal to ``box`` (per-agent spaces must not share an RNG)."""
     assert isinstance(box, spaces.Box)
-    return spaces.Box(box.low, box.high, box.shape, box.dtype)  # type: ignore[arg-type]
+    return spaces.Box(box.low, box.high, box.shape, box.dtype)

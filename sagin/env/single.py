@@ -53,7 +53,8 @@ ENV_ID = "sagin/Swarm-v0"
 class SwarmGymEnv(gymnasium.Env[dict[str, NDArray[np.float32]], NDArray[np.int64]]):
     """The swarm as one agent (see the module docstring for spaces, reward and arguments)."""
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    # The ignore: gymnasium annotates Env.metadata, a class attribute, as an instance one.
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}  # type: ignore[misc]
 
     def __init__(
         self,
@@ -72,9 +73,13 @@ class SwarmGymEnv(gymnasium.Env[dict[str, NDArray[np.float32]], NDArray[np.int64
         self._shape = (u, len(nvec))
         # Spaces, built once and returned as the same objects.
         self.action_space = spaces.MultiDiscrete(np.tile(nvec, u))
-        d_local = self.swarm.observation_space["local"].shape[0]
-        d_global = self.swarm.observation_space["global"].shape[0]
-        self.observation_space = spaces.Dict(
+        local_shape = self.swarm.observation_space["local"].shape
+        global_shape = self.swarm.observation_space["global"].shape
+        assert local_shape is not None and global_shape is not None  # Boxes always have one
+        d_local, d_global = local_shape[0], global_shape[0]
+        # The ignore: gymnasium types a Dict space as Space[dict[str, Space]], though its
+        # elements are dicts of the subspaces' elements (here arrays).
+        self.observation_space = spaces.Dict(  # type: ignore[assignment]
             {
                 "local": spaces.Box(-np.inf, np.inf, (u * d_local,), np.float32),
                 "global": spaces.Box(-np.inf, np.inf, (d_global,), np.float32),

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, ClassVar, Literal, NamedTuple
+from typing import Any, ClassVar, Literal, NamedTuple, TypedDict
 
 import numpy as np
 from gymnasium import spaces
@@ -110,6 +110,17 @@ class SlotPlan(NamedTuple):
     """(U, B, N_sh) candidate gains at the new positions (None when not needed)."""
     config_gains: NDArray[np.float64]
     """(U, B) channel gain of each UAV's executed MA configuration on every BS (linear)."""
+
+
+class _EpisodeTotals(TypedDict):
+    """The episode's running totals, summed in place slot by slot."""
+
+    bits: NDArray[np.float64]
+    """(U,) secrecy bits delivered to each UAV."""
+    joules: NDArray[np.float64]
+    """(U,) propulsion energy of each UAV [J]."""
+    overrides: NDArray[np.int64]
+    """(len(Overrides._fields),) int64 :class:`~sagin.env.actions.Overrides` counts, summed."""
 
 
 @dataclass(frozen=True)
@@ -194,6 +205,7 @@ class SwarmEnv:
         opt = self.options
         s_cfg = sc.config
         self.csi: CSISource
+        self.ckm: ChannelKnowledgeMap | None
         if opt.csi == "ckm":
             self.ckm = ckm or load_or_build(sc, config.ckm, progress=False)
             self.csi = CKMCSI(sc, self.ckm)
@@ -316,7 +328,7 @@ class SwarmEnv:
             "links": [],
             "secrecy_rate_bps_hz": [],
         }
-        self._episode = {
+        self._episode: _EpisodeTotals = {
             "bits": np.zeros(u),
             "joules": np.zeros(u),
             "overrides": np.zeros(len(act.Overrides._fields), np.int64),
@@ -741,9 +753,17 @@ class SwarmEnv:
         gap = np.minimum((ok - chosen) % k, (chosen - ok) % k)
         return self.directions[ok[np.argsort(gap, kind="stable")]]
 
-    def _config_gains(self, positions, slot, ma_index, ma_pos, feats) -> NDArray[np.float64]:
+    def _config_gains(
+        self,
+        positions: NDArray[np.float64],
+        slot: int,
+        ma_index: NDArray[np.int64],
+        ma_pos: NDArray[np.float64],
+        feats: NDArray[np.float64] | None,
+    ) -> NDArray[np.float64]:
         """(U, B) gain of each UAV's executed MA configuration on every BS."""
         if self.options.ma_mode == "shift":
+            assert feats is not None  # step acquires the features whenever ma_mode is "shift"
             return feats[np.arange(self.num_agents), :, ma_index[:, 0]]
         return self.csi.candidate_gains(positions, slot, ma_pos[:, None], agents=[])[:, :, 0]
 
@@ -795,7 +815,7 @@ class SwarmEnv:
     def _obs(self) -> dict[str, NDArray[np.float32]]:
         x = self._state_features()
         load = (self.load / self.scenario.capacity).astype(np.float32)
-        parts = [x]
+        parts: list[NDArray[np.floating[Any]]] = [x]
         if self.options.lookahead:
             parts.append(self._gain_features(self._lookahead).reshape(self.num_agents, -1))
         if self.options.eve_feature:
@@ -813,7 +833,15 @@ class SwarmEnv:
             "global": np.broadcast_to(glob, (self.num_agents, glob.size)).copy(),
         }
 
-    def _info(self, bits, joules, power, links, overrides, rate_true) -> dict[str, Any]:
+    def _info(
+        self,
+        bits: NDArray[np.float64],
+        joules: NDArray[np.float64],
+        power: NDArray[np.float64],
+        links: NDArray[np.int64],
+        overrides: act.Overrides,
+        rate_true: NDArray[np.float64],
+    ) -> dict[str, Any]:
         sc = self.scenario
         shares = np.bincount(links + 1, minlength=sc.num_bs + 1) / self.num_agents
         return {

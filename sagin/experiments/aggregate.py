@@ -59,7 +59,7 @@ def summarize(
     for r in records:
         by_label.setdefault(r.spec.label, []).append(r)
     planned = {lab: sum(s.label == lab for s in specs) for lab in _arm_order(specs)}
-    rows = []
+    rows: list[dict[str, Any]] = []
     for label in _arm_order(specs):
         recs = by_label.get(label, [])
         per_seed = [float(r.see_bpj.mean()) for r in recs if r.see_bpj is not None]

@@ -80,6 +80,7 @@ class LocalBackend:
             return results
         for key, value in WORKER_ENV.items():  # inherited by the spawned workers
             os.environ.setdefault(key, value)
+        # One fresh process per run (max_tasks_per_child, Python >= 3.11 as requires-python).
         with cf.ProcessPoolExecutor(
             max_workers=self.workers, mp_context=mp.get_context("spawn"), max_tasks_per_child=1
         ) as pool:

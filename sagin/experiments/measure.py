@@ -96,7 +96,8 @@ def measure_learned(run_dir: Path, mission_seed: int = COUNTER_SEED) -> dict[str
     cfg = _config(run_dir)
     name = json.loads((run_dir / "run.json").read_text())["algo"]
     _, env = _training_env(name, cfg)
-    model = load_variant_model(name, run_dir / "final_model.zip", cfg)
+    # Any: MAPPO's (MaskablePPO's) and MADDPG's predict take action_masks, BaseAlgorithm's not.
+    model: Any = load_variant_model(name, run_dir / "final_model.zip", cfg)
     modules = torch_modules(model)
     obs, _ = env.reset(seed=mission_seed)
     first_obs, first_masks = obs, env.action_masks()

@@ -12,6 +12,7 @@ Shapes are batch-first; ``K`` transmit elements, ``M`` receive elements.
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -105,7 +106,7 @@ def ula_positions_m(
 ) -> NDArray[np.float64]:
     """Uniform linear array centred on its reference point; (N, 3) positions [m]."""
     k = (np.arange(num_elements) - (num_elements - 1) / 2.0) * spacing_m
-    return k[:, None] * np.asarray(axis, dtype=np.float64)
+    return cast(NDArray[np.float64], k[:, None] * np.asarray(axis, dtype=np.float64))
 
 
 def steering_vector(

@@ -24,7 +24,7 @@ Shapes are batch-first: ``R`` realizations, ``U`` UAVs, ``L`` paths, ``M`` recei
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -269,7 +269,8 @@ class LowRankChannels(NamedTuple):
         w = np.asarray(w)
         x = (np.conj(self.tx).reshape(n * paths, k) @ w).reshape(w.shape[0], n, paths, -1)
         x = x * self.gains[..., None]  # (R, n, L, n'): diag(g) A_t^H w
-        r = np.linalg.qr(np.swapaxes(self.rx, -1, -2), mode="r")  # (n, q, L)
+        # (n, q, L); the cast: numpy's stubs give qr a QRResult whatever the mode
+        r = cast(NDArray[np.complex128], np.linalg.qr(np.swapaxes(self.rx, -1, -2), mode="r"))
         y = r[:, :, 0, None] * x[:, :, None, 0, :]  # sum over the L paths: (R, n, q, n')
         for p in range(1, paths):
             y += r[:, :, p, None] * x[:, :, None, p, :]

@@ -31,8 +31,8 @@ def propulsion_power_w(speed_mps: ArrayLike, p: PropulsionConfig) -> NDArray[np.
     induced = p.induced_power_w * np.sqrt(
         np.sqrt(1.0 + v**4 / (4.0 * v0**4)) - v**2 / (2.0 * v0**2)
     )
-    parasite = 0.5 * p.fuselage_drag_ratio * p.air_density_kgpm3 * p.rotor_solidity
-    parasite = parasite * p.rotor_disk_area_m2 * v**3
+    parasite_coef = 0.5 * p.fuselage_drag_ratio * p.air_density_kgpm3 * p.rotor_solidity
+    parasite = parasite_coef * p.rotor_disk_area_m2 * v**3
     return blade + induced + parasite
 
 

@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -70,8 +70,8 @@ TlePair = tuple[str, str]
 
 def julian_date(epoch: datetime) -> tuple[float, float]:
     """Two-part Julian date ``(jd, fr)`` [days] of ``epoch`` (naive = UTC)."""
-    t = epoch.replace(tzinfo=timezone.utc) if epoch.tzinfo is None else epoch
-    t = t.astimezone(timezone.utc)
+    t = epoch.replace(tzinfo=UTC) if epoch.tzinfo is None else epoch
+    t = t.astimezone(UTC)
     return jday(t.year, t.month, t.day, t.hour, t.minute, t.second + t.microsecond * 1e-6)
 
 
@@ -234,12 +234,10 @@ def circular_orbit_tle(
             f"site latitude {site_lat_deg} deg is out of reach of an orbit inclined "
             f"{inclination_deg} deg (needs |latitude| <= {max_lat} deg)"
         )
-    t = (epoch.replace(tzinfo=timezone.utc) if epoch.tzinfo is None else epoch).astimezone(
-        timezone.utc
-    )
+    t = (epoch.replace(tzinfo=UTC) if epoch.tzinfo is None else epoch).astimezone(UTC)
     if not 1957 <= t.year <= 2056:
         raise ValueError(f"TLE epoch year {t.year} outside the two-digit range 1957-2056")
-    day = 1.0 + (t - datetime(t.year, 1, 1, tzinfo=timezone.utc)).total_seconds() / _DAY_S
+    day = 1.0 + (t - datetime(t.year, 1, 1, tzinfo=UTC)).total_seconds() / _DAY_S
     jd, fr = julian_date(t)
     # P's right ascension and declination in TEME (ECEF rotated by -GMST).
     p_ecef = geodetic_to_ecef_m(site_lat_deg, site_lon_deg, altitude_m)

@@ -34,12 +34,14 @@ from __future__ import annotations
 
 import math
 import os
+from types import ModuleType
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["ENABLED", "serve_paths", "static_gains"]
 
+numba: ModuleType | None
 try:  # numba is a dependency; a broken install still leaves the NumPy path working
     import numba
 except ImportError:  # pragma: no cover - exercised only without numba
@@ -410,7 +412,7 @@ def serve_paths(
     noise_w: float,
     alpha: float,
     combining: str,
-    g_eve: NDArray[np.complex128] | None = None,
+    g_eve: ArrayLike | None = None,
     eve_noise_w: float | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None] | None:
     """``(sinr, eve_sinr)`` (R, n) of one BS serving ``n`` UAVs with equal power split, or

@@ -21,6 +21,8 @@ LowRankChannels`) brings the A2G problems down to ``d = L = 3`` paths and the A2
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -165,7 +167,9 @@ def dominant_eigenvectors(g: ArrayLike) -> NDArray[np.complex128]:
         )
     elif d == 3:
         lam = _largest_eigenvalue_3(g)
-        v = _null_vectors_3(g - lam[:, None, None] * np.eye(3))
+        # The cast: g is declared ArrayLike, so to mypy its dtype is lost (numpy's stubs then
+        # pick their float64 overload for the difference).
+        v = _null_vectors_3(cast(NDArray[np.complex128], g - lam[:, None, None] * np.eye(3)))
     else:
         v = _squaring_eigenvectors(g)
     with np.errstate(divide="ignore", invalid="ignore"):

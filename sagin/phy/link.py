@@ -20,7 +20,7 @@ Shapes are batch-first: ``...`` (typically realizations ``R``), ``n`` served UAV
 from __future__ import annotations
 
 from functools import partial
-from typing import NamedTuple, Protocol
+from typing import NamedTuple, Protocol, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -184,7 +184,7 @@ def mmse_combiners(t: ArrayLike, power_w: ArrayLike, noise_w: float) -> NDArray[
     own = p[:, None, None] * desired[..., :, None] * np.conj(desired)[..., None, :]
     q = full - own + noise_w * np.eye(m)
     v = np.linalg.solve(q, desired[..., None])[..., 0]
-    return v / linalg.norms(v, keepdims=True)
+    return cast(NDArray[np.complex128], v / linalg.norms(v, keepdims=True))
 
 
 def mmse_sinr(t: ArrayLike, power_w: ArrayLike, noise_w: float) -> NDArray[np.float64]:

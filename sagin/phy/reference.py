@@ -44,7 +44,7 @@ def _a2g_matrix(
     paths = [(tx, rx, d)]  # (departure point target, arrival origin, length)
     for s in scenario.scatterers_m[b]:
         paths.append((s, s, float(np.linalg.norm(s - tx) + np.linalg.norm(rx - s))))
-    h = np.zeros((rx_elems.shape[0], scenario.a2g_elements_m[b].shape[0]), complex)
+    h = np.zeros((rx_elems.shape[0], scenario.a2g_elements_m[b].shape[0]), np.complex128)
     for li, (via_tx, via_rx, length) in enumerate(paths):
         if li == 0:
             u_t = (rx - tx) / d

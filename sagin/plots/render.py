@@ -29,7 +29,7 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, cast
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -45,6 +45,8 @@ from sagin.ckm.csi import PerfectCSI
 from sagin.phy.scenario import ABS, GBS, LEO0, Scenario
 
 if TYPE_CHECKING:
+    from matplotlib.projections.polar import PolarAxes
+
     from sagin.env.swarm import SwarmEnv
 
 __all__ = [
@@ -181,7 +183,7 @@ def _check_history(
 
 
 def _check_ma(
-    scenario: Scenario, value: ArrayLike, name: str, batched: bool
+    scenario: Scenario, value: ArrayLike | Sequence[ArrayLike], name: str, batched: bool
 ) -> NDArray[np.float64]:
     m = scenario.ma_nominal_m.shape[0]
     arr = np.asarray(value, dtype=np.float64)
@@ -256,7 +258,7 @@ def _draw_world(ax: Axes, scenario: Scenario) -> list[Any]:
     eve = scenario.eve_position_m
     label = f"Eve ({eve[2]:.1f} m)"
     handles.append(_markers(ax, eve[:2], "X", label, ms=11, mfc="tab:red"))
-    ax.annotate("Eve", eve[:2], xytext=(7, -12), color="tab:red", **_LABEL_STYLE)
+    ax.annotate("Eve", (eve[0], eve[1]), xytext=(7, -12), color="tab:red", **_LABEL_STYLE)
     ms = 6 if scenario.num_uavs <= 30 else 3
     handles.append(_markers(ax, scenario.starts_m, "o", "UAV start", ms=ms, mfc="white", zorder=4))
     handles.append(
@@ -294,7 +296,7 @@ def plot_scenario(
     fig = _new_figure(17.0, 7.0)
     ax_snr = fig.add_subplot(1, 3, 1)
     ax_bs = fig.add_subplot(1, 3, 2)
-    ax_sky = fig.add_subplot(1, 3, 3, projection="polar")
+    ax_sky = cast("PolarAxes", fig.add_subplot(1, 3, 3, projection="polar"))
 
     best_db = cov.best_snr_db
     im = ax_snr.imshow(best_db, origin="lower", extent=extent, cmap="viridis", aspect="equal")
@@ -372,8 +374,10 @@ def plot_trajectories(
     fig = _new_figure(8.0, 8.5)
     ax = fig.add_subplot(1, 1, 1)
     lw = 2.2 if u <= 30 else 1.2
+    # The ignore: matplotlib takes any sequence of lines, and an (n, 2, 2) array is one, but its
+    # stubs say typing.Sequence, which ndarray is not.
     lc = LineCollection(
-        seg,
+        seg,  # type: ignore[arg-type]
         colors=[colors[int(b)] for b in seg_links],
         linewidths=lw,
         linestyles=["dotted" if b < 0 else "solid" for b in seg_links],

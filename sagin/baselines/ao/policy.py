@@ -316,7 +316,11 @@ class AOPolicy:
     # ------------------------------------------------------------------ blocks
 
     def _heading_block(
-        self, a: NDArray[np.int64], plan: SlotPlan, masks: NDArray[np.bool_], fading
+        self,
+        a: NDArray[np.int64],
+        plan: SlotPlan,
+        masks: NDArray[np.bool_],
+        fading: channel.FastFading,
     ) -> NDArray[np.int64] | None:
         """Jacobi sweep: each UAV's best allowed heading with the others moving alike."""
         env = self.env
@@ -382,7 +386,11 @@ class AOPolicy:
         return out
 
     def _link_block(
-        self, a: NDArray[np.int64], plan: SlotPlan, masks: NDArray[np.bool_], fading
+        self,
+        a: NDArray[np.int64],
+        plan: SlotPlan,
+        masks: NDArray[np.bool_],
+        fading: channel.FastFading,
     ) -> NDArray[np.int64] | None:
         """Capacity-constrained assignment of the single-user secrecy rates."""
         env = self.env
@@ -408,7 +416,11 @@ class AOPolicy:
         return None if np.array_equal(cand, a) else cand
 
     def _ma_block(
-        self, a: NDArray[np.int64], plan: SlotPlan, masks: NDArray[np.bool_], fading
+        self,
+        a: NDArray[np.int64],
+        plan: SlotPlan,
+        masks: NDArray[np.bool_],
+        fading: channel.FastFading,
     ) -> NDArray[np.int64] | None:
         """Per-antenna search over the grid with the minimum spacing, towards the serving BS."""
         del fading  # the static gain excludes fast fading
