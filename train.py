@@ -20,7 +20,7 @@ from __future__ import annotations
 import os
 
 # One BLAS thread unless the user says otherwise: the simulator's linear algebra is many small
-# batched problems, 4-5x slower with two contending BLAS threads on a 2-core machine (README).
+# batched problems, slower with contending BLAS threads (docs/PERFORMANCE.md).
 # It has to be set before numpy is first imported.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 

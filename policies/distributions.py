@@ -3,8 +3,8 @@
 sb3-contrib's :class:`MaskableMultiCategoricalDistribution` builds one torch ``Categorical``
 per head, twice (before and after masking, each with argument validation), and masks,
 normalizes, takes log-probabilities and entropies head by head. With MAPPO's three small heads
-(e.g. ``[8, 4, 9]``) these per-head Python and tiny-kernel costs, forward and backward, were
-~17 % of a PPO update (profiled on the slot-shared zero-cost env). This subclass computes the
+(e.g. ``[8, 4, 9]``) these per-head Python and tiny-kernel costs, forward and backward, were a
+large share of a PPO update (``docs/PERFORMANCE.md``). This subclass computes the
 same quantities on all heads at once, on the logits padded to ``(batch, heads, max size)``.
 """
 

@@ -30,6 +30,7 @@ from sagin.ckm.map import (
     feature_names,
     krige_feature,
     load_or_build,
+    map_key,
     measure_features,
     measurement_locations,
     path_features,
@@ -257,7 +258,7 @@ def test_map_structure(scenario, map50, cfg50):
     assert map50.features.shape == (2, len(feature_names(L)), 51, 51)
     np.testing.assert_allclose(map50.grid_x_m, np.arange(0.0, 501.0, 10.0))
     np.testing.assert_allclose(map50.grid_y_m, np.arange(0.0, 501.0, 10.0))
-    assert map50.scenario_hash == scenario.hash and map50.ckm_hash == ckm_hash(cfg50)
+    assert map50.scenario_hash == map_key(scenario) and map50.ckm_hash == ckm_hash(cfg50)
     assert map50.feature_names == feature_names(L)
     assert len(map50.variograms) == 2
     assert all(len(v) == len(feature_names(L)) for v in map50.variograms)
@@ -442,12 +443,12 @@ def test_saved_file_has_no_object_arrays(map50, tmp_path):
 
 def test_load_for_another_scenario_raises(scenario, map50, tmp_path):
     other = build_scenario(load_config("paper", overrides=["scenario.seed=1"]).scenario)
-    assert other.hash != scenario.hash
+    assert map_key(other) != map_key(scenario)  # the seed places other scatterers
     path = map50.save(tmp_path / "map.npz")
     with pytest.raises(CKMError, match="scenario") as exc:
         ChannelKnowledgeMap.load(path, other)
-    assert other.hash in str(exc.value) and scenario.hash in str(exc.value)
-    with pytest.raises(CKMError, match=other.hash):
+    assert map_key(other) in str(exc.value) and map_key(scenario) in str(exc.value)
+    with pytest.raises(CKMError, match=map_key(other)):
         map50.check_scenario(other)
     ChannelKnowledgeMap.load(path)  # without a scenario nothing is checked
 
@@ -586,7 +587,7 @@ def test_load_or_build_caches(scenario, base_cfg, tmp_path):
     )
     path = cache_path(scenario, cfg)
     assert path.parent == tmp_path / "cache"
-    assert scenario.hash in path.name and ckm_hash(cfg) in path.name
+    assert map_key(scenario) in path.name and ckm_hash(cfg) in path.name
     assert not path.exists()
     built = load_or_build(scenario, cfg, progress=False)
     assert path.is_file() and built.build_seconds > 0
@@ -791,3 +792,34 @@ def test_force_rebuilds_a_corrupt_cache_and_concurrent_builders_both_finish(
         ckm_module.build_map = real_build
     _assert_same_map(got, first)
     assert not list(tmp_path.glob("*.tmp.npz"))
+
+
+@pytest.mark.parametrize(
+    ("override", "changes"),
+    [
+        ("scenario.uav.count=7", False),
+        ("scenario.mission.num_slots=30", False),
+        ("scenario.mission.layout=random", False),
+        ("scenario.eve.position_m=[100.0,120.0,1.5]", False),
+        ("scenario.channel.num_realizations=8", False),
+        ("scenario.channel.rician_k_db=3.0", False),
+        ("scenario.gbs.tx_power_dbm=40.0", False),
+        ("scenario.gbs.array_shape=[2,2]", False),
+        ("scenario.leo.inclination_deg=60.0", False),
+        ("scenario.ma.num_shifts=4", False),
+        ("scenario.gbs.position_m=[200.0,250.0,25.0]", True),
+        ("scenario.abs.carrier_hz=5.0e9", True),
+        ("scenario.channel.los_a=12.0", True),
+        ("scenario.channel.eta_nlos_db=15.0", True),
+        ("scenario.channel.num_paths=2", True),
+        ("scenario.channel.scatterer_height_m=[2.0,20.0]", True),
+        ("scenario.seed=3", True),
+        ("scenario.area.x_max_m=400.0", True),
+        ("scenario.uav.altitude_m=80.0", True),
+    ],
+)
+def test_the_cache_key_holds_exactly_what_the_map_depends_on(scenario, override, changes):
+    """A map is reused across what it does not depend on (issue 16: --set uav.count rebuilt
+    it) and rebuilt for anything it does."""
+    other = build_scenario(load_config("paper", overrides=[override]).scenario)
+    assert (map_key(other) != map_key(scenario)) == changes

@@ -62,6 +62,8 @@ __all__ = [
     "ckm_hash",
     "feature_names",
     "load_or_build",
+    "map_inputs",
+    "map_key",
     "measure_features",
     "measurement_locations",
     "path_features",
@@ -88,6 +90,46 @@ def _cubic_basis(
 
 class CKMError(ValueError):
     """A map that cannot be built, read or used as asked; the message says why."""
+
+
+def map_inputs(scenario: Scenario) -> dict[str, Any]:
+    """Exactly the parts of ``scenario`` the map depends on: the mapped area and the flight
+    altitude, each A2G BS's array position, wavelength and static scatterers (which the
+    scenario seed places), and the channel parameters of the path gains (the LoS probability
+    and the excess losses, eq. pathloss_A2G) and of the path count.
+
+    Nothing else enters the path features (:func:`sagin.phy.channel.a2g_paths`): the number of
+    UAVs, their starts and goals, the mission, the eavesdropper, the satellites, the BS arrays
+    and powers (applied to the paths at query time), the fast fading and its realizations.
+    """
+    a = scenario.config.area
+    ch = scenario.config.channel
+    return {
+        "area_m": [a.x_min_m, a.x_max_m, a.y_min_m, a.y_max_m],
+        "uav_altitude_m": float(scenario.uav_altitude_m),
+        "bs": [
+            {
+                "position_m": np.asarray(scenario.a2g_positions_m[b], float).tolist(),
+                "wavelength_m": float(scenario.wavelength_m[b]),
+                "scatterers_m": np.asarray(scenario.scatterers_m[b], float).tolist(),
+            }
+            for b in A2G_BS
+        ],
+        "channel": {
+            "los_a": ch.los_a,
+            "los_b": ch.los_b,
+            "eta_los_db": ch.eta_los_db,
+            "eta_nlos_db": ch.eta_nlos_db,
+            "num_paths": ch.num_paths,
+        },
+    }
+
+
+def map_key(scenario: Scenario) -> str:
+    """SHA-256 (16 hex chars) of :func:`map_inputs`: the scenario key of a map (its cache file
+    name and the ``scenario_hash`` a loaded map is checked against)."""
+    text = json.dumps(map_inputs(scenario), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def ckm_hash(cfg: CKMConfig) -> str:
@@ -314,7 +356,8 @@ class ChannelKnowledgeMap:
     num_paths: int
     """L."""
     scenario_hash: str
-    """Hash of the scenario the map was built for."""
+    """:func:`map_key` of the scenario the map was built for (a hash of exactly the scenario's
+    parts the map depends on)."""
     ckm_hash: str
     """Hash of the CKM settings."""
     variograms: tuple[tuple[VariogramFit, ...], ...]
@@ -363,9 +406,9 @@ class ChannelKnowledgeMap:
 
     def check_scenario(self, scenario: Scenario) -> None:
         """Raise :class:`CKMError` unless the map was built for ``scenario``."""
-        if self.scenario_hash != scenario.hash:
+        if self.scenario_hash != map_key(scenario):
             raise CKMError(
-                f"map built for scenario {self.scenario_hash}, not for {scenario.hash}: "
+                f"map built for scenario {self.scenario_hash}, not for {map_key(scenario)}: "
                 "rebuild it (python -m sagin.ckm build --force, with the run's --profile/--set) "
                 "or load the matching file"
             )
@@ -618,7 +661,7 @@ def build_map(scenario: Scenario, cfg: CKMConfig, progress: bool = True) -> Chan
         gy,
         feats,
         scenario.config.channel.num_paths,
-        scenario.hash,
+        map_key(scenario),
         ckm_hash(cfg),
         (tuple(fits[0]), tuple(fits[1])),
         time.perf_counter() - t0,
@@ -627,7 +670,7 @@ def build_map(scenario: Scenario, cfg: CKMConfig, progress: bool = True) -> Chan
 
 def cache_path(scenario: Scenario, cfg: CKMConfig) -> Path:
     """Where the map of (scenario, CKM settings) is cached."""
-    return Path(cfg.cache_dir) / f"ckm-{scenario.hash}-{ckm_hash(cfg)}.npz"
+    return Path(cfg.cache_dir) / f"ckm-{map_key(scenario)}-{ckm_hash(cfg)}.npz"
 
 
 def load_or_build(

@@ -21,8 +21,9 @@ every intermediate in a few registers-sized buffers:
 5. Eve's SINR for every message (eq. for gamma_e).
 
 The NumPy implementation in :mod:`sagin.phy.link` does the same batched over realizations, ~60
-array operations per BS whose cost is their memory traffic: the kernel is 2-3x faster
-(``benchmarks/bench_link.py``). It is the reference's twin, not a replacement: the tests
+array operations per BS whose cost is their memory traffic, which the kernel avoids by keeping
+each realization's intermediates in small buffers (its speed: ``docs/PERFORMANCE.md``). It is
+the reference's twin, not a replacement: the tests
 compare the two (and both with the expanded matrices) to rounding, and any entry where the
 closed forms are ill-conditioned (near-equal top singular values, a Gram that is not
 numerically positive definite) hands the whole call back to NumPy, which falls back to

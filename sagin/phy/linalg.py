@@ -3,9 +3,9 @@
 The link layer needs, for every served UAV and fast-fading realization, the dominant left
 singular vector of its channel (the receive beam that defines the effective channel of the
 RZF precoder) and, for the observations, the largest singular value of every candidate
-channel. Batched LAPACK (``numpy.linalg.eigh``) costs about 2 us per 4 x 4 matrix; the link
-layer solves ~10^3 of them per slot, so this module uses exact closed forms where the
-problem is small:
+channel. The link layer solves ~10^3 of these tiny problems per slot, where batched LAPACK
+(``numpy.linalg.eigh``) pays a per-matrix cost (``docs/PERFORMANCE.md``), so this module uses
+exact closed forms where the problem is small:
 
 - ``d <= 3``: the largest eigenvalue of a Hermitian matrix from its characteristic polynomial
   (the trigonometric solution of the cubic, Smith 1961), its eigenvector as the null vector
@@ -184,14 +184,13 @@ def dominant_eigenvectors(g: ArrayLike) -> NDArray[np.complex128]:
 
 
 SMALL = 4
-"""Systems up to this size are solved entry by entry (vectorized over the batch): LAPACK pays
-a per-matrix call (~0.3 us) that dominates such sizes."""
+"""Systems up to this size are solved entry by entry (vectorized over the batch): LAPACK's
+per-matrix call cost dominates such sizes (``docs/PERFORMANCE.md``)."""
 
 
 def _gram(h: NDArray[np.complex128], left: bool) -> NDArray[np.complex128]:
     """``H H^H`` (left) or ``H^H H`` of each (..., M, K) matrix, on BLAS (contiguous operands:
-    a transposed operand drops complex128 matmul to a slow generic loop, 185 ms instead of
-    0.5 ms for 8 x 64 x 64)."""
+    a transposed operand drops complex128 matmul to a slow generic loop)."""
     hh = np.ascontiguousarray(np.conj(np.swapaxes(h, -1, -2)))
     return h @ hh if left else hh @ h
 

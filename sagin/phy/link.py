@@ -270,7 +270,7 @@ def serve_users(
 
     :param h: (R, n, M, K) channels of the served UAVs (R may be 1 and broadcasts), or the
         same channels in path form (:class:`~sagin.phy.channel.LowRankChannels`; the same result
-        to rounding, about 2x faster: `benchmarks/bench_link.py`).
+        to rounding, and faster: ``docs/PERFORMANCE.md``).
     :param g_eve: (R, K) row channel to Eve, or None if the link has no eavesdropper.
     """
     if isinstance(h, LowRankChannels):
