@@ -63,13 +63,29 @@ def test_parallel_api(cfg, quick_scenario):
     assert env.agents == []
 
 
-def test_parallel_seed(cfg, quick_scenario):
-    # The checker samples actions without masks, so masked-out ones must be resolved.
-    options = dataclasses.replace(PERFECT, invalid_action="resolve")
+def test_parallel_seed_with_default_options(cfg, quick_scenario):
+    # The checker samples without masks; the action spaces sample within the current mask, so
+    # the default invalid_action="raise" holds (no action is resolved or refused).
     parallel_seed_test(
-        functools.partial(parallel_env, cfg, options, quick_scenario),
+        functools.partial(parallel_env, cfg, PERFECT, quick_scenario),
         num_cycles=cfg.scenario.mission.num_slots,
     )
+    assert PERFECT.invalid_action == "raise"
+
+
+def test_unmasked_sample_draws_allowed_actions_and_explicit_masks_still_rule(cfg, quick_scenario):
+    env = parallel_env(cfg, PERFECT, quick_scenario)
+    space = env.action_space("uav_0")
+    space.sample()  # before reset: unmasked, no error
+    env.reset(seed=3)
+    nvec = env.swarm.action_space.nvec
+    offsets = np.concatenate([[0], np.cumsum(nvec)[:-1]])
+    space.seed(0)
+    for _ in range(50):
+        a = space.sample()
+        assert env.action_masks()["uav_0"][offsets + a].all()
+    only_first = tuple(np.eye(1, int(n), 0, dtype=np.int8)[0] for n in nvec)
+    np.testing.assert_array_equal(space.sample(only_first), np.zeros(len(nvec)))
 
 
 def test_parallel_spaces_obs_and_masks(cfg, quick_scenario):

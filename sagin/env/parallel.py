@@ -36,8 +36,11 @@ checker :func:`pettingzoo.test.parallel_api_test` draws actions with
 ``action_space(agent).sample(mask=obs[agent]["action_mask"])``. Gymnasium's
 ``MultiDiscrete.sample`` takes a mask only as a tuple of per-dimension ``int8`` arrays, so that
 is the form used here: the checker then samples only allowed actions, and the simulator can
-keep refusing masked-out ones (``EnvOptions.invalid_action="raise"``). sb3-contrib's flattened
-form, ``(sum(nvec),)`` bool, is :meth:`SwarmParallelEnv.action_masks`.
+keep refusing masked-out ones (``EnvOptions.invalid_action="raise"``). A tool that samples
+without any mask (``parallel_seed_test``, a random baseline) still only draws allowed actions:
+each agent's space is a :class:`MaskedMultiDiscrete`, whose ``sample()`` reads the agent's
+current mask. sb3-contrib's flattened form, ``(sum(nvec),)`` bool, is
+:meth:`SwarmParallelEnv.action_masks`.
 
 Arguments: ``config`` (:class:`~sagin.config.Config`), ``options``
 (:class:`~sagin.env.swarm.EnvOptions`: CSI source, ablations, reward weight), ``scenario`` and
@@ -52,6 +55,7 @@ Version history: v0 (this), first release.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import gymnasium
@@ -138,7 +142,8 @@ class SwarmParallelEnv(ParallelEnv):
         # tests identity; one object per agent so that seeding one agent's space leaves the
         # others alone).
         self.action_spaces = {
-            agent: spaces.MultiDiscrete(nvec.copy()) for agent in self.possible_agents
+            agent: MaskedMultiDiscrete(nvec.copy(), self._mask_of(u))
+            for u, agent in enumerate(self.possible_agents)
         }
         self.observation_spaces = {
             agent: spaces.Dict(
@@ -153,6 +158,17 @@ class SwarmParallelEnv(ParallelEnv):
         }
         self.state_space = _copy_box(sw.observation_space["global"])
         self._obs: dict[str, NDArray[np.float32]] | None = None
+
+    def _mask_of(self, u: int) -> Callable[[], tuple[NDArray[np.int8], ...] | None]:
+        """UAV ``u``'s current mask in Gymnasium's per-dimension form (None before reset)."""
+
+        def mask() -> tuple[NDArray[np.int8], ...] | None:
+            if not self.agents:
+                return None
+            row = self.swarm.action_masks()[u].astype(np.int8)
+            return tuple(np.split(row, self._mask_split))
+
+        return mask
 
     # ------------------------------------------------------------------ PettingZoo API
 
@@ -265,6 +281,32 @@ def parallel_env(
 ) -> SwarmParallelEnv:
     """PettingZoo-style factory: ``parallel_env(config, ...)`` is ``SwarmParallelEnv(...)``."""
     return SwarmParallelEnv(config, options, scenario, ckm, render_mode)
+
+
+class MaskedMultiDiscrete(spaces.MultiDiscrete):
+    """A MultiDiscrete whose ``sample()`` without a mask draws among the values the agent's
+    current mask allows, so that a tool sampling without masks (PettingZoo's
+    ``parallel_seed_test``, a random baseline) only asks for executable actions. ``sample(mask)``
+    with an explicit mask and ``contains`` behave as Gymnasium's; before the first reset and
+    after the mission it samples unmasked."""
+
+    def __init__(
+        self,
+        nvec: NDArray[np.int64],
+        current_mask: Callable[[], tuple[NDArray[np.int8], ...] | None],
+    ) -> None:
+        super().__init__(nvec)
+        self._current_mask = current_mask
+
+    def sample(
+        self,
+        mask: tuple[NDArray[np.int8], ...] | None = None,
+        # Gymnasium types the probabilities as int8 arrays too (its stubs; they are floats).
+        probability: tuple[NDArray[np.int8], ...] | None = None,
+    ) -> NDArray[np.int64]:
+        if mask is None and probability is None:
+            mask = self._current_mask()
+        return super().sample(mask=mask, probability=probability)
 
 
 def _copy_box(box: spaces.Space[Any]) -> spaces.Box:
