@@ -5,10 +5,18 @@
 * The robust summaries the RL-evaluation literature recommends beside them (Agarwal et al.,
   "Deep RL at the edge of the statistical precipice", NeurIPS 2021; Gorsane et al., "Towards a
   standardised performance evaluation protocol for cooperative MARL", NeurIPS 2022), on a score
-  matrix ``(S seeds, K missions)`` per arm, the missions playing the part of the tasks:
-  :func:`iqm` (interquartile mean), :func:`stratified_bootstrap_ci` (seeds resampled within
-  each mission, :func:`scipy.stats.bootstrap` with one sample per mission) and
-  :func:`probability_of_improvement` (``P(X > Y)`` per mission, averaged over missions).
+  matrix ``(S seeds, K missions)`` per arm: :func:`iqm` (interquartile mean),
+  :func:`hierarchical_bootstrap_ci` and :func:`probability_of_improvement` (``P(X > Y)`` per
+  mission, averaged over missions).
+
+Which bootstrap. rliable's *stratified* bootstrap (:func:`stratified_bootstrap_ci`, seeds
+resampled independently within each column) assumes the runs of different columns are
+independent, as they are for tasks each trained on their own. Here every mission of a seed is
+flown by the same trained policy, so a seed's luck is shared across its row; resampling per
+column would average it away and give intervals far narrower than the seed-to-seed spread
+(measured on ``results/compare/quick``: +-0.6 k against the Student-t +-5.2 k over seeds). The
+reported intervals therefore resample hierarchically: seeds (whole rows) first, then missions
+(the same resampled missions for every seed, so paired comparisons stay paired).
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ __all__ = [
     "Band",
     "BootstrapCI",
     "band",
+    "hierarchical_bootstrap_ci",
     "iqm",
     "mean_ci95",
     "moving_average",
@@ -172,29 +181,58 @@ def probability_of_improvement(
 ) -> BootstrapCI:
     """Probability that a run of method X scores above a run of method Y on a mission,
     averaged over the K missions both were evaluated on (``x`` (S, K), ``y`` (S', K)), with
-    its stratified bootstrap percentile interval (seeds of each method resampled per mission).
-    0.5 means no difference; ties count half."""
+    its hierarchical bootstrap percentile interval (each method's seeds resampled as whole
+    rows, then the shared missions). 0.5 means no difference; ties count half."""
     a, b = _columns(x, "x"), _columns(y, "y")
     if a.shape[1] != b.shape[1]:
         raise ValueError(f"x and y need the same missions, got {a.shape[1]} and {b.shape[1]}")
     k = a.shape[1]
     estimate = float(_poi(a.T, b.T).mean())
-    if a.shape[0] < 2 and b.shape[0] < 2:
-        return BootstrapCI(estimate, estimate, estimate)
+    rng = np.random.default_rng(seed)
+    ra, rk = _hierarchical_indices(rng, n_resamples, a.shape[0], k)
+    rb = rng.integers(0, b.shape[0], (n_resamples, b.shape[0]))
+    xa = np.swapaxes(a[ra[:, :, None], rk[:, None, :]], 1, 2)  # (B, K, S)
+    yb = np.swapaxes(b[rb[:, :, None], rk[:, None, :]], 1, 2)  # (B, K, S')
+    lo, hi = _percentile_ci(_poi(xa, yb).mean(axis=1), confidence)
+    return BootstrapCI(estimate, lo, hi)
 
-    def stat(*cols: NDArray[np.float64], axis: int = -1) -> NDArray[np.float64]:
-        xs = np.stack(cols[:k], axis=-2)  # (..., K, S)
-        ys = np.stack(cols[k:], axis=-2)  # (..., K, S')
-        return np.asarray(_poi(xs, ys).mean(axis=-1))
 
-    res = stats.bootstrap(
-        (*a.T, *b.T),
-        stat,
-        n_resamples=n_resamples,
-        confidence_level=confidence,
-        method="percentile",
-        vectorized=True,
-        rng=np.random.default_rng(seed),
+def _hierarchical_indices(
+    rng: np.random.Generator, n_resamples: int, seeds: int, missions: int
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """(B, S) resampled seeds and (B, K) resampled missions."""
+    return (
+        rng.integers(0, seeds, (n_resamples, seeds)),
+        rng.integers(0, missions, (n_resamples, missions)),
     )
-    ci = res.confidence_interval
-    return BootstrapCI(estimate, float(ci.low), float(ci.high))
+
+
+def _percentile_ci(values: NDArray[np.float64], confidence: float) -> tuple[float, float]:
+    tail = 100 * (1 - confidence) / 2
+    lo, hi = np.percentile(values, [tail, 100 - tail])
+    return float(lo), float(hi)
+
+
+def hierarchical_bootstrap_ci(
+    scores: ArrayLike,
+    statistic: str = "iqm",
+    confidence: float = 0.95,
+    n_resamples: int = 2000,
+    seed: int = 0,
+) -> BootstrapCI:
+    """``statistic`` (``"iqm"`` or ``"mean"``) of a ``(S, K)`` score matrix with its two-level
+    bootstrap percentile interval: S seeds (whole rows) drawn with replacement, then K missions
+    drawn with replacement (see the module docstring for why not per column). With one seed
+    only the missions are resampled."""
+    a = _columns(scores, "scores")
+    if statistic not in ("iqm", "mean"):
+        raise ValueError(f"statistic must be 'iqm' or 'mean', got {statistic!r}")
+    s, k = a.shape
+    rs, rk = _hierarchical_indices(np.random.default_rng(seed), n_resamples, s, k)
+    boot = a[rs[:, :, None], rk[:, None, :]].reshape(n_resamples, -1)  # (B, S * K)
+    if statistic == "mean":
+        estimate, values = float(a.mean()), boot.mean(axis=1)
+    else:
+        estimate, values = float(iqm(a)), np.asarray(iqm(boot, axis=1))
+    lo, hi = _percentile_ci(values, confidence)
+    return BootstrapCI(estimate, lo, hi)

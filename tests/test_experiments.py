@@ -265,6 +265,17 @@ def test_curves_and_tables_in_process(tmp_path, fake_ao):
     assert float(ao["see_mean_bpj"]) == pytest.approx(90_050.5)
     assert float(ao["see_ci95_bpj"]) == pytest.approx(stats.t.ppf(0.975, 1) * 0.5)
     assert "| ao-joint-csi | ao | 2 |" in (out / "summary.md").read_text()
+    # robust statistics: the fake AO's per-mission SEE is 90 000 + 100 k + seed
+    robust = {r["label"]: r for r in csv.DictReader(open(out / "robust.csv"))}
+    assert float(robust["ao-joint-csi"]["mean_bpj"]) == pytest.approx(90_050.5)
+    assert robust["ao-joint-csi"]["poi_vs"] == "mappo-rbhr-csi"
+    assert 0.0 <= float(robust["ao-joint-csi"]["poi"]) <= 1.0
+    raw = json.loads((out / "marl_eval.json").read_text())
+    runs = raw["sagin"]["tiny-quick"]["ao-joint-csi"]
+    assert sorted(runs) == ["run_0", "run_1"]
+    assert runs["run_1"]["absolute_metrics"]["see_bpj"] == [90_001.0, 90_101.0]
+    learned = raw["sagin"]["tiny-quick"]["mappo-rbhr-csi"]["run_0"]
+    assert any(k.startswith("step_") for k in learned) and "absolute_metrics" in learned
     curves = list(csv.DictReader(open(out / "curves.csv")))
     eval_rows = [r for r in curves if r["metric"] == "eval_see_bpj"]
     # The evaluation due after mission 1 comes before the first update: skipped (the untrained

@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from sagin.stats import iqm, mean_ci95, probability_of_improvement, stratified_bootstrap_ci
+from sagin.stats import (
+    hierarchical_bootstrap_ci,
+    iqm,
+    mean_ci95,
+    probability_of_improvement,
+    stratified_bootstrap_ci,
+)
 
 
 def test_mean_ci95_is_the_student_t_interval():
@@ -76,3 +82,20 @@ def test_probability_of_improvement_limits():
     assert probability_of_improvement(hi, hi).estimate == 0.5  # ties count half
     with pytest.raises(ValueError, match="same missions"):
         probability_of_improvement(np.ones((2, 3)), np.ones((2, 4)))
+
+
+def test_hierarchical_bootstrap_keeps_the_seed_to_seed_spread():
+    """Missions of one seed share its policy: a per-seed offset must widen the interval (the
+    per-column stratified bootstrap averages it away)."""
+    rng = np.random.default_rng(3)
+    offsets = np.array([-5.0, 0.0, 5.0])[:, None]
+    scores = 100.0 + offsets + rng.normal(0.0, 0.5, (3, 20))
+    h = hierarchical_bootstrap_ci(scores, "mean")
+    st = stratified_bootstrap_ci(scores, "mean")
+    assert h.low <= h.estimate <= h.high and h.estimate == pytest.approx(scores.mean())
+    assert (h.high - h.low) > 3 * (st.high - st.low)
+    # one seed: only the missions are resampled
+    one = hierarchical_bootstrap_ci(scores[:1], "iqm")
+    assert one.low < one.high
+    flat = hierarchical_bootstrap_ci(np.full((2, 5), 7.0), "iqm")
+    assert flat == (7.0, 7.0, 7.0)

@@ -13,6 +13,9 @@ Outputs in ``<experiment>/results/``:
 ``summary.csv``, ``.md`` one row per arm: seeds, SEE mean and 95 % CI over seeds, relative to
                          the reference arm, what the paper reports
 ``curves.csv``           per arm, metric and episode: mean, CI half-width, seeds
+``robust.csv``, ``.md``  per arm: IQM and mean with hierarchical bootstrap CIs over seeds x
+                         missions, probability of improvement of the first arm over it
+``marl_eval.json``       the runs in marl-eval's raw-data layout
 ``<name>_curves.png``    SEE during training (evaluation on the true channel; training
                          missions, moving average), mean and 95 % CI bands; AO as levels
 ``<name>_final.png``     final SEE per arm with 95 % CI error bars
@@ -24,20 +27,37 @@ Outputs in ``<experiment>/results/``:
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sagin.experiments import tables
 from sagin.experiments.records import RunRecord, load_runs, write_csv
 from sagin.experiments.registry import BASELINE_KINDS, Experiment, RunSpec
 from sagin.plots import experiments as plots
-from sagin.stats import Band, band, mean_ci95, moving_average
+from sagin.stats import (
+    Band,
+    band,
+    hierarchical_bootstrap_ci,
+    mean_ci95,
+    moving_average,
+    probability_of_improvement,
+)
 
-__all__ = ["aggregate", "curves", "summarize"]
+__all__ = [
+    "aggregate",
+    "curves",
+    "marl_eval_json",
+    "robust_rows",
+    "score_matrices",
+    "summarize",
+    "write_robust",
+]
 
 
 # ---------------------------------------------------------------------------- writing
@@ -112,6 +132,121 @@ def _summary_md(experiment: Experiment, profile: str, rows: list[dict[str, Any]]
     if missing:
         lines += ["", f"Not run (or not finished): {', '.join(missing)}."]
     return "\n".join(lines) + "\n"
+
+
+def score_matrices(
+    specs: Sequence[RunSpec], records: Sequence[RunRecord]
+) -> dict[str, NDArray[np.float64]]:
+    """``label -> (S, K)`` per-mission SEE [bit/J] of each arm's finished runs (seeds in rows,
+    evaluation missions in columns; arms whose runs flew different numbers of missions keep
+    the first ``K`` they share)."""
+    out = {}
+    for label in _arm_order(specs):
+        runs = [r.see_bpj for r in records if r.spec.label == label and r.see_bpj is not None]
+        if runs:
+            k = min(len(x) for x in runs)
+            out[label] = np.stack([np.asarray(x[:k], np.float64) for x in runs])
+    return out
+
+
+def robust_rows(specs: Sequence[RunSpec], records: Sequence[RunRecord]) -> list[dict[str, Any]]:
+    """Per arm: IQM and mean with hierarchical bootstrap 95 % CIs over seeds x missions, and the
+    probability that the experiment's first arm (the proposed method) beats it on a mission."""
+    scores = score_matrices(specs, records)
+    if not scores:
+        return []
+    first = next(iter(scores))
+    rows = []
+    for label, m in scores.items():
+        q = hierarchical_bootstrap_ci(m, "iqm")
+        a = hierarchical_bootstrap_ci(m, "mean")
+        same = label != first and scores[first].shape[1] == m.shape[1]
+        poi = probability_of_improvement(scores[first], m) if same else None
+        rows.append(
+            {
+                "label": label,
+                "seeds": m.shape[0],
+                "missions": m.shape[1],
+                "iqm_bpj": q.estimate,
+                "iqm_low_bpj": q.low,
+                "iqm_high_bpj": q.high,
+                "mean_bpj": a.estimate,
+                "mean_low_bpj": a.low,
+                "mean_high_bpj": a.high,
+                "poi_vs": first if poi is not None else "",
+                "poi": poi.estimate if poi is not None else math.nan,
+                "poi_low": poi.low if poi is not None else math.nan,
+                "poi_high": poi.high if poi is not None else math.nan,
+            }
+        )
+    return rows
+
+
+def marl_eval_json(
+    experiment: Experiment, specs: Sequence[RunSpec], records: Sequence[RunRecord], profile: str
+) -> dict[str, Any]:
+    """The runs in marl-eval's raw-data layout (environment -> task -> algorithm -> run ->
+    steps and ``absolute_metrics``): each evaluation during training is a step (its mean SEE
+    over the model-selection missions, one value), the final evaluation's per-mission SEE the
+    absolute metric."""
+    algorithms: dict[str, Any] = {}
+    for label in _arm_order(specs):
+        for r in (r for r in records if r.spec.label == label and r.see_bpj is not None):
+            assert r.see_bpj is not None
+            run: dict[str, Any] = {}
+            if r.training is not None:
+                ep, ev = r.training["episode"], r.training["eval_see_bpj"]
+                for i, k in enumerate(np.flatnonzero(np.isfinite(ev))):
+                    run[f"step_{i}"] = {"step_count": int(ep[k]), "see_bpj": [float(ev[k])]}
+            run["absolute_metrics"] = {"see_bpj": [float(x) for x in r.see_bpj]}
+            algorithms.setdefault(label, {})[f"run_{r.spec.seed}"] = run
+    return {"sagin": {f"{experiment.name}-{profile}": algorithms}}
+
+
+def write_robust(
+    experiment: Experiment,
+    specs: Sequence[RunSpec],
+    records: Sequence[RunRecord],
+    profile: str,
+    out: Path,
+) -> list[Path]:
+    """``robust.csv`` / ``robust.md`` (:func:`robust_rows`) and ``marl_eval.json``."""
+    rows = robust_rows(specs, records)
+    if not rows:
+        return []
+    keys = list(rows[0])
+    written = [write_csv(out / "robust.csv", keys, [[r[k] for k in keys] for r in rows])]
+    first = rows[0]["label"]
+    lines = [
+        f"# {experiment.name}, profile {profile}: robust statistics",
+        "",
+        "Over seeds x evaluation missions: interquartile mean (IQM) and mean with hierarchical "
+        "bootstrap 95 % CIs (seeds resampled as whole runs, then missions; 2000 resamples), and "
+        "the "
+        f"probability that a run of {first} scores above a run of the arm on a mission "
+        "(Mann-Whitney, averaged over missions; 0.5 = no difference). Agarwal et al., "
+        "NeurIPS 2021; `sagin.stats`.",
+        "",
+        f"| arm | seeds x missions | IQM [bit/J] | 95 % CI | mean [bit/J] | 95 % CI | "
+        f"P({first} > arm) | 95 % CI |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        poi = (
+            f"{r['poi']:.2f} | [{r['poi_low']:.2f}, {r['poi_high']:.2f}]"
+            if math.isfinite(r["poi"])
+            else "— | —"
+        )
+        lines.append(
+            f"| {r['label']} | {r['seeds']} x {r['missions']} | {_fmt(r['iqm_bpj'])} | "
+            f"[{_fmt(r['iqm_low_bpj'])}, {_fmt(r['iqm_high_bpj'])}] | {_fmt(r['mean_bpj'])} | "
+            f"[{_fmt(r['mean_low_bpj'])}, {_fmt(r['mean_high_bpj'])}] | {poi} |"
+        )
+    md = out / "robust.md"
+    md.write_text("\n".join(lines) + "\n")
+    js = out / "marl_eval.json"
+    js.write_text(json.dumps(marl_eval_json(experiment, specs, records, profile), indent=1))
+    return [*written, md, js]
 
 
 CURVE_METRICS = ("eval_see_bpj", "train_see_bpj", "episode_return", "value_loss")
@@ -206,6 +341,7 @@ def aggregate(
     md = out / "summary.md"
     md.write_text(_summary_md(experiment, profile, rows))
     written.append(md)
+    written += write_robust(experiment, specs, records, profile, out)
     bands = curves(records)
     written.append(
         write_csv(
