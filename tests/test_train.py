@@ -299,3 +299,24 @@ def test_a_killed_and_resumed_run_ends_bit_identical_to_an_uninterrupted_one(tmp
     for key in ("train/value_loss", "train/approx_kl", "train/policy_gradient_loss"):
         np.testing.assert_array_equal(a[key][0], b[key][0], err_msg=key)  # steps
         np.testing.assert_array_equal(a[key][1], b[key][1], err_msg=key)  # values
+
+
+def test_console_scripts_run_the_same_code():
+    """``sagin-train`` etc. are installed with the package and point at the modules' mains."""
+    from importlib.metadata import entry_points
+
+    import train
+    from sagin import evaluate
+    from sagin.experiments import __main__ as experiments_main
+
+    scripts = {ep.name: ep for ep in entry_points(group="console_scripts")}
+    expected = {
+        "sagin-train": train.main,
+        "sagin-eval": evaluate.main,
+        "sagin-experiments": experiments_main.main,
+    }
+    for name, fn in expected.items():
+        assert name in scripts, f"{name} is not installed (pip install -e .)"
+        assert scripts[name].load() is fn
+    for name in ("sagin-ckm", "sagin-ao"):
+        assert callable(scripts[name].load())
