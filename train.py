@@ -251,6 +251,16 @@ def main(argv: list[str] | None = None) -> int:
                 model.load_replay_buffer(latest_buffer)
                 assert model.replay_buffer is not None
                 print(f"replay buffer restored: {model.replay_buffer.size()} slots")
+                stamp = latest_buffer.with_suffix(".json")
+                at = json.loads(stamp.read_text())["num_timesteps"] if stamp.is_file() else None
+                if at != model.num_timesteps:
+                    # The buffer is saved every --checkpoint-every missions, the model every
+                    # mission: the transitions between the two are not in the buffer.
+                    print(
+                        f"note: the replay buffer is from agent-step {at}, the model from "
+                        f"{model.num_timesteps}: the continuation samples differently from an "
+                        "uninterrupted run (a smaller --checkpoint-every saves it more often)"
+                    )
             else:
                 print("no saved replay buffer: it restarts empty")
     else:

@@ -268,32 +268,45 @@ class LatestCheckpointCallback(BaseCallback):
         """Global generator states at the checkpoint (:func:`save_rng_state`)."""
         self.log_path = self.path.with_name(self.path.stem + "_log.json")
         """Logger values recorded but not yet written at the checkpoint."""
+        self.buffer_stamp_path = (
+            self.replay_buffer_path.with_suffix(".json")
+            if self.replay_buffer_path
+            else self.path.with_name(self.path.stem + "_replay_buffer.json")
+        )
+        """``{"num_timesteps": N}`` of the replay buffer saved last."""
 
     def _due(self, last: int | None, interval: int) -> bool:
         return last is None or self.num_timesteps - last >= interval
 
-    def _write(self, path: Path, save: Callable[[Path], None]) -> None:
+    def _write(self, path: Path, save: Callable[[Path], object]) -> None:
         save_atomic(path, save)
 
     def _save(self, final: bool = False) -> None:
         # The generators first, stamped with the step: a kill between the two files leaves a
         # state that restore_rng_state refuses (the resumed run is then not bit-identical).
+        # Likewise the replay buffer (when due) before the model: a latest.zip on disk means
+        # everything saved with it is there.
         self._write(self.rng_path, lambda p: _write_rng_state(p, int(self.model.num_timesteps)))
         self._write(self.log_path, self._write_pending_log)
-        self._write(self.path, self.model.save)
-        self._last_save = self.num_timesteps
         if self.replay_buffer_path is not None and (
             final or self._due(self._last_buffer_save, self.replay_buffer_interval_steps)
         ):
             self._write(self.replay_buffer_path, self.model.save_replay_buffer)  # type: ignore[attr-defined]
+            # Which step the buffer holds (a later latest.zip may be paired with it on resume).
+            stamp = {"num_timesteps": int(self.model.num_timesteps)}
+            self._write(self.buffer_stamp_path, lambda p: p.write_text(json.dumps(stamp)))
             self._last_buffer_save = self.num_timesteps
+        self._write(self.path, self.model.save)
+        self._last_save = self.num_timesteps
 
     def _write_pending_log(self, path: Path) -> None:
         """The logger's values not yet dumped (the last update's ``train/*``), so that a
-        resumed run writes them at the step the uninterrupted one would."""
+        resumed run writes them at the step the uninterrupted one would; with the counts of
+        ``record_mean``'s running means (MADDPG averages its gradient steps up to a dump)."""
+        log = self.logger
         pending = {
-            k: [float(v), list(self.logger.name_to_excluded.get(k, ()))]
-            for k, v in self.logger.name_to_value.items()
+            k: [float(v), list(log.name_to_excluded.get(k, ())), int(log.name_to_count.get(k, 0))]
+            for k, v in log.name_to_value.items()
             if isinstance(v, int | float | np.floating | np.integer)
         }
         record = {"num_timesteps": int(self.model.num_timesteps), "pending": pending}
@@ -307,8 +320,10 @@ class LatestCheckpointCallback(BaseCallback):
         record = json.loads(path.read_text())
         if record["num_timesteps"] != self.model.num_timesteps:
             return
-        for k, (v, exclude) in record["pending"].items():
+        for k, (v, exclude, *count) in record["pending"].items():
             self.logger.record(k, v, exclude=tuple(exclude) or None)
+            if count and count[0]:  # a running mean of record_mean continues where it was
+                self.logger.name_to_count[k] = count[0]
 
     def _on_rollout_start(self) -> None:
         if self._due(self._last_save, self.min_interval_steps):

@@ -240,18 +240,28 @@ def test_evaluate_refuses_bad_flags_and_a_truncated_model(tmp_path):
     assert not out.exists()  # no nan result written
 
 
+KILL_ALGOS = {
+    "mappo": [],
+    # The replay buffer saved with every checkpoint (--checkpoint-every 1), as exactness needs.
+    "maddpg": ["--algo", "maddpg-csi", "--checkpoint-every", "1", "--set", "maddpg.batch_size=16",
+               "--set", "maddpg.learning_starts=40"],
+}  # fmt: skip
+
+
 @pytest.mark.slow
-def test_a_killed_and_resumed_run_ends_bit_identical_to_an_uninterrupted_one(tmp_path):
+@pytest.mark.parametrize("algo", list(KILL_ALGOS))
+def test_a_killed_and_resumed_run_ends_bit_identical_to_an_uninterrupted_one(tmp_path, algo):
     import signal
     import time
     import zipfile
 
     import torch
 
-    from policies import MAPPO
+    from policies import MADDPG, MAPPO
 
-    common = [str(ROOT / "train.py"), *TINY, "--episodes", "3", "--eval-every", "1",
-              "--eval-episodes", "1", "--no-progress"]  # fmt: skip
+    cls = MADDPG if algo == "maddpg" else MAPPO
+    common = [str(ROOT / "train.py"), *TINY, *KILL_ALGOS[algo], "--episodes", "3",
+              "--eval-every", "1", "--eval-episodes", "1", "--no-progress"]  # fmt: skip
     proc = _run([*common, "--logdir", str(tmp_path / "whole")], tmp_path)
     assert proc.returncode == 0, proc.stderr
     (whole,) = (tmp_path / "whole").iterdir()
@@ -283,10 +293,10 @@ def test_a_killed_and_resumed_run_ends_bit_identical_to_an_uninterrupted_one(tmp
     proc = _run([str(ROOT / "train.py"), "--resume", str(part), "--no-progress",
                  "--eval-every", "1", "--eval-episodes", "1"], tmp_path)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
-    assert "samples differently" not in proc.stdout
+    assert "samples differently" not in proc.stdout, proc.stdout
     for name in ("final_model.zip", "best_model.zip"):
-        a = MAPPO.load(whole / name, device="cpu").policy.state_dict()
-        b = MAPPO.load(part / name, device="cpu").policy.state_dict()
+        a = cls.load(whole / name, device="cpu").policy.state_dict()
+        b = cls.load(part / name, device="cpu").policy.state_dict()
         for key in a:
             assert torch.equal(a[key], b[key]), (name, key)
     assert json.loads((whole / "best_model.json").read_text()) == json.loads(
@@ -296,7 +306,11 @@ def test_a_killed_and_resumed_run_ends_bit_identical_to_an_uninterrupted_one(tmp
     from sagin.experiments.runner import read_scalars
 
     a, b = read_scalars(whole / "tb"), read_scalars(part / "tb")
-    for key in ("train/value_loss", "train/approx_kl", "train/policy_gradient_loss"):
+    keys = ("train/value_loss", "train/approx_kl", "train/policy_gradient_loss")
+    if algo == "maddpg":
+        keys = tuple(k for k in a if k.startswith("train/"))
+        assert keys
+    for key in keys:
         np.testing.assert_array_equal(a[key][0], b[key][0], err_msg=key)  # steps
         np.testing.assert_array_equal(a[key][1], b[key][1], err_msg=key)  # values
 
