@@ -35,7 +35,7 @@ from typing import Any
 
 import yaml
 
-from sagin import cli
+from sagin import cli, plugins
 from sagin.config import Config, ConfigError, from_dict, to_dict
 from sagin.provenance import provenance
 from sagin.variants import VARIANTS, get_variant
@@ -172,6 +172,10 @@ def _resumed_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        plugins.load_plugins()  # extensions named by SAGIN_PLUGINS / entry points (--algo)
+    except plugins.PluginError as exc:
+        return cli.refuse(exc, "error")
     args = parse_args(argv)
     try:
         _check_device(args.device)

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import json
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.utils import LinearSchedule
@@ -25,27 +26,73 @@ if TYPE_CHECKING:
     from sagin.config import Config
 
 __all__ = [
+    "AlgorithmSpec",
+    "BuildOptions",
     "algorithm_class",
+    "algorithm_spec",
     "load_model",
     "load_variant_model",
     "make_model",
+    "register_algorithm",
     "serialized_entries",
 ]
 
 _ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
 
 
-_ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"mappo": MAPPO, "ippo": IPPO, "maddpg": MADDPG}
+class BuildOptions(NamedTuple):
+    """What :func:`make_model` passes an algorithm's builder besides the env and the config."""
+
+    steps_per_mission: int
+    """N slots per mission (a PPO rollout is ``train.episodes_per_update`` missions)."""
+    seed: int | None
+    device: str
+    tensorboard_log: str | None
+    num_bs: int | None = None
+    """B for a centralized critic in place of the env's (None: read from the env)."""
 
 
-def algorithm_class(algorithm: str) -> type[BaseAlgorithm]:
-    """The class of a variant's ``algorithm`` (``mappo``, ``ippo`` or ``maddpg``)."""
+Builder = Callable[["VecEnv", "Config", BuildOptions], BaseAlgorithm]
+"""``build(env, config, options) -> model``: a fresh model of one algorithm."""
+
+
+class AlgorithmSpec(NamedTuple):
+    """A registered algorithm: its class (for ``load``) and how to build it from a config."""
+
+    cls: type[BaseAlgorithm]
+    build: Builder
+
+
+_ALGORITHMS: dict[str, AlgorithmSpec] = {}
+
+
+def register_algorithm(name: str, cls: type[BaseAlgorithm], build: Builder) -> None:
+    """Make ``name`` an algorithm a variant can name (:func:`sagin.variants.register_variant`):
+    ``train.py``, ``sagin.evaluate`` and the experiments then build, train, save and load it.
+
+    :param cls: the SB3 algorithm class (its ``load`` restores saved models).
+    :param build: ``build(env, config, options)`` returns a fresh model on the swarm VecEnv.
+    :raises ValueError: ``name`` is taken.
+    """
+    if name in _ALGORITHMS:
+        raise ValueError(f"algorithm {name!r} is already registered")
+    _ALGORITHMS[name] = AlgorithmSpec(cls, build)
+
+
+def algorithm_spec(algorithm: str) -> AlgorithmSpec:
+    """The registered ``algorithm``; a clear error lists the names."""
     try:
         return _ALGORITHMS[algorithm]
     except KeyError:
         raise ValueError(
             f"algorithm must be one of {', '.join(map(repr, _ALGORITHMS))}, got {algorithm!r}"
         ) from None
+
+
+def algorithm_class(algorithm: str) -> type[BaseAlgorithm]:
+    """The class of a variant's ``algorithm`` (``mappo``, ``ippo``, ``maddpg`` or one
+    registered with :func:`register_algorithm`)."""
+    return algorithm_spec(algorithm).cls
 
 
 def make_model(
@@ -58,7 +105,8 @@ def make_model(
     device: str = "auto",
     tensorboard_log: str | None = None,
 ) -> BaseAlgorithm:
-    """A fresh model of ``algorithm`` on ``env`` (one sub-env per UAV) from ``config``.
+    """A fresh model of ``algorithm`` on ``env`` (one sub-env per UAV) from ``config``, by
+    the algorithm's registered builder.
 
     Only the configuration is mapped here; the centralized critics' layout (U agents, B BSs)
     is the algorithms' default, read from ``env`` (:func:`~policies.extractors.swarm_dims`).
@@ -67,57 +115,55 @@ def make_model(
     :param steps_per_mission: N slots (``config.scenario.mission.num_slots`` if None); a PPO
         rollout is ``train.episodes_per_update`` missions.
     """
-    critic_layout = {} if num_bs is None else {"num_bs": num_bs}
-    if algorithm == "maddpg":
-        return _make_maddpg(env, config, critic_layout, seed, device, tensorboard_log)
-    train = config.train
-    cls = algorithm_class(algorithm)
-    assert issubclass(cls, MAPPO)  # MAPPO or IPPO: MADDPG was built above
-    policy_kwargs: dict[str, Any] = {
-        "net_arch": {"pi": list(train.actor_hidden), "vf": list(train.critic_hidden)},
-        "activation_fn": _ACTIVATIONS[train.activation],
-        "value_normalization": train.value_normalization,
-    }
-    if cls is MAPPO and critic_layout:
-        policy_kwargs["critic_extractor_kwargs"] = critic_layout
-    if steps_per_mission is None:
-        steps_per_mission = config.scenario.mission.num_slots
-    learning_rate: float | LinearSchedule = train.learning_rate
-    if train.learning_rate_final is not None:
-        learning_rate = LinearSchedule(train.learning_rate, train.learning_rate_final, 1.0)
-    return cls(
-        "MultiInputPolicy",
-        env,
-        learning_rate=learning_rate,
-        n_steps=steps_per_mission * train.episodes_per_update,
-        batch_size=train.batch_size,
-        n_epochs=train.n_epochs,
-        gamma=train.gamma,
-        gae_lambda=train.gae_lambda,
-        clip_range=train.clip_range,
-        clip_range_vf=train.clip_range_vf,
-        ent_coef=train.ent_coef,
-        vf_coef=train.vf_coef,
-        target_kl=train.target_kl,
-        policy_kwargs=policy_kwargs,
-        tensorboard_log=tensorboard_log,
-        seed=seed,
-        device=device,
-        verbose=0,
-        myopic_heads=train.myopic_heads,
-    )
+    spec = algorithm_spec(algorithm)
+    n = config.scenario.mission.num_slots if steps_per_mission is None else steps_per_mission
+    return spec.build(env, config, BuildOptions(n, seed, device, tensorboard_log, num_bs))
 
 
-def _make_maddpg(
-    env: VecEnv,
-    config: Config,
-    critic_layout: dict[str, int],
-    seed: int | None,
-    device: str,
-    tensorboard_log: str | None,
-) -> MADDPG:
+def _make_ppo(cls: type[MAPPO]) -> Builder:
+    """The builder of MAPPO or IPPO from Table III (``config.train``)."""
+
+    def build(env: VecEnv, config: Config, opts: BuildOptions) -> BaseAlgorithm:
+        train = config.train
+        policy_kwargs: dict[str, Any] = {
+            "net_arch": {"pi": list(train.actor_hidden), "vf": list(train.critic_hidden)},
+            "activation_fn": _ACTIVATIONS[train.activation],
+            "value_normalization": train.value_normalization,
+        }
+        if cls is MAPPO and opts.num_bs is not None:
+            policy_kwargs["critic_extractor_kwargs"] = {"num_bs": opts.num_bs}
+        learning_rate: float | LinearSchedule = train.learning_rate
+        if train.learning_rate_final is not None:
+            learning_rate = LinearSchedule(train.learning_rate, train.learning_rate_final, 1.0)
+        return cls(
+            "MultiInputPolicy",
+            env,
+            learning_rate=learning_rate,
+            n_steps=opts.steps_per_mission * train.episodes_per_update,
+            batch_size=train.batch_size,
+            n_epochs=train.n_epochs,
+            gamma=train.gamma,
+            gae_lambda=train.gae_lambda,
+            clip_range=train.clip_range,
+            clip_range_vf=train.clip_range_vf,
+            ent_coef=train.ent_coef,
+            vf_coef=train.vf_coef,
+            target_kl=train.target_kl,
+            policy_kwargs=policy_kwargs,
+            tensorboard_log=opts.tensorboard_log,
+            seed=opts.seed,
+            device=opts.device,
+            verbose=0,
+            myopic_heads=train.myopic_heads,
+        )
+
+    return build
+
+
+def _make_maddpg(env: VecEnv, config: Config, opts: BuildOptions) -> BaseAlgorithm:
     """MADDPG-CSI from ``config.maddpg``, whose buffer and warm-up count swarm slots."""
     m, u = config.maddpg, env.num_envs
+    critic_layout = {} if opts.num_bs is None else {"num_bs": opts.num_bs}
     return MADDPG(
         "MultiInputPolicy",
         env,
@@ -136,11 +182,16 @@ def _make_maddpg(
             "net_arch": {"pi": list(m.actor_hidden), "qf": list(m.critic_hidden)},
             **critic_layout,
         },
-        tensorboard_log=tensorboard_log,
-        seed=seed,
-        device=device,
+        tensorboard_log=opts.tensorboard_log,
+        seed=opts.seed,
+        device=opts.device,
         verbose=0,
     )
+
+
+register_algorithm("mappo", MAPPO, _make_ppo(MAPPO))
+register_algorithm("ippo", IPPO, _make_ppo(IPPO))
+register_algorithm("maddpg", MADDPG, _make_maddpg)
 
 
 def serialized_entries(path: str | Path) -> list[str]:

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from policies.factory import load_variant_model
+from sagin import plugins
 from sagin.config import Config, ConfigError, apply_overrides, from_dict, to_dict
 from sagin.env.missions import (
     TEST_SEED,
@@ -38,6 +39,11 @@ __all__ = ["main"]
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        plugins.load_plugins()  # extensions named by SAGIN_PLUGINS / entry points
+    except plugins.PluginError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     ap = argparse.ArgumentParser(
         prog="python -m sagin.evaluate", description=__doc__.splitlines()[0]
     )

@@ -27,7 +27,7 @@ from typing import NamedTuple
 from sagin.config import Config, ConfigError
 from sagin.env.swarm import EnvOptions
 
-__all__ = ["VARIANTS", "Variant", "get_variant"]
+__all__ = ["VARIANTS", "Variant", "get_variant", "register_variant"]
 
 
 class Variant(NamedTuple):
@@ -35,7 +35,8 @@ class Variant(NamedTuple):
 
     name: str
     algorithm: str
-    """``mappo``, ``ippo`` or ``maddpg`` (classes in :mod:`policies`)."""
+    """``mappo``, ``ippo``, ``maddpg`` (classes in :mod:`policies`) or an algorithm registered
+    with :func:`policies.factory.register_algorithm`."""
     options: EnvOptions
     fixed_beta: float | None = None
     """A reward weight the variant imposes (RB: individual only)."""
@@ -81,6 +82,16 @@ VARIANTS: dict[str, Variant] = {
         Variant("maddpg-csi", "maddpg", EnvOptions(csi="perfect", ma_mode="antenna")),
     )
 }
+
+
+def register_variant(variant: Variant) -> None:
+    """Add a variant (``train.py --algo NAME``, ``sagin.evaluate``, experiment arms).
+
+    :raises ValueError: the name is taken.
+    """
+    if variant.name in VARIANTS:
+        raise ValueError(f"variant {variant.name!r} is already registered")
+    VARIANTS[variant.name] = variant
 
 
 def get_variant(name: str) -> Variant:

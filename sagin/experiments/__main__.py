@@ -24,7 +24,7 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from sagin import cli  # noqa: E402
+from sagin import cli, plugins  # noqa: E402
 from sagin.experiments.registry import EXPERIMENTS, get_experiment  # noqa: E402
 
 
@@ -80,10 +80,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        plugins.load_plugins()  # extensions named by SAGIN_PLUGINS / entry points (--only)
+    except plugins.PluginError as exc:
+        return cli.refuse(exc, "error")
     args = parse_args(argv)
     if args.name == "list":
         for e in EXPERIMENTS.values():
-            labels = ", ".join(a.label for a in e.arms("quick"))
+            labels = ", ".join(a.label for a in e.all_arms("quick"))
             print(f"{e.name:<13} {e.paper_ref:<24} {e.title}\n{'':<13} arms: {labels}")
         return 0
     from sagin.config import ConfigError

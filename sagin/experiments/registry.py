@@ -37,6 +37,7 @@ __all__ = [
     "AO_VARIANTS",
     "BASELINE_KINDS",
     "EXPERIMENTS",
+    "EXTRA_ARMS",
     "PROFILES",
     "Arm",
     "Experiment",
@@ -44,6 +45,7 @@ __all__ = [
     "RunSpec",
     "expected_cost",
     "get_experiment",
+    "register_arm",
 ]
 
 RunKind = Literal["learned", "ao", "greedy", "bound", "probe"]
@@ -168,6 +170,11 @@ class Experiment:
     paper_notes: dict[str, str] = field(default_factory=dict)
     """What the paper reports for an arm, quoted for the tables."""
 
+    def all_arms(self, profile: str) -> tuple[Arm, ...]:
+        """The experiment's arms for ``profile``, then those registered by plugins
+        (:func:`register_arm`)."""
+        return (*self.arms(profile), *EXTRA_ARMS.get(self.name, ()))
+
     def runs(
         self,
         profile: str,
@@ -187,7 +194,7 @@ class Experiment:
 
             seeds = load_config(prof.config_profile).train.num_seeds
         n_seeds = 1 if self.one_seed else seeds
-        arms = self.arms(prof.config_profile)
+        arms = self.all_arms(prof.config_profile)
         unknown = set(only) - {a.label for a in arms}
         if unknown:
             raise ValueError(
@@ -387,6 +394,22 @@ EXPERIMENTS: dict[str, Experiment] = {
         ),
     )
 }
+
+
+EXTRA_ARMS: dict[str, list[Arm]] = {}
+"""Arms added to experiments by :func:`register_arm` (plugins, :mod:`sagin.plugins`)."""
+
+
+def register_arm(experiment: str, arm: Arm) -> None:
+    """Add ``arm`` to ``experiment`` (e.g. ``compare``): ``--only LABEL`` then runs it.
+
+    :raises ValueError: an unknown experiment, or a label the experiment already has.
+    """
+    exp = get_experiment(experiment)
+    labels = {a.label for p in ("quick", "paper", "swarm20") for a in exp.all_arms(p)}
+    if arm.label in labels:
+        raise ValueError(f"{experiment}: an arm {arm.label!r} exists already")
+    EXTRA_ARMS.setdefault(experiment, []).append(arm)
 
 
 def get_experiment(name: str) -> Experiment:

@@ -1,0 +1,72 @@
+"""Extension without editing the package: a plugin (examples/maskable_ppo.py) registers an
+algorithm, a variant and an arm; train.py, sagin.evaluate and sagin.experiments then use it."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from sb3_contrib import MaskablePPO
+
+from policies import factory
+from sagin import plugins, variants
+from sagin.env.swarm import EnvOptions
+from sagin.experiments import registry
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ["--profile", "quick", "--set", "scenario.uav.count=2",
+        "--set", "scenario.channel.num_realizations=2", "--set", "train.batch_size=40",
+        "--set", "train.n_epochs=2", "--set", "train.episodes_per_update=1"]  # fmt: skip
+
+
+def _run(args: list[str], cwd: Path, plugin: str = "examples.maskable_ppo"):
+    env = {**os.environ, plugins.ENV_VAR: plugin, "PYTHONPATH": str(ROOT)}
+    return subprocess.run(
+        [sys.executable, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=600,
+        check=False,
+    )  # fmt: skip
+
+
+@pytest.mark.slow
+def test_a_plugin_algorithm_trains_evaluates_and_is_an_arm(tmp_path):
+    proc = _run([str(ROOT / "train.py"), "--algo", "maskable-ppo-csi", *TINY, "--episodes", "2",
+                 "--eval-every", "1", "--eval-episodes", "1", "--no-progress",
+                 "--logdir", str(tmp_path / "logs")], tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    (run,) = (tmp_path / "logs").iterdir()
+    assert MaskablePPO.load(run / "final_model.zip", device="cpu").num_timesteps == 160
+    proc = _run(["-m", "sagin.evaluate", str(run), "--episodes", "1", "--no-plots"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "maskable-ppo-csi: SEE" in proc.stdout
+    proc = _run(["-m", "sagin.experiments", "compare", "--profile", "quick", "--seeds", "1",
+                 "--only", "maskable-ppo-csi", "--dry-run", "--root", str(tmp_path / "e")],
+                ROOT)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "maskable-ppo-csi__s0" in proc.stdout
+
+
+def test_a_plugin_that_fails_to_load_stops_the_command_naming_it(tmp_path):
+    proc = _run([str(ROOT / "train.py"), "--help"], tmp_path, plugin="examples.no_such_plugin")
+    assert proc.returncode == 2
+    assert "examples.no_such_plugin" in proc.stderr and "SAGIN_PLUGINS" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_registries_refuse_a_name_twice(monkeypatch):
+    monkeypatch.setattr(factory, "_ALGORITHMS", dict(factory._ALGORITHMS))
+    monkeypatch.setattr(variants, "VARIANTS", dict(variants.VARIANTS))
+    monkeypatch.setattr(registry, "EXTRA_ARMS", {})
+    with pytest.raises(ValueError, match="already registered"):
+        factory.register_algorithm("mappo", MaskablePPO, lambda env, cfg, opts: None)  # type: ignore[arg-type,return-value]
+    with pytest.raises(ValueError, match="already registered"):
+        variants.register_variant(variants.Variant("mappo-rbhr-csi", "mappo", EnvOptions()))
+    with pytest.raises(ValueError, match="exists already"):
+        registry.register_arm("compare", registry.Arm("ao-joint-csi", "ao-joint-csi", "ao"))
+    with pytest.raises(ValueError, match="unknown experiment"):
+        registry.register_arm("nothing", registry.Arm("x", "x", "learned"))
+    registry.register_arm("compare", registry.Arm("new-arm", "mappo-rbhr-csi", "learned"))
+    labels = [a.label for a in registry.EXPERIMENTS["compare"].all_arms("quick")]
+    assert labels[-1] == "new-arm"
