@@ -70,3 +70,17 @@ def test_registries_refuse_a_name_twice(monkeypatch):
     registry.register_arm("compare", registry.Arm("new-arm", "mappo-rbhr-csi", "learned"))
     labels = [a.label for a in registry.EXPERIMENTS["compare"].all_arms("quick")]
     assert labels[-1] == "new-arm"
+
+
+@pytest.mark.slow
+def test_the_tutorial_runs_and_draws_its_figures(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "tutorial.py"), "--out", str(tmp_path),
+         "--missions", "2", "--eval-missions", "1"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=600, check=False,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "MAPPO-RBHR-CKM: SEE" in proc.stdout and "Greedy-CKM: SEE" in proc.stdout
+    for name in ("scenario.png", "trajectories.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
