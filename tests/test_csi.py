@@ -15,7 +15,14 @@ import numpy as np
 import pytest
 
 from sagin.ckm.csi import CKMCSI, PerfectCSI
-from sagin.ckm.map import ChannelKnowledgeMap, CKMError, VariogramFit, load_or_build, path_features
+from sagin.ckm.map import (
+    ChannelKnowledgeMap,
+    CKMError,
+    VariogramFit,
+    load_or_build,
+    map_key,
+    path_features,
+)
 from sagin.config import load_config
 from sagin.phy import channel, link
 from sagin.phy.scenario import ABS, GBS, LEO0, build_scenario
@@ -50,7 +57,7 @@ def _exact_map(scenario, scenario_hash: str | None = None) -> ChannelKnowledgeMa
         g,
         feats,
         scenario.config.channel.num_paths,
-        scenario.hash if scenario_hash is None else scenario_hash,
+        map_key(scenario) if scenario_hash is None else scenario_hash,
         "test",
         fits,
     )
@@ -294,8 +301,8 @@ def test_ckm_csi_slot_rates_default_map(scenario, default_map):
 
 def test_ckm_csi_refuses_another_scenarios_map(scenario, exact_map):
     other = build_scenario(load_config("paper", overrides=["scenario.seed=1"]).scenario)
-    assert other.hash != scenario.hash
-    with pytest.raises(CKMError, match=other.hash):
+    assert map_key(other) != map_key(scenario)
+    with pytest.raises(CKMError, match=map_key(other)):
         CKMCSI(other, exact_map)
     with pytest.raises(CKMError, match="scenario"):
         CKMCSI(scenario, _exact_map(scenario, scenario_hash="0123456789abcdef"))

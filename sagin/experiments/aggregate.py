@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 from sagin.experiments import tables
 from sagin.experiments.records import RunRecord, load_runs, write_csv
 from sagin.experiments.registry import BASELINE_KINDS, Experiment, RunSpec
+from sagin.names import figure_name
 from sagin.plots import experiments as plots
 from sagin.stats import (
     Band,
@@ -281,7 +282,7 @@ def curves(records: Sequence[RunRecord], smooth: bool = True) -> dict[tuple[str,
 
 
 def _title(experiment: Experiment) -> str:
-    return f"{experiment.paper_ref}: {experiment.title}"
+    return f"{figure_name(experiment.paper_ref)}: {experiment.title}"
 
 
 def aggregate(
@@ -363,7 +364,10 @@ def aggregate(
     )
     written.append(
         plots.final_figure(
-            rows, out / f"{experiment.name}_final.png", experiment.paper_ref, BASELINE_KINDS
+            rows,
+            out / f"{experiment.name}_final.png",
+            figure_name(experiment.paper_ref),
+            BASELINE_KINDS,
         )
     )
     return written

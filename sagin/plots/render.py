@@ -43,6 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sagin.ckm.csi import PerfectCSI
 from sagin.phy.scenario import ABS, GBS, LEO0, Scenario
+from sagin.plots import style
 
 if TYPE_CHECKING:
     from matplotlib.projections.polar import PolarAxes
@@ -207,9 +208,7 @@ def _new_figure(width_in: float, height_in: float) -> Figure:
 
 
 def _save(fig: Figure, path: str | os.PathLike[str]) -> Path:
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, format="png", dpi=_DPI)
+    out = style.save(fig, path)  # the PNG (300 dpi) and a PDF beside it
     fig.clear()  # drop the artists now; the figure was never registered with pyplot
     return out
 

@@ -1,0 +1,73 @@
+"""The experiment figures: paper names, units and legends, PNG and PDF (issue 17)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib import pyplot as plt
+
+from sagin.names import display_name, figure_name
+from sagin.plots import experiments as figures
+from sagin.stats import Band
+
+
+def test_paper_names():
+    assert display_name("mappo-rbhr-ckm") == "MAPPO-RBHR-CKM (proposed)"
+    assert display_name("ao-joint-csi") == "AO-Joint-CSI"
+    assert display_name("N_sh=9") == "N_sh = 9"
+    assert display_name("lr=1e-3") == "learning rate = 1e-3"
+    assert display_name("my-arm") == "my-arm"
+    assert figure_name("Fig. fig4") == "Fig. 4" and figure_name("Fig. fig5c") == "Fig. 5c"
+    assert figure_name("Table csi_overhead2") == "Table csi_overhead2"
+
+
+@pytest.fixture
+def kept(monkeypatch):
+    """The figures the functions draw, kept open for inspection."""
+    figs: list = []
+    close = plt.close
+    monkeypatch.setattr(figures.plt, "close", figs.append)
+    yield figs
+    for f in figs:
+        close(f)
+
+
+def _rows():
+    return [
+        {"label": "mappo-rbhr-ckm", "kind": "learned", "seeds": 3, "see_mean_bpj": 122_000.0,
+         "see_ci95_bpj": 5_000.0},
+        {"label": "ao-joint-csi", "kind": "ao", "seeds": 3, "see_mean_bpj": 120_000.0,
+         "see_ci95_bpj": 400.0},
+    ]  # fmt: skip
+
+
+def test_curves_figure_has_units_legend_and_both_formats(tmp_path, kept):
+    x = np.arange(0.0, 100.0, 10.0)
+    band = Band(x, 1e5 + 100 * x, np.full_like(x, 500.0), np.full(len(x), 3))
+    bands = {("mappo-rbhr-ckm", "eval_see_bpj"): band, ("mappo-rbhr-ckm", "train_see_bpj"): band}
+    png = figures.curves_figure(bands, _rows(), tmp_path / "c.png", "Fig. 4: t", ("ao",))
+    assert png.stat().st_size > 10_000 and png.with_suffix(".pdf").stat().st_size > 1_000
+    (fig,) = kept
+    assert [ax.get_ylabel() for ax in fig.axes] == ["SEE [bit/J]", "SEE [bit/J]"]
+    assert all(ax.get_xlabel() == "training episode" for ax in fig.axes)
+    legend = [t.get_text() for leg in fig.legends for t in leg.get_texts()]
+    assert legend == ["MAPPO-RBHR-CKM (proposed)", "AO-Joint-CSI"]
+    ticks = [t.get_text() for t in fig.axes[0].get_yticklabels()]
+    assert any(t.endswith(" k") for t in ticks), ticks  # SI prefixes, not 100000
+
+
+def test_final_figure_is_points_with_intervals_named_as_in_the_paper(tmp_path, kept):
+    png = figures.final_figure(_rows(), tmp_path / "f.png", "Fig. 4", ("ao",))
+    assert png.with_suffix(".pdf").is_file()
+    (fig,) = kept
+    (ax,) = fig.axes
+    assert ax.get_xlabel() == "final SEE [bit/J]"
+    names = [t.get_text() for t in ax.get_yticklabels()]
+    # top to bottom as the summary lists them
+    assert names == ["MAPPO-RBHR-CKM (proposed) (3 seeds)", "AO-Joint-CSI (3 seeds)"]
+    lo = ax.get_xlim()[0]
+    assert lo > 100_000  # fits the values: a 2 % difference is visible, not squashed at zero
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == [
+        "learned",
+        "optimization / heuristic",
+    ]
