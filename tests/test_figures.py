@@ -71,3 +71,21 @@ def test_final_figure_is_points_with_intervals_named_as_in_the_paper(tmp_path, k
         "learned",
         "optimization / heuristic",
     ]
+
+
+def test_plots_cli_rebuilds_an_experiment_folder_from_its_runs(tmp_path):
+    """``python -m sagin.plots FOLDER`` reads arms and seeds from the runs' done.json."""
+    import shutil
+    from pathlib import Path
+
+    from sagin.plots.__main__ import main
+
+    src = Path(__file__).resolve().parents[1] / "results" / "compare" / "swarm20-beta0"
+    root = tmp_path / "exp"
+    shutil.copytree(src, root)
+    before = (root / "results" / "summary.md").read_text()
+    shutil.rmtree(root / "results")
+    assert main([str(root)]) == 0
+    assert (root / "results" / "summary.md").read_text() == before
+    assert (root / "results" / "compare_final.pdf").is_file()
+    assert main([str(tmp_path / "nothing")]) == 2

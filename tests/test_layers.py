@@ -3,7 +3,7 @@ import graph has no cycle. Read from the source with ``ast`` (every import count
 inside functions, under ``TYPE_CHECKING``), so a lazy import cannot hide a cycle.
 
     config, stats, provenance, cli  ->  phy  ->  ckm  ->  env, variants  ->  plots
-        ->  policies  ->  baselines  ->  experiments, evaluate  ->  train.py, benchmarks
+        ->  policies  ->  baselines  ->  experiments, evaluate, plots CLI  ->  train.py, benchmarks
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("sagin.plots",),
     ("policies",),
     ("sagin.baselines",),
-    ("sagin.experiments", "sagin.evaluate"),
+    ("sagin.experiments", "sagin.evaluate", "sagin.plots.__main__"),
     ("train", "benchmarks"),
 )
 """Bottom to top. A module belongs to the longest prefix listed."""
