@@ -39,6 +39,7 @@ from sagin.ckm.map import (
 from sagin.config import CKMConfig, load_config
 from sagin.phy import channel, link
 from sagin.phy.scenario import ABS, GBS, LEO0, build_scenario
+from sagin.plots.ckm import feature_label, plot_map_error
 
 ROOT = Path(__file__).resolve().parents[1]
 GROUPS = ("gain_db", "fraction", "excess_m", "aod", "aoa")
@@ -666,9 +667,9 @@ def test_cli_report(tmp_path):
         rows = list(csv.DictReader(fh))
     assert [r["spacing_m"] for r in rows] == ["50", "25"]
     for r in rows:
-        assert float(r["nmse_gain_db_db"]) < -20 and 0 <= float(r["rate_rel_err"]) < 0.1
+        assert float(r["nmse_gain_db"]) < -20 and 0 <= float(r["rate_rel_err"]) < 0.1
         assert 0 <= float(r["best_shift_agree"]) <= 1
-    assert float(rows[1]["nmse_gain_db_db"]) < float(rows[0]["nmse_gain_db_db"])
+    assert float(rows[1]["nmse_gain_db"]) < float(rows[0]["nmse_gain_db"])
     md = (out / "ckm_accuracy.md").read_text().splitlines()
     assert len(md) == 4 and md[0].startswith("| spacing_m") and md[2].startswith("| 50 |")
     assert not list(out.glob("*.png"))  # PNGs only for the default spacing (12.5 m)
@@ -689,11 +690,14 @@ def test_cli_rejects_bad_setting():
 def test_plot_map_error_writes_png(scenario, map50, tmp_path):
     for feature, bs in [("gain_db", GBS), ("excess_m[1]", ABS)]:
         target = tmp_path / "deep" / f"{bs}.png"
-        path = ckm_report.plot_map_error(scenario, map50, target, feature, bs)
+        path = plot_map_error(scenario, map50, target, feature, bs)
         assert path == target
         assert path.is_file() and path.stat().st_size > 1000
         with open(path, "rb") as fh:
             assert fh.read(8) == PNG_MAGIC
+        assert path.with_suffix(".pdf").is_file()
+    assert feature_label("gain_db") == ("channel gain", "dB")
+    assert feature_label("excess_m[1]") == ("excess length of path 2", "m")
 
 
 def test_map_spacing_that_does_not_divide_the_area(scenario, base_cfg):

@@ -23,7 +23,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("sagin.plots",),
     ("policies",),
     ("sagin.baselines",),
-    ("sagin.experiments", "sagin.evaluate", "sagin.plots.__main__"),
+    # the command lines sit on top: they may use every layer
+    ("sagin.experiments", "sagin.evaluate", "sagin.plots.__main__", "sagin.ckm.__main__"),
     ("train", "benchmarks"),
 )
 """Bottom to top. A module belongs to the longest prefix listed."""

@@ -9,10 +9,11 @@ import sys
 from pathlib import Path
 
 from sagin import cli
-from sagin.ckm.map import CKMError, cache_path, load_or_build
+from sagin.ckm.map import ChannelKnowledgeMap, CKMError, cache_path, load_or_build
 from sagin.ckm.report import format_rows, run_report
 from sagin.config import ConfigError
 from sagin.phy.scenario import build_scenario
+from sagin.plots.ckm import plot_map_error
 
 __all__ = ["main"]
 
@@ -59,13 +60,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{path} ({took})")
         return 0
     out = Path(args.out)
+
+    def draw(spacing_m: float, ckm: ChannelKnowledgeMap) -> None:
+        if spacing_m == cfg.ckm.spacing_m:  # the figures of the default map only
+            plot_map_error(scenario, ckm, out / "ckm_gbs_gain_db.png")
+            plot_map_error(scenario, ckm, out / "ckm_gbs_excess_m1.png", "excess_m[1]")
+
     try:
-        rows = run_report(scenario, cfg.ckm, args.spacings, out)
+        rows = run_report(scenario, cfg.ckm, args.spacings, out, on_map=draw)
     except CKMError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(format_rows(rows))
-    print(f"default spacing {cfg.ckm.spacing_m:g} m; tables and PNGs in {out}/")
+    print(f"default spacing {cfg.ckm.spacing_m:g} m; tables and figures in {out}/")
     return 0
 
 

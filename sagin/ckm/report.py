@@ -8,7 +8,8 @@ Builds maps at several measurement densities and measures, on held-out random lo
 * the relative error of the per-UAV secrecy rates and of the swarm SEE computed from the map's
   channels instead of the true ones (same positions, links, shifts and fast fading).
 
-It prints a table, writes it as CSV and markdown, and writes a PNG of one map beside its error.
+It prints a table and writes it as CSV and markdown; the CLI draws one map beside its error
+(:mod:`sagin.plots.ckm`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
@@ -27,7 +29,7 @@ from sagin.config import CKMConfig
 from sagin.phy import channel
 from sagin.phy.scenario import ABS, GBS, Scenario
 
-__all__ = ["AccuracyRow", "evaluate_map", "plot_map_error", "run_report"]
+__all__ = ["AccuracyRow", "evaluate_map", "run_report"]
 
 GROUPS = ("gain_db", "fraction", "excess_m", "aod", "aoa")
 
@@ -103,54 +105,17 @@ def evaluate_map(
     return nmse, gain_rmse, agree, rate_err / rate_ref, float(np.mean(see_err))
 
 
-def plot_map_error(
-    scenario: Scenario,
-    ckm: ChannelKnowledgeMap,
-    path: Path,
-    feature: str = "gain_db",
-    bs: int = GBS,
-) -> Path:
-    """PNG of one feature's map (left) and its error against the truth (right)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    gx, gy = ckm.grid_x_m, ckm.grid_y_m
-    xx, yy = np.meshgrid(gx, gy)
-    i = ckm.feature_names.index(feature)
-    est = ckm.features[(GBS, ABS).index(bs), i]
-    true = path_features(channel.a2g_paths(scenario, bs, np.stack([xx, yy], -1)))[..., i]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4), constrained_layout=True)
-    extent = (gx[0], gx[-1], gy[0], gy[-1])
-    im0 = axes[0].imshow(est, origin="lower", extent=extent, cmap="viridis")
-    axes[0].set_title(f"CKM: {scenario.names[bs]} {feature}")
-    fig.colorbar(im0, ax=axes[0])
-    err = est - true
-    lim = float(np.max(np.abs(err))) or 1.0
-    im1 = axes[1].imshow(err, origin="lower", extent=extent, cmap="RdBu_r", vmin=-lim, vmax=lim)
-    axes[1].set_title(f"error vs truth (RMSE {np.sqrt(np.mean(err**2)):.3g})")
-    fig.colorbar(im1, ax=axes[1])
-    bs_xy = scenario.a2g_positions_m[(GBS, ABS).index(bs), :2]
-    for ax in axes:
-        ax.plot(*bs_xy, "k^", ms=9, label=scenario.names[bs])
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-    axes[0].legend(loc="upper right")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
 def run_report(
     scenario: Scenario,
     cfg: CKMConfig,
     spacings_m: list[float],
     out_dir: Path,
     progress: bool = True,
+    on_map: Callable[[float, ChannelKnowledgeMap], object] | None = None,
 ) -> list[AccuracyRow]:
-    """Build a map per spacing, evaluate it, write CSV/markdown/PNG into ``out_dir``."""
+    """Build a map per spacing, evaluate it, write the CSV and markdown tables into
+    ``out_dir``; ``on_map(spacing_m, map)`` sees each map (the CLI draws the default one,
+    :func:`sagin.plots.ckm.plot_map_error`)."""
     rows = []
     out_dir.mkdir(parents=True, exist_ok=True)
     for sp in spacings_m:
@@ -161,9 +126,8 @@ def run_report(
         nmse, grmse, agree, rerr, serr = evaluate_map(scenario, ckm)
         n_meas = len(measurement_locations(scenario, c))
         rows.append(AccuracyRow(sp, n_meas, build_s, nmse, grmse, agree, rerr, serr))
-        if sp == cfg.spacing_m:
-            plot_map_error(scenario, ckm, out_dir / "ckm_gbs_gain_db.png")
-            plot_map_error(scenario, ckm, out_dir / "ckm_gbs_excess_m1.png", "excess_m[1]")
+        if on_map is not None:
+            on_map(sp, ckm)
     _write_tables(rows, out_dir)
     return rows
 
@@ -173,7 +137,7 @@ def _table(rows: list[AccuracyRow]) -> tuple[list[str], list[list[str]]]:
         "spacing_m",
         "N_CKM",
         "build_s",
-        *(f"nmse_{g}_db" for g in GROUPS),
+        *(f"nmse_{g.removesuffix('_db')}_db" for g in GROUPS),
         "gain_rmse_db",
         "best_shift_agree",
         "rate_rel_err",
