@@ -350,3 +350,19 @@ def test_maskable_ppo(vec):
         assert masks[np.arange(u)[:, None], offsets[None] + actions].all()
         obs, _, dones, _ = env.step(actions)
     assert dones.all()
+
+
+def test_flat_masks_and_flat_infos_for_other_libraries(cfg, quick_scenario):
+    env = parallel_env(cfg, PERFECT, quick_scenario, mask_format="flat", flat_infos=True)
+    parallel_api_test(env, num_cycles=3)
+    obs, infos = env.reset(seed=2)
+    nvec = env.swarm.action_space.nvec
+    mask = obs["uav_0"]["action_mask"]
+    assert mask.shape == (int(nvec.sum()),) and mask.dtype == np.int8
+    np.testing.assert_array_equal(mask.astype(bool), env.action_masks()["uav_0"])
+    _, _, _, _, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
+    info = infos["uav_0"]
+    assert info and all(isinstance(v, float) for v in info.values())
+    assert "overrides/collision" in info and "see_swarm_bpj" in info
+    with pytest.raises(ValueError, match="mask_format"):
+        parallel_env(cfg, PERFECT, quick_scenario, mask_format="ragged")  # type: ignore[arg-type]

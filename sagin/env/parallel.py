@@ -45,7 +45,10 @@ current mask. sb3-contrib's flattened form, ``(sum(nvec),)`` bool, is
 Arguments: ``config`` (:class:`~sagin.config.Config`), ``options``
 (:class:`~sagin.env.swarm.EnvOptions`: CSI source, ablations, reward weight), ``scenario`` and
 ``ckm`` (prebuilt, to share between environments), ``render_mode`` (only ``None``: the
-environment does not render).
+environment does not render), ``mask_format`` (``"tuple"``: the per-dimension masks above;
+``"flat"``: one ``MultiBinary(sum(nvec))`` int8 mask per agent, sb3-contrib's and TorchRL's
+form) and ``flat_infos`` (True: each agent's info as ``{"a/b": float}``, numbers only, for
+loggers and TorchRL's info readers).
 
 Seeding: ``reset(seed=s)`` makes the mission a function of ``s`` and the actions; ``reset()``
 without a seed continues the previous generator.
@@ -56,7 +59,7 @@ Version history: v0 (this), first release.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import gymnasium
 import numpy as np
@@ -124,7 +127,13 @@ class SwarmParallelEnv(ParallelEnv):
         scenario: Scenario | None = None,
         ckm: ChannelKnowledgeMap | None = None,
         render_mode: str | None = None,
+        mask_format: Literal["tuple", "flat"] = "tuple",
+        flat_infos: bool = False,
     ) -> None:
+        if mask_format not in ("tuple", "flat"):
+            raise ValueError(f"mask_format must be 'tuple' or 'flat', got {mask_format!r}")
+        self.mask_format = mask_format
+        self.flat_infos = flat_infos
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode {render_mode!r} is not supported: "
@@ -151,7 +160,11 @@ class SwarmParallelEnv(ParallelEnv):
                     "observation": spaces.Dict(
                         {k: _copy_box(s) for k, s in sw.observation_space.spaces.items()}
                     ),
-                    "action_mask": spaces.Tuple([spaces.MultiBinary(int(n)) for n in nvec]),
+                    "action_mask": (
+                        spaces.Tuple([spaces.MultiBinary(int(n)) for n in nvec])
+                        if mask_format == "tuple"
+                        else spaces.MultiBinary(int(nvec.sum()))
+                    ),
                 }
             )
             for agent in self.possible_agents
@@ -263,12 +276,18 @@ class SwarmParallelEnv(ParallelEnv):
         for agent, u in self._index.items():
             out[agent] = {
                 "observation": {k: v[u] for k, v in obs.items()},
-                "action_mask": tuple(np.split(masks[u], self._mask_split)),
+                "action_mask": (
+                    tuple(np.split(masks[u], self._mask_split))
+                    if self.mask_format == "tuple"
+                    else masks[u].copy()
+                ),
             }
         return out
 
     def _agent_infos(self, info: dict[str, Any]) -> dict[str, dict[str, Any]]:
         per_agent = split_info(info, len(self.possible_agents))
+        if self.flat_infos:
+            per_agent = [flatten_info(a) for a in per_agent]
         return dict(zip(self.possible_agents, per_agent, strict=True))
 
 
@@ -278,17 +297,35 @@ def parallel_env(
     scenario: Scenario | None = None,
     ckm: ChannelKnowledgeMap | None = None,
     render_mode: str | None = None,
+    mask_format: Literal["tuple", "flat"] = "tuple",
+    flat_infos: bool = False,
 ) -> SwarmParallelEnv:
     """PettingZoo-style factory: ``parallel_env(config, ...)`` is ``SwarmParallelEnv(...)``."""
-    return SwarmParallelEnv(config, options, scenario, ckm, render_mode)
+    return SwarmParallelEnv(config, options, scenario, ckm, render_mode, mask_format, flat_infos)
+
+
+def flatten_info(info: dict[str, Any], prefix: str = "") -> dict[str, float]:
+    """The numbers of a (nested) info dict under ``a/b`` keys: what loggers and TorchRL's
+    info readers take. Non-numeric entries and arrays are left out."""
+    out: dict[str, float] = {}
+    for k, v in info.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten_info(v, key + "/"))
+        elif isinstance(v, bool | int | float | np.integer | np.floating):
+            out[key] = float(v)
+        elif isinstance(v, np.ndarray) and v.ndim == 0:
+            out[key] = float(v)
+    return out
 
 
 class MaskedMultiDiscrete(spaces.MultiDiscrete):
     """A MultiDiscrete whose ``sample()`` without a mask draws among the values the agent's
     current mask allows, so that a tool sampling without masks (PettingZoo's
     ``parallel_seed_test``, a random baseline) only asks for executable actions. ``sample(mask)``
-    with an explicit mask and ``contains`` behave as Gymnasium's; before the first reset and
-    after the mission it samples unmasked."""
+    with an explicit mask (per dimension, or flat as ``mask_format="flat"`` gives it) and
+    ``contains`` behave as Gymnasium's; before the first reset and after the mission it samples
+    unmasked."""
 
     def __init__(
         self,
@@ -306,6 +343,8 @@ class MaskedMultiDiscrete(spaces.MultiDiscrete):
     ) -> NDArray[np.int64]:
         if mask is None and probability is None:
             mask = self._current_mask()
+        elif isinstance(mask, np.ndarray):  # the flat form (mask_format="flat")
+            mask = tuple(np.split(mask.astype(np.int8), np.cumsum(self.nvec)[:-1]))
         return super().sample(mask=mask, probability=probability)
 
 
