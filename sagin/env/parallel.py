@@ -58,6 +58,7 @@ Version history: v0 (this), first release.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any, ClassVar, Literal
 
@@ -69,7 +70,7 @@ from pettingzoo import ParallelEnv
 
 from sagin.ckm.map import ChannelKnowledgeMap
 from sagin.config import Config
-from sagin.env.actions import InvalidActionError
+from sagin.env.actions import InvalidActionError, random_masked_actions
 from sagin.env.swarm import EnvOptions, SwarmEnv
 from sagin.phy.scenario import Scenario
 
@@ -134,6 +135,7 @@ class SwarmParallelEnv(ParallelEnv):
             raise ValueError(f"mask_format must be 'tuple' or 'flat', got {mask_format!r}")
         self.mask_format = mask_format
         self.flat_infos = flat_infos
+        self._info_schema: tuple[str, ...] | None = None
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode {render_mode!r} is not supported: "
@@ -287,8 +289,29 @@ class SwarmParallelEnv(ParallelEnv):
     def _agent_infos(self, info: dict[str, Any]) -> dict[str, dict[str, Any]]:
         per_agent = split_info(info, len(self.possible_agents))
         if self.flat_infos:
-            per_agent = [flatten_info(a) for a in per_agent]
+            # One schema for every step (libraries build their info specs from the reset's):
+            # the keys a mission produces, NaN where a step has none (``episode/*`` until the
+            # mission's end).
+            if self._info_schema is None:
+                self._info_schema = self._flat_info_schema()
+            flat = [flatten_info(a) for a in per_agent]
+            per_agent = [{k: f.get(k, math.nan) for k in self._info_schema} for f in flat]
         return dict(zip(self.possible_agents, per_agent, strict=True))
+
+    def _flat_info_schema(self) -> tuple[str, ...]:
+        """Every flat info key of a mission, from one mission of random masked actions on a
+        separate environment of the same configuration (this one's state is not touched)."""
+        sw = self.swarm
+        probe = SwarmEnv(sw.config, sw.options, sw.scenario, sw.ckm)
+        _, info = probe.reset(seed=0)
+        keys = dict.fromkeys(flatten_info(split_info(info, 1)[0]))
+        rng = np.random.default_rng(0)
+        truncated = False
+        while not truncated:
+            a = random_masked_actions(probe.action_masks(), probe.layout.nvec, rng)
+            _, _, _, truncated, info = probe.step(a)
+            keys.update(dict.fromkeys(flatten_info(split_info(info, probe.num_agents)[0])))
+        return tuple(keys)
 
 
 def parallel_env(
