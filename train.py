@@ -74,7 +74,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument(
         "--checkpoint-every", type=int, default=None, help="missions between checkpoints"
     )
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument(
+        "--no-progress", action="store_true", help="no progress lines (missions, ETA, SEE)"
+    )
+    ap.add_argument(
+        "--verbose", type=int, default=0, choices=[0, 1, 2], help="SB3's own tables (1) and more"
+    )
     ap.add_argument(
         "--torch-threads",
         type=int,
@@ -191,6 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     from policies.callbacks import (
         AtomicCheckpointCallback,
         LatestCheckpointCallback,
+        MissionProgressCallback,
         SEEEvalCallback,
         SwarmMetricsCallback,
         restore_rng_state,
@@ -291,8 +297,11 @@ def main(argv: list[str] | None = None) -> int:
 
     every = args.eval_every or max(1, tr.episodes // 10)
     ckpt_every = args.checkpoint_every or max(1, tr.episodes // 10)
+    progress = [] if args.no_progress else [MissionProgressCallback(tr.episodes, n_slots * u)]
+    model.verbose = args.verbose  # SB3 sets up its logger (stdout tables at 1) in learn()
     callbacks = CallbackList(
         [
+            *progress,
             SwarmMetricsCallback(),
             AtomicCheckpointCallback(
                 ckpt_every * steps_per_mission, str(run_dir / "checkpoints"), "model"
@@ -320,7 +329,7 @@ def main(argv: list[str] | None = None) -> int:
             callback=callbacks,
             tb_log_name="train",
             reset_num_timesteps=not args.resume,
-            progress_bar=not args.no_progress,
+            progress_bar=False,  # MissionProgressCallback counts missions, not agent-steps
         )
     save_atomic(run_dir / "final_model.zip", model.save)
     mean, ci = evaluate(model)

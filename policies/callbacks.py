@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import math
 import os
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -127,6 +129,66 @@ class AtomicCheckpointCallback(CheckpointCallback):
             if self.verbose >= 2:
                 print(f"Saving model checkpoint to {path}")
         return True
+
+
+class MissionProgressCallback(BaseCallback):
+    """Prints training progress in missions, with the rate, the time left and the swarm SEE
+    of the recent missions (a line every ``every`` missions and at the end):
+
+        mission  120/600 (20 %)  2.1 missions/s  ETA 3 min 48 s  SEE (last 30) 104.3 k bit/J
+
+    The SEE is the training missions' (on the map under the CKM, TensorBoard's
+    ``swarm/see_bpj``); the model-selection evaluations on the true channel print their own.
+
+    :param total_missions: missions of the whole run (``train.episodes``).
+    :param agent_steps_per_mission: ``N * U`` (SB3's timesteps of one mission).
+    :param every: missions between lines (default: a twentieth of the run).
+    """
+
+    def __init__(
+        self,
+        total_missions: int,
+        agent_steps_per_mission: int,
+        every: int | None = None,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        self.total = total_missions
+        self.per_mission = agent_steps_per_mission
+        self.every = every or max(1, total_missions // 20)
+        self._recent: list[float] = []
+        self._done = 0
+        self._t0 = 0.0
+        self._done0 = 0
+
+    def _on_training_start(self) -> None:
+        self._t0 = time.perf_counter()
+        # A resumed run counts on from the missions it had flown.
+        self._done = self._done0 = self.model.num_timesteps // self.per_mission
+
+    def _on_step(self) -> bool:
+        infos: list[dict[str, Any]] = self.locals.get("infos", [])
+        ep = infos[0].get("episode") if infos else None
+        if ep is None or "see_swarm_bpj" not in ep:
+            return True
+        self._done += 1
+        self._recent = [*self._recent[-(self.every - 1) :], float(ep["see_swarm_bpj"])]
+        if self._done % self.every == 0 or self._done == self.total:
+            print(self.line(), flush=True)
+        return True
+
+    def line(self) -> str:
+        """The progress line of now."""
+        elapsed = time.perf_counter() - self._t0
+        rate = (self._done - self._done0) / elapsed if elapsed > 0 else math.nan
+        left = (self.total - self._done) / rate if rate > 0 else math.nan
+        eta = "-" if not math.isfinite(left) else f"{int(left // 60)} min {int(left % 60)} s"
+        see = float(np.mean(self._recent)) if self._recent else math.nan
+        return (
+            f"mission {self._done:>5}/{self.total} ({100 * self._done / self.total:.0f} %)  "
+            f"{rate:.2f} missions/s  ETA {eta}  SEE (last {len(self._recent)}) "
+            f"{see / 1e3:.1f} k bit/J"
+        )
 
 
 class SwarmMetricsCallback(BaseCallback):

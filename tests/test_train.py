@@ -334,3 +334,12 @@ def test_console_scripts_run_the_same_code():
         assert scripts[name].load() is fn
     for name in ("sagin-ckm", "sagin-ao"):
         assert callable(scripts[name].load())
+
+
+def test_training_prints_progress_in_missions(tmp_path):
+    proc = _run([str(ROOT / "train.py"), *TINY, "--episodes", "2", "--eval-every", "2",
+                 "--eval-episodes", "1", "--logdir", str(tmp_path)], tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    lines = [x for x in proc.stdout.splitlines() if x.startswith("mission")]
+    assert len(lines) == 2 and "2/2 (100 %)" in lines[-1]
+    assert "missions/s" in lines[-1] and "ETA" in lines[-1] and "k bit/J" in lines[-1]
