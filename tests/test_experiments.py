@@ -339,6 +339,7 @@ def test_cli_lists_and_dry_runs(tmp_path, capsys):
     assert cli(["ablation", "--dry-run", "--seeds", "1", "--root", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "mappo-rbhr-csi-nolink__s0" in out and "to run" in out
+    assert "to run: about 6.0 MAPPO runs" in out  # six learned arms of cost 1 (the estimate)
     assert cli(["compare", "--only", "nope", "--root", str(tmp_path)]) == 2
 
 

@@ -25,7 +25,7 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from sagin import cli, plugins  # noqa: E402
-from sagin.experiments.registry import EXPERIMENTS, get_experiment  # noqa: E402
+from sagin.experiments.registry import EXPERIMENTS, expected_cost, get_experiment  # noqa: E402
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -126,10 +126,17 @@ def main(argv: list[str] | None = None) -> int:
             )  # fmt: skip
             return 0
         if args.dry_run:
+            todo = 0.0
             for s in specs:
                 why = available(s)
                 status = why or ("finished" if is_finished(root / s.run_name) else "to run")
-                print(f"{s.run_name:<40} {s.kind:<8} {status}")
+                cost = expected_cost(s)
+                todo += cost if status == "to run" else 0.0
+                print(f"{s.run_name:<40} {s.kind:<8} {status:<10} cost {cost:5.2f}")
+            print(
+                f"to run: about {todo:.1f} MAPPO runs of wall time on {args.profile} (one "
+                "core each); --estimate E1 measures it from one E1-mission run per arm"
+            )
             return 0
         if args.export:
             from sagin.experiments.aggregate import aggregate
