@@ -163,6 +163,8 @@ def _make_ppo(cls: type[MAPPO]) -> Builder:
 def _make_maddpg(env: VecEnv, config: Config, opts: BuildOptions) -> BaseAlgorithm:
     """MADDPG-CSI from ``config.maddpg``, whose buffer and warm-up count swarm slots."""
     m, u = config.maddpg, env.num_envs
+    # Every sub-env starts and ends a mission together, so a mission is N VecEnv steps.
+    slots_per_mission = config.scenario.mission.num_slots
     critic_layout = {} if opts.num_bs is None else {"num_bs": opts.num_bs}
     return MADDPG(
         "MultiInputPolicy",
@@ -174,7 +176,7 @@ def _make_maddpg(env: VecEnv, config: Config, opts: BuildOptions) -> BaseAlgorit
         batch_size=m.batch_size,
         tau=m.tau,
         gamma=m.gamma,
-        train_freq=m.train_freq,
+        train_freq=m.train_freq * (slots_per_mission if m.train_freq_unit == "mission" else 1),
         gradient_steps=m.gradient_steps,
         gumbel_temperature=m.gumbel_temperature,
         max_grad_norm=m.max_grad_norm,

@@ -741,7 +741,10 @@ class MADDPGConfig:
     learning_starts: int = 400
     """Swarm transitions collected before the first update."""
     train_freq: int = 1
-    """Slots between updates."""
+    """Updates every ``train_freq`` slots or missions (``train_freq_unit``)."""
+    train_freq_unit: Literal["slot", "mission"] = "slot"
+    """``slot``: DDPG's schedule (one update every slot, 40 per mission); ``mission``: the
+    paper's complexity ``O(E B_batch U (C_actor + C_Q))``, one update per episode (MODEL.md)."""
     gradient_steps: int = 1
     """Gradient steps per update."""
     gumbel_temperature: float = 1.0

@@ -17,6 +17,7 @@ DISPLAY_NAMES: dict[str, str] = {
     "mappo-rbhr-csi": "MAPPO-RBHR-CSI",
     "ippo-csi": "IPPO-CSI",
     "maddpg-csi": "MADDPG-CSI",
+    "maddpg-csi-per-episode": "MADDPG-CSI, one update per episode",
     "mappo-hr-csi": "MAPPO-HR-CSI (per-antenna MA)",
     "mappo-rb-csi": "MAPPO-RB-CSI (individual reward)",
     "mappo-rbhr-csi-notra": "MAPPO-RBHR-CSI-NoTra",

@@ -118,6 +118,23 @@ def test_variant_and_config_wiring(setup):
     assert linear == list(m.critic_hidden)
 
 
+@pytest.mark.parametrize(("unit", "updates"), [("slot", 2 * 40), ("mission", 2)])
+def test_update_schedule_counts_slots_or_missions(unit, updates):
+    """``maddpg.train_freq_unit``: DDPG's update every slot or the paper's one per episode,
+    after the one warm-up mission (``learning_starts`` = 40 slots)."""
+    cfg, vec = _setup([f"maddpg.train_freq_unit={unit}"])
+    model = _model(cfg, vec)
+    n = cfg.scenario.mission.num_slots
+    assert model.train_freq.frequency == (n if unit == "mission" else 1)
+    model.learn(total_timesteps=3 * n * U)
+    assert model._n_updates == updates
+
+
+def test_update_schedule_unit_is_checked():
+    with pytest.raises(ValueError, match=r"maddpg\.train_freq_unit"):
+        load_config("quick", overrides=["maddpg.train_freq_unit=episode"])
+
+
 def test_masked_heads_never_pick_a_masked_value():
     rng = np.random.default_rng(0)
     nvec = [8, 4, 49, 49]

@@ -138,6 +138,7 @@ maddpg:                                # (open) the paper gives no MADDPG hyperp
   batch_size: 256
   learning_starts: 400
   train_freq: 1
+  train_freq_unit: slot                 # (open) DDPG per slot; "mission": the paper's O(E ...) schedule
   gradient_steps: 1
   gumbel_temperature: 1.0
   max_grad_norm: 0.5

@@ -74,6 +74,7 @@ RELATIVE_COST = {
     "bound": 0.2,
     "probe": 0.01,
     "maddpg-csi": 7.0,
+    "maddpg-csi-per-episode": 1.0,
 }
 """Wall time of a run relative to a MAPPO run, measured on the quick profile (MAPPO ~190 s,
 MADDPG ~1300 s, AO ~90 s on 2 busy cores): the longest runs are started first so that the last
@@ -81,8 +82,9 @@ one does not run alone."""
 
 
 def expected_cost(spec: RunSpec) -> float:
-    """A run's wall time relative to a MAPPO run (:data:`RELATIVE_COST`)."""
-    return RELATIVE_COST.get(spec.variant, RELATIVE_COST[spec.kind])
+    """A run's wall time relative to a MAPPO run (:data:`RELATIVE_COST`: by arm, variant,
+    then kind)."""
+    return RELATIVE_COST.get(spec.label, RELATIVE_COST.get(spec.variant, RELATIVE_COST[spec.kind]))
 
 
 class ExperimentProfile(NamedTuple):
@@ -253,6 +255,13 @@ EXPERIMENTS: dict[str, Experiment] = {
                 *_learned(
                     _PROPOSED, "mappo-rbhr-ckm-bc", "mappo-rbhr-csi", "ippo-csi", "maddpg-csi"
                 ),
+                # MADDPG at the paper's cost (one update per episode) beside DDPG's per slot.
+                Arm(
+                    "maddpg-csi-per-episode",
+                    "maddpg-csi",
+                    "learned",
+                    ("maddpg.train_freq=1", "maddpg.train_freq_unit=mission"),
+                ),
                 *_ao(*AO_VARIANTS),
                 Arm("greedy-ckm", "greedy-ckm", "greedy"),
                 Arm("bound-greedy-ckm", "greedy-ckm", "bound"),
@@ -262,6 +271,8 @@ EXPERIMENTS: dict[str, Experiment] = {
             paper_notes={
                 "ippo-csi": "MAPPO-RBHR-CSI +4.5 % over it",
                 "maddpg-csi": "MAPPO-RBHR-CSI +43 % over it",
+                "maddpg-csi-per-episode": "the paper's complexity O(E B_batch U ...): "
+                "one update per episode",
                 "ao-joint-csi": "MAPPO-RBHR-CSI +12 % over it; best AO",
                 "mappo-rbhr-ckm": "below MAPPO-RBHR-CSI, above most baselines",
                 "mappo-rbhr-ckm-bc": "not in the paper: warm start by imitation of greedy-ckm",
