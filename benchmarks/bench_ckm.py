@@ -67,7 +67,8 @@ def main() -> None:
     t_feat_ckm = _best_time(lambda: mapped.candidate_gains(pos, 0, cand), args.repeats)
     t_feat_true = _best_time(lambda: perfect.candidate_gains(pos, 0, cand), args.repeats)
     t_slot = _best_time(
-        lambda: slot_secrecy_rates(sc, pos, links, ma, 0, fading), max(3, args.repeats // 4)
+        lambda: slot_secrecy_rates(sc, pos, links, ma, 0, fading, PerfectCSI(sc)),
+        max(3, args.repeats // 4),
     )
     print(
         f"U={args.uavs} N_ff={args.realizations}; CKM build {build_s:.1f} s "

@@ -64,13 +64,15 @@ def main() -> None:
     args = ap.parse_args()
     sc, pos, links, ma, fading = _setup(args.uavs, args.realizations)
 
-    vec = slot_secrecy_rates(sc, pos, links, ma, 0, fading).rate
+    vec = slot_secrecy_rates(sc, pos, links, ma, 0, fading, PerfectCSI(sc)).rate
     ref = slot_secrecy_rates_loop(sc, pos, links, ma, 0, fading)
     err = float(np.max(np.abs(vec - ref)))
     if err > 1e-6:
         raise SystemExit(f"vectorized and loop results differ by {err:.3g} bit/s/Hz")
 
-    t_vec = _best_time(lambda: slot_secrecy_rates(sc, pos, links, ma, 0, fading), args.repeats)
+    t_vec = _best_time(
+        lambda: slot_secrecy_rates(sc, pos, links, ma, 0, fading, PerfectCSI(sc)), args.repeats
+    )
     t_loop = _best_time(
         lambda: slot_secrecy_rates_loop(sc, pos, links, ma, 0, fading), max(1, args.repeats // 3)
     )
@@ -108,9 +110,9 @@ def main() -> None:
         return
     kernels.ENABLED = False
     try:
-        numpy_rate = slot_secrecy_rates(sc, pos, links, ma, 0, fading).rate
+        numpy_rate = slot_secrecy_rates(sc, pos, links, ma, 0, fading, PerfectCSI(sc)).rate
         t_numpy = _best_time(
-            lambda: slot_secrecy_rates(sc, pos, links, ma, 0, fading), args.repeats
+            lambda: slot_secrecy_rates(sc, pos, links, ma, 0, fading, PerfectCSI(sc)), args.repeats
         )
     finally:
         kernels.ENABLED = True

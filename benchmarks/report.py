@@ -25,6 +25,8 @@ from pathlib import Path
 
 from summary import parse  # benchmarks/summary.py (the script's folder)
 
+from sagin.atomic import write_text_atomic
+
 ROOT = Path(__file__).resolve().parents[1]
 BEGIN, END = "<!-- bench:begin -->", "<!-- bench:end -->"
 BENCHMARKS: dict[str, list[str]] = {
@@ -103,9 +105,7 @@ def write_report(path: Path, generated: str) -> None:
     else:
         title, _, body = text.partition("\n")
         text = f"{title}\n\n{generated}\n{body}"
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    write_text_atomic(path, text)
 
 
 def main(argv: list[str] | None = None) -> int:

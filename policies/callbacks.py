@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -12,6 +11,8 @@ from typing import Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+
+from sagin.atomic import TMP_INFIX, save_atomic
 
 __all__ = [
     "TMP_INFIX",
@@ -23,33 +24,6 @@ __all__ = [
     "save_atomic",
     "save_rng_state",
 ]
-
-TMP_INFIX = ".tmp"
-"""Infix of the temporary files :func:`save_atomic` writes (``best_model.tmp.zip``); never
-a model a reader should pick up (``sagin.evaluate`` skips them)."""
-
-
-def save_atomic(path: str | Path, save: Callable[[Path], object]) -> Path:
-    """Write ``path`` through ``save`` so that a kill at any moment leaves the old file or the
-    new one, never a partial file: ``save`` writes a temporary file in the same folder, which
-    is flushed to disk (fsync) and renamed over ``path`` (``os.replace``, atomic on POSIX).
-
-    :param save: writes a file at the path it is given (e.g. ``model.save``).
-    :return: ``path``.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + TMP_INFIX + path.suffix)
-    save(tmp)
-    with open(tmp, "rb") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    dir_fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)  # the rename itself survives a power loss
-    finally:
-        os.close(dir_fd)
-    return path
 
 
 def _continue_schedule(callback: BaseCallback) -> None:

@@ -17,12 +17,12 @@ passed, whatever the value (``train.py --resume`` refuses them, the run brings i
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from sagin.atomic import write_text_atomic
 from sagin.config import PROFILES, Config, load_config
 
 __all__ = [
@@ -138,14 +138,3 @@ def run_folder(out: str | Path | None, parent: str | Path, *name_parts: object) 
     path = Path(parent) / "__".join([*map(str, name_parts), stamp])
     path.mkdir(parents=True, exist_ok=False)
     return path
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename,
-    so a reader sees the old file or the new one, never a part."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)

@@ -25,6 +25,7 @@ from sagin.ckm.map import (
 )
 from sagin.config import load_config
 from sagin.phy import channel, link
+from sagin.phy.reference import slot_secrecy_rates_loop
 from sagin.phy.scenario import ABS, GBS, LEO0, build_scenario
 from sagin.phy.units import SPEED_OF_LIGHT_MPS
 
@@ -256,9 +257,9 @@ def test_perfect_csi_slot_rates_are_the_true_channel(scenario, seed):
     rng = np.random.default_rng(seed)
     pos, links, ma, fading = _swarm(rng, scenario)
     got = PerfectCSI(scenario).slot_rates(pos, links, ma, 4, fading)
-    ref = link.slot_secrecy_rates(scenario, pos, links, ma, 4, fading)
-    for a, b in zip(got, ref, strict=True):
-        np.testing.assert_array_equal(a, b)
+    # The per-UAV loops of sagin.phy.reference, written independently of the batched code.
+    ref = slot_secrecy_rates_loop(scenario, pos, links, ma, 4, fading)
+    np.testing.assert_allclose(got.rate, ref, rtol=1e-8, atol=1e-9)
     assert got.rate.shape == (8, scenario.num_uavs)
     assert np.all(got.rate[:, links == -1] == 0)
     assert np.all(got.ergodic_rate()[links >= 0] > 0)

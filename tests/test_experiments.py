@@ -104,10 +104,10 @@ def test_registry_matches_the_paper():
 def test_runs_cross_arms_and_seeds():
     compare = EXPERIMENTS["compare"]
     specs = compare.runs("quick")  # quick: train.num_seeds = 3
-    assert len(specs) == 11 * 3 and len({s.run_name for s in specs}) == len(specs)
+    assert len(specs) == 12 * 3 and len({s.run_name for s in specs}) == len(specs)
     assert {s.seed for s in specs} == {0, 1, 2}
     assert all(s.profile == "quick" and s.eval_episodes == 10 for s in specs)
-    assert len(compare.runs("paper", seeds=2)) == 22
+    assert len(compare.runs("paper", seeds=2)) == 24
     assert [s.run_name for s in compare.runs("quick", 1, only=("ippo-csi",))] == ["ippo-csi__s0"]
     sweep = EXPERIMENTS["sweep-lr"].runs("quick", 1)
     assert sweep[0].overrides[-1] == "train.learning_rate=1e-3"

@@ -69,10 +69,10 @@ def test_kernel_equals_numpy_path_form(monkeypatch, rng, r, n, paths, m, k, comb
     for eve in (None, _cn(rng, r, k) * 1e-5):
         kw = {} if eve is None else {"g_eve": eve, "eve_noise_w": 3e-14}
         alpha = link.rzf_regularization(n, 2e-14, 40.0, reg)
-        assert (
-            kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, alpha, combining, eve, 3e-14)
-            is not None
+        *_, solved = kernels.serve_paths(
+            ch.rx, ch.gains, ch.tx, 40.0, 2e-14, alpha, combining, eve, 3e-14
         )
+        assert solved.all()
         _assert_same(
             link.serve_users(ch, 40.0, 2e-14, cfg, **kw),
             _numpy_serve(monkeypatch, ch, 40.0, 2e-14, cfg, **kw),
@@ -95,7 +95,7 @@ def test_kernel_equals_numpy_on_random_channels(r, n, paths, m, k, combining, zf
     """Random sizes (R = 1, K < L, M < q, receive subspaces up to 5, more UAVs than antennas),
     both combiners, both regularizations (zero forcing only where it exists, n <= K) and
     channel strengths (SINRs from about -40 to 75 dB): the same results, whether the kernel
-    answers or declines. (Higher SINRs: NumPy's explicit inverse drifts, the 40-digit test.)"""
+    answers or hands a realization back. (Higher SINRs: the 40-digit test.)"""
     rng = np.random.default_rng(seed)
     ch = _low_rank(rng, r, n, paths, m, k, scale=10.0**log_scale)
     cfg = LinkConfig(combining=combining, rzf_regularization="zf" if zf and n <= k else "mmse")
@@ -113,7 +113,7 @@ def test_kernel_equals_numpy_on_random_channels(r, n, paths, m, k, combining, zf
 
 def test_kernel_hands_degenerate_channels_back_to_numpy(monkeypatch, rng):
     """Three orthogonal paths of equal strength: H H^H has a triple top eigenvalue, the closed
-    form cannot pick v0, so the kernel declines and NumPy (with LAPACK) answers."""
+    form cannot pick v0, so the kernel hands every realization back and NumPy (LAPACK) answers."""
     m, k, n, r = 4, 16, 2, 3
     rx = np.zeros((n, 3, m), complex)
     rx[:, [0, 1, 2], [0, 1, 2]] = 1.0
@@ -121,20 +121,43 @@ def test_kernel_hands_degenerate_channels_back_to_numpy(monkeypatch, rng):
     tx[:, [0, 1, 2], [0, 5, 9]] = 1.0
     gains = np.full((r, n, 3), 1e-5 + 0j)
     alpha = link.rzf_regularization(n, 2e-14, 40.0)
-    assert kernels.serve_paths(rx, gains, tx, 40.0, 2e-14, alpha, "mmse") is None
+    assert not kernels.serve_paths(rx, gains, tx, 40.0, 2e-14, alpha, "mmse")[2].any()
     ch = channel.LowRankChannels(rx, gains, tx)
     got = link.serve_users(ch, 40.0, 2e-14, LinkConfig())
     assert np.all(np.isfinite(got.sinr)) and np.all(got.sinr > 0)
     _assert_same(got, _numpy_serve(monkeypatch, ch, 40.0, 2e-14, LinkConfig()))
 
 
+def test_only_the_ill_conditioned_realization_goes_back_to_numpy(monkeypatch, rng):
+    """One degenerate realization among well-conditioned ones: the kernel reports just that one
+    unsolved, serve_users recomputes it with NumPy and keeps the kernel's others."""
+    m, k, n, r = 4, 16, 2, 3
+    rx = np.zeros((n, 3, m), complex)
+    rx[:, [0, 1, 2], [0, 1, 2]] = 1.0
+    tx = np.zeros((n, 3, k), complex)
+    tx[:, [0, 1, 2], [0, 5, 9]] = 1.0
+    gains = _cn(rng, r, n, 3) * 1e-5
+    gains[1] = 1e-5  # equal orthogonal paths: a triple top eigenvalue in realization 1
+    alpha = link.rzf_regularization(n, 2e-14, 40.0)
+    sinr, _, solved = kernels.serve_paths(rx, gains, tx, 40.0, 2e-14, alpha, "mmse")
+    np.testing.assert_array_equal(solved, [True, False, True])
+    ch = channel.LowRankChannels(rx, gains, tx)
+    got = link.serve_users(ch, 40.0, 2e-14, LinkConfig())
+    np.testing.assert_array_equal(got.sinr[[0, 2]], sinr[[0, 2]])  # the kernel's own values
+    _assert_same(got, _numpy_serve(monkeypatch, ch, 40.0, 2e-14, LinkConfig()))
+
+
 def test_kernel_declines_what_it_does_not_cover(rng):
-    """More than 3 effective paths, or an Eve channel not one row per realization: None."""
+    """More than 3 effective paths, or an Eve channel not one row per realization: refused by
+    serve_applies (so serve_users takes NumPy), and serve_paths raises rather than guess."""
     ch = _low_rank(rng, 2, 3, 4, 4, 16)
-    assert kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, 0.0, "mmse") is None
+    assert not kernels.serve_applies(ch.rx, ch.gains, ch.tx)
+    with pytest.raises(ValueError, match="min"):
+        kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, 0.0, "mmse")
     ch = _low_rank(rng, 2, 3, 3, 4, 16)
     g = _cn(rng, 16)
-    assert kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, 0.0, "mmse", g, 1e-14) is None
+    assert kernels.serve_applies(ch.rx, ch.gains, ch.tx)
+    assert not kernels.serve_applies(ch.rx, ch.gains, ch.tx, g)
 
 
 def test_serve_users_still_requires_eve_noise(rng):
@@ -270,7 +293,7 @@ def test_kernel_declines_a_singular_zero_forcing_gram(rng):
     leaves a tiny positive pivot; the kernel must decline, not answer."""
     for _ in range(10):
         ch = _low_rank(rng, 2, 3, 4, 5, 2)
-        assert kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, 0.0, "mmse") is None
+        assert not kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, 0.0, "mmse")[2].any()
 
 
 def test_zero_channel_with_one_antenna_declines_to_numpy(monkeypatch, rng):
@@ -278,7 +301,7 @@ def test_zero_channel_with_one_antenna_declines_to_numpy(monkeypatch, rng):
     answer (NaN where the channel is zero), whatever the kernel state."""
     ch = _low_rank(rng, 2, 3, 3, 4, 1)
     ch.gains[1, 0, :] = 0.0
-    assert kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, 1e-15, "mmse") is None
+    assert not kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, 1e-15, "mmse")[2][1]
     with np.errstate(invalid="ignore", divide="ignore"):
         got = link.serve_users(ch, 40.0, 2e-14, LinkConfig())
         ref = _numpy_serve(monkeypatch, ch, 40.0, 2e-14, LinkConfig())
@@ -288,7 +311,7 @@ def test_zero_channel_with_one_antenna_declines_to_numpy(monkeypatch, rng):
 
 
 def test_kernel_declines_broadcast_or_mismatched_factors(monkeypatch, rng):
-    """Gains broadcast over UAVs or paths, or factors of different UAV counts: None, and
+    """Gains broadcast over UAVs or paths, or factors of different UAV counts: refused, and
     serve_users gives NumPy's broadcast answer."""
     ch = _low_rank(rng, 2, 3, 3, 4, 16)
     cfg = LinkConfig()
@@ -296,10 +319,12 @@ def test_kernel_declines_broadcast_or_mismatched_factors(monkeypatch, rng):
         channel.LowRankChannels(ch.rx, ch.gains[:, :1], ch.tx),
         channel.LowRankChannels(ch.rx, ch.gains[:, :, :1], ch.tx),
     ):
-        assert kernels.serve_paths(b.rx, b.gains, b.tx, 40.0, 2e-14, 1e-15, "mmse") is None
+        assert not kernels.serve_applies(b.rx, b.gains, b.tx)
         _assert_same(
             link.serve_users(b, 40.0, 2e-14, cfg), _numpy_serve(monkeypatch, b, 40.0, 2e-14, cfg)
         )
-    assert kernels.serve_paths(ch.rx[:1], ch.gains, ch.tx[:1], 40.0, 2e-14, 1e-15, "mmse") is None
+    assert not kernels.serve_applies(ch.rx[:1], ch.gains, ch.tx[:1])
     x = np.ones((1, 3, 3), complex)
-    assert kernels.static_gains(np.ones((2, 3, 3)), np.zeros((2, 9, 4, 2)), 0.05, x) is None
+    assert not kernels.static_gains_apply(np.ones((2, 3, 3)), np.zeros((2, 9, 4, 2)), x)
+    with pytest.raises(ValueError, match="static_gains covers"):
+        kernels.static_gains(np.ones((2, 3, 3)), np.zeros((2, 9, 4, 2)), 0.05, x)

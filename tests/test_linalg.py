@@ -1,4 +1,6 @@
-"""Closed-form small Hermitian eigenproblems (sagin.phy.linalg) against LAPACK (numpy.linalg)."""
+"""The link layer's linear algebra: the compiled kernel's closed-form small Hermitian
+eigenproblems (sagin.phy.kernels) against LAPACK, and the NumPy reference (sagin.phy.linalg)
+against independent formulations (SVD, explicit solves)."""
 
 from __future__ import annotations
 
@@ -7,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sagin.phy import linalg
+from sagin.phy import kernels, linalg
 
 HYP = settings(derandomize=True, deadline=None, max_examples=80)
 
@@ -29,44 +31,54 @@ def _check_eigvecs(g: np.ndarray, v: np.ndarray) -> None:
     np.testing.assert_allclose(rq, lam, rtol=1e-9, atol=1e-12 * np.max(np.abs(lam)))
 
 
-@pytest.mark.parametrize("d", [1, 2, 3, 4, 5])
+def _closed_form(g: np.ndarray) -> tuple[float, np.ndarray | None]:
+    """The kernel's largest eigenvalue and top eigenvector of one (d, d) Hermitian ``g``
+    (d <= 3); the vector is None where the kernel hands the problem back."""
+    g = np.ascontiguousarray(g, np.complex128)
+    v = np.empty(g.shape[0], np.complex128)
+    return kernels._largest_eigenvalue(g), (v if kernels._top_eigenvector(g, v) else None)
+
+
+@pytest.mark.parametrize("d", [1, 2, 3])
 @pytest.mark.parametrize("rank", [1, 2, 3, 6])
-def test_largest_eigenvalue_and_vector_match_lapack(rng, d, rank):
-    g = _psd(rng, 200, d, rank)
-    np.testing.assert_allclose(
-        linalg.largest_eigenvalues(g), np.linalg.eigvalsh(g)[:, -1], rtol=1e-10, atol=1e-12
-    )
-    _check_eigvecs(g, linalg.dominant_eigenvectors(g))
+def test_closed_form_eigenpairs_match_lapack(rng, d, rank):
+    """Random PSD matrices (rank-deficient too): the closed form answers and is exact."""
+    for g in _psd(rng, 100, d, rank):
+        lam, v = _closed_form(g)
+        ref = np.linalg.eigvalsh(g)[-1]
+        np.testing.assert_allclose(lam, ref, rtol=1e-10, atol=1e-12)
+        assert v is not None
+        _check_eigvecs(g[None], v[None])
 
 
 @pytest.mark.parametrize("d", [2, 3])
-def test_degenerate_and_zero_matrices(d):
-    """Multiple top eigenvalues (identity, diag(2, 2, 1)) and the zero matrix: finite and exact
-    (these go to the eigh fallback)."""
-    eye = np.eye(d, dtype=complex)[None]
-    top2 = np.diag([2.0, 2.0, 1.0][:d]).astype(complex)[None]
-    zero = np.zeros((1, d, d), complex)
+def test_closed_form_hands_degenerate_matrices_back(d):
+    """Multiple top eigenvalues (identity, diag(2, 2, 1)) and the zero matrix: the kernel
+    declines (its realization goes to the NumPy reference), which answers them exactly."""
+    eye = np.eye(d, dtype=complex)
+    top2 = np.diag([2.0, 2.0, 1.0][:d]).astype(complex)
+    zero = np.zeros((d, d), complex)
     for g in (eye, top2, 1e-20 * eye, zero):
-        v = linalg.dominant_eigenvectors(g)
-        assert np.all(np.isfinite(v))
-        np.testing.assert_allclose(np.linalg.norm(v, axis=-1), 1.0, rtol=1e-12)
-        lam = np.linalg.eigvalsh(g)[:, -1]
-        np.testing.assert_allclose(linalg.largest_eigenvalues(g), lam, rtol=1e-12, atol=1e-300)
-        np.testing.assert_allclose(
-            np.einsum("pi,pij,pj->p", np.conj(v), g, v).real, lam, rtol=1e-12, atol=1e-300
-        )
+        _, v = _closed_form(g)
+        assert v is None
+        ref = linalg.dominant_eigenvectors(g[None])
+        assert np.all(np.isfinite(ref))
+        lam = np.linalg.eigvalsh(g)[-1]
+        rq = np.einsum("pi,pij,pj->p", np.conj(ref), g[None], ref).real
+        np.testing.assert_allclose(rq, lam, rtol=1e-12, atol=1e-300)
 
 
 @HYP
 @given(
-    d=st.integers(1, 4),
+    d=st.integers(1, 3),
     log_scale=st.floats(-30.0, 10.0),
     gap=st.floats(1e-9, 1.0),
     seed=st.integers(0, 2**32 - 1),
 )
-def test_hermitian_with_prescribed_spectrum(d, log_scale, gap, seed):
-    """Random unitary U, spectrum (1, 1 - gap, ...) at any scale: the top pair is exact,
-    however close the top two eigenvalues are (the residual check sends the bad ones to eigh)."""
+def test_closed_form_with_prescribed_spectrum(d, log_scale, gap, seed):
+    """Random unitary U, spectrum (1, 1 - gap, ...) at any scale: the top eigenvalue is exact
+    however close the top two are, and a vector the residual check accepts is exact too (it
+    rejects the ill-conditioned ones rather than answer badly)."""
     rng = np.random.default_rng(seed)
     q, _ = np.linalg.qr(_cn(rng, d, d))
     spec = np.concatenate([[1.0], (1.0 - gap) * rng.uniform(0.0, 1.0, d - 1)])
@@ -74,12 +86,22 @@ def test_hermitian_with_prescribed_spectrum(d, log_scale, gap, seed):
     spec = spec[:d] * 10.0**log_scale
     g = (q * spec) @ np.conj(q.T)
     g = 0.5 * (g + np.conj(g.T))
-    lam = linalg.largest_eigenvalues(g[None])[0]
-    np.testing.assert_allclose(lam, spec[0], rtol=1e-9)
-    v = linalg.dominant_eigenvectors(g[None])[0]
-    np.testing.assert_allclose(np.linalg.norm(v), 1.0, rtol=1e-12)
-    rq = (np.conj(v) @ g @ v).real
-    np.testing.assert_allclose(rq, spec[0], rtol=1e-9)
+    lam, v = _closed_form(g)
+    if not np.isnan(lam):
+        np.testing.assert_allclose(lam, spec[0], rtol=1e-9)
+    if v is not None:
+        np.testing.assert_allclose(np.linalg.norm(v), 1.0, rtol=1e-12)
+        np.testing.assert_allclose((np.conj(v) @ g @ v).real, spec[0], rtol=1e-9)
+    if gap > 1e-3:
+        assert v is not None  # well separated: the closed form answers
+
+
+@pytest.mark.parametrize("d", [1, 2, 3, 4, 5])
+def test_reference_eigenpairs(rng, d):
+    g = _psd(rng, 50, d, 3)
+    lam = linalg.largest_eigenvalues(g)
+    np.testing.assert_allclose(lam, np.linalg.svd(g, compute_uv=False)[:, 0], rtol=1e-10)
+    _check_eigvecs(g, linalg.dominant_eigenvectors(g))
 
 
 @pytest.mark.parametrize(("m", "k"), [(4, 3), (4, 1), (1, 16), (3, 3), (64, 1), (4, 16)])
@@ -101,10 +123,19 @@ def test_batch_shape_is_kept(rng):
 
 @pytest.mark.parametrize("d", [1, 2, 3, 4, 6])
 def test_inverse_quadratic_forms_match_solve(rng, d):
-    """t^H Q^-1 t by the written-out Cholesky equals LAPACK's solve, well and badly scaled."""
+    """t^H Q^-1 t by Cholesky equals an LU solve, well and badly scaled."""
     for scale in (1.0, 1e6):
         x = _cn(rng, 50, d, 7) * scale
         q = np.eye(d) + x @ np.conj(np.swapaxes(x, -1, -2))
         t = _cn(rng, 50, d) * scale
         ref = np.sum(np.conj(t) * np.linalg.solve(q, t[..., None])[..., 0], axis=-1).real
         np.testing.assert_allclose(linalg.inverse_quadratic_forms(q, t), ref, rtol=1e-9)
+
+
+def test_hermitian_solve_matches_solve_and_refuses_indefinite(rng):
+    x = _cn(rng, 20, 4, 6)
+    a = 1e-3 * np.eye(4) + x @ np.conj(np.swapaxes(x, -1, -2))
+    b = _cn(rng, 20, 4, 2)
+    np.testing.assert_allclose(linalg.hermitian_solve(a, b), np.linalg.solve(a, b), rtol=1e-9)
+    with pytest.raises(np.linalg.LinAlgError):
+        linalg.hermitian_solve(-a, b)

@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from sagin.ckm.csi import PerfectCSI
 from sagin.config import LinkConfig, load_config
 from sagin.phy import channel, link
 from sagin.phy.scenario import ABS, GBS, LEO0, build_scenario
@@ -251,7 +252,7 @@ def _slot_inputs(scenario, r: int, seed: int = 3):
 def test_slot_secrecy_rates_mixed_links(scenario):
     xy, ma, ff = _slot_inputs(scenario, 6)
     links = np.array([-1, 0, 1, 2, 3] * 4)
-    out = link.slot_secrecy_rates(scenario, xy, links, ma, 0, ff)
+    out = link.slot_secrecy_rates(scenario, xy, links, ma, 0, ff, PerfectCSI(scenario))
     for arr in (out.rate, out.sinr, out.eve_sinr):
         assert arr.shape == (6, scenario.num_uavs)
         assert np.all(np.isfinite(arr)) and np.all(arr >= 0)
@@ -272,19 +273,23 @@ def test_slot_secrecy_rates_capacity_and_index_checks(scenario):
     u = scenario.num_uavs
     links = np.full(u, -1)
     links[:8] = GBS  # exactly the capacity: fine
-    link.slot_secrecy_rates(scenario, xy, links, ma, 0, ff)
+    link.slot_secrecy_rates(scenario, xy, links, ma, 0, ff, PerfectCSI(scenario))
     links[:9] = GBS
     with pytest.raises(ValueError, match="capacity"):
-        link.slot_secrecy_rates(scenario, xy, links, ma, 0, ff)
+        link.slot_secrecy_rates(scenario, xy, links, ma, 0, ff, PerfectCSI(scenario))
     for bad in (scenario.num_bs, -2):
         links = np.full(u, -1)
         links[3] = bad
         with pytest.raises(ValueError):
-            link.slot_secrecy_rates(scenario, xy, links, ma, 0, ff)
+            link.slot_secrecy_rates(scenario, xy, links, ma, 0, ff, PerfectCSI(scenario))
     with pytest.raises(ValueError):
-        link.slot_secrecy_rates(scenario, xy, np.zeros(u, dtype=float), ma, 0, ff)
+        link.slot_secrecy_rates(
+            scenario, xy, np.zeros(u, dtype=float), ma, 0, ff, PerfectCSI(scenario)
+        )
     with pytest.raises(ValueError):
-        link.slot_secrecy_rates(scenario, xy, np.zeros(u - 1, dtype=int), ma, 0, ff)
+        link.slot_secrecy_rates(
+            scenario, xy, np.zeros(u - 1, dtype=int), ma, 0, ff, PerfectCSI(scenario)
+        )
 
 
 def test_slot_rates_do_not_depend_on_other_base_stations(scenario):
@@ -296,8 +301,8 @@ def test_slot_rates_do_not_depend_on_other_base_stations(scenario):
     a[[2, 5]] = ABS
     b = a.copy()
     b[[0, 1, 7]] = GBS
-    ra = link.slot_secrecy_rates(scenario, xy, a, ma, 0, ff).rate
-    rb = link.slot_secrecy_rates(scenario, xy, b, ma, 0, ff).rate
+    ra = link.slot_secrecy_rates(scenario, xy, a, ma, 0, ff, PerfectCSI(scenario)).rate
+    rb = link.slot_secrecy_rates(scenario, xy, b, ma, 0, ff, PerfectCSI(scenario)).rate
     np.testing.assert_allclose(ra[:, [2, 5]], rb[:, [2, 5]], rtol=1e-12)
     h = channel.a2g_channels(scenario, ABS, xy[[2, 5]], ma[[2, 5]], ff.uav[ABS][:, [2, 5]])
     ref = link.serve_users(
@@ -338,7 +343,9 @@ def test_link_budget_uav_alone_above_the_abs(scenario):
     xy[4] = cfg.abs.position_m[:2]
     links = np.full(u, -1)
     links[4] = ABS
-    out = link.slot_secrecy_rates(scenario, xy, links, _ma(scenario, u), 0, ff)
+    out = link.slot_secrecy_rates(
+        scenario, xy, links, _ma(scenario, u), 0, ff, PerfectCSI(scenario)
+    )
     snr_db = 10 * math.log10(out.sinr[:, 4].mean())
 
     d = cfg.uav.altitude_m - cfg.abs.position_m[2]
@@ -360,7 +367,7 @@ def test_link_budget_uav_alone_on_a_satellite(scenario):
     xy, ma, ff = _slot_inputs(scenario, 2)
     links = np.full(scenario.num_uavs, -1)
     links[6] = LEO0
-    out = link.slot_secrecy_rates(scenario, xy, links, ma, 0, ff)
+    out = link.slot_secrecy_rates(scenario, xy, links, ma, 0, ff, PerfectCSI(scenario))
     d = float(np.linalg.norm(np.append(xy[6], cfg.uav.altitude_m) - scenario.sat_positions_m[0, 0]))
     lam = SPEED_OF_LIGHT_MPS / cfg.leo.carrier_hz
     pl = 20 * math.log10(4 * math.pi * d / lam) + cfg.channel.eta_los_db
@@ -383,7 +390,7 @@ def _below_horizon_slot(sc):
     links[0] = LEO0 + 1
     # The satellite is below the UAV's local horizontal plane (z_ENU < H) at slot 0.
     assert sc.sat_positions_m[1, 0, 2] < sc.uav_altitude_m
-    return links, link.slot_secrecy_rates(sc, xy, links, ma, 0, ff)
+    return links, link.slot_secrecy_rates(sc, xy, links, ma, 0, ff, PerfectCSI(sc))
 
 
 def test_satellite_below_the_horizon_gives_no_rate(scenario_sat_below_horizon):

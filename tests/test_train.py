@@ -182,7 +182,8 @@ def test_save_atomic_keeps_the_old_file_when_the_save_dies(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         save_atomic(target, dies)
     assert target.read_bytes() == b"old model"
-    assert (tmp_path / "best_model.tmp.zip").is_file()  # left behind, and never a model:
+    assert not (tmp_path / "best_model.tmp.zip").exists()  # cleaned up (a kill -9 leaves it:
+    # never a model, test_evaluate_never_loads_a_temporary_checkpoint)
 
 
 def test_evaluate_never_loads_a_temporary_checkpoint(tmp_path):

@@ -36,7 +36,6 @@ import hashlib
 import json
 import math
 import os
-import secrets
 import time
 import warnings
 import zipfile
@@ -49,6 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import interpolate
 from tqdm import tqdm
 
+from sagin.atomic import save_atomic
 from sagin.config import CKMConfig, to_dict
 from sagin.phy.channel import A2GPaths, a2g_paths
 from sagin.phy.scenario import ABS, GBS, Scenario
@@ -491,16 +491,9 @@ class ChannelKnowledgeMap:
         path = Path(path)
         if path.exists() and not overwrite:
             raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        # A name of its own per writer: two processes building the same map must not share a
-        # temporary file (the last rename wins; both wrote the same map).
-        tmp = path.with_name(f"{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp.npz")
-        try:
-            self._write(tmp)
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
-        return path
+        # A temporary name of its own per writer: two processes building the same map must not
+        # share one (the last rename wins; both wrote the same map).
+        return save_atomic(path, self._write, unique=True)
 
     def _write(self, tmp: Path) -> None:
         f = len(self.feature_names)

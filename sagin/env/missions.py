@@ -174,7 +174,7 @@ def resolve_run(path: str | Path) -> RunFiles:
         )
         if model is None:
             # The newest complete checkpoint; temporary files of an interrupted save
-            # (``*.tmp.zip``, policies.callbacks.save_atomic) are never models.
+            # (``*.tmp.zip``, sagin.atomic.save_atomic) are never models.
             ckpts = sorted(
                 (f for f in (run_dir / "checkpoints").glob("*.zip") if not f.stem.endswith(".tmp")),
                 key=lambda f: f.stat().st_mtime,

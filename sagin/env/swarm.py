@@ -50,7 +50,6 @@ from sagin.phy.energy import propulsion_power_w
 from sagin.phy.link import (
     dominant_left_singular_vectors,
     effective_channels,
-    slot_secrecy_rates,
     visible_links,
 )
 from sagin.phy.scenario import GBS, Scenario, build_scenario, random_start_goal_layout
@@ -212,6 +211,8 @@ class SwarmEnv:
         else:
             self.ckm = ckm
             self.csi = PerfectCSI(sc)
+        # The true channel that scores every slot (a source never asked to acquire: no counts).
+        self._truth = self.csi if isinstance(self.csi, PerfectCSI) else PerfectCSI(sc)
         self.num_agents = sc.num_uavs
         self.num_slots = s_cfg.mission.num_slots
         self.step_m = s_cfg.uav.speed_mps * s_cfg.mission.slot_s
@@ -381,7 +382,7 @@ class SwarmEnv:
             reward_rates = self.csi.slot_rates(at, links, ma_pos, at_slot, fading_csi)
             if opt.true_metrics:
                 fading = channel.draw_fast_fading(self._rng, sc)
-                true_rates = slot_secrecy_rates(sc, nxt, links, ma_pos, n_next, fading)
+                true_rates = self._truth.slot_rates(nxt, links, ma_pos, n_next, fading)
             else:
                 true_rates = reward_rates
         speed = flown / sc.config.mission.slot_s

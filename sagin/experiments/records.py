@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-import shutil
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -26,6 +24,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from sagin.atomic import copy_atomic
 from sagin.experiments.registry import RunSpec
 from sagin.experiments.runner import is_finished, read_done, read_evaluation, read_training
 
@@ -44,15 +43,6 @@ KEPT = (
 """Files of a run folder that are exported (those that exist)."""
 MAX_MODEL_BYTES = 1_000_000
 """``best_model.zip`` is exported when it is smaller than this."""
-
-
-def _copy_atomic(src: Path, dst: Path) -> None:
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dst.with_name(dst.name + ".tmp")
-    shutil.copyfile(src, tmp)
-    with open(tmp, "rb") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, dst)
 
 
 def export_runs(root: Path, dest: Path, specs: Sequence[RunSpec]) -> list[Path]:
@@ -95,7 +85,7 @@ def export_runs(root: Path, dest: Path, specs: Sequence[RunSpec]) -> list[Path]:
         # done.json last: an interrupted export is not a finished run.
         for name in sorted(names, key=lambda n: n == "done.json"):
             if (run / name).is_file():
-                _copy_atomic(run / name, target / name)
+                copy_atomic(run / name, target / name)
         out.append(target)
     return out
 

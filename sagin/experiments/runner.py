@@ -44,6 +44,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import yaml
 
+from sagin.atomic import write_json_atomic
 from sagin.experiments.registry import EVAL_SEED, RunSpec
 
 __all__ = [
@@ -102,13 +103,6 @@ def read_done(run_dir: Path) -> dict[str, Any]:
     if not isinstance(data, dict) or not isinstance(data.get("spec"), dict):
         raise ValueError(f"{path}: holds no run spec; delete it to redo the run")
     return data
-
-
-def write_json_atomic(path: Path, data: Any) -> None:
-    """Write ``data`` as JSON to ``path`` via a temporary file and a rename."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=str))
-    os.replace(tmp, path)
 
 
 # ---------------------------------------------------------------------------- entry points

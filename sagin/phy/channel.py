@@ -479,14 +479,13 @@ def static_channel_gain(
     # sigma_max(H) = sigma_max(A_r diag(alpha) R^H), an (M x L) matrix per candidate.
     r = np.linalg.qr(np.swapaxes(a_t, -1, -2), mode="r")  # (n, q, L)
     x = static[:, :, None] * np.conj(np.swapaxes(r, -1, -2))  # (n, L, q)
-    if ma.ndim == 4 and paths.rx_directions.shape[:-2] == ma.shape[:1]:
+    if kernels.ENABLED and kernels.static_gains_apply(paths.rx_directions, ma, x):
         # The compiled twin of the rest (sagin.phy.kernels); NaN where its closed form declines.
         fast = kernels.static_gains(paths.rx_directions, ma, wavelength_m, x)
-        if fast is not None:
-            bad = np.isnan(fast)
-            if bad.any():
-                fast[bad] = _static_gains_numpy(paths, ma, wavelength_m, x)[bad]
-            return fast
+        bad = np.isnan(fast)
+        if bad.any():
+            fast[bad] = _static_gains_numpy(paths, ma, wavelength_m, x)[bad]
+        return fast
     return _static_gains_numpy(paths, ma, wavelength_m, x)
 
 

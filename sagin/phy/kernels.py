@@ -9,8 +9,8 @@ station serving ``n`` UAVs over multipath channels in path form
 every intermediate in a few registers-sized buffers:
 
 1. ``E = A_r diag(g) R_t^H`` (``A_t = Q_t R_t``, :meth:`LowRankChannels.compressed`), the top
-   eigenvector ``y`` of its (q x q, q <= 3) Gram in closed form (the trigonometric cubic of
-   :func:`sagin.phy.linalg.largest_eigenvalues` and a cross product, residual-checked), and the
+   eigenvector ``y`` of its (q x q, q <= 3) Gram in closed form (the trigonometric solution of
+   the characteristic cubic, Smith 1961, and a cross product, residual-checked), and the
    dominant left singular vector ``v0 = E y / ||E y||`` (the SVD step);
 2. the effective channel ``h_u = v0^H H_u`` (eq. received signal after combining);
 3. RZF/MMSE precoders ``W = Heff^H (Heff Heff^H + alpha I)^-1`` with unit-norm columns, by a
@@ -20,15 +20,19 @@ every intermediate in a few registers-sized buffers:
    ``gamma_u = t_u^H (I + sum_{k != u} t_k t_k^H)^-1 t_u``, or with ``v0`` (SVD combining);
 5. Eve's SINR for every message (eq. for gamma_e).
 
-The NumPy implementation in :mod:`sagin.phy.link` does the same batched over realizations, ~60
-array operations per BS whose cost is their memory traffic, which the kernel avoids by keeping
-each realization's intermediates in small buffers (its speed: ``docs/PERFORMANCE.md``). It is
-the reference's twin, not a replacement: the tests
-compare the two (and both with the expanded matrices) to rounding, and any entry where the
-closed forms are ill-conditioned (near-equal top singular values, a Gram that is not
-numerically positive definite) hands the whole call back to NumPy, which falls back to
-LAPACK for those entries. ``SAGIN_NUMBA=0`` in the environment (or :data:`ENABLED` set to
-False) turns the kernel off.
+The functions are named after the link layer's (:func:`_dominant_left_singular_vector`,
+:func:`_effective_channel`, :func:`_rzf_precoders`, :func:`_mmse_sinr`, :func:`_received_sinr`,
+:func:`_eve_sinr`), so the two can be compared function by function. The NumPy side
+(:mod:`sagin.phy.link` on :mod:`sagin.phy.linalg`) is the plain dense formulation on LAPACK,
+batched over realizations: the oracle the tests compare the kernel with (to rounding, and both
+with the expanded matrices and a 40-digit reference), and the answer for the rare realization
+where a closed form here is ill-conditioned (near-equal top singular values, a Gram that is not
+numerically positive definite): :func:`serve_paths` reports those realizations as unsolved and
+:func:`sagin.phy.link.serve_users` recomputes them. Which one runs is decided in one place per
+kernel (:func:`sagin.phy.link.serve_users`, :func:`sagin.phy.channel.static_channel_gain`):
+:data:`ENABLED` and the shapes the kernel covers (:func:`serve_applies`,
+:func:`static_gains_apply`). ``SAGIN_NUMBA=0`` in the environment (or :data:`ENABLED` set to
+False) turns the kernels off. Speed: ``docs/PERFORMANCE.md``.
 """
 
 from __future__ import annotations
@@ -40,7 +44,7 @@ from types import ModuleType
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["ENABLED", "serve_paths", "static_gains"]
+__all__ = ["ENABLED", "serve_applies", "serve_paths", "static_gains", "static_gains_apply"]
 
 numba: ModuleType | None
 try:  # numba is a dependency; a broken install still leaves the NumPy path working
@@ -49,10 +53,12 @@ except ImportError:  # pragma: no cover - exercised only without numba
     numba = None
 
 ENABLED = numba is not None and os.environ.get("SAGIN_NUMBA", "1") != "0"
-"""Whether :func:`sagin.phy.link.serve_users` uses the compiled kernel."""
+"""Whether the link layer uses the compiled kernels (read at every dispatch, so tests can
+switch it)."""
 
 RESIDUAL_TOLERANCE = 1e-10
-"""As :data:`sagin.phy.linalg.RESIDUAL_TOLERANCE`: relative eigenvector residual accepted."""
+"""Relative residual ``||G v - lambda v|| / lambda_1`` of a closed-form eigenvector above which
+the realization is handed back (near-degenerate top eigenvalues)."""
 
 PIVOT_TOLERANCE = 8 * np.finfo(np.float64).eps
 """A Cholesky pivot must exceed this times the matrix size times its diagonal entry."""
@@ -62,6 +68,16 @@ def _jit(fn):  # type: ignore[no-untyped-def]
     if numba is None:  # pragma: no cover
         return fn
     return numba.njit(cache=True, nogil=True)(fn)
+
+
+def _step(fn):  # type: ignore[no-untyped-def]
+    """A step of :func:`_serve`, called per UAV and realization. Compiled without numba's
+    reference counting (``_nrt=False``: the steps only read and write the caller's buffers,
+    never allocate), whose atomic increments on every array argument made the split kernel
+    ~9 % slower than the monolithic one; without them 4 % (numba's IR inlining: 9 %)."""
+    if numba is None:  # pragma: no cover
+        return fn
+    return numba.njit(cache=True, nogil=True, _nrt=False)(fn)
 
 
 @_jit
@@ -101,7 +117,8 @@ def _largest_eigenvalue(g):  # type: ignore[no-untyped-def]
 def _top_eigenvector(g, out):  # type: ignore[no-untyped-def]
     """Unit top eigenvector of the (q, q) Hermitian ``g`` (q <= 3) into ``out``.
 
-    Closed form (as :func:`sagin.phy.linalg.dominant_eigenvectors`); returns False where the
+    Closed form (the largest eigenvalue, then the null vector of ``G - lambda I`` as the
+    largest cross product of two of its rows); returns False where the
     residual ``||g v - (v^H g v) v||`` exceeds :data:`RESIDUAL_TOLERANCE` of ``v^H g v``
     (near-degenerate top eigenvalues), leaving ``out`` undefined.
     """
@@ -205,9 +222,172 @@ def _cholesky(a, n):  # type: ignore[no-untyped-def]
     return True
 
 
+@_step
+def _dominant_left_singular_vector(rx, gains, r_tx, r, u, e, gram_e, y, v0):  # type: ignore[no-untyped-def]
+    """``v0`` of one UAV's ``H = A_r diag(g) A_t^H``
+    (:func:`sagin.phy.link.dominant_left_singular_vectors`).
+
+    ``E = A_r diag(g) R_t^H`` (M x q), the top eigenvector ``y`` of ``E^H E`` in closed form,
+    ``v0 = E y`` into ``v0`` *unnormalized*; returns ``1 / ||E y||``, or NaN where the closed
+    form is ill-conditioned or the channel is zero (q = 1 has no eigenproblem to catch it).
+    """
+    n_paths, m_rx, q = gains.shape[2], rx.shape[2], r_tx.shape[1]
+    for m in range(m_rx):
+        for j in range(q):
+            acc = 0j
+            for p in range(n_paths):
+                acc += rx[u, p, m] * gains[r, u, p] * r_tx[u, j, p].conjugate()
+            e[m, j] = acc
+    _column_gram(e, gram_e)
+    if not _top_eigenvector(gram_e, y):
+        return math.nan
+    nrm = 0.0
+    for m in range(m_rx):
+        acc = 0j
+        for j in range(q):
+            acc += e[m, j] * y[j]
+        v0[m] = acc
+        nrm += acc.real**2 + acc.imag**2
+    if not nrm > 0.0:
+        return math.nan
+    return 1.0 / math.sqrt(nrm)
+
+
+@_step
+def _effective_channel(v0, inv_norm, rx, gains, tx, r, u, c, h_eff):  # type: ignore[no-untyped-def]
+    """``h_u = v0^H H_u`` (:func:`sagin.phy.link.effective_channels`) into row ``u`` of
+    ``h_eff``: the L path coefficients first, then the K elements."""
+    n_paths, m_rx, k_tx = gains.shape[2], rx.shape[2], tx.shape[2]
+    for p in range(n_paths):
+        acc = 0j
+        for m in range(m_rx):
+            acc += v0[m].conjugate() * rx[u, p, m]
+        c[p] = acc * inv_norm * gains[r, u, p]
+    for k in range(k_tx):
+        acc = 0j
+        for p in range(n_paths):
+            acc += c[p] * tx[u, p, k].conjugate()
+        h_eff[u, k] = acc
+
+
+@_step
+def _rzf_precoders(h_eff, alpha, gram, xw):  # type: ignore[no-untyped-def]
+    """RZF/MMSE precoders (:func:`sagin.phy.link.rzf_precoders`): the rows of ``xw`` (n, K) are
+    the conjugated unit-norm columns of ``W = Heff^H (Heff Heff^H + alpha I)^-1``, by a
+    Cholesky factorization of the regularized Gram in ``gram``; False where it is not
+    numerically positive definite."""
+    n, k_tx = h_eff.shape
+    for i in range(n):
+        for j in range(i + 1):
+            acc = 0j
+            for k in range(k_tx):
+                acc += h_eff[i, k] * h_eff[j, k].conjugate()
+            gram[i, j] = acc
+        gram[i, i] += alpha
+    if not _cholesky(gram, n):
+        return False
+    for k in range(k_tx):
+        for i in range(n):  # forward: L z = h
+            acc = h_eff[i, k]
+            for p in range(i):
+                acc -= gram[i, p] * xw[p, k]
+            xw[i, k] = acc / gram[i, i].real
+        for i in range(n - 1, -1, -1):  # backward: L^H x = z
+            acc = xw[i, k]
+            for p in range(i + 1, n):
+                acc -= gram[p, i].conjugate() * xw[p, k]
+            xw[i, k] = acc / gram[i, i].real
+    for i in range(n):
+        s = 0.0
+        for k in range(k_tx):
+            s += xw[i, k].real ** 2 + xw[i, k].imag ** 2
+        s = 1.0 / math.sqrt(s)
+        for k in range(k_tx):
+            xw[i, k] *= s
+    return True
+
+
+@_step
+def _mmse_sinr(u, tx, gains, r_rx, r, xw, sp, x, t, qm, z):  # type: ignore[no-untyped-def]
+    """UAV ``u``'s SINR with MMSE combining (:func:`sagin.phy.link.mmse_sinr`) in its
+    q-dimensional receive subspace, ``t_u^H (I + sum_{k != u} t_k t_k^H)^-1 t_u`` with
+    ``t_k = sqrt(P_k / sigma^2) R_r diag(g) A_t^H w_k``; NaN where the Cholesky step fails."""
+    n_paths, k_tx = tx.shape[1], tx.shape[2]
+    n, q_rx = xw.shape[0], r_rx.shape[1]
+    for p in range(n_paths):
+        for k2 in range(n):
+            acc = 0j
+            for k in range(k_tx):
+                acc += tx[u, p, k] * xw[k2, k]
+            x[p, k2] = gains[r, u, p] * acc.conjugate()
+    for k2 in range(n):
+        for j in range(q_rx):
+            acc = 0j
+            for p in range(n_paths):
+                acc += r_rx[u, j, p] * x[p, k2]
+            t[k2, j] = acc * sp[k2]
+    for i in range(q_rx):
+        for j in range(i + 1):
+            acc = 1.0 + 0j if i == j else 0j
+            for k2 in range(n):
+                if k2 != u:
+                    acc += t[k2, i] * t[k2, j].conjugate()
+            qm[i, j] = acc
+    if not _cholesky(qm, q_rx):
+        return math.nan
+    tot = 0.0
+    for i in range(q_rx):  # t_u^H Q^-1 t_u = ||L^-1 t_u||^2
+        acc = t[u, i]
+        for p in range(i):
+            acc -= qm[i, p] * z[p]
+        z[i] = acc / qm[i, i].real
+        tot += z[i].real ** 2 + z[i].imag ** 2
+    return tot
+
+
+@_step
+def _received_sinr(u, h_eff, xw, power, noise):  # type: ignore[no-untyped-def]
+    """UAV ``u``'s SINR with its ``v0`` as combiner (:func:`sagin.phy.link.received_sinr`,
+    ``combining: svd``): ``v0^H H_u w_k = h_eff,u w_k``."""
+    n, k_tx = xw.shape
+    desired = 0.0
+    interference = 0.0
+    for k2 in range(n):
+        acc = 0j
+        for k in range(k_tx):
+            acc += h_eff[u, k] * xw[k2, k].conjugate()
+        g2 = (acc.real**2 + acc.imag**2) * power[k2]
+        if k2 == u:
+            desired = g2
+        else:
+            interference += g2
+    return desired / (interference + noise)
+
+
+@_step
+def _eve_sinr(g_eve, r, xw, power, eve_noise, eve_rx, esinr):  # type: ignore[no-untyped-def]
+    """Eve's SINR for every message (:func:`sagin.phy.link.eve_sinr`) into row ``r`` of
+    ``esinr``."""
+    n, k_tx = xw.shape
+    for k2 in range(n):
+        acc = 0j
+        for k in range(k_tx):
+            acc += g_eve[r, k] * xw[k2, k].conjugate()
+        eve_rx[k2] = (acc.real**2 + acc.imag**2) * power[k2]
+    for k2 in range(n):
+        others = 0.0  # summed without k2's own term (no total - own cancellation)
+        for j in range(n):
+            if j != k2:
+                others += eve_rx[j]
+        esinr[r, k2] = eve_rx[k2] / (others + eve_noise)
+
+
 @_jit
-def _serve(rx, gains, tx, r_rx, r_tx, power, noise, alpha, g_eve, eve_noise, mmse, sinr, esinr):  # type: ignore[no-untyped-def]
-    """The kernel of :func:`serve_paths`; False (outputs incomplete) where NumPy must answer."""
+def _serve(  # type: ignore[no-untyped-def]
+    rx, gains, tx, r_rx, r_tx, power, noise, alpha, g_eve, eve_noise, mmse, sinr, esinr, solved
+):
+    """The kernel of :func:`serve_paths`, one realization at a time; ``solved[r]`` False where
+    a step is ill-conditioned (that realization's outputs are then undefined)."""
     n_r, n, n_paths = gains.shape
     m_rx, k_tx = rx.shape[2], tx.shape[2]
     q, q_rx = r_tx.shape[1], r_rx.shape[1]
@@ -227,126 +407,30 @@ def _serve(rx, gains, tx, r_rx, r_tx, power, noise, alpha, g_eve, eve_noise, mms
     sp = np.sqrt(power / noise)
     has_eve = g_eve.shape[0] > 0
     for r in range(n_r):
-        # 1-2. v0 and the effective channel of every UAV.
-        for u in range(n):
-            for m in range(m_rx):
-                for j in range(q):
-                    acc = 0j
-                    for p in range(n_paths):
-                        acc += rx[u, p, m] * gains[r, u, p] * r_tx[u, j, p].conjugate()
-                    e[m, j] = acc
-            _column_gram(e, gram_e)
-            if not _top_eigenvector(gram_e, y):
-                return False
-            nrm = 0.0
-            for m in range(m_rx):
-                acc = 0j
-                for j in range(q):
-                    acc += e[m, j] * y[j]
-                v0[m] = acc
-                nrm += acc.real**2 + acc.imag**2
-            if not nrm > 0.0:  # a zero channel (q = 1 has no eigenproblem to catch it)
-                return False
-            nrm = 1.0 / math.sqrt(nrm)
-            for p in range(n_paths):
-                acc = 0j
-                for m in range(m_rx):
-                    acc += v0[m].conjugate() * rx[u, p, m]
-                c[p] = acc * nrm * gains[r, u, p]
-            for k in range(k_tx):
-                acc = 0j
-                for p in range(n_paths):
-                    acc += c[p] * tx[u, p, k].conjugate()
-                h_eff[u, k] = acc
-        # 3. RZF: W^H = (Heff Heff^H + alpha I)^-1 Heff, columns of W normalized.
-        for i in range(n):
-            for j in range(i + 1):
-                acc = 0j
-                for k in range(k_tx):
-                    acc += h_eff[i, k] * h_eff[j, k].conjugate()
-                gram[i, j] = acc
-            gram[i, i] += alpha
-        if not _cholesky(gram, n):
-            return False
-        for k in range(k_tx):
-            for i in range(n):  # forward: L z = h
-                acc = h_eff[i, k]
-                for p in range(i):
-                    acc -= gram[i, p] * xw[p, k]
-                xw[i, k] = acc / gram[i, i].real
-            for i in range(n - 1, -1, -1):  # backward: L^H x = z
-                acc = xw[i, k]
-                for p in range(i + 1, n):
-                    acc -= gram[p, i].conjugate() * xw[p, k]
-                xw[i, k] = acc / gram[i, i].real
-        for i in range(n):
-            s = 0.0
-            for k in range(k_tx):
-                s += xw[i, k].real ** 2 + xw[i, k].imag ** 2
-            s = 1.0 / math.sqrt(s)
-            for k in range(k_tx):
-                xw[i, k] *= s
-        # 4. SINR of every UAV.
-        for u in range(n):
+        solved[r] = False
+        ok = True
+        for u in range(n):  # 1-2. v0 and the effective channel of every UAV
+            inv_norm = _dominant_left_singular_vector(rx, gains, r_tx, r, u, e, gram_e, y, v0)
+            if math.isnan(inv_norm):
+                ok = False
+                break
+            _effective_channel(v0, inv_norm, rx, gains, tx, r, u, c, h_eff)
+        if not ok or not _rzf_precoders(h_eff, alpha, gram, xw):  # 3.
+            continue
+        for u in range(n):  # 4. SINR of every UAV
             if mmse:
-                # t_k = sqrt(P_k / sigma^2) R_r diag(g) A_t^H w_k (receive subspace of u)
-                for p in range(n_paths):
-                    for k2 in range(n):
-                        acc = 0j
-                        for k in range(k_tx):
-                            acc += tx[u, p, k] * xw[k2, k]
-                        x[p, k2] = gains[r, u, p] * acc.conjugate()
-                for k2 in range(n):
-                    for j in range(q_rx):
-                        acc = 0j
-                        for p in range(n_paths):
-                            acc += r_rx[u, j, p] * x[p, k2]
-                        t[k2, j] = acc * sp[k2]
-                for i in range(q_rx):
-                    for j in range(i + 1):
-                        acc = 1.0 + 0j if i == j else 0j
-                        for k2 in range(n):
-                            if k2 != u:
-                                acc += t[k2, i] * t[k2, j].conjugate()
-                        qm[i, j] = acc
-                if not _cholesky(qm, q_rx):
-                    return False
-                tot = 0.0
-                for i in range(q_rx):  # t_u^H Q^-1 t_u = ||L^-1 t_u||^2
-                    acc = t[u, i]
-                    for p in range(i):
-                        acc -= qm[i, p] * z[p]
-                    z[i] = acc / qm[i, i].real
-                    tot += z[i].real ** 2 + z[i].imag ** 2
-                sinr[r, u] = tot
+                g = _mmse_sinr(u, tx, gains, r_rx, r, xw, sp, x, t, qm, z)
+                if math.isnan(g):
+                    ok = False
+                    break
+                sinr[r, u] = g
             else:
-                # v0 combining: h_eff,u w_k
-                desired = 0.0
-                interference = 0.0
-                for k2 in range(n):
-                    acc = 0j
-                    for k in range(k_tx):
-                        acc += h_eff[u, k] * xw[k2, k].conjugate()
-                    g2 = (acc.real**2 + acc.imag**2) * power[k2]
-                    if k2 == u:
-                        desired = g2
-                    else:
-                        interference += g2
-                sinr[r, u] = desired / (interference + noise)
-        # 5. Eve's SINR for every message.
-        if has_eve:
-            for k2 in range(n):
-                acc = 0j
-                for k in range(k_tx):
-                    acc += g_eve[r, k] * xw[k2, k].conjugate()
-                eve_rx[k2] = (acc.real**2 + acc.imag**2) * power[k2]
-            for k2 in range(n):
-                others = 0.0  # summed without k2's own term (no total - own cancellation)
-                for j in range(n):
-                    if j != k2:
-                        others += eve_rx[j]
-                esinr[r, k2] = eve_rx[k2] / (others + eve_noise)
-    return True
+                sinr[r, u] = _received_sinr(u, h_eff, xw, power, noise)
+        if not ok:
+            continue
+        if has_eve:  # 5.
+            _eve_sinr(g_eve, r, xw, power, eve_noise, eve_rx, esinr)
+        solved[r] = True
 
 
 @_jit
@@ -373,14 +457,29 @@ def _static_gains(rx_dirs, ma, k0, x, out):  # type: ignore[no-untyped-def]
             out[u, s] = _largest_eigenvalue(g)
 
 
+def static_gains_apply(
+    rx_directions: NDArray[np.float64],
+    ma_positions_m: NDArray[np.float64],
+    x: NDArray[np.complex128],
+) -> bool:
+    """Whether :func:`static_gains` covers these shapes: one (n, L, 3) direction set and
+    (n, S, M, 2) candidates per UAV, and ``q <= 3`` effective paths (the closed form)."""
+    return (
+        x.ndim == 3
+        and x.shape[-1] <= 3
+        and ma_positions_m.ndim == 4
+        and x.shape[0] == ma_positions_m.shape[0]
+        and rx_directions.shape == (x.shape[0], x.shape[1], 3)
+    )
+
+
 def static_gains(
     rx_directions: NDArray[np.float64],
     ma_positions_m: NDArray[np.float64],
     wavelength_m: float,
     x: NDArray[np.complex128],
-) -> NDArray[np.float64] | None:
-    """``sigma_max^2`` of ``E = A_r(candidate) X`` for every UAV and MA candidate, or None
-    where the kernel does not apply (numba off, more than 3 effective paths).
+) -> NDArray[np.float64]:
+    """``sigma_max^2`` of ``E = A_r(candidate) X`` for every UAV and MA candidate.
 
     The compiled twin of :func:`sagin.phy.channel.static_channel_gain` after its QR step; NaN
     marks an entry whose closed form is ill-conditioned (the caller recomputes it).
@@ -388,12 +487,14 @@ def static_gains(
     :param rx_directions: (n, L, 3) arrival directions. :param ma_positions_m: (n, S, M, 2).
     :param x: (n, L, q) ``diag(alpha) R_t^H`` of each UAV's static paths.
     :return: (n, S) float64.
+    :raises ValueError: shapes :func:`static_gains_apply` refuses.
     """
-    if not ENABLED or x.ndim != 3 or x.shape[-1] > 3 or ma_positions_m.ndim != 4:
-        return None
+    if not static_gains_apply(rx_directions, ma_positions_m, x):
+        raise ValueError(
+            f"static_gains covers (n, L, 3) directions, (n, S, M, 2) candidates and (n, L, q <= 3) "
+            f"paths; got {rx_directions.shape}, {ma_positions_m.shape}, {x.shape}"
+        )
     n, n_cand = ma_positions_m.shape[:2]
-    if rx_directions.shape != (n, x.shape[1], 3) or x.shape[0] != n:
-        return None
     out = np.empty((n, n_cand))
     _static_gains(
         np.ascontiguousarray(rx_directions, np.float64),
@@ -403,6 +504,28 @@ def static_gains(
         out,
     )
     return out
+
+
+def serve_applies(
+    rx: NDArray[np.complex128],
+    gains: NDArray[np.complex128],
+    tx: NDArray[np.complex128],
+    g_eve: ArrayLike | None = None,
+) -> bool:
+    """Whether :func:`serve_paths` covers these channels: the path form with one factor set
+    per UAV, gains (R, n, L) not broadcast, ``min(K, L) <= 3`` (the closed-form eigenproblem)
+    and Eve's channel (R, K) where she listens."""
+    if np.ndim(gains) != 3 or np.ndim(rx) != 3 or np.ndim(tx) != 3:
+        return False
+    n_r, n, n_paths = gains.shape
+    k_tx = tx.shape[-1]
+    return (
+        rx.shape[:2] == (n, n_paths)
+        and tx.shape[:2] == (n, n_paths)
+        and min(k_tx, n_paths) <= 3
+        and n >= 1
+        and (g_eve is None or np.shape(g_eve) == (n_r, k_tx))
+    )
 
 
 def serve_paths(
@@ -415,25 +538,26 @@ def serve_paths(
     combining: str,
     g_eve: ArrayLike | None = None,
     eve_noise_w: float | None = None,
-) -> tuple[NDArray[np.float64], NDArray[np.float64] | None] | None:
-    """``(sinr, eve_sinr)`` (R, n) of one BS serving ``n`` UAVs with equal power split, or
-    None where the kernel does not apply (numba off, more than 3 effective paths, Eve's
-    channel not (R, K)) or hands back to NumPy (an ill-conditioned entry).
+) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.bool_]]:
+    """``(sinr, eve_sinr, solved)`` of one BS serving ``n`` UAVs with equal power split.
 
     :param rx: (n, L, M), ``gains`` (R, n, L), ``tx`` (n, L, K): the path form.
     :param alpha: RZF regularization (``n sigma^2 / P``, or 0 for zero forcing).
     :param combining: ``"mmse"`` or ``"svd"``.
+    :return: (R, n) SINRs, Eve's (R, n) SINRs (None without ``g_eve``) and (R,) ``solved``:
+        False for a realization where a closed form or a Cholesky step is ill-conditioned,
+        whose values the caller must compute otherwise (:func:`sagin.phy.link.serve_users`
+        uses the NumPy reference).
+    :raises ValueError: channels :func:`serve_applies` refuses.
     """
-    if not ENABLED or np.ndim(gains) != 3 or np.ndim(rx) != 3 or np.ndim(tx) != 3:
-        return None
-    n_r, n, n_paths = gains.shape
+    if not serve_applies(rx, gains, tx, g_eve):
+        raise ValueError(
+            "serve_paths covers the path form (n, L, M), (R, n, L), (n, L, K) with "
+            f"min(K, L) <= 3 and Eve's channel (R, K); got {np.shape(rx)}, {np.shape(gains)}, "
+            f"{np.shape(tx)}, {None if g_eve is None else np.shape(g_eve)}"
+        )
+    n_r, n, _ = gains.shape
     k_tx = tx.shape[-1]
-    if rx.shape[:2] != (n, n_paths) or tx.shape[:2] != (n, n_paths):
-        return None  # broadcast gains or mismatched factors: NumPy's broadcasting answers
-    if min(k_tx, n_paths) > 3 or n < 1:
-        return None
-    if g_eve is not None and np.shape(g_eve) != (n_r, k_tx):
-        return None
     rx = np.ascontiguousarray(rx, np.complex128)
     tx = np.ascontiguousarray(tx, np.complex128)
     gains = np.ascontiguousarray(gains, np.complex128)
@@ -447,7 +571,8 @@ def serve_paths(
     )
     sinr = np.empty((n_r, n))
     esinr = np.empty((n_r, n) if g_eve is not None else (0, n))
-    ok = _serve(
+    solved = np.empty(n_r, np.bool_)
+    _serve(
         rx,
         gains,
         tx,
@@ -461,7 +586,6 @@ def serve_paths(
         combining == "mmse",
         sinr,
         esinr,
+        solved,
     )
-    if not ok:
-        return None
-    return sinr, (esinr if g_eve is not None else None)
+    return sinr, (esinr if g_eve is not None else None), solved

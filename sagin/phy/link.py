@@ -19,14 +19,13 @@ Shapes are batch-first: ``...`` (typically realizations ``R``), ``n`` served UAV
 
 from __future__ import annotations
 
-from functools import partial
 from typing import NamedTuple, Protocol, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sagin.config import LinkConfig
-from sagin.phy import channel, kernels, linalg
+from sagin.phy import kernels, linalg
 from sagin.phy.channel import FastFading, LowRankChannels
 from sagin.phy.scenario import ABS, GBS, LEO0, Scenario
 
@@ -66,10 +65,10 @@ def dominant_left_singular_vectors(h: ArrayLike | LowRankChannels) -> NDArray[np
     """Unit dominant left singular vector ``v0`` of each channel matrix.
 
     The dominant eigenvector of the smaller Gram matrix (``H H^H`` or ``H^H H``), computed by
-    :func:`sagin.phy.linalg.dominant_eigenvectors` (exact to ~1e-10, ``eigh`` where eigenvalues
-    are close). Channels in path form are first compressed to ``E`` (M x L, same left
-    singular vectors; :meth:`~sagin.phy.channel.LowRankChannels.compressed`), which puts the A2G
-    problems in closed form (L = 3) and the A2S ones at L = 1.
+    :func:`sagin.phy.linalg.dominant_eigenvectors` (LAPACK ``eigh``). Channels in path form
+    are first compressed to ``E`` (M x L, same left singular vectors;
+    :meth:`~sagin.phy.channel.LowRankChannels.compressed`), which puts the A2G problems at
+    L = 3 and the A2S ones at L = 1.
 
     :param h: (..., M, K) channels, or a :class:`~sagin.phy.channel.LowRankChannels` (R, n).
     :return: (..., M) complex128 with ``||v0|| = 1``; ``|v0^H H|`` equals the largest
@@ -120,10 +119,10 @@ def rzf_precoders(
     h = np.asarray(h_eff)
     n = h.shape[-2]
     alpha = rzf_regularization(n, noise_w, total_power_w, regularization)
-    h_herm = np.conj(np.swapaxes(h, -1, -2))  # (..., K, n)
-    gram = h @ h_herm + alpha * np.eye(n)
-    w = h_herm @ np.linalg.inv(gram)
-    return w / linalg.norms(w, axis=-2, keepdims=True)
+    gram = h @ np.conj(np.swapaxes(h, -1, -2)) + alpha * np.eye(n)  # (..., n, n)
+    # W^H = (Heff Heff^H + alpha I)^-1 Heff: a Cholesky solve, as Sionna's RZF precoder.
+    w = np.conj(np.swapaxes(linalg.hermitian_solve(gram, h), -1, -2))  # (..., K, n)
+    return cast(NDArray[np.complex128], w / linalg.norms(w, axis=-2, keepdims=True))
 
 
 def beamformed_channels(h: ArrayLike | LowRankChannels, w: ArrayLike) -> NDArray[np.complex128]:
@@ -170,7 +169,7 @@ def received_sinr(
 def mmse_combiners(t: ArrayLike, power_w: ArrayLike, noise_w: float) -> NDArray[np.complex128]:
     """Unit-norm MMSE (max-SINR) combiners ``v_u ∝ Q_u^-1 H_u w_u``.
 
-    ``Q_u = sum_{k != u} P_k H_u w_k w_k^H H_u^H + sigma^2 I`` (explicit M x M solve; the
+    ``Q_u = sum_{k != u} P_k H_u w_k w_k^H H_u^H + sigma^2 I`` (an M x M Cholesky solve; the
     closed-form SINR is :func:`mmse_sinr`).
 
     :return: (..., n, M) complex128.
@@ -183,8 +182,8 @@ def mmse_combiners(t: ArrayLike, power_w: ArrayLike, noise_w: float) -> NDArray[
     full = np.einsum("...umk,k,...ulk->...uml", t, p, np.conj(t))  # (..., n, M, M)
     own = p[:, None, None] * desired[..., :, None] * np.conj(desired)[..., None, :]
     q = full - own + noise_w * np.eye(m)
-    v = np.linalg.solve(q, desired[..., None])[..., 0]
-    return cast(NDArray[np.complex128], v / linalg.norms(v, keepdims=True))
+    v = linalg.hermitian_solve(q, desired[..., None])[..., 0]
+    return v / linalg.norms(v, keepdims=True)
 
 
 def mmse_sinr(t: ArrayLike, power_w: ArrayLike, noise_w: float) -> NDArray[np.float64]:
@@ -213,9 +212,13 @@ def mmse_sinr(t: ArrayLike, power_w: ArrayLike, noise_w: float) -> NDArray[np.fl
         q_u = np.eye(m) + interferers @ np.conj(np.swapaxes(interferers, -1, -2))  # (..., n, M, M)
         return linalg.inverse_quadratic_forms(q_u, own)  # t_u^H Q_u^-1 t_u
     c = np.conj(np.swapaxes(ts, -1, -2)) @ ts  # (..., n, n, n) per UAV u
-    inv = np.linalg.inv(np.eye(n) + c)
-    num = np.einsum("...ij,...ji->...i", c, inv)[..., idx, idx].real
-    den = inv[..., idx, idx, idx].real
+    # x_u = (I + C_u)^-1 e_u, column u of the inverse: [(I + C)^-1]_uu = x_u[u] and
+    # [C (I + C)^-1]_uu = C_u[u, :] x_u.
+    e = np.zeros((n, n, 1))
+    e[idx, idx, 0] = 1.0
+    x = linalg.hermitian_solve(np.eye(n) + c, e)[..., 0]  # (..., n, n)
+    num = np.einsum("...j,...j->...", c[..., idx, idx, :], x).real
+    den = x[..., idx, idx].real
     return num / den
 
 
@@ -268,40 +271,91 @@ def serve_users(
 ) -> BSLinkResult:
     """Precoding, combining and rates of one BS serving ``n`` UAVs with equal power split.
 
+    The one dispatch point of the link layer: channels in multipath path form go to the
+    compiled kernel (:func:`sagin.phy.kernels.serve_paths`) when :data:`kernels.ENABLED
+    <sagin.phy.kernels.ENABLED>` and it covers them; everything else, and the realizations the
+    kernel reports ill-conditioned, to the NumPy reference (:func:`_serve_numpy`).
+
     :param h: (R, n, M, K) channels of the served UAVs (R may be 1 and broadcasts), or the
         same channels in path form (:class:`~sagin.phy.channel.LowRankChannels`; the same result
         to rounding, and faster: ``docs/PERFORMANCE.md``).
     :param g_eve: (R, K) row channel to Eve, or None if the link has no eavesdropper.
     """
+    if g_eve is not None and eve_noise_w is None:
+        raise ValueError("eve_noise_w is required with g_eve")
+    if isinstance(h, LowRankChannels) and h.rx.shape[1] == 1:
+        return _serve_one_path(h, total_power_w, noise_w, link, g_eve, eve_noise_w)
+    if (
+        kernels.ENABLED
+        and isinstance(h, LowRankChannels)
+        and kernels.serve_applies(h.rx, h.gains, h.tx, g_eve)
+    ):
+        n = h.rx.shape[0]
+        alpha = rzf_regularization(n, noise_w, total_power_w, link.rzf_regularization)
+        sinr, esinr, solved = kernels.serve_paths(
+            h.rx, h.gains, h.tx, total_power_w, noise_w, alpha, link.combining, g_eve, eve_noise_w
+        )
+        if not solved.all():
+            # The rare ill-conditioned realization: the reference answers for it.
+            bad = ~solved
+            ref = _serve_numpy(
+                LowRankChannels(h.rx, h.gains[bad], h.tx),
+                total_power_w,
+                noise_w,
+                link,
+                None if g_eve is None else np.asarray(g_eve)[bad],
+                eve_noise_w,
+            )
+            sinr[bad] = ref.sinr
+            if esinr is not None:
+                assert ref.eve_sinr is not None
+                esinr[bad] = ref.eve_sinr
+        if esinr is None:
+            return BSLinkResult(sinr, None, achievable_rate(sinr))
+        return BSLinkResult(sinr, esinr, secrecy_rate(sinr, esinr))
+    return _serve_numpy(h, total_power_w, noise_w, link, g_eve, eve_noise_w)
+
+
+def _serve_one_path(
+    h: LowRankChannels,
+    total_power_w: float,
+    noise_w: float,
+    link: LinkConfig,
+    g_eve: ArrayLike | None,
+    eve_noise_w: float | None,
+) -> BSLinkResult:
+    """:func:`serve_users` for single-path channels (A2S), in closed form.
+
+    ``H_u = g a_r a_t^H``, so ``v0 = a_r / ||a_r||``, ``h_eff = g ||a_r|| a_t^H``, and every
+    precoder reaches UAV u along ``a_r``: MMSE and SVD combining both reduce to matched
+    filtering, ``gamma_u`` from ``h_eff,u w_k`` alone.
+    """
+    n = h.rx.shape[0]
+    power = np.full(n, total_power_w / n)
+    scale = h.gains[..., 0] * linalg.norms(h.rx[:, 0, :])  # (R, n)
+    h_eff = scale[..., None] * np.conj(h.tx[:, 0, :])  # (R, n, K)
+    w = rzf_precoders(h_eff, noise_w, total_power_w, link.rzf_regularization)
+    views = (h_eff @ w)[..., :, None, :]  # (R, n, 1, n)
+    sinr = received_sinr(views, np.ones(views.shape[:-1]), power, noise_w)
+    return _with_eve(sinr, w, power, g_eve, eve_noise_w)
+
+
+def _serve_numpy(
+    h: ArrayLike | LowRankChannels,
+    total_power_w: float,
+    noise_w: float,
+    link: LinkConfig,
+    g_eve: ArrayLike | None,
+    eve_noise_w: float | None,
+) -> BSLinkResult:
+    """:func:`serve_users` in NumPy, batched over realizations: the reference formulation
+    (dominant singular vectors, RZF, MMSE or SVD combining, Eve), function by function."""
     if isinstance(h, LowRankChannels):
         n = h.rx.shape[0]
     else:
         h = np.ascontiguousarray(h)  # see sagin.phy.linalg.dominant_left_singular_vectors
         n = h.shape[-3]
     power = np.full(n, total_power_w / n)
-    if isinstance(h, LowRankChannels) and h.rx.shape[1] == 1:
-        # One path (A2S): H_u = g a_r a_t^H, so v0 = a_r / ||a_r||, h_eff = g ||a_r|| a_t^H, and
-        # every precoder reaches UAV u along a_r: MMSE and SVD combining both reduce to
-        # matched filtering, gamma_u from h_eff,u w_k alone.
-        scale = h.gains[..., 0] * linalg.norms(h.rx[:, 0, :])  # (R, n)
-        h_eff = scale[..., None] * np.conj(h.tx[:, 0, :])  # (R, n, K)
-        w = rzf_precoders(h_eff, noise_w, total_power_w, link.rzf_regularization)
-        views = (h_eff @ w)[..., :, None, :]  # (R, n, 1, n)
-        sinr = received_sinr(views, np.ones(views.shape[:-1]), power, noise_w)
-        return _with_eve(sinr, w, power, g_eve, eve_noise_w)
-    if isinstance(h, LowRankChannels):
-        # The compiled twin of the NumPy code below (sagin.phy.kernels), where it applies.
-        alpha = rzf_regularization(n, noise_w, total_power_w, link.rzf_regularization)
-        if g_eve is not None and eve_noise_w is None:
-            raise ValueError("eve_noise_w is required with g_eve")
-        fast = kernels.serve_paths(
-            h.rx, h.gains, h.tx, total_power_w, noise_w, alpha, link.combining, g_eve, eve_noise_w
-        )
-        if fast is not None:
-            sinr, esinr = fast
-            if esinr is None:
-                return BSLinkResult(sinr, None, achievable_rate(sinr))
-            return BSLinkResult(sinr, esinr, secrecy_rate(sinr, esinr))
     v0 = dominant_left_singular_vectors(h)
     h_eff = effective_channels(h, v0)
     w = rzf_precoders(h_eff, noise_w, total_power_w, link.rzf_regularization)
@@ -375,7 +429,7 @@ def slot_secrecy_rates(
     ma_positions_m: ArrayLike,
     slot: int,
     fading: FastFading,
-    source: ChannelSource | None = None,
+    source: ChannelSource,
 ) -> SlotRates:
     """Every UAV's achieved secrecy rate in one slot (eq. actual_secrecy_rate).
 
@@ -386,8 +440,9 @@ def slot_secrecy_rates(
     :param ma_positions_m: (U, M, 2) MA positions [m].
     :param slot: slot instant index (satellite positions).
     :param fading: this slot's :class:`~sagin.phy.channel.FastFading`.
-    :param source: where the channels come from (a :class:`~sagin.ckm.csi.CSISource`); the true
-        channel of :mod:`sagin.phy.channel` when None.
+    :param source: where the channels come from: a :class:`~sagin.ckm.csi.CSISource`
+        (``PerfectCSI`` for the true channel, ``CKMCSI`` for the map's), the one route to every
+        channel.
     :raises ValueError: a link index out of range or a BS over its capacity (the environment's
         resolver must prevent both).
     """
@@ -418,22 +473,12 @@ def slot_secrecy_rates(
         if b in (GBS, ABS):
             # The whole swarm's paths, then the served UAVs': a CSI source asked at the same
             # positions in the same slot (candidate gains) answers from its memo.
-            if source is None:
-                h = channel.a2g_factors(scenario, b, pos, ma, fading.uav[b]).take(served)
-            else:
-                h = source.a2g_factors(b, pos, ma, fading.uav[b]).take(served)
+            h = source.a2g_factors(b, pos, ma, fading.uav[b]).take(served)
         else:
             if elev is None:
                 elev = satellite_elevations_deg(scenario, slot, pos)
-            src = (
-                source.a2s_factors if source is not None else partial(channel.a2s_factors, scenario)
-            )
-            h = src(b, slot, pos[served])
-        g_eve = None
-        if b == GBS:
-            g_eve = (
-                source.eve_channel if source is not None else partial(channel.eve_channel, scenario)
-            )(fading.eve)
+            h = source.a2s_factors(b, slot, pos[served])
+        g_eve = source.eve_channel(fading.eve) if b == GBS else None
         res = serve_users(
             h,
             float(scenario.tx_power_w[b]),
