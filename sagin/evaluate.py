@@ -32,6 +32,7 @@ from sagin.env.missions import (
     write_results,
 )
 from sagin.env.swarm import SwarmEnv
+from sagin.names import display_name
 from sagin.plots import render
 from sagin.variants import get_variant
 
@@ -118,13 +119,23 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ratio {rows[0][0]} / random = {rows[0][1].mean_ci[0] / rows[1][1].mean_ci[0]:.3f}")
     if not args.no_plots:
         for name, res in rows:
+            u, n = env.scenario.num_uavs, env.num_slots
             render.plot_trajectories(
-                env.scenario, res.first_history, out / f"trajectories_{name}.png"
+                env.scenario,
+                res.first_history,
+                out / f"trajectories_{name}.png",
+                title=f"{display_name(name)}: mission {res.seeds[0]}, {u} UAVs, {n} slots",
             )
+            # UAV 0 at four slots spread over the mission, against its nominal array.
             ma = res.first_history["ma_positions_m"][:, 0]
-            picks = np.linspace(0, len(ma) - 1, 4).round().astype(int)
+            picks = np.unique(np.linspace(1, len(ma) - 1, 4).round().astype(int))
             render.plot_ma_positions(
-                env.scenario, ma[0], [ma[i] for i in picks], out / f"ma_{name}.png"
+                env.scenario,
+                env.scenario.ma_nominal_m,
+                [ma[i] for i in picks],
+                out / f"ma_{name}.png",
+                labels=[f"slot {i}" for i in picks],
+                uav=0,
             )
     print(f"results in {out}/")
     return 0

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import re
 
-__all__ = ["DISPLAY_NAMES", "display_name", "figure_name"]
+__all__ = ["DISPLAY_NAMES", "display_name", "figure_name", "sweep_value"]
 
 DISPLAY_NAMES: dict[str, str] = {
     "mappo-rbhr-ckm": "MAPPO-RBHR-CKM (proposed)",
@@ -44,6 +44,13 @@ def display_name(label: str) -> str:
         return DISPLAY_NAMES[label]
     m = _SWEEP.match(label)
     return f"{_SWEEP_NAMES[m.group(1)]} = {m.group(2)}" if m else label
+
+
+def sweep_value(label: str) -> tuple[str, str] | None:
+    """``lr=1e-3`` -> ``("learning rate", "1e-3")``: a sweep arm's parameter and value; None
+    for any other label."""
+    m = _SWEEP.match(label)
+    return (_SWEEP_NAMES[m.group(1)], m.group(2)) if m else None
 
 
 def figure_name(paper_ref: str) -> str:

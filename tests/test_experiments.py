@@ -264,7 +264,7 @@ def test_curves_and_tables_in_process(tmp_path, fake_ao):
     # per-seed means 90 050 and 90 051 (2 missions each): their mean and t-CI over 2 seeds
     assert float(ao["see_mean_bpj"]) == pytest.approx(90_050.5)
     assert float(ao["see_ci95_bpj"]) == pytest.approx(stats.t.ppf(0.975, 1) * 0.5)
-    assert "| ao-joint-csi | ao | 2 |" in (out / "summary.md").read_text()
+    assert "| AO-Joint-CSI | `ao-joint-csi` | ao | 2 |" in (out / "summary.md").read_text()
     # robust statistics: the fake AO's per-mission SEE is 90 000 + 100 k + seed
     robust = {r["label"]: r for r in csv.DictReader(open(out / "robust.csv"))}
     assert float(robust["ao-joint-csi"]["mean_bpj"]) == pytest.approx(90_050.5)

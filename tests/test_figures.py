@@ -89,3 +89,30 @@ def test_plots_cli_rebuilds_an_experiment_folder_from_its_runs(tmp_path):
     assert (root / "results" / "summary.md").read_text() == before
     assert (root / "results" / "compare_final.pdf").is_file()
     assert main([str(tmp_path / "nothing")]) == 2
+
+
+def test_sweep_figure_is_see_against_the_swept_value(tmp_path, kept):
+    rows = [
+        {"label": f"lr={v}", "kind": "learned", "seeds": 2, "see_mean_bpj": m,
+         "see_ci95_bpj": 900.0}
+        for v, m in (("1e-3", 104_000.0), ("3e-4", 103_000.0), ("1e-4", 101_000.0))
+    ]  # fmt: skip
+    rows.append({"label": "lr=3e-5", "kind": "learned", "seeds": 0,
+                 "see_mean_bpj": float("nan"), "see_ci95_bpj": float("nan")})  # fmt: skip
+    png = figures.sweep_figure(rows, tmp_path / "s.png", "Fig. 5a: Impact of the learning rate")
+    assert png.with_suffix(".pdf").is_file()
+    (fig,) = kept
+    (ax,) = fig.axes
+    assert ax.get_xlabel() == "learning rate" and ax.get_xscale() == "log"
+    assert ax.get_ylabel() == "final SEE [bit/J]"
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["0.0001", "0.0003", "0.001"]
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["MAPPO-RBHR-CKM (2 seeds)"]
+    with pytest.raises(ValueError, match="no finished sweep arm"):
+        figures.sweep_figure(rows[3:], tmp_path / "t.png", "x")
+
+
+def test_pdf_figures_are_reproducible(tmp_path):
+    a = figures.final_figure(_rows(), tmp_path / "a.png", "Fig. 4", ("ao",))
+    b = figures.final_figure(_rows(), tmp_path / "b.png", "Fig. 4", ("ao",))
+    assert a.with_suffix(".pdf").read_bytes() == b.with_suffix(".pdf").read_bytes()
+    assert a.read_bytes() == b.read_bytes()

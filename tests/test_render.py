@@ -53,8 +53,40 @@ def test_plot_scenario(env: SwarmEnv, tmp_path: Path) -> None:
     _assert_png(out)
 
 
-def test_plot_trajectories(env: SwarmEnv, tmp_path: Path) -> None:
-    _assert_png(plot_trajectories(env.scenario, env.history(), tmp_path / "traj.png"))
+def test_plot_trajectories(env: SwarmEnv, tmp_path: Path, monkeypatch) -> None:
+    """Per-UAV labels at both ends, slot markers and their legend entry, the title given and
+    the boresight arrows explained."""
+    from sagin.plots import render
+
+    seen = {}
+    save = render.style.save
+
+    def keep(fig, path):  # what the figure holds when saved (render clears it afterwards)
+        ax = fig.axes[0]
+        seen.update(
+            title=ax.get_title(),
+            labels=(ax.get_xlabel(), ax.get_ylabel()),
+            texts=[t.get_text() for t in ax.texts],
+            legend=[t.get_text() for t in ax.get_legend().get_texts()],
+            world=[t.get_text() for leg in fig.legends for t in leg.get_texts()],
+        )
+        return save(fig, path)
+
+    monkeypatch.setattr(render.style, "save", keep)
+    out = plot_trajectories(
+        env.scenario, env.history(), tmp_path / "traj.png", title="X: mission 7", slot_every=4
+    )
+    _assert_png(out)
+    assert out.with_suffix(".pdf").is_file()
+    assert seen["title"] == "X: mission 7"
+    assert seen["labels"] == ("x (east) [m]", "y (north) [m]")
+    u = env.scenario.num_uavs
+    assert all(seen["texts"].count(str(i)) == 2 for i in range(u))  # start and end of each UAV
+    assert "slot 4" in seen["texts"] and "slot 8" in seen["texts"]
+    assert "every 4th slot (dots: each slot)" in seen["legend"]
+    assert "BS boresight (antenna array broadside)" in seen["world"]
+    with pytest.raises(ValueError, match="slot_every"):
+        plot_trajectories(env.scenario, env.history(), tmp_path / "t.png", slot_every=0)
 
 
 @pytest.mark.parametrize("num_configs", [1, 4])

@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 from sagin.experiments import tables
 from sagin.experiments.records import RunRecord, load_runs, write_csv
 from sagin.experiments.registry import BASELINE_KINDS, Experiment, RunSpec
-from sagin.names import figure_name
+from sagin.names import display_name, figure_name
 from sagin.plots import experiments as plots
 from sagin.stats import (
     Band,
@@ -112,20 +112,23 @@ def summarize(
 
 def _summary_md(experiment: Experiment, profile: str, rows: list[dict[str, Any]]) -> str:
     ref = experiment.reference
+    ref_name = display_name(ref) if ref else "-"
     lines = [
-        f"# {experiment.name}: {experiment.title} ({experiment.paper_ref}), profile {profile}",
+        f"# {experiment.name}: {experiment.title} ({figure_name(experiment.paper_ref)}), "
+        f"profile {profile}",
         "",
         "SEE on the true channel of each run's final model (AO: its per-slot optimization), "
         "mean over the run's evaluation missions; then mean and Student-t 95 % CI over seeds.",
         "",
-        f"| arm | kind | seeds | SEE mean [bit/J] | 95 % CI | vs {ref or '-'} | "
-        f"{ref or '-'} over it | wall per run [s] | paper |",
-        "|---|---|---|---|---|---|---|---|---|",
+        f"| method | arm | kind | seeds | SEE mean [bit/J] | 95 % CI | vs {ref_name} | "
+        f"{ref_name} over it | wall per run [s] | paper |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         seeds = f"{r['seeds']}" + (f" of {r['planned']}" if r["seeds"] < r["planned"] else "")
         lines.append(
-            f"| {r['label']} | {r['kind']} | {seeds} | {_fmt(r['see_mean_bpj'])} | "
+            f"| {display_name(r['label'])} | `{r['label']}` | {r['kind']} | {seeds} | "
+            f"{_fmt(r['see_mean_bpj'])} | "
             f"± {_fmt(r['see_ci95_bpj'])} | {_fmt(r['vs_ref_pct'])} % | "
             f"{_fmt(r['ref_over_pct'])} % | {_fmt(r['wall_s_per_run'], 0)} | {r['paper']} |"
         )
@@ -357,6 +360,10 @@ def aggregate(
     )
     if experiment.output == "training":
         written.append(plots.training_figure(bands, out / "training.png", _title(experiment)))
+    if experiment.output == "sweep" and any(r["seeds"] for r in rows):
+        written.append(
+            plots.sweep_figure(rows, out / f"{experiment.name}_sweep.png", _title(experiment))
+        )
     written.append(
         plots.curves_figure(
             bands, rows, out / f"{experiment.name}_curves.png", _title(experiment), BASELINE_KINDS

@@ -157,7 +157,7 @@ class Experiment:
     title: str
     arms: Callable[[str], tuple[Arm, ...]]
     """The arms for a configuration profile (sweep values can depend on it)."""
-    output: Literal["curves", "training", "complexity", "overhead"]
+    output: Literal["curves", "sweep", "training", "complexity", "overhead"]
     """What the aggregation draws: SEE curves and final-SEE bars, the training panels of
     Fig. fig3, or one of the two tables."""
     reference: str | None = None
@@ -314,7 +314,7 @@ EXPERIMENTS: dict[str, Experiment] = {
                 "lr",
                 {p: ["1e-3", "3e-4", "1e-4", "3e-5"] for p in ("quick", "paper", "swarm20")},
             ),
-            "curves",
+            "sweep",
             reference="lr=1e-4",
             paper_notes={"lr=1e-4": "highest final SEE, stable"},
         ),
@@ -333,7 +333,7 @@ EXPERIMENTS: dict[str, Experiment] = {
                     "paper": ["25", "50", "100", "200"],
                 },
             ),
-            "curves",
+            "sweep",
             reference=None,
             paper_notes={"N_ff=100": "best convergence and SEE; more gives marginal gains"},
         ),
@@ -346,7 +346,7 @@ EXPERIMENTS: dict[str, Experiment] = {
                 "N_sh",
                 {p: ["1", "4", "9", "16", "25"] for p in ("quick", "paper", "swarm20")},
             ),
-            "curves",
+            "sweep",
             reference="N_sh=9",
             paper_notes={"N_sh=9": "best"},
         ),

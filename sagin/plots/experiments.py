@@ -20,7 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from sagin.names import display_name
+from sagin.names import display_name, sweep_value
 from sagin.plots import style
 from sagin.stats import Band
 
@@ -115,6 +115,37 @@ def final_figure(
         if len(proxies) > 1:
             ax.legend(loc="best")
         ax.set_title(f"{paper_ref}: final SEE (mean, 95 % CI over seeds)")
+        out = style.save(fig, path)
+        plt.close(fig)
+    return out
+
+
+def sweep_figure(rows: list[dict[str, Any]], path: Path, title: str) -> Path:
+    """Fig. 5: final SEE against the swept value (mean, 95 % CI over seeds, joined in the
+    order of the values); a learning rate on a log axis."""
+    pts = []
+    for r in rows:
+        sv = sweep_value(r["label"])
+        if sv is not None and math.isfinite(r["see_mean_bpj"]):
+            pts.append((float(sv[1]), r["see_mean_bpj"], r["see_ci95_bpj"], r["seeds"], sv[0]))
+    if not pts:
+        raise ValueError("no finished sweep arm (labels such as lr=1e-3) to plot")
+    pts.sort()
+    x, m, h, seeds, names = (list(t) for t in zip(*pts, strict=True))
+    with style.context():
+        fig, ax = plt.subplots(figsize=style.SINGLE_COLUMN)
+        n = f"{seeds[0]}" if min(seeds) == max(seeds) else f"{min(seeds)}-{max(seeds)}"
+        ax.errorbar(x, m, yerr=h, fmt="o-", color=style.color(0), capsize=3,
+                    label=f"MAPPO-RBHR-CKM ({n} seeds)")  # fmt: skip
+        if names[0] == "learning rate":
+            ax.set_xscale("log")
+        ax.set_xticks(x, [f"{v:g}" for v in x])
+        ax.minorticks_off()
+        ax.set_xlabel(names[0])
+        ax.set_ylabel(f"final {SEE_LABEL}")
+        style.si_ticks(ax.yaxis)
+        ax.legend(loc="best")
+        ax.set_title(f"{title}\n(mean, 95 % CI over seeds)")
         out = style.save(fig, path)
         plt.close(fig)
     return out

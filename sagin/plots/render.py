@@ -254,6 +254,17 @@ def _draw_world(ax: Axes, scenario: Scenario) -> list[Any]:
             va="top" if np.sin(az) > 0 else "bottom",
             **_LABEL_STYLE,
         )
+    handles.append(
+        Line2D(
+            [],
+            [],
+            ls="none",
+            marker=r"$\rightarrow$",
+            ms=12,
+            color="k",
+            label="BS boresight (antenna array broadside)",
+        )
+    )
     eve = scenario.eve_position_m
     label = f"Eve ({eve[2]:.1f} m)"
     handles.append(_markers(ax, eve[:2], "X", label, ms=11, mfc="tab:red"))
@@ -357,13 +368,23 @@ def plot_scenario(
 
 
 def plot_trajectories(
-    scenario: Scenario, history: Mapping[str, ArrayLike], path: str | os.PathLike[str]
+    scenario: Scenario,
+    history: Mapping[str, ArrayLike],
+    path: str | os.PathLike[str],
+    title: str | None = None,
+    slot_every: int = 10,
 ) -> Path:
     """Fig. 1b: every UAV's path, each slot's segment coloured by the link serving it.
 
+    Each UAV is labelled by its index at its start and its end; a dot marks every slot
+    instant and a diamond every ``slot_every``-th (numbered along UAV 0's path).
+
     :param history: :meth:`sagin.env.SwarmEnv.history` (``positions_m`` (n+1, U, 2) [m] and
         ``links`` (n, U); segment ``k -> k+1`` is drawn in the colour of ``links[k]``).
+    :param title: e.g. the method and the mission seed (default: the swarm and slot counts).
     """
+    if slot_every < 1:
+        raise ValueError(f"slot_every must be >= 1, got {slot_every}")
     pos, links = _check_history(scenario, history)
     n, u = links.shape
     colors = link_colors(scenario)
@@ -385,11 +406,19 @@ def plot_trajectories(
     )
     ax.add_collection(lc)
     handles = _draw_world(ax, scenario)
-    ax.plot(pos[-1, :, 0], pos[-1, :, 1], "o", ms=3, color="k", zorder=4)  # where it ended
+    ax.plot(pos[:, :, 0].ravel(), pos[:, :, 1].ravel(), ".", ms=2.0, color="0.25", zorder=4)
+    every = np.arange(slot_every, n + 1, slot_every)
+    ax.plot(pos[every, :, 0].ravel(), pos[every, :, 1].ravel(), "D", ms=4.5,
+                      mfc="none", mec="k", mew=0.8, zorder=4)  # fmt: skip
+    for k in every:
+        ax.annotate(f"slot {k}", pos[k, 0], xytext=(4, -9), textcoords="offset points",
+                    fontsize=6, color="0.2")  # fmt: skip
     if u <= 30:
         for i in range(u):
             ax.annotate(str(i), pos[0, i], xytext=(-12, 0), textcoords="offset points",
                         fontsize=7, ha="right", va="center")  # fmt: skip
+            ax.annotate(str(i), pos[-1, i], xytext=(8, 0), textcoords="offset points",
+                        fontsize=7, ha="left", va="center")  # fmt: skip
     used = np.bincount(links.ravel() + 1, minlength=scenario.num_bs + 1) / links.size
     link_handles = [
         Line2D(
@@ -402,6 +431,19 @@ def plot_trajectories(
         )
         for b in range(-1, scenario.num_bs)
     ]
+    link_handles.append(
+        Line2D(
+            [],
+            [],
+            ls="none",
+            marker="D",
+            ms=4.5,
+            mfc="none",
+            mec="k",
+            mew=0.8,
+            label=f"every {slot_every}th slot (dots: each slot)",
+        )
+    )
     ax.legend(
         handles=link_handles,
         title="serving link (share of UAV-slots)",
@@ -412,7 +454,7 @@ def plot_trajectories(
         ncol=3,
     )
     fig.legend(handles=handles, loc="outside upper center", ncol=len(handles), fontsize=8)
-    ax.set_title(f"Trajectories of {u} UAVs over {n} slots", fontsize=11)
+    ax.set_title(title or f"Trajectories of {u} UAVs over {n} slots", fontsize=11)
     return _save(fig, path)
 
 

@@ -100,5 +100,9 @@ def save(fig: Figure, path: str | os.PathLike[str]) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     with matplotlib.rc_context({"pdf.fonttype": 42}):
         fig.savefig(out, format="png", dpi=DPI, bbox_inches="tight")
-        fig.savefig(out.with_suffix(".pdf"), format="pdf", bbox_inches="tight")
+        # No creation date: the same figure gives the same bytes (committed results).
+        fig.savefig(
+            out.with_suffix(".pdf"), format="pdf", bbox_inches="tight",
+            metadata={"CreationDate": None},
+        )  # fmt: skip
     return out
