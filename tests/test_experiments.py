@@ -445,3 +445,15 @@ def test_a_folder_owned_by_a_live_process_is_never_touched(tmp_path):
     res = execute_run(spec, root)
     assert res.ok, res.error
     assert not (run / "partial.txt").exists()
+
+
+def test_runs_eta_from_the_finished_runs():
+    from sagin.experiments.driver import RunsETA
+
+    eta = RunsETA({"a": 1.0, "b": 1.0, "c": 0.5, "d": 7.0}, parallel=2)
+    # 100 s per unit: 8.5 units left over 2 workers
+    assert eta.finished("a", 100.0) == "1/4 runs, about 7 min left"
+    assert eta.finished("d", 700.0) == "2/4 runs, about 1 min left"  # 1.5 units over 2
+    assert eta.finished("b", 100.0) == "3/4 runs, about 1 min left"  # 0.5 units, one run
+    assert eta.finished("c", 50.0) == "4/4 runs"
+    assert RunsETA({"x": 1.0, "y": 60.0}, 1).finished("x", 120.0) == "1/2 runs, about 2.0 h left"

@@ -172,6 +172,53 @@ def run_experiment(
         raise ValueError(f"{exc}: wait for it or stop it (one driver per folder)") from None
 
 
+class RunsETA:
+    """The time left of an experiment's runs, from the runs finished so far.
+
+    Seconds per unit of :func:`~sagin.experiments.registry.expected_cost` measured on the
+    finished runs, times the cost left, shared by the runs that go on at once.
+
+    :param costs: expected cost of every run to do, by run name.
+    :param parallel: runs that go on at once (the backend's workers).
+    """
+
+    def __init__(self, costs: dict[str, float], parallel: int) -> None:
+        self.costs = dict(costs)
+        self.parallel = max(1, parallel)
+        self.done_cost = 0.0
+        self.done_wall_s = 0.0
+        self.done: set[str] = set()
+
+    def finished(self, run_name: str, wall_s: float) -> str:
+        """Record a finished run; the progress line (``3/15 runs, about 42 min left``)."""
+        self.done.add(run_name)
+        cost = self.costs.get(run_name, 1.0)
+        self.done_cost += cost
+        self.done_wall_s += wall_s
+        n, total = len(self.done), len(self.costs)
+        left_cost = sum(c for r, c in self.costs.items() if r not in self.done)
+        if n >= total or left_cost <= 0:
+            return f"{n}/{total} runs"
+        s_per_cost = self.done_wall_s / max(self.done_cost, 1e-9)
+        runs_left = total - n
+        left_s = left_cost * s_per_cost / min(self.parallel, runs_left)
+        return f"{n}/{total} runs, about {_minutes(left_s)} left"
+
+
+def _minutes(seconds: float) -> str:
+    m = seconds / 60
+    return f"{m:.0f} min" if m < 90 else f"{m / 60:.1f} h"
+
+
+def _parallel_runs(backend: Backend) -> int:
+    """Runs a backend keeps going at once: its workers (a cluster's CPUs; 1 if unknown)."""
+    for name in ("workers", "num_cpus"):
+        value = getattr(backend, name, None)
+        if isinstance(value, int) and value > 0:
+            return value
+    return 1
+
+
 def _run_owned(
     experiment: Experiment,
     specs: Sequence[RunSpec],
@@ -225,12 +272,15 @@ def _run_owned(
             print(f"channel knowledge maps ready: {n_maps}", flush=True)
     bar = tqdm(total=len(todo), unit="run", disable=not progress or not todo, dynamic_ncols=True)
 
+    eta = RunsETA({s.run_name: expected_cost(s) for s in todo}, _parallel_runs(backend))
+
     def on_done(res: RunResult) -> None:
+        left = eta.finished(res.run_name, res.wall_s)
         if res.ok:
             see = f", SEE {res.see_bpj:,.0f} bit/J" if res.see_bpj == res.see_bpj else ""
-            bar.write(f"done   {res.run_name} in {res.wall_s:.0f} s{see}")
+            bar.write(f"done   {res.run_name} in {res.wall_s:.0f} s{see}; {left}")
         else:
-            bar.write(f"FAILED {res.run_name} after {res.wall_s:.0f} s: {res.error}")
+            bar.write(f"FAILED {res.run_name} after {res.wall_s:.0f} s: {res.error}; {left}")
         bar.update(1)
 
     try:
