@@ -13,14 +13,13 @@ reports the swarm SEE (P1) mean and 95 % confidence interval (Student t over mis
 from __future__ import annotations
 
 import argparse
-import sys
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from policies.factory import load_variant_model
-from sagin import plugins
+from sagin import cli, plugins
 from sagin.config import Config, ConfigError, apply_overrides, from_dict, to_dict
 from sagin.env.missions import (
     TEST_SEED,
@@ -43,10 +42,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         plugins.load_plugins()  # extensions named by SAGIN_PLUGINS / entry points
     except plugins.PluginError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return cli.refuse(exc, "error")
     ap = argparse.ArgumentParser(
-        prog="python -m sagin.evaluate", description=__doc__.splitlines()[0]
+        prog="python -m sagin.evaluate",
+        description=__doc__.splitlines()[0],
+        formatter_class=cli.HelpFormatter,
     )
     ap.add_argument("run", help="run folder of train.py, or a model .zip inside it")
     ap.add_argument("--episodes", type=int, default=5, help="missions (one per seed)")
@@ -72,34 +72,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-plots", action="store_true")
     args = ap.parse_args(argv)
     if args.episodes < 1:
-        print(f"error: --episodes: must be >= 1, got {args.episodes}", file=sys.stderr)
-        return 2
+        return cli.refuse(f"--episodes: must be >= 1, got {args.episodes}", "error")
     if args.seed < 0:
-        print(f"error: --seed: must be >= 0 (a mission seed), got {args.seed}", file=sys.stderr)
-        return 2
+        return cli.refuse(f"--seed: must be >= 0 (a mission seed), got {args.seed}", "error")
     try:
         run = resolve_run(args.run)
         if args.overrides:
             config = from_dict(Config, apply_overrides(to_dict(run.config), args.overrides))
             run = run._replace(config=config)
     except (FileNotFoundError, ConfigError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return cli.refuse(exc, "error")
     variant = get_variant(run.variant)
     model = None
     if not args.random_only:
         if run.model_path is None:
-            print(f"error: {run.run_dir} holds no model", file=sys.stderr)
-            return 2
+            return cli.refuse(f"{run.run_dir} holds no model", "error")
         try:
             # Nothing in the file is unpickled (policies.factory.load_model).
             model = load_variant_model(run.variant, run.model_path, run.config, device="cpu")
         except (ValueError, KeyError, OSError, EOFError, zipfile.BadZipFile) as exc:
             # SB3 reports a truncated or foreign file as ValueError (not a zip) or KeyError
             # (a zip without SB3's entries).
-            msg = " ".join(str(exc).split())
-            print(f"error: {run.model_path}: not a loadable model ({msg})", file=sys.stderr)
-            return 2
+            return cli.refuse(f"{run.model_path}: not a loadable model ({exc})", "error")
         print(f"model: {run.model_path}")
     env = SwarmEnv(run.config, variant.env_options(run.config, true_metrics=True))
     seeds = list(range(args.seed, args.seed + args.episodes))
