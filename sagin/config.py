@@ -414,6 +414,10 @@ class LinkConfig:
     """Receive combiner: MMSE given the precoders, or the dominant left singular vector."""
     rzf_regularization: Literal["mmse", "zf"] = "mmse"
     """RZF regularization: ``mmse`` (n sigma^2 / P, the MMSE precoder) or ``zf`` (none)."""
+    leo_interference: bool = False
+    """Add, at each LEO-served UAV, the downlinks of the other satellites on the same carrier
+    as interference (full frequency reuse, Sec. V-A); off: the paper's eq. received_sinr, which
+    sums interference over the serving BS's own users only (MODEL.md)."""
 
     def _validate(self, key: str) -> None:  # Literal types are checked by from_dict
         del key

@@ -485,3 +485,78 @@ def test_scenario_channels_path_form_equal_matrices(scenario, rng):
     s = channel.a2s_factors(scenario, LEO0, 0, xy)
     assert s.rx.shape[1] == 1 and s.num_realizations == 1
     np.testing.assert_allclose(s.dense(), channel.a2s_channels(scenario, LEO0, 0, xy))
+
+
+@pytest.fixture(scope="module")
+def scenario_leo_interference():
+    """The paper scenario with the satellites' co-channel interference switched on."""
+    cfg = load_config("paper", overrides=["scenario.link.leo_interference=true"])
+    return build_scenario(cfg.scenario)
+
+
+def test_leo_interference_matches_the_dense_closed_form(scenario, scenario_leo_interference):
+    """Two UAVs, one on each satellite (one user each: RZF = MRT, MMSE = matched filter):
+    SINR = P |v^H H w|^2 / (P' |v^H H' w'|^2 + sigma^2), every factor from the dense A2S
+    matrices and their SVD; off (the paper's SINR): no interference term."""
+    sc = scenario_leo_interference
+    xy, ma, ff = _slot_inputs(sc, 2)
+    links = np.full(sc.num_uavs, -1)
+    a, c = 3, 11
+    links[a], links[c] = LEO0, LEO0 + 1
+    elev = link.satellite_elevations_deg(sc, 0, xy)
+    assert np.all(elev[:, [a, c]] > 0)  # both satellites above both UAVs' horizon
+    on = link.slot_secrecy_rates(sc, xy, links, ma, 0, ff, PerfectCSI(sc))
+    off = link.slot_secrecy_rates(scenario, xy, links, ma, 0, ff, PerfectCSI(scenario))
+    p = sc.tx_power_w
+    noise = sc.uav_noise_w
+
+    def dense(b, u):
+        return channel.a2s_channels(sc, b, 0, xy[[u]])[0, 0]  # (K_u, K_s)
+
+    for u, b, other_u, b2 in ((a, LEO0, c, LEO0 + 1), (c, LEO0 + 1, a, LEO0)):
+        uu, s, _ = np.linalg.svd(dense(b, u))
+        v = uu[:, 0]  # the matched combiner
+        w2 = np.conj(np.linalg.svd(dense(b2, other_u))[2][0])  # the other UAV's MRT precoder
+        signal = p[b] * s[0] ** 2
+        interference = p[b2] * abs(np.conj(v) @ dense(b2, u) @ w2) ** 2
+        np.testing.assert_allclose(on.sinr[:, u], signal / (interference + noise), rtol=1e-7)
+        np.testing.assert_allclose(off.sinr[:, u], signal / noise, rtol=1e-7)
+        assert interference > 0
+    # The A2G links are untouched.
+    np.testing.assert_array_equal(on.sinr[:, links < LEO0], off.sinr[:, links < LEO0])
+
+
+def test_leo_interference_needs_two_serving_satellites_and_a_visible_one(
+    scenario_leo_interference,
+):
+    sc = scenario_leo_interference
+    xy, ma, ff = _slot_inputs(sc, 2)
+    links = np.full(sc.num_uavs, -1)
+    links[[3, 4]] = LEO0  # one satellite serving: nothing from the other
+    got = link.slot_secrecy_rates(sc, xy, links, ma, 0, ff, PerfectCSI(sc))
+    ref = link.slot_secrecy_rates(
+        build_scenario(load_config("paper").scenario), xy, links, ma, 0, ff, PerfectCSI(sc)
+    )
+    np.testing.assert_allclose(got.sinr, ref.sinr, rtol=1e-12)
+    below = build_scenario(
+        load_config(
+            "paper",
+            overrides=[
+                "scenario.link.leo_interference=true",
+                "scenario.leo.pass_offsets_deg=[0.0, 40.0]",
+            ],
+        ).scenario
+    )
+    links[11] = LEO0 + 1  # LEO2 below the horizon: it serves no one and interferes with no one
+    out = link.satellite_interference_w(
+        below, PerfectCSI(below), 0, xy, links, link.satellite_elevations_deg(below, 0, xy)
+    )
+    np.testing.assert_array_equal(out[LEO0], 0.0)
+    with pytest.raises(ValueError, match="interference_w"):
+        link.serve_users(
+            channel.a2g_factors(sc, GBS, xy[:2], ma[:2], ff.uav[GBS][:, :2]),
+            40.0,
+            noise_w=1e-13,
+            link=LinkConfig(),
+            interference_w=np.zeros(2),
+        )

@@ -85,6 +85,7 @@ scenario:
   link:
     combining: mmse
     rzf_regularization: mmse
+    leo_interference: false            # (open) the paper's SINR; true: the other satellite as interference
   mission:
     num_slots: 40
     slot_s: 1.0                        # (open)

@@ -43,6 +43,7 @@ __all__ = [
     "received_sinr",
     "rzf_precoders",
     "rzf_regularization",
+    "satellite_interference_w",
     "secrecy_rate",
     "serve_users",
     "slot_secrecy_rates",
@@ -268,6 +269,7 @@ def serve_users(
     link: LinkConfig,
     g_eve: ArrayLike | None = None,
     eve_noise_w: float | None = None,
+    interference_w: ArrayLike | None = None,
 ) -> BSLinkResult:
     """Precoding, combining and rates of one BS serving ``n`` UAVs with equal power split.
 
@@ -280,11 +282,16 @@ def serve_users(
         same channels in path form (:class:`~sagin.phy.channel.LowRankChannels`; the same result
         to rounding, and faster: ``docs/PERFORMANCE.md``).
     :param g_eve: (R, K) row channel to Eve, or None if the link has no eavesdropper.
+    :param interference_w: (n,) or (R, n) power of other transmitters at each UAV after its
+        combiner [W], added to the noise of its SINR (not known to the precoder); single-path
+        (A2S) channels only (:func:`satellite_interference_w`).
     """
     if g_eve is not None and eve_noise_w is None:
         raise ValueError("eve_noise_w is required with g_eve")
     if isinstance(h, LowRankChannels) and h.rx.shape[1] == 1:
-        return _serve_one_path(h, total_power_w, noise_w, link, g_eve, eve_noise_w)
+        return _serve_one_path(h, total_power_w, noise_w, link, g_eve, eve_noise_w, interference_w)
+    if interference_w is not None:
+        raise ValueError("interference_w: only single-path (A2S) channels take it")
     if (
         kernels.ENABLED
         and isinstance(h, LowRankChannels)
@@ -323,6 +330,7 @@ def _serve_one_path(
     link: LinkConfig,
     g_eve: ArrayLike | None,
     eve_noise_w: float | None,
+    interference_w: ArrayLike | None = None,
 ) -> BSLinkResult:
     """:func:`serve_users` for single-path channels (A2S), in closed form.
 
@@ -332,12 +340,69 @@ def _serve_one_path(
     """
     n = h.rx.shape[0]
     power = np.full(n, total_power_w / n)
+    h_eff, w = _one_path_precoders(h, total_power_w, noise_w, link)
+    views = (h_eff @ w)[..., :, None, :]  # (R, n, 1, n)
+    noise = noise_w if interference_w is None else noise_w + np.asarray(interference_w, float)
+    sinr = received_sinr(views, np.ones(views.shape[:-1]), power, noise)
+    return _with_eve(sinr, w, power, g_eve, eve_noise_w)
+
+
+def _one_path_precoders(
+    h: LowRankChannels, total_power_w: float, noise_w: float, link: LinkConfig
+) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """Effective channels ``h_eff = g ||a_r|| a_t^H`` (R, n, K) and RZF precoders (R, K, n) of
+    single-path channels."""
     scale = h.gains[..., 0] * linalg.norms(h.rx[:, 0, :])  # (R, n)
     h_eff = scale[..., None] * np.conj(h.tx[:, 0, :])  # (R, n, K)
-    w = rzf_precoders(h_eff, noise_w, total_power_w, link.rzf_regularization)
-    views = (h_eff @ w)[..., :, None, :]  # (R, n, 1, n)
-    sinr = received_sinr(views, np.ones(views.shape[:-1]), power, noise_w)
-    return _with_eve(sinr, w, power, g_eve, eve_noise_w)
+    return h_eff, rzf_precoders(h_eff, noise_w, total_power_w, link.rzf_regularization)
+
+
+def satellite_interference_w(
+    scenario: Scenario,
+    source: ChannelSource,
+    slot: int,
+    uav_positions_m: NDArray[np.float64],
+    links: NDArray[np.int64],
+    elevations_deg: NDArray[np.float64],
+) -> dict[int, NDArray[np.float64]]:
+    """Co-channel interference of the satellites' downlinks at every LEO-served UAV [W].
+
+    UAV ``u`` served by satellite ``b`` combines with ``v_u = a_r,b / ||a_r,b||`` (matched to its
+    own satellite); satellite ``b'`` on the same carrier, serving ``S'`` with RZF precoders
+    ``w'_k`` and power ``P' / |S'|`` each, reaches it along its own one path ``g' a_r' a_t'^H``:
+    ``I_u = sum_{b' != b} sum_{k in S'} P'/|S'| |g'|^2 |v_u^H a_r'|^2 |a_t'^H w'_k|^2``, zero where
+    ``b'`` is below the UAV's horizon (the Earth blocks it).
+
+    :param links: (U,) serving BS per UAV. :param elevations_deg: (S, U) from
+        :func:`satellite_elevations_deg`.
+    :return: satellite -> (n_b,) interference of its served UAVs, in the order of
+        ``flatnonzero(links == b)``.
+    """
+    cfg = scenario.config
+    sats = [b for b in range(LEO0, scenario.num_bs) if np.any(links == b)]
+    served = {b: np.flatnonzero(links == b) for b in sats}
+    own = {b: source.a2s_factors(b, slot, uav_positions_m[served[b]]) for b in sats}
+    precoders = {
+        b: _one_path_precoders(
+            own[b], float(scenario.tx_power_w[b]), scenario.uav_noise_w, cfg.link
+        )[1][0]  # (K_s, n_b): the A2S channel has one realization
+        for b in sats
+    }
+    out: dict[int, NDArray[np.float64]] = {}
+    for b in sats:
+        v = own[b].rx[:, 0, :] / linalg.norms(own[b].rx[:, 0, :], keepdims=True)  # (n_b, K_u)
+        total = np.zeros(served[b].size)
+        for b2 in sats:
+            if b2 == b or not np.isclose(scenario.wavelength_m[b2], scenario.wavelength_m[b]):
+                continue
+            cross = source.a2s_factors(b2, slot, uav_positions_m[served[b]])  # b2 -> b's UAVs
+            rx_gain = np.abs(np.sum(np.conj(v) * cross.rx[:, 0, :], axis=-1)) ** 2  # (n_b,)
+            beams = np.abs(np.conj(cross.tx[:, 0, :]) @ precoders[b2]) ** 2  # (n_b, n_b2)
+            p2 = float(scenario.tx_power_w[b2]) / served[b2].size
+            visible = elevations_deg[b2 - LEO0, served[b]] > 0.0
+            total += visible * np.abs(cross.gains[0, :, 0]) ** 2 * rx_gain * p2 * beams.sum(-1)
+        out[b] = total
+    return out
 
 
 def _serve_numpy(
@@ -460,6 +525,10 @@ def slot_secrecy_rates(
     sinr = np.zeros((r, u))
     esinr = np.zeros((r, u))
     elev = None
+    leo_interference: dict[int, NDArray[np.float64]] = {}
+    if cfg.link.leo_interference and np.count_nonzero(np.unique(links) >= LEO0) > 1:
+        elev = satellite_elevations_deg(scenario, slot, pos)
+        leo_interference = satellite_interference_w(scenario, source, slot, pos, links, elev)
     for b in range(scenario.num_bs):
         served = np.flatnonzero(links == b)
         if served.size == 0:
@@ -486,6 +555,7 @@ def slot_secrecy_rates(
             cfg.link,
             g_eve,
             scenario.eve_noise_w,
+            leo_interference.get(b),
         )
         out_rate = np.broadcast_to(res.rate, (r, served.size))
         out_sinr = np.broadcast_to(res.sinr, (r, served.size))
