@@ -220,7 +220,7 @@ def write_robust(
         return []
     keys = list(rows[0])
     written = [write_csv(out / "robust.csv", keys, [[r[k] for k in keys] for r in rows])]
-    first = rows[0]["label"]
+    first = display_name(rows[0]["label"])
     lines = [
         f"# {experiment.name}, profile {profile}: robust statistics",
         "",
@@ -231,9 +231,9 @@ def write_robust(
         "(Mann-Whitney, averaged over missions; 0.5 = no difference). Agarwal et al., "
         "NeurIPS 2021; `sagin.stats`.",
         "",
-        f"| arm | seeds x missions | IQM [bit/J] | 95 % CI | mean [bit/J] | 95 % CI | "
+        f"| method | arm | seeds x missions | IQM [bit/J] | 95 % CI | mean [bit/J] | 95 % CI | "
         f"P({first} > arm) | 95 % CI |",
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         poi = (
@@ -242,7 +242,8 @@ def write_robust(
             else "— | —"
         )
         lines.append(
-            f"| {r['label']} | {r['seeds']} x {r['missions']} | {_fmt(r['iqm_bpj'])} | "
+            f"| {display_name(r['label'])} | `{r['label']}` | {r['seeds']} x {r['missions']} | "
+            f"{_fmt(r['iqm_bpj'])} | "
             f"[{_fmt(r['iqm_low_bpj'])}, {_fmt(r['iqm_high_bpj'])}] | {_fmt(r['mean_bpj'])} | "
             f"[{_fmt(r['mean_low_bpj'])}, {_fmt(r['mean_high_bpj'])}] | {poi} |"
         )

@@ -14,6 +14,7 @@ from typing import Any
 
 from sagin.experiments.records import RunRecord, write_csv
 from sagin.experiments.registry import Experiment, RunSpec
+from sagin.names import display_name, figure_name
 
 __all__ = ["COMPLEXITY_FORMULAS", "OVERHEAD_FORMULAS", "write_table"]
 
@@ -132,7 +133,7 @@ def write_table(
         header = ["label", "formula", "multiplications_per_slot", "multiplications_per_uav",
                   "inference_ms_per_slot", "num_uavs", "ao_iterations", "ao_restarts"]  # fmt: skip
         md = [
-            f"# {experiment.paper_ref}: {experiment.title}, profile {profile}",
+            f"# {figure_name(experiment.paper_ref)}: {experiment.title}, profile {profile}",
             "",
             "Multiplications per slot (all U UAVs) counted on the loaded networks (every "
             "nn.Linear that predict runs) or in the AO loops; inference time per slot measured "
@@ -145,7 +146,8 @@ def write_table(
         for r in rows:
             ms = "n/a" if r[4] is None else f"{r[4]:.2f}"
             md.append(
-                f"| {r[0]} | {r[1]} | {_sci(r[2])} | {_sci(r[3])} | {ms} | {r[5] or 'n/a'} | "
+                f"| {display_name(r[0])} | {r[1]} | {_sci(r[2])} | {_sci(r[3])} | {ms} | "
+                f"{r[5] or 'n/a'} | "
                 f"{notes.get(r[0], '')} |"
             )
     else:
@@ -153,7 +155,7 @@ def write_table(
         header = ["label", "formula", "acquisitions_per_mission", "training_missions",
                   "acquisitions_to_obtain_policy"]  # fmt: skip
         md = [
-            f"# {experiment.paper_ref}: {experiment.title}, profile {profile}",
+            f"# {figure_name(experiment.paper_ref)}: {experiment.title}, profile {profile}",
             "",
             "One acquisition is one agent obtaining instantaneous CSI via one interaction, "
             "counted by the CSI source (sagin.ckm.csi). Learned methods: the training env's "
@@ -166,7 +168,8 @@ def write_table(
         ]
         for r in rows:
             md.append(
-                f"| {r[0]} | {r[1]} | {_sci(r[2])} | {r[3] if r[3] is not None else 'n/a'} | "
+                f"| {display_name(r[0])} | {r[1]} | {_sci(r[2])} | "
+                f"{r[3] if r[3] is not None else 'n/a'} | "
                 f"{_sci(r[4])} | {notes.get(r[0], '')} |"
             )
     missing = [r[0] for r in rows if r[2] is None]
