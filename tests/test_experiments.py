@@ -457,3 +457,14 @@ def test_runs_eta_from_the_finished_runs():
     assert eta.finished("b", 100.0) == "3/4 runs, about 1 min left"  # 0.5 units, one run
     assert eta.finished("c", 50.0) == "4/4 runs"
     assert RunsETA({"x": 1.0, "y": 60.0}, 1).finished("x", 120.0) == "1/2 runs, about 2.0 h left"
+
+
+def test_projected_wall_time_schedules_the_longest_runs_first():
+    from sagin.experiments.registry import projected_wall_s
+
+    assert projected_wall_s([1.0, 1.0, 1.0, 1.0], 2, 100.0) == 200.0
+    assert projected_wall_s([7.0, 1.0, 1.0], 2, 10.0) == 70.0  # the longest run bounds it
+    assert projected_wall_s([3.0, 2.0, 2.0, 1.0], 2, 1.0) == 4.0  # 3+1 | 2+2
+    assert projected_wall_s([1.0, 1.0], 64, 5.0) == 5.0 and projected_wall_s([], 4, 5.0) == 0.0
+    with pytest.raises(ValueError, match="cores"):
+        projected_wall_s([1.0], 0, 1.0)

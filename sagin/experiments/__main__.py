@@ -25,7 +25,13 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from sagin import cli, plugins  # noqa: E402
-from sagin.experiments.registry import EXPERIMENTS, expected_cost, get_experiment  # noqa: E402
+from sagin.experiments.registry import (  # noqa: E402
+    EXPERIMENTS,
+    PROFILES,
+    expected_cost,
+    get_experiment,
+    projected_wall_s,
+)
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -136,6 +142,20 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"to run: about {todo:.1f} MAPPO runs of wall time on {args.profile} (one "
                 "core each); --estimate E1 measures it from one E1-mission run per arm"
+            )
+            costs = [
+                expected_cost(s)
+                for s in specs
+                if available(s) is None and not is_finished(root / s.run_name)
+            ]
+            unit = PROFILES[args.profile].mappo_run_s
+            walls = [
+                f"{n} cores {projected_wall_s(costs, n, unit) / 3600:.1f} h"
+                for n in sorted({workers, 2, 16, 64})
+            ]
+            print(
+                f"projected wall time (one MAPPO run = {unit:.0f} s on {args.profile}, longest "
+                f"runs first): {', '.join(walls)}"
             )
             return 0
         if args.export:

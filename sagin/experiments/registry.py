@@ -26,8 +26,9 @@ the experiment adds (:data:`PROFILES`).
 
 from __future__ import annotations
 
+import heapq
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Literal, NamedTuple
 
@@ -81,6 +82,21 @@ MADDPG ~1300 s, AO ~90 s on 2 busy cores): the longest runs are started first so
 one does not run alone."""
 
 
+def projected_wall_s(costs: Sequence[float], cores: int, unit_s: float) -> float:
+    """Wall time of runs of these :func:`expected_cost` on ``cores`` (one run per core,
+    longest first onto the first free core, as the local and Ray backends start them).
+
+    A projection: each run's cost in MAPPO runs times ``unit_s``; runs on a machine with
+    more cores are assumed as fast as on the 2-core one.
+    """
+    if cores < 1:
+        raise ValueError(f"cores must be >= 1, got {cores}")
+    free = [0.0] * min(cores, max(1, len(costs)))  # each core's finish time (a heap)
+    for c in sorted(costs, reverse=True):
+        heapq.heappush(free, heapq.heappop(free) + c * unit_s)
+    return max(free)
+
+
 def expected_cost(spec: RunSpec) -> float:
     """A run's wall time relative to a MAPPO run (:data:`RELATIVE_COST`: by arm, variant,
     then kind)."""
@@ -96,15 +112,20 @@ class ExperimentProfile(NamedTuple):
     """``key=value`` overrides added to every run."""
     eval_episodes: int
     """Missions of each run's final evaluation on the true channel (one seed each)."""
+    mappo_run_s: float
+    """Measured wall time of one MAPPO-RBHR-CKM run of this profile with every core of a
+    2-core machine busy (the unit of :func:`expected_cost`, for projections)."""
 
 
 PROFILES: dict[str, ExperimentProfile] = {
     # The quick configuration's own budget (600 missions; MODEL.md: the from-scratch policy
-    # is still learning at 150).
-    "quick": ExperimentProfile("quick", (), 10),
-    "paper": ExperimentProfile("paper", (), 20),
-    # 20 UAVs as the paper at a 2-core budget (configs/swarm20.yaml).
-    "swarm20": ExperimentProfile("swarm20", (), 10),
+    # is still learning at 150). 177-185 s per run (results/compare/quick).
+    "quick": ExperimentProfile("quick", (), 10, 185.0),
+    # 8215 s: the shipped model's run beside other work (results/paper).
+    "paper": ExperimentProfile("paper", (), 20, 8215.0),
+    # 20 UAVs as the paper at a 2-core budget (configs/swarm20.yaml); 1192-1251 s per run
+    # two at a time (results/compare/swarm20-e3000).
+    "swarm20": ExperimentProfile("swarm20", (), 10, 1250.0),
 }
 
 
