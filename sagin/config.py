@@ -368,6 +368,12 @@ class MAConfig:
         )
 
 
+CHANNEL_MODEL_NAMES: set[str] = {"paper"}
+"""Names ``scenario.channel.model`` may take: those of :data:`sagin.phy.channel.CHANNEL_MODELS`
+(:func:`sagin.phy.channel.register_channel_model` adds to both), so a configuration naming an
+unknown model is refused when it is loaded."""
+
+
 @dataclass(frozen=True)
 class ChannelConfig:
     """A2G channel parameters (Sec. II-B, V-A) and the fast-fading statistics."""
@@ -390,8 +396,17 @@ class ChannelConfig:
     """N_ff fast-fading realizations per slot for ergodic averages (Fig. 5b: 100)."""
     noise_psd_dbm_hz: float = -174.0
     """Thermal noise power spectral density [dBm/Hz]."""
+    model: str = "paper"
+    """The A2G propagation model (:data:`sagin.phy.channel.CHANNEL_MODELS`): ``paper`` is
+    Sec. II-B's; a plugin registers others (``examples/rayleigh_channel.py``)."""
 
     def _validate(self, key: str) -> None:
+        _require(
+            self.model in CHANNEL_MODEL_NAMES,
+            f"{key}.model",
+            f"unknown channel model {self.model!r}; registered: "
+            f"{', '.join(sorted(CHANNEL_MODEL_NAMES))} (a plugin registers others)",
+        )
         _positive(f"{key}.los_a", self.los_a)
         _positive(f"{key}.los_b", self.los_b)
         _within(f"{key}.eta_los_db", self.eta_los_db, 0.0, 60.0, "dB")

@@ -104,6 +104,8 @@ def map_inputs(scenario: Scenario) -> dict[str, Any]:
     """
     a = scenario.config.area
     ch = scenario.config.channel
+    # The propagation model, named only when it is not the paper's (keys of existing maps stay).
+    model = {} if ch.model == "paper" else {"model": ch.model}
     return {
         "area_m": [a.x_min_m, a.x_max_m, a.y_min_m, a.y_max_m],
         "uav_altitude_m": float(scenario.uav_altitude_m),
@@ -121,6 +123,7 @@ def map_inputs(scenario: Scenario) -> dict[str, Any]:
             "eta_los_db": ch.eta_los_db,
             "eta_nlos_db": ch.eta_nlos_db,
             "num_paths": ch.num_paths,
+            **model,
         },
     }
 

@@ -24,12 +24,12 @@ Shapes are batch-first: ``R`` realizations, ``U`` UAVs, ``L`` paths, ``M`` recei
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple, cast
+from typing import NamedTuple, Protocol, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sagin.config import ChannelConfig
+from sagin.config import CHANNEL_MODEL_NAMES, ChannelConfig, ConfigError
 from sagin.phy import arrays, kernels, linalg
 from sagin.phy.scenario import ABS, GBS, LEO0, Scenario
 from sagin.phy.units import db_to_linear
@@ -365,9 +365,10 @@ def draw_fast_fading(
     r = scenario.config.channel.num_realizations if num_realizations is None else num_realizations
     ch = scenario.config.channel
     u, L = scenario.num_uavs, ch.num_paths
+    model = channel_model(scenario)
     return FastFading(
-        uav=rician_fading(rng, (2, r, u, L), ch.rician_k_db),
-        eve=rician_fading(rng, (r, L), ch.rician_k_db),
+        uav=model.fast_fading(rng, (2, r, u, L), scenario),
+        eve=model.fast_fading(rng, (r, L), scenario),
     )
 
 
@@ -396,13 +397,92 @@ def a2g_paths(scenario: Scenario, bs: int, uav_positions_m: ArrayLike) -> A2GPat
     """
     if bs not in (GBS, ABS):
         raise ValueError(f"bs={bs} is not an A2G base station (GBS={GBS}, ABS={ABS})")
-    ch = scenario.config.channel
-    wl = float(scenario.wavelength_m[bs])
     rx = scenario.uav_positions_3d(np.asarray(uav_positions_m))
-    geo = a2g_path_geometry(rx, scenario.a2g_positions_m[bs], scenario.scatterers_m[bs])
-    beta = large_scale_gain(a2g_path_loss_db(geo.distance_m, geo.elevation_deg, wl, ch))
-    power = beta[..., None] * path_power_fractions(geo.elevation_deg, ch)
-    return A2GPaths(power, geo.path_length_m, geo.tx_directions, geo.rx_directions)
+    return channel_model(scenario).a2g_paths(scenario, bs, rx)
+
+
+# --------------------------------------------------------------------------------------
+# Channel models: the propagation model behind one small interface
+# --------------------------------------------------------------------------------------
+
+
+class ChannelModel(Protocol):
+    """What the simulator asks of an A2G propagation model (``scenario.channel.model``).
+
+    Everything else follows from these two answers: the MA and BS steering vectors, the path
+    form of the channels, the link layer, the channel knowledge map (which Kriges the path
+    parameters the model gives at its measurement points) and Eve's channel (the paths at her
+    position). A model must be deterministic in the positions (a map of it must exist) and
+    keep ``L = scenario.config.channel.num_paths`` paths.
+    """
+
+    def a2g_paths(
+        self, scenario: Scenario, bs: int, rx_positions_m: NDArray[np.float64]
+    ) -> A2GPaths:
+        """The ``L`` paths from A2G BS ``bs`` to receivers at ``rx_positions_m`` (..., 3) [m]:
+        powers ``beta p_l`` (linear, their sum the large-scale gain), phase lengths [m], and
+        unit departure and arrival directions (..., L, 3)."""
+        ...
+
+    def fast_fading(
+        self, rng: np.random.Generator, shape: tuple[int, ...], scenario: Scenario
+    ) -> NDArray[np.complex128]:
+        """Per-path fast-fading factors of ``shape`` (..., L) with ``E|f|^2 = 1``."""
+        ...
+
+
+class PaperChannel:
+    """The paper's model (Sec. II-B): one direct and ``L - 1`` single-bounce paths via static
+    scatterers, the urban LoS-probability path loss (eq. pathloss_A2G) split over the paths by
+    elevation, and Rician fast fading per path (``channel.rician_k_db``)."""
+
+    def a2g_paths(
+        self, scenario: Scenario, bs: int, rx_positions_m: NDArray[np.float64]
+    ) -> A2GPaths:
+        ch = scenario.config.channel
+        wl = float(scenario.wavelength_m[bs])
+        geo = a2g_path_geometry(
+            rx_positions_m, scenario.a2g_positions_m[bs], scenario.scatterers_m[bs]
+        )
+        beta = large_scale_gain(a2g_path_loss_db(geo.distance_m, geo.elevation_deg, wl, ch))
+        power = beta[..., None] * path_power_fractions(geo.elevation_deg, ch)
+        return A2GPaths(power, geo.path_length_m, geo.tx_directions, geo.rx_directions)
+
+    def fast_fading(
+        self, rng: np.random.Generator, shape: tuple[int, ...], scenario: Scenario
+    ) -> NDArray[np.complex128]:
+        return rician_fading(rng, shape, scenario.config.channel.rician_k_db)
+
+
+CHANNEL_MODELS: dict[str, ChannelModel] = {"paper": PaperChannel()}
+"""``scenario.channel.model`` -> the model; :func:`register_channel_model` adds one."""
+
+
+def register_channel_model(name: str, model: ChannelModel) -> None:
+    """Make ``model`` available as ``scenario.channel.model: <name>`` (e.g. from a plugin,
+    :mod:`sagin.plugins`; ``examples/rayleigh_channel.py`` is one).
+
+    :raises ValueError: ``name`` is taken.
+    """
+    if name in CHANNEL_MODELS:
+        raise ValueError(f"channel model {name!r} is already registered")
+    CHANNEL_MODELS[name] = model
+    CHANNEL_MODEL_NAMES.add(name)
+
+
+def channel_model(scenario: Scenario) -> ChannelModel:
+    """The model ``scenario.channel.model`` names.
+
+    :raises ConfigError: an unknown name (naming the key and the registered models).
+    """
+    name = scenario.config.channel.model
+    try:
+        return CHANNEL_MODELS[name]
+    except KeyError:
+        raise ConfigError(
+            f"scenario.channel.model: unknown channel model {name!r}; registered: "
+            f"{', '.join(sorted(CHANNEL_MODELS))} (a plugin registers others)"
+        ) from None
 
 
 def _steering_from_paths(
@@ -556,12 +636,20 @@ def _eve_static(scenario: Scenario) -> tuple[NDArray[np.complex128], NDArray[np.
     """
     ch = scenario.config.channel
     wl = float(scenario.wavelength_m[GBS])
-    geo = a2g_path_geometry(
-        scenario.eve_position_m, scenario.a2g_positions_m[GBS], scenario.scatterers_m[GBS]
-    )
-    beta = large_scale_gain(a2g_path_loss_db(geo.distance_m, geo.elevation_deg, wl, ch))
-    static = np.sqrt(beta) * static_path_gains(geo, wl, ch)  # (L,)
-    a_t = arrays.steering_vector(geo.tx_directions, scenario.a2g_elements_m[GBS], wl)  # (L, K)
+    model = channel_model(scenario)
+    if isinstance(model, PaperChannel):
+        # The paper's model as it always was computed (bit for bit): sqrt(beta) sqrt(p_l) e^..
+        geo = a2g_path_geometry(
+            scenario.eve_position_m, scenario.a2g_positions_m[GBS], scenario.scatterers_m[GBS]
+        )
+        beta = large_scale_gain(a2g_path_loss_db(geo.distance_m, geo.elevation_deg, wl, ch))
+        static = np.sqrt(beta) * static_path_gains(geo, wl, ch)  # (L,)
+        tx_dirs = geo.tx_directions
+    else:  # any model: its paths at Eve's position (single antenna: a_r = 1)
+        paths = model.a2g_paths(scenario, GBS, np.asarray(scenario.eve_position_m, np.float64))
+        static = np.sqrt(paths.power) * np.exp(-2j * np.pi / wl * paths.phase_length_m)
+        tx_dirs = paths.tx_directions
+    a_t = arrays.steering_vector(tx_dirs, scenario.a2g_elements_m[GBS], wl)  # (L, K)
     static.setflags(write=False)
     a_t_conj = np.ascontiguousarray(np.conj(a_t))
     a_t_conj.setflags(write=False)
