@@ -53,6 +53,7 @@ from sagin.phy.scenario import Scenario, build_scenario
 EPISODE_SLOTS = 40
 """Episode length of the zero-cost VecEnv (the paper's N = 40 slots)."""
 SCALING_UAVS = (5, 10, 20, 50, 100)
+SCALING_REALIZATIONS = (16, 50, 100, 200)
 TARGET_RATIO = 10.0
 
 
@@ -368,6 +369,15 @@ def main() -> None:
         scaling[u] = 1e3 * t.median_s
         print(f"  {u:5d} {1e3 * t.median_s:10.1f} {1e3 * t.median_s / u:14.2f}")
 
+    print(f"\nstep cost vs N_ff (csi=perfect, U={uavs}, median of {scaling_steps} steps):")
+    print(f"  {'N_ff':>5s} {'ms/step':>10s} {'agent-steps/s':>14s}")
+    scaling_ff: dict[int, float] = {}
+    for r in (4, 16) if q else SCALING_REALIZATIONS:
+        c = _config(uavs, r, q)
+        t = time_env(SwarmEnv(c, EnvOptions(csi="perfect")), scaling_steps)
+        scaling_ff[r] = 1e3 * t.median_s
+        print(f"  {r:5d} {1e3 * t.median_s:10.1f} {uavs / t.median_s:14.0f}")
+
     print(f"\nload average {os.getloadavg()[0]:.1f} at the end (other processes skew the timings)")
     emit(
         "bench_env",
@@ -379,6 +389,7 @@ def main() -> None:
         maskable_ppo_agent_steps_per_s=train_rate,
         env_vs_training=env_rate["csi=perfect"] / train_rate,
         **{f"ms_per_step_u{u}": ms for u, ms in scaling.items()},
+        **{f"ms_per_step_nff{r}": ms for r, ms in scaling_ff.items()},
     )
     if args.profile:
         for name in ("csi=perfect", "csi=ckm, true_metrics=True"):
