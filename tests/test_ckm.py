@@ -687,7 +687,17 @@ def test_cli_rejects_bad_setting():
     assert "ckm.spacing_m" in proc.stderr and "Traceback" not in proc.stderr
 
 
-def test_plot_map_error_writes_png(scenario, map50, tmp_path):
+def test_plot_map_error_writes_png(scenario, map50, tmp_path, monkeypatch):
+    from sagin.plots import ckm as ckm_plots
+
+    seen = []
+    save = ckm_plots.style.save
+
+    def keep(fig, path):  # titles and colour-bar labels (the colour bars' y labels)
+        seen.append([(ax.get_title(), ax.get_ylabel()) for ax in fig.axes])
+        return save(fig, path)
+
+    monkeypatch.setattr(ckm_plots.style, "save", keep)
     for feature, bs in [("gain_db", GBS), ("excess_m[1]", ABS)]:
         target = tmp_path / "deep" / f"{bs}.png"
         path = plot_map_error(scenario, map50, target, feature, bs)
@@ -696,6 +706,11 @@ def test_plot_map_error_writes_png(scenario, map50, tmp_path):
         with open(path, "rb") as fh:
             assert fh.read(8) == PNG_MAGIC
         assert path.with_suffix(".pdf").is_file()
+    first = seen[0]
+    assert first[0][0] == "GBS: channel gain, map (Kriging)"
+    assert first[1][0].startswith("map - truth (RMSE ") and first[1][0].endswith(" dB)")
+    assert {"channel gain [dB]", "error [dB]"} <= {label for _, label in first}
+    assert "error [m]" in {label for _, label in seen[1]}
     assert feature_label("gain_db") == ("channel gain", "dB")
     assert feature_label("excess_m[1]") == ("excess length of path 2", "m")
 

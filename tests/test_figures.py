@@ -116,3 +116,22 @@ def test_pdf_figures_are_reproducible(tmp_path):
     b = figures.final_figure(_rows(), tmp_path / "b.png", "Fig. 4", ("ao",))
     assert a.with_suffix(".pdf").read_bytes() == b.with_suffix(".pdf").read_bytes()
     assert a.read_bytes() == b.read_bytes()
+
+
+def test_training_figure_has_three_labelled_panels(tmp_path, kept):
+    x = np.arange(0.0, 100.0, 10.0)
+    band = Band(x, 1e5 + x, np.full_like(x, 50.0), np.full(len(x), 3))
+    metrics = ("episode_return", "train_see_bpj", "value_loss", "eval_see_bpj")
+    bands = {("mappo-rbhr-ckm", m): band for m in metrics}
+    png = figures.training_figure(bands, tmp_path / "t.png", "Fig. 3: Training")
+    assert png.with_suffix(".pdf").is_file()
+    (fig,) = kept
+    assert [ax.get_ylabel() for ax in fig.axes] == [
+        "episode return (mean over UAVs)", "SEE [bit/J]", "critic loss"
+    ]  # fmt: skip
+    assert all(ax.get_xlabel() == "training episode" for ax in fig.axes)
+    assert [t.get_text() for t in fig.axes[1].get_legend().get_texts()] == [
+        "MAPPO-RBHR-CKM (proposed) (training)",
+        "MAPPO-RBHR-CKM (proposed) (evaluation, true channel)",
+    ]
+    assert fig._suptitle.get_text() == "Fig. 3: Training (mean, 95 % CI over seeds)"

@@ -47,10 +47,38 @@ def _assert_png(path: Path) -> None:
     assert len(data) > MIN_PNG_BYTES, f"{path} is only {len(data)} bytes"
 
 
-def test_plot_scenario(env: SwarmEnv, tmp_path: Path) -> None:
+def _saved(monkeypatch) -> list[dict]:
+    """What each figure holds when render saves it (render clears it afterwards)."""
+    from sagin.plots import render
+
+    seen: list[dict] = []
+    save = render.style.save
+
+    def keep(fig, path):
+        seen.append(
+            {
+                "axes": [(ax.get_title(), ax.get_xlabel(), ax.get_ylabel()) for ax in fig.axes],
+                "legends": [t.get_text() for leg in fig.legends for t in leg.get_texts()],
+                "suptitle": fig._suptitle.get_text() if fig._suptitle else "",
+            }
+        )
+        return save(fig, path)
+
+    monkeypatch.setattr(render.style, "save", keep)
+    return seen
+
+
+def test_plot_scenario(env: SwarmEnv, tmp_path: Path, monkeypatch) -> None:
+    seen = _saved(monkeypatch)
     out = plot_scenario(env.scenario, tmp_path / "sub" / "scenario.png", grid_points_per_axis=GRID)
     assert out == tmp_path / "sub" / "scenario.png"
     _assert_png(out)
+    (fig,) = seen
+    labels = {x for t in fig["axes"] for x in t}
+    assert "x (east) [m]" in labels and "y (north) [m]" in labels
+    for name in ("GBS (25 m)", "ABS (25 m)", "UAV start", "UAV goal"):
+        assert any(entry.startswith(name) for entry in fig["legends"]), fig["legends"]
+    assert any(entry.startswith("Eve") for entry in fig["legends"])
 
 
 def test_plot_trajectories(env: SwarmEnv, tmp_path: Path, monkeypatch) -> None:
@@ -90,10 +118,23 @@ def test_plot_trajectories(env: SwarmEnv, tmp_path: Path, monkeypatch) -> None:
 
 
 @pytest.mark.parametrize("num_configs", [1, 4])
-def test_plot_ma_positions(env: SwarmEnv, tmp_path: Path, num_configs: int) -> None:
+def test_plot_ma_positions(env: SwarmEnv, tmp_path: Path, num_configs: int, monkeypatch) -> None:
+    seen = _saved(monkeypatch)
     ma = env.history()["ma_positions_m"][:, 0]  # (n+1, M, 2) of UAV 0
     after = ma[1] if num_configs == 1 else list(ma[1 : 1 + num_configs])
-    _assert_png(plot_ma_positions(env.scenario, ma[0], after, tmp_path / "ma.png", uav=0))
+    labels = None if num_configs == 1 else [f"slot {i}" for i in range(1, 1 + num_configs)]
+    out = plot_ma_positions(env.scenario, ma[0], after, tmp_path / "ma.png", labels, uav=0)
+    _assert_png(out)
+    (fig,) = seen
+    assert len(fig["axes"]) == num_configs
+    assert all(xlabel == "x [λ]" for _, xlabel, _ in fig["axes"])
+    assert fig["axes"][0][2] == "y [λ]"
+    if labels:
+        assert [t.split("\n")[0] for t, _, _ in fig["axes"]] == labels
+    assert fig["suptitle"].startswith("MA positions of UAV 0")
+    assert fig["legends"] == [
+        "candidate grid", "shift candidates (array centre)", "before (nominal)", "after"
+    ]  # fmt: skip
 
 
 def test_render_episode(env: SwarmEnv, tmp_path: Path) -> None:
