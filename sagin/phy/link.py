@@ -147,7 +147,7 @@ def beamformed_channels(h: ArrayLike | LowRankChannels, w: ArrayLike) -> NDArray
 
 
 def received_sinr(
-    t: ArrayLike, v: ArrayLike, power_w: ArrayLike, noise_w: float
+    t: ArrayLike, v: ArrayLike, power_w: ArrayLike, noise_w: float | NDArray[np.float64]
 ) -> NDArray[np.float64]:
     """SINR of eq. (received_sinr) for given unit-norm combiners.
 
@@ -155,6 +155,7 @@ def received_sinr(
 
     :param t: (..., n, M, n) from :func:`beamformed_channels`.
     :param v: (..., n, M) combiners. :param power_w: (n,) per-UAV powers [W].
+    :param noise_w: noise power [W], or (n,) per UAV (noise plus other transmitters).
     :return: (..., n) float64.
     """
     g = np.abs(np.einsum("...um,...umk->...uk", np.conj(np.asarray(v)), np.asarray(t))) ** 2
