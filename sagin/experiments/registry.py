@@ -75,7 +75,7 @@ RELATIVE_COST = {
     "bound": 0.2,
     "probe": 0.01,
     "maddpg-csi": 7.0,
-    "maddpg-csi-per-episode": 1.0,
+    "maddpg-csi-per-episode": 1.8,  # 2271-2276 s against MAPPO 1192-1251 s on swarm20
 }
 """Wall time of a run relative to a MAPPO run, measured on the quick profile (MAPPO ~190 s,
 MADDPG ~1300 s, AO ~90 s on 2 busy cores): the longest runs are started first so that the last
