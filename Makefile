@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint train bench clean
+.PHONY: install test test-benchmarl lint train bench clean
 
 $(STAMP): pyproject.toml constraints-cpu.txt
 	python3 -m venv $(VENV)
@@ -20,6 +20,22 @@ lint: $(STAMP)
 
 test: lint
 	$(PY) -m pytest
+	$(MAKE) test-benchmarl
+
+# BenchMARL needs torchrl < 0.12 and [dev] has torchrl 0.15, so its test (and TorchRL's, on
+# that older torchrl) runs in a second environment of its own.
+VENV_BM ?= .venv-benchmarl
+STAMP_BM := $(VENV_BM)/.installed
+
+$(STAMP_BM): pyproject.toml constraints-cpu.txt
+	python3 -m venv $(VENV_BM)
+	$(VENV_BM)/bin/python -m pip install --quiet --upgrade pip
+	$(VENV_BM)/bin/python -m pip install --quiet -c constraints-cpu.txt -e ".[benchmarl]" \
+		pytest pytest-timeout hypothesis
+	touch $(STAMP_BM)
+
+test-benchmarl: $(STAMP_BM)
+	$(VENV_BM)/bin/python -m pytest -q tests/test_benchmarl.py tests/test_torchrl.py
 
 train: $(STAMP)
 	$(PY) train.py
@@ -28,4 +44,4 @@ bench: $(STAMP)
 	$(PY) benchmarks/report.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache .mypy_cache
+	rm -rf $(VENV) $(VENV_BM) .pytest_cache .ruff_cache .mypy_cache

@@ -32,6 +32,7 @@ import yaml
 
 __all__ = [
     "AOConfig",
+    "AerialBSConfig",
     "AreaConfig",
     "CKMConfig",
     "ChannelConfig",
@@ -152,6 +153,17 @@ class TerrestrialBSConfig:
         _require(-90 <= self.tilt_deg <= 90, f"{key}.tilt_deg", "must be in [-90, 90]")
         _finite(f"{key}.boresight_azimuth_deg", self.boresight_azimuth_deg)
         _require(self.capacity >= 1, f"{key}.capacity", f"must be >= 1, got {self.capacity}")
+
+
+@dataclass(frozen=True)
+class AerialBSConfig(TerrestrialBSConfig):
+    """The aerial base station (ABS): a :class:`TerrestrialBSConfig` with the ABS's defaults
+    (Table I: another carrier, uptilted), so an ABS given with a few keys keeps the rest."""
+
+    position_m: tuple[float, float, float] = (100.0, 400.0, 25.0)
+    carrier_hz: float = 4.7e9
+    boresight_azimuth_deg: float = -45.0
+    tilt_deg: float = 30.0
 
 
 @dataclass(frozen=True)
@@ -492,16 +504,21 @@ class ScenarioConfig:
 
     area: AreaConfig = field(default_factory=AreaConfig)
     gbs: TerrestrialBSConfig = field(default_factory=TerrestrialBSConfig)
-    abs: TerrestrialBSConfig = field(
-        default_factory=lambda: TerrestrialBSConfig(
-            position_m=(100.0, 400.0, 25.0),
-            carrier_hz=4.7e9,
-            tilt_deg=30.0,
-            boresight_azimuth_deg=-45.0,
-        )
-    )
+    """The ground base station (GBS), BS index 0."""
+    abs: AerialBSConfig = field(default_factory=AerialBSConfig)
+    """The aerial base station (ABS), the first index after the GBSs."""
     leo: LeoConfig = field(default_factory=LeoConfig)
     eve: EveConfig = field(default_factory=EveConfig)
+    """The eavesdropper (Eve 0)."""
+    extra_gbs: tuple[TerrestrialBSConfig, ...] = ()
+    """More ground base stations (not in the paper: one GBS). Indexed after ``gbs``; every Eve
+    listens to every GBS's downlink, each BS on its own carrier without inter-BS interference
+    (MODEL.md, "Scenarios beyond the paper's")."""
+    extra_abs: tuple[AerialBSConfig, ...] = ()
+    """More aerial base stations (not in the paper: one ABS), indexed after ``abs``."""
+    extra_eves: tuple[EveConfig, ...] = ()
+    """More eavesdroppers (not in the paper: one Eve). The secrecy rate on a GBS link is
+    against the strongest of them (non-colluding Eves, MODEL.md)."""
     uav: UAVConfig = field(default_factory=UAVConfig)
     ma: MAConfig = field(default_factory=MAConfig)
     channel: ChannelConfig = field(default_factory=ChannelConfig)
@@ -515,12 +532,15 @@ class ScenarioConfig:
             sub = getattr(self, f.name)
             if dataclasses.is_dataclass(sub):
                 sub._validate(f"scenario.{f.name}")  # type: ignore[union-attr]
+            elif isinstance(sub, tuple):  # extra_gbs, extra_abs, extra_eves
+                for i, item in enumerate(sub):
+                    item._validate(f"scenario.{f.name}[{i}]")
         _require(self.seed >= 0, "scenario.seed", f"must be >= 0 (a NumPy seed), got {self.seed}")
         self._validate_cross()
 
     def _validate_cross(self) -> None:
         a, u, m = self.area, self.uav, self.mission
-        for name, bs in (("gbs", self.gbs), ("abs", self.abs)):
+        for name, bs in self.a2g_stations():
             _x, _y, z = bs.position_m
             _require(
                 z < u.altitude_m,
@@ -566,12 +586,25 @@ class ScenarioConfig:
                 f"{u.count} UAVs do not fit an edge of the area {gap:g} m apart "
                 "(mission.layout: random)",
             )
-        ex, ey, _ = self.eve.position_m
-        _require(
-            a.x_min_m <= ex <= a.x_max_m and a.y_min_m <= ey <= a.y_max_m,
-            "scenario.eve.position_m",
-            "Eve must lie inside the service area",
-        )
+        for name, eve in self.eavesdroppers():
+            ex, ey, _ = eve.position_m
+            _require(
+                a.x_min_m <= ex <= a.x_max_m and a.y_min_m <= ey <= a.y_max_m,
+                f"scenario.{name}.position_m",
+                "Eve must lie inside the service area",
+            )
+
+    def a2g_stations(self) -> list[tuple[str, TerrestrialBSConfig]]:
+        """The A2G base stations in BS-index order, each with its key: the GBSs (``gbs``,
+        ``extra_gbs[i]``), then the ABSs (``abs``, ``extra_abs[i]``)."""
+        gbs = [("gbs", self.gbs)] + [(f"extra_gbs[{i}]", b) for i, b in enumerate(self.extra_gbs)]
+        abs_ = [("abs", self.abs)] + [(f"extra_abs[{i}]", b) for i, b in enumerate(self.extra_abs)]
+        return gbs + abs_
+
+    def eavesdroppers(self) -> list[tuple[str, EveConfig]]:
+        """The Eves in order, each with its key (``eve``, ``extra_eves[i]``)."""
+        extra = [(f"extra_eves[{i}]", e) for i, e in enumerate(self.extra_eves)]
+        return [("eve", self.eve), *extra]
 
 
 # --------------------------------------------------------------------------------------

@@ -176,7 +176,7 @@ def test_rician_fading_moments(k_db):
 def test_draw_fast_fading_shapes(scenario, rng):
     ff = channel.draw_fast_fading(rng, scenario, 5)
     assert ff.uav.shape == (2, 5, scenario.num_uavs, 3)
-    assert ff.eve.shape == (5, 3)
+    assert ff.eve.shape == (1, 1, 5, 3)  # (E, G, R, L): one Eve on one GBS
     assert ff.num_realizations == 5
     assert channel.draw_fast_fading(rng, scenario).num_realizations == 100  # N_ff (Fig. 5b)
 
@@ -401,7 +401,7 @@ eve_points = st.one_of(
 @given(pos=eve_points, seed=st.integers(0, 2**16))
 @HYP
 def test_eve_channel_finite_everywhere(scenario, pos, seed):
-    sc = dataclasses.replace(scenario, eve_position_m=np.array(pos))
+    sc = dataclasses.replace(scenario, eve_positions_m=np.array([pos]))
     f = channel.rician_fading(np.random.default_rng(seed), (3, 3), 10.0)
     g = channel.eve_channel(sc, f)
     assert g.shape == (3, 16)

@@ -144,7 +144,7 @@ def test_rebuilt_channel_gives_true_rates(scenario, rng, bs):
     h_map = channel.a2g_channels_from_paths(rebuilt, ma, scenario.a2g_elements_m[bs], wl, f)
     np.testing.assert_allclose(np.abs(h_map), np.abs(h_true), rtol=1e-9)
     assert not np.allclose(h_map, h_true)  # the common phases do differ
-    g_eve = channel.eve_channel(scenario, fading.eve) if bs == GBS else None
+    g_eve = channel.eve_channel(scenario, fading.eve[0, 0]) if bs == GBS else None
     args = (float(scenario.tx_power_w[bs]), scenario.uav_noise_w, scenario.config.link)
     kw = {"g_eve": g_eve, "eve_noise_w": scenario.eve_noise_w} if bs == GBS else {}
     r_true = link.serve_users(h_true, *args, **kw)

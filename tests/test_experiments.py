@@ -339,7 +339,8 @@ def test_cli_lists_and_dry_runs(tmp_path, capsys):
     assert cli(["ablation", "--dry-run", "--seeds", "1", "--root", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "mappo-rbhr-csi-nolink__s0" in out and "to run" in out
-    assert "to run: about 6.0 MAPPO runs" in out  # six learned arms of cost 1 (the estimate)
+    # six learned CSI arms: five of cost 1.5, NoLink 1.2 (RELATIVE_COST, measured on swarm20)
+    assert "to run: about 8.7 MAPPO runs" in out
     assert cli(["compare", "--only", "nope", "--root", str(tmp_path)]) == 2
 
 

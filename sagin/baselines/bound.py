@@ -66,7 +66,7 @@ from sagin.env.missions import Policy
 from sagin.env.swarm import SwarmEnv
 from sagin.phy import channel, linalg
 from sagin.phy.link import satellite_elevations_deg, slot_secrecy_rates, visible_links
-from sagin.phy.scenario import ABS, GBS, LEO0, Scenario
+from sagin.phy.scenario import Scenario
 
 __all__ = [
     "MAX_UAVS",
@@ -166,7 +166,7 @@ def single_user_rate_table(
     out = np.zeros((u, b_count, len(loads)))
     for b in range(b_count):
         snr = float(sc.tx_power_w[b]) / sc.uav_noise_w
-        if b in (GBS, ABS):
+        if b < sc.first_satellite:
             best = np.full((u, len(loads)), -np.inf)
             for ma in shifted:
                 h = csi.a2g_factors(
@@ -179,7 +179,7 @@ def single_user_rate_table(
         else:
             h = csi.a2s_factors(b, slot, positions_m)
             lam = linalg.largest_singular_values_squared(h.compressed()).mean(axis=0)  # (U,)
-            up = satellite_elevations_deg(sc, slot, positions_m)[b - LEO0] > 0.0
+            up = satellite_elevations_deg(sc, slot, positions_m)[b - sc.first_satellite] > 0.0
             out[:, b] = np.log2(1.0 + snr * lam[:, None] / loads) * up[:, None]
     return out
 
@@ -503,9 +503,10 @@ def summary_table(root: Path) -> str:
         return "—" if x is None else f"{x:,.0f}".replace(",", " ")
 
     def shares(d: dict[str, float]) -> str:
+        # none, then the BSs by kind (several GBSs or ABSs are summed, as the satellites are)
         names = list(d)
-        sat = sum(d[n] for n in names[3:])
-        return " / ".join(f"{v:.2f}" for v in (d[names[0]], d[names[1]], d[names[2]], sat))
+        kind = [sum(v for n, v in d.items() if n.startswith(p)) for p in ("GBS", "ABS", "LEO")]
+        return " / ".join(f"{v:.2f}" for v in (d[names[0]], *kind))
 
     lines = [
         "| along | policy | exhaustive | relaxed | best feasible found | best feasible, all "

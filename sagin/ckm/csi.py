@@ -29,7 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from sagin.ckm.map import ChannelKnowledgeMap
 from sagin.phy import channel, link
 from sagin.phy.channel import A2GPaths, FastFading, LowRankChannels
-from sagin.phy.scenario import ABS, GBS, LEO0, Scenario
+from sagin.phy.scenario import Scenario
 
 __all__ = ["CKMCSI", "CSISource", "PerfectCSI"]
 
@@ -129,9 +129,15 @@ class CSISource(ABC):
         """(1, n, K_u, K_s) A2S channels from the ephemerides (geometry only)."""
         return self.a2s_factors(bs, slot, uav_positions_m).dense()
 
-    def eve_channel(self, fading: ArrayLike) -> NDArray[np.complex128]:
-        """(R, K) GBS -> Eve channel, known to the GBS (Sec. II-C)."""
-        return channel.eve_channel(self.scenario, fading)
+    def eve_channel(self, fading: ArrayLike, bs: int = 0, eve: int = 0) -> NDArray[np.complex128]:
+        """(R, K_b) BS ``bs`` -> Eve ``eve`` channel (the paper's one GBS and one Eve by
+        default), known to the BS (Sec. II-C); ``fading`` (R, L)."""
+        return channel.eve_channel(self.scenario, fading, bs, eve)
+
+    def eve_channels(self, bs: int, fading: FastFading) -> NDArray[np.complex128]:
+        """(E, R, K_b) every Eve's channel from the eavesdropped BS ``bs``, known to that BS
+        (Sec. II-C; :func:`sagin.phy.channel.eve_channels`)."""
+        return channel.eve_channels(self.scenario, bs, fading.eve)
 
     def slot_rates(
         self,
@@ -174,13 +180,14 @@ class CSISource(ABC):
             cand = np.broadcast_to(cand, (u, *cand.shape))
         s = cand.shape[1]
         out = np.empty((u, sc.num_bs, s))
-        for bs in (GBS, ABS):
+        for bs in range(sc.num_a2g):
             out[:, bs] = channel.static_channel_gain(
                 self.paths(bs, pos), cand, sc.a2g_elements_m[bs], float(sc.wavelength_m[bs])
             )
         elev = link.satellite_elevations_deg(sc, slot, pos)  # (S_sat, U)
-        for b in range(LEO0, sc.num_bs):
-            gain = channel.a2s_gain(sc, b, slot, pos) * (elev[b - LEO0] > 0.0)
+        first = sc.first_satellite
+        for b in range(first, sc.num_bs):
+            gain = channel.a2s_gain(sc, b, slot, pos) * (elev[b - first] > 0.0)
             out[:, b] = gain[:, None]
         if agents is None:
             if u != sc.num_uavs:
@@ -221,7 +228,8 @@ class CKMCSI(CSISource):
         return self.ckm.paths(bs, uav_positions_m)
 
     def _paths_at(self, bs: int, positions_m: NDArray[np.float64]) -> dict[int, A2GPaths]:
-        # A slot asks for both A2G BSs at the same positions: one map evaluation serves both.
-        if bs not in (GBS, ABS):
+        # A slot asks for every A2G BS at the same positions: one map evaluation serves all.
+        if not 0 <= bs < self.scenario.num_a2g:
             return super()._paths_at(bs, positions_m)
-        return dict(zip((GBS, ABS), self.ckm.all_paths(positions_m), strict=True))
+        paths = self.ckm.all_paths(positions_m)
+        return dict(zip(range(self.scenario.num_a2g), paths, strict=True))

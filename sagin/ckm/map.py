@@ -25,9 +25,9 @@ aoa_{x,y}[l]   horizontal components of the arrival direction       --
 
 File format (``.npz``, read with ``allow_pickle=False``): ``format`` (the string
 ``"sagin-ckm"``), ``version`` (int), ``scenario_hash`` and ``ckm_hash`` (str), ``grid_x_m`` (W,)
-and ``grid_y_m`` (H,) [m], ``features`` (2, F, H, W) float64, ``feature_names`` (F,) str,
-``num_paths`` (int), ``variogram_models`` (2, F) str and ``variogram_params`` (2, F, 3) float64
-(pykrige's parameters, NaN-padded).
+and ``grid_y_m`` (H,) [m], ``features`` (A, F, H, W) float64 (A A2G stations: 2 in the paper),
+``feature_names`` (F,) str, ``num_paths`` (int), ``variogram_models`` (A, F) str and
+``variogram_params`` (A, F, 3) float64 (pykrige's parameters, NaN-padded).
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ from tqdm import tqdm
 from sagin.atomic import save_atomic
 from sagin.config import CKMConfig, to_dict
 from sagin.phy.channel import A2GPaths, a2g_paths
-from sagin.phy.scenario import ABS, GBS, Scenario
+from sagin.phy.scenario import Scenario
 
 __all__ = [
     "FORMAT_VERSION",
@@ -75,7 +75,6 @@ HOLDOUT_NRMSE_MAX = 0.5
 spread: spatially white data (no structure beyond noise) scores about 1 and fails."""
 FORMAT = "sagin-ckm"
 FORMAT_VERSION = 1
-A2G_BS = (GBS, ABS)
 
 
 def _cubic_basis(
@@ -115,7 +114,7 @@ def map_inputs(scenario: Scenario) -> dict[str, Any]:
                 "wavelength_m": float(scenario.wavelength_m[b]),
                 "scatterers_m": np.asarray(scenario.scatterers_m[b], float).tolist(),
             }
-            for b in A2G_BS
+            for b in range(scenario.num_a2g)
         ],
         "channel": {
             "los_a": ch.los_a,
@@ -348,14 +347,16 @@ _StackedSplines = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.flo
 
 @dataclass(frozen=True, eq=False)
 class ChannelKnowledgeMap:
-    """A built CKM: path features of the GBS and ABS on a dense grid at the flight altitude."""
+    """A built CKM: path features of every A2G station (the GBS and the ABS in the paper) on a
+    dense grid at the flight altitude."""
 
     grid_x_m: NDArray[np.float64]
     """(W,) grid abscissae [m], uniformly spaced."""
     grid_y_m: NDArray[np.float64]
     """(H,) grid ordinates [m], uniformly spaced."""
     features: NDArray[np.float64]
-    """(2, F, H, W) Kriged features of the GBS (0) and ABS (1)."""
+    """(A, F, H, W) Kriged features of the A2G stations, by BS index (GBS 0, ABS 1 in the
+    paper)."""
     num_paths: int
     """L."""
     scenario_hash: str
@@ -364,13 +365,13 @@ class ChannelKnowledgeMap:
     ckm_hash: str
     """Hash of the CKM settings."""
     variograms: tuple[tuple[VariogramFit, ...], ...]
-    """(2, F) variogram fits."""
+    """(A, F) variogram fits."""
     build_seconds: float = float("nan")
     """Wall time of the build (NaN when loaded)."""
     _splines: tuple[tuple[interpolate.RectBivariateSpline, ...], ...] = field(
         init=False, repr=False, compare=False
     )
-    """(2, F) bicubic splines of the feature grids, built by ``__post_init__``."""
+    """(A, F) bicubic splines of the feature grids, built by ``__post_init__``."""
     _stacked: _StackedSplines = field(init=False, repr=False, compare=False)
     """``(t_y, t_x, coef, square)``: the splines' shared knots, their coefficients side by side
     (None where the knots differ) and whether both knot vectors are the same."""
@@ -386,7 +387,7 @@ class ChannelKnowledgeMap:
             for grids in self.features
         )
         object.__setattr__(self, "_splines", splines)
-        # All features of both BSs are interpolated on one grid, so their splines share knots:
+        # All features of all stations are interpolated on one grid, so their splines share knots:
         # one evaluation of the basis at the query points then serves all 2 F of them.
         t_y, t_x = splines[0][0].tck[:2]
         shared = all(
@@ -401,6 +402,11 @@ class ChannelKnowledgeMap:
             coef = np.stack([sp.tck[2] for g in splines for sp in g], axis=-1)
         square = t_x.shape == t_y.shape and np.array_equal(t_x, t_y)
         object.__setattr__(self, "_stacked", (t_y, t_x, coef, square))
+
+    @property
+    def num_stations(self) -> int:
+        """A, the A2G stations the map covers (BS indices 0..A-1)."""
+        return int(self.features.shape[0])
 
     @property
     def feature_names(self) -> tuple[str, ...]:
@@ -422,15 +428,18 @@ class ChannelKnowledgeMap:
         Positions must lie in the mapped area (its edges included); outside raises
         :class:`CKMError`. Beyond the last nodes the spline mirrors the grid.
         """
-        if bs not in A2G_BS:
-            raise CKMError(f"bs={bs}: the map covers the GBS ({GBS}) and ABS ({ABS}) only")
+        if not 0 <= bs < self.num_stations:
+            raise CKMError(
+                f"bs={bs}: the map covers the A2G stations only (the GBSs and ABSs, BS "
+                f"indices 0..{self.num_stations - 1})"
+            )
         p = self._checked_positions(positions_m)
-        splines = self._splines[A2G_BS.index(bs)]
+        splines = self._splines[bs]
         out = np.stack([spl.ev(p[..., 1], p[..., 0]) for spl in splines], axis=-1)
         return out
 
     def query_all_features(self, positions_m: ArrayLike) -> NDArray[np.float64]:
-        """:meth:`query_features` of the GBS and the ABS at once; (2, ..., F).
+        """:meth:`query_features` of every A2G station at once; (A, ..., F).
 
         The same splines, evaluated through one shared B-spline basis (the same numbers to
         rounding, about half the cost of two :meth:`query_features` calls).
@@ -438,7 +447,7 @@ class ChannelKnowledgeMap:
         p = self._checked_positions(positions_m)
         t_y, t_x, coef, square = self._stacked
         if coef is None:
-            return np.stack([self.query_features(bs, p) for bs in A2G_BS])
+            return np.stack([self.query_features(bs, p) for bs in range(self.num_stations)])
         gx, gy = self.grid_x_m, self.grid_y_m
         # Accepted points a hair outside are clamped to the edge, as FITPACK's evaluation is.
         x = np.clip(p[..., 0].reshape(-1), gx[0], gx[-1])
@@ -454,14 +463,15 @@ class ChannelKnowledgeMap:
         k = (iy[:, :, None] * (len(t_x) - 4) + ix[:, None, :]).reshape(len(iy), 16)
         w = (wy[:, :, None] * wx[:, None, :]).reshape(len(iy), 1, 16)
         out = (w @ coef[k])[:, 0]  # (P, 2 F)
-        f = coef.shape[1] // len(A2G_BS)
-        out = np.moveaxis(out.reshape(-1, len(A2G_BS), f), 0, 1)  # (2, P, F)
-        return out.reshape((len(A2G_BS), *p.shape[:-1], f))
+        a = self.num_stations
+        f = coef.shape[1] // a
+        out = np.moveaxis(out.reshape(-1, a, f), 0, 1)  # (A, P, F)
+        return out.reshape((a, *p.shape[:-1], f))
 
     def all_paths(self, positions_m: ArrayLike) -> tuple[A2GPaths, ...]:
-        """:meth:`paths` of the GBS and the ABS from one :meth:`query_all_features`."""
-        both = paths_from_features(self.query_all_features(positions_m), self.num_paths)
-        return tuple(A2GPaths(*(x[i] for x in both)) for i in range(len(A2G_BS)))
+        """:meth:`paths` of every A2G station from one :meth:`query_all_features`."""
+        every = paths_from_features(self.query_all_features(positions_m), self.num_paths)
+        return tuple(A2GPaths(*(x[i] for x in every)) for i in range(self.num_stations))
 
     def _checked_positions(self, positions_m: ArrayLike) -> NDArray[np.float64]:
         """(..., 2) positions as float64, or :class:`CKMError` for a shape or area violation."""
@@ -500,7 +510,7 @@ class ChannelKnowledgeMap:
 
     def _write(self, tmp: Path) -> None:
         f = len(self.feature_names)
-        params = np.full((2, f, 3), np.nan)
+        params = np.full((self.num_stations, f, 3), np.nan)
         for b, fits in enumerate(self.variograms):
             for i, fit in enumerate(fits):
                 params[b, i, : len(fit.params)] = fit.params[:3]
@@ -542,7 +552,8 @@ class ChannelKnowledgeMap:
         if gx.ndim != 1 or gy.ndim != 1 or gx.size < 4 or gy.size < 4:
             raise CKMError(f"{path}: grids must be 1-D with >= 4 nodes, got {gx.shape}, {gy.shape}")
         f = len(names)
-        _check_array(path, "features", feats, (2, f, gy.size, gx.size), "f")
+        a = int(feats.shape[0]) if feats.ndim == 4 and feats.shape[0] >= 1 else 2
+        _check_array(path, "features", feats, (a, f, gy.size, gx.size), "f")
         if not (np.all(np.isfinite(feats)) and np.all(np.isfinite(gx)) and np.all(np.isfinite(gy))):
             raise CKMError(f"{path}: non-finite features or grid")
         if not (np.all(np.diff(gx) > 0) and np.all(np.diff(gy) > 0)):
@@ -552,9 +563,9 @@ class ChannelKnowledgeMap:
             arrays["variogram_params"],
             arrays["holdout_nrmse"],
         )
-        _check_array(path, "variogram_models", models, (2, f), "U")
-        _check_array(path, "variogram_params", params, (2, f, 3), "f")
-        _check_array(path, "holdout_nrmse", nrmse, (2, f), "f")
+        _check_array(path, "variogram_models", models, (a, f), "U")
+        _check_array(path, "variogram_params", params, (a, f, 3), "f")
+        _check_array(path, "holdout_nrmse", nrmse, (a, f), "f")
         fits = tuple(
             tuple(
                 VariogramFit(
@@ -624,7 +635,7 @@ def _check_array(path: Path, name: str, a: NDArray[Any], shape: tuple[int, ...],
 
 
 def build_map(scenario: Scenario, cfg: CKMConfig, progress: bool = True) -> ChannelKnowledgeMap:
-    """Run the measurement campaign and Krige every feature of the GBS and ABS."""
+    """Run the measurement campaign and Krige every feature of every A2G station."""
     t0 = time.perf_counter()
     a = scenario.config.area
     gx = _axis(a.x_min_m, a.x_max_m, cfg.map_spacing_m)
@@ -637,10 +648,11 @@ def build_map(scenario: Scenario, cfg: CKMConfig, progress: bool = True) -> Chan
     locs = measurement_locations(scenario, cfg)
     names = feature_names(scenario.config.channel.num_paths)
     std = _noise_std(names, cfg)
-    feats = np.empty((2, len(names), gy.size, gx.size))
-    fits: list[list[VariogramFit]] = [[], []]
-    bar = tqdm(total=2 * len(names), desc="Kriging CKM", unit="feature", disable=not progress)
-    for b_i, bs in enumerate(A2G_BS):
+    a2g = scenario.num_a2g
+    feats = np.empty((a2g, len(names), gy.size, gx.size))
+    fits: list[list[VariogramFit]] = [[] for _ in range(a2g)]
+    bar = tqdm(total=a2g * len(names), desc="Kriging CKM", unit="feature", disable=not progress)
+    for b_i, bs in enumerate(range(a2g)):
         meas = measure_features(scenario, bs, locs, cfg)
         for f_i, name in enumerate(names):
             try:
@@ -659,7 +671,7 @@ def build_map(scenario: Scenario, cfg: CKMConfig, progress: bool = True) -> Chan
         scenario.config.channel.num_paths,
         map_key(scenario),
         ckm_hash(cfg),
-        (tuple(fits[0]), tuple(fits[1])),
+        tuple(tuple(f) for f in fits),
         time.perf_counter() - t0,
     )
 

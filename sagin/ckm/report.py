@@ -27,7 +27,7 @@ from sagin.ckm.csi import CKMCSI, PerfectCSI
 from sagin.ckm.map import ChannelKnowledgeMap, build_map, measurement_locations, path_features
 from sagin.config import CKMConfig
 from sagin.phy import channel
-from sagin.phy.scenario import ABS, GBS, Scenario
+from sagin.phy.scenario import Scenario
 
 __all__ = ["AccuracyRow", "evaluate_map", "run_report"]
 
@@ -72,7 +72,7 @@ def evaluate_map(
     names = ckm.feature_names
     perfect, mapped = PerfectCSI(scenario), CKMCSI(scenario, ckm)
     est_all, true_all = [], []
-    for bs in (GBS, ABS):
+    for bs in range(scenario.num_a2g):
         est_all.append(ckm.query_features(bs, pts))
         true_all.append(path_features(channel.a2g_paths(scenario, bs, pts)))
     est, true = np.concatenate(est_all), np.concatenate(true_all)
@@ -81,8 +81,8 @@ def evaluate_map(
         idx = [i for i, n in enumerate(names) if n.startswith(g)]
         nmse[g] = _nmse_db(est[:, idx], true[:, idx])
     cand = scenario.ma_nominal_m[None] + scenario.ma_shifts_m[:, None, :]
-    g_true = perfect.candidate_gains(pts, 0, cand, agents=[])[:, : ABS + 1]
-    g_ckm = mapped.candidate_gains(pts, 0, cand, agents=[])[:, : ABS + 1]
+    g_true = perfect.candidate_gains(pts, 0, cand, agents=[])[:, : scenario.num_a2g]
+    g_ckm = mapped.candidate_gains(pts, 0, cand, agents=[])[:, : scenario.num_a2g]
     gain_rmse = float(np.sqrt(np.mean((10 * np.log10(g_ckm / g_true)) ** 2)))
     agree = float(np.mean(g_true.argmax(-1) == g_ckm.argmax(-1)))
     # Rates: random positions, links within capacity, shifts; the same fading for both.

@@ -255,7 +255,9 @@ class SwarmEnv:
             self.layout.num_headings * sc.num_bs * len(sc.ma_shifts_m) if opt.lookahead else 0
         )
         self._eve_dim = (
-            (1 + (self.layout.num_headings if opt.lookahead else 0)) if opt.eve_feature else 0
+            (1 + (self.layout.num_headings if opt.lookahead else 0)) * len(sc.eavesdropped)
+            if opt.eve_feature
+            else 0
         )
         d_local = d_state + self._lookahead_dim + self._eve_dim + 3 * opt.num_neighbors + sc.num_bs
         d_global = self.num_agents * d_state + sc.num_bs
@@ -306,8 +308,11 @@ class SwarmEnv:
             )
             eve = None
             if mission.eve == "random":  # after the layout: its draws stay as they were
-                xy = self._rng_layout.uniform(self.area_lo, self.area_hi)
-                eve = np.array([xy[0], xy[1], self._base_scenario.eve_position_m[2]])
+                base = self._base_scenario.eve_positions_m
+                eve = np.empty_like(base)
+                for e in range(len(base)):  # Eve 0 first: one Eve draws as she always did
+                    xy = self._rng_layout.uniform(self.area_lo, self.area_hi)
+                    eve[e] = [xy[0], xy[1], base[e, 2]]
             self._set_layout(starts, goals, eve)
         sc = self.scenario
         u = self.num_agents
@@ -505,13 +510,14 @@ class SwarmEnv:
     def eve_margins(
         self, positions_m: NDArray[np.float64], ma_positions_m: NDArray[np.float64]
     ) -> NDArray[np.float64]:
-        """(n,) single-user secrecy margin on the GBS link at each position [bit/s/Hz].
+        """(n, G) single-user secrecy margin on each GBS link at each position [bit/s/Hz].
 
-        ``log2(1 + P_G G / sigma^2) - log2(1 + P_G |g_e w|^2 / sigma_e^2)``: the UAV's rate if
-        the GBS served it alone with the matched beam ``w`` of its static channel (fast fading
-        set to 1; gain ``G = sigma_max^2``), minus Eve's rate on that beam from the known Eve
-        channel (its static part). Negative where Eve would hear the beam better than the
-        UAV. From the CSI source's paths (the map under the CKM): no acquisition.
+        ``log2(1 + P_G G / sigma^2) - max_e log2(1 + P_G |g_e w|^2 / sigma_e^2)``: the UAV's
+        rate if the GBS served it alone with the matched beam ``w`` of its static channel (fast
+        fading set to 1; gain ``G = sigma_max^2``), minus the strongest Eve's rate on that beam
+        from the known Eve channels (their static parts). Negative where an Eve would hear the
+        beam better than the UAV. From the CSI source's paths (the map under the CKM): no
+        acquisition. ``G`` is the number of eavesdropped links (1 in the paper: the GBS).
 
         :param positions_m: (n, 2) positions [m]. :param ma_positions_m: (n, M, 2) MA
             configurations [m].
@@ -519,23 +525,31 @@ class SwarmEnv:
         sc = self.scenario
         n = len(positions_m)
         paths = sc.config.channel.num_paths
-        h = self.csi.a2g_factors(GBS, positions_m, ma_positions_m, np.ones((1, n, paths)))
-        h_eff = effective_channels(h, dominant_left_singular_vectors(h))[0]  # (n, K)
-        gain = np.sum(np.abs(h_eff) ** 2, axis=-1)  # sigma_max^2
-        g_e = self.csi.eve_channel(np.ones((1, paths)))[0]  # (K,)
-        leak = np.abs(np.conj(h_eff) @ g_e) ** 2 / np.maximum(gain, 1e-300)  # |g_e w|^2
-        p = float(sc.tx_power_w[GBS])
-        return np.log2(1.0 + p * gain / sc.uav_noise_w) - np.log2(1.0 + p * leak / sc.eve_noise_w)
+        out = np.empty((n, len(sc.eavesdropped)))
+        for g, b in enumerate(sc.eavesdropped):
+            h = self.csi.a2g_factors(b, positions_m, ma_positions_m, np.ones((1, n, paths)))
+            h_eff = effective_channels(h, dominant_left_singular_vectors(h))[0]  # (n, K)
+            gain = np.sum(np.abs(h_eff) ** 2, axis=-1)  # sigma_max^2
+            p = float(sc.tx_power_w[b])
+            eve_rate = None
+            for e in range(sc.num_eves):
+                g_e = self.csi.eve_channel(np.ones((1, paths)), b, e)[0]  # (K,)
+                leak = np.abs(np.conj(h_eff) @ g_e) ** 2 / np.maximum(gain, 1e-300)  # |g_e w|^2
+                rate = np.log2(1.0 + p * leak / float(sc.eve_noises_w[e]))
+                eve_rate = rate if eve_rate is None else np.maximum(eve_rate, rate)
+            assert eve_rate is not None  # a scenario has at least one Eve
+            out[:, g] = np.log2(1.0 + p * gain / sc.uav_noise_w) - eve_rate
+        return out
 
     def _eve_feature(self) -> NDArray[np.float64]:
-        """(U, 1 [+ K_dir]) :meth:`eve_margins` at the current (and look-ahead) positions."""
+        """(U, G [+ G K_dir]) :meth:`eve_margins` at the current (and look-ahead) positions."""
         u = self.num_agents
-        out = [self.eve_margins(self.positions, self.ma_positions)[:, None]]
+        out = [self.eve_margins(self.positions, self.ma_positions)]
         if self.options.lookahead:
             pos = np.clip(self.lookahead_positions(), self.area_lo, self.area_hi)
             k = pos.shape[1]
             ma = np.repeat(self.ma_positions, k, axis=0)
-            out.append(self.eve_margins(pos.reshape(u * k, 2), ma).reshape(u, k))
+            out.append(self.eve_margins(pos.reshape(u * k, 2), ma).reshape(u, -1))
         return np.concatenate(out, axis=1)
 
     @property
@@ -649,17 +663,17 @@ class SwarmEnv:
         goals_m: NDArray[np.float64],
         eve_m: NDArray[np.float64] | None = None,
     ) -> None:
-        """Use ``starts_m`` and ``goals_m`` (U, 2) (and Eve at ``eve_m`` (3,), if given) for
-        the next missions; the CSI source follows (Eve's channel is known to the GBS)."""
+        """Use ``starts_m`` and ``goals_m`` (U, 2) (and the Eves at ``eve_m`` (E, 3), if given)
+        for the next missions; the CSI source follows (Eve's channel is known to the GBS)."""
         if (
             starts_m is not self.scenario.starts_m
             or goals_m is not self.scenario.goals_m
             or eve_m is not None
         ):
-            eve = self._base_scenario.eve_position_m if eve_m is None else eve_m
+            eve = self._base_scenario.eve_positions_m if eve_m is None else eve_m
             eve.setflags(write=False)
             self.scenario = dataclasses.replace(
-                self._base_scenario, starts_m=starts_m, goals_m=goals_m, eve_position_m=eve
+                self._base_scenario, starts_m=starts_m, goals_m=goals_m, eve_positions_m=eve
             )
             self.csi.scenario = self.scenario
         line = goals_m - starts_m

@@ -76,10 +76,18 @@ RELATIVE_COST = {
     "probe": 0.01,
     "maddpg-csi": 7.0,
     "maddpg-csi-per-episode": 1.8,  # 2271-2276 s against MAPPO 1192-1251 s on swarm20
+    # Variants that acquire CSI every slot, against MAPPO-RBHR-CKM's 1192-1251 s on swarm20:
+    "mappo-rbhr-csi": 1.5,  # 1758-1944 s
+    "mappo-rb-csi": 1.5,  # 1740-1907 s
+    "ippo-csi": 1.4,  # 1690-1807 s
+    "mappo-rbhr-csi-nolink": 1.2,  # 1145-1576 s
+    "mappo-hr-csi": 1.5,  # as MAPPO-RBHR-CSI until measured
+    "mappo-rbhr-csi-notra": 1.5,  # as MAPPO-RBHR-CSI until measured
+    "mappo-rbhr-csi-noma": 1.5,  # as MAPPO-RBHR-CSI until measured
 }
-"""Wall time of a run relative to a MAPPO run, measured on the quick profile (MAPPO ~190 s,
-MADDPG ~1300 s, AO ~90 s on 2 busy cores): the longest runs are started first so that the last
-one does not run alone."""
+"""Wall time of a run relative to a MAPPO-RBHR-CKM run on 2 busy cores, measured on the quick
+profile (MAPPO ~190 s, MADDPG ~1300 s, AO ~90 s) or on swarm20 where a comment says so: the
+longest runs are started first so that the last one does not run alone."""
 
 
 def projected_wall_s(costs: Sequence[float], cores: int, unit_s: float) -> float:

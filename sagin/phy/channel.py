@@ -2,7 +2,7 @@
 
 Generating a channel is separate from using it (link layer: :mod:`sagin.phy.link`).
 
-A2G (GBS/ABS -> UAV MA array, and GBS -> Eve)
+A2G (GBS/ABS -> UAV MA array, and GBS -> Eve; any number of each)
     ``H = sqrt(beta(d, theta)) sum_l alpha_l a_r(R_u, u_{r,l}) a_t^H(u_{t,l})`` (eq. H^A2G).
     Path 1 is the direct path; paths 2..L bounce once off static scatterers of the scenario,
     so every path's direction and length is a deterministic function of the UAV position
@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sagin.config import CHANNEL_MODEL_NAMES, ChannelConfig, ConfigError
 from sagin.phy import arrays, kernels, linalg
-from sagin.phy.scenario import ABS, GBS, LEO0, Scenario
+from sagin.phy.scenario import GBS, Scenario
 from sagin.phy.units import db_to_linear
 
 __all__ = [
@@ -55,6 +55,7 @@ __all__ = [
     "draw_fast_fading",
     "elevation_angle_deg",
     "eve_channel",
+    "eve_channels",
     "free_space_path_loss_db",
     "large_scale_gain",
     "los_probability",
@@ -348,14 +349,16 @@ class FastFading(NamedTuple):
     """Fast-fading factors of one slot, shared by every candidate evaluated in that slot."""
 
     uav: NDArray[np.complex128]
-    """(2, R, U, L) Rician factors of the GBS and ABS links of every UAV."""
+    """(A, R, U, L) Rician factors of every A2G station's links to every UAV."""
     eve: NDArray[np.complex128]
-    """(R, L) Rician factors of the GBS -> Eve link."""
+    """(E, G, R, L) Rician factors of the links from each eavesdropped BS
+    (:attr:`Scenario.eavesdropped <sagin.phy.scenario.Scenario.eavesdropped>`, the GBSs) to
+    each Eve."""
 
     @property
     def num_realizations(self) -> int:
         """R."""
-        return self.eve.shape[0]
+        return self.uav.shape[1]
 
 
 def draw_fast_fading(
@@ -366,9 +369,10 @@ def draw_fast_fading(
     ch = scenario.config.channel
     u, L = scenario.num_uavs, ch.num_paths
     model = channel_model(scenario)
+    e, g = scenario.num_eves, len(scenario.eavesdropped)
     return FastFading(
-        uav=model.fast_fading(rng, (2, r, u, L), scenario),
-        eve=model.fast_fading(rng, (r, L), scenario),
+        uav=model.fast_fading(rng, (scenario.num_a2g, r, u, L), scenario),
+        eve=model.fast_fading(rng, (e, g, r, L), scenario),
     )
 
 
@@ -395,8 +399,7 @@ def a2g_paths(scenario: Scenario, bs: int, uav_positions_m: ArrayLike) -> A2GPat
 
     :param uav_positions_m: (..., 2) horizontal UAV positions [m].
     """
-    if bs not in (GBS, ABS):
-        raise ValueError(f"bs={bs} is not an A2G base station (GBS={GBS}, ABS={ABS})")
+    _check_a2g(scenario, bs)
     rx = scenario.uav_positions_3d(np.asarray(uav_positions_m))
     return channel_model(scenario).a2g_paths(scenario, bs, rx)
 
@@ -614,42 +617,67 @@ def a2g_factors(
     )
 
 
-def eve_channel(scenario: Scenario, fading: ArrayLike) -> NDArray[np.complex128]:
-    """GBS -> Eve channel as the row ``g_e = h_{e,b}^H`` (single antenna; Sec. II-C).
+def _check_a2g(scenario: Scenario, bs: int) -> None:
+    if not 0 <= bs < scenario.num_a2g:
+        raise ValueError(
+            f"bs={bs} is not an A2G base station (those are 0..{scenario.num_a2g - 1}: "
+            f"{', '.join(scenario.names[: scenario.num_a2g])})"
+        )
+
+
+def eve_channel(
+    scenario: Scenario, fading: ArrayLike, bs: int = GBS, eve: int = 0
+) -> NDArray[np.complex128]:
+    """BS ``bs`` -> Eve ``eve`` channel as the row ``g_e = h_{e,b}^H`` (single antenna; Sec.
+    II-C; the paper's one GBS and one Eve by default).
 
     Eve's received signal is ``g_e x``; the same A2G model with Eve's single antenna at her
     position (its steering vector is 1).
 
-    :param fading: (R, L) fast-fading factors of the Eve link.
-    :return: (R, K_GBS) complex128.
+    :param fading: (R, L) fast-fading factors of this Eve link (one entry of
+        :attr:`FastFading.eve`).
+    :return: (R, K_b) complex128.
     """
-    static, a_t_conj = _eve_static(scenario)
+    static, a_t_conj = _eve_static(scenario, bs, eve)
     return (static * np.asarray(fading)) @ a_t_conj
 
 
-@functools.lru_cache(maxsize=16)
-def _eve_static(scenario: Scenario) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
-    """The fixed part of Eve's channel: ``sqrt(beta) alpha_l`` (L,) and ``conj(a_t)`` (L, K).
+def eve_channels(scenario: Scenario, bs: int, fading: ArrayLike) -> NDArray[np.complex128]:
+    """Every Eve's channel from the eavesdropped BS ``bs`` (:func:`eve_channel` of each).
 
-    Eve and the GBS do not move, so this is computed once per scenario (scenarios are frozen
-    and hashed by identity).
+    :param fading: (E, G, R, L) the slot's :attr:`FastFading.eve`.
+    :return: (E, R, K_b) complex128.
     """
+    g = scenario.eavesdropped.index(bs)
+    f = np.asarray(fading)
+    return np.stack([eve_channel(scenario, f[e, g], bs, e) for e in range(scenario.num_eves)])
+
+
+@functools.lru_cache(maxsize=64)
+def _eve_static(
+    scenario: Scenario, bs: int = GBS, eve: int = 0
+) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """The fixed part of an Eve's channel: ``sqrt(beta) alpha_l`` (L,) and ``conj(a_t)`` (L, K).
+
+    Eves and A2G stations do not move, so this is computed once per scenario, station and Eve
+    (scenarios are frozen and hashed by identity).
+    """
+    _check_a2g(scenario, bs)
     ch = scenario.config.channel
-    wl = float(scenario.wavelength_m[GBS])
+    wl = float(scenario.wavelength_m[bs])
     model = channel_model(scenario)
+    position = scenario.eve_positions_m[eve]
     if isinstance(model, PaperChannel):
         # The paper's model as it always was computed (bit for bit): sqrt(beta) sqrt(p_l) e^..
-        geo = a2g_path_geometry(
-            scenario.eve_position_m, scenario.a2g_positions_m[GBS], scenario.scatterers_m[GBS]
-        )
+        geo = a2g_path_geometry(position, scenario.a2g_positions_m[bs], scenario.scatterers_m[bs])
         beta = large_scale_gain(a2g_path_loss_db(geo.distance_m, geo.elevation_deg, wl, ch))
         static = np.sqrt(beta) * static_path_gains(geo, wl, ch)  # (L,)
         tx_dirs = geo.tx_directions
     else:  # any model: its paths at Eve's position (single antenna: a_r = 1)
-        paths = model.a2g_paths(scenario, GBS, np.asarray(scenario.eve_position_m, np.float64))
+        paths = model.a2g_paths(scenario, bs, np.asarray(position, np.float64))
         static = np.sqrt(paths.power) * np.exp(-2j * np.pi / wl * paths.phase_length_m)
         tx_dirs = paths.tx_directions
-    a_t = arrays.steering_vector(tx_dirs, scenario.a2g_elements_m[GBS], wl)  # (L, K)
+    a_t = arrays.steering_vector(tx_dirs, scenario.a2g_elements_m[bs], wl)  # (L, K)
     static.setflags(write=False)
     a_t_conj = np.ascontiguousarray(np.conj(a_t))
     a_t_conj.setflags(write=False)
@@ -660,7 +688,7 @@ def a2s_gain(
     scenario: Scenario, bs: int, slot: int, uav_positions_m: ArrayLike
 ) -> NDArray[np.float64]:
     """``||H^A2S||_F^2 = beta K_u K_s`` of satellite ``bs`` at slot ``slot``; (n,) linear."""
-    s = bs - LEO0
+    s = bs - scenario.first_satellite
     rx = scenario.uav_positions_3d(np.asarray(uav_positions_m))
     d = np.linalg.norm(rx - scenario.sat_positions_m[s, slot], axis=-1)
     beta = large_scale_gain(
@@ -672,7 +700,7 @@ def a2s_gain(
 def a2s_channels(
     scenario: Scenario, bs: int, slot: int, uav_positions_m: ArrayLike
 ) -> NDArray[np.complex128]:
-    """True A2S channels from satellite ``bs`` (index >= LEO0) at slot instant ``slot``.
+    """True A2S channels from satellite ``bs`` (index >= ``first_satellite``) at slot ``slot``.
 
     :param uav_positions_m: (n, 2) horizontal UAV positions [m].
     :return: (1, n, K_u, K_s) complex128; the leading 1 broadcasts over realizations.
@@ -684,10 +712,11 @@ def a2s_factors(
     scenario: Scenario, bs: int, slot: int, uav_positions_m: ArrayLike
 ) -> LowRankChannels:
     """:func:`a2s_channels` in path form: one path, gains (1, n, 1)."""
-    s = bs - LEO0
+    s = bs - scenario.first_satellite
     if not 0 <= s < scenario.sat_positions_m.shape[0]:
         raise ValueError(
-            f"bs={bs} is not a satellite (satellites are {LEO0}..{scenario.num_bs - 1})"
+            f"bs={bs} is not a satellite (satellites are "
+            f"{scenario.first_satellite}..{scenario.num_bs - 1})"
         )
     if not 0 <= slot < scenario.sat_positions_m.shape[1]:
         raise ValueError(

@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from sagin.config import LinkConfig
 from sagin.phy import kernels, linalg
 from sagin.phy.channel import FastFading, LowRankChannels
-from sagin.phy.scenario import ABS, GBS, LEO0, Scenario
+from sagin.phy.scenario import Scenario
 
 __all__ = [
     "BSLinkResult",
@@ -47,6 +47,7 @@ __all__ = [
     "secrecy_rate",
     "serve_users",
     "slot_secrecy_rates",
+    "strongest_eve_sinr",
 ]
 
 
@@ -59,7 +60,7 @@ class ChannelSource(Protocol):
 
     def a2s_factors(self, bs: int, slot: int, uav_positions_m: ArrayLike) -> LowRankChannels: ...
 
-    def eve_channel(self, fading: ArrayLike) -> NDArray[np.complex128]: ...
+    def eve_channels(self, bs: int, fading: FastFading) -> NDArray[np.complex128]: ...
 
 
 def dominant_left_singular_vectors(h: ArrayLike | LowRankChannels) -> NDArray[np.complex128]:
@@ -242,6 +243,23 @@ def eve_sinr(
     return rx / (others + noise_w)
 
 
+def strongest_eve_sinr(
+    g_eves: ArrayLike, w: ArrayLike, power_w: ArrayLike, noise_w: float | ArrayLike
+) -> NDArray[np.float64]:
+    """The largest of several Eves' SINRs for each served UAV's message: non-colluding Eves,
+    so the secrecy rate ``[log2(1 + gamma) - max_e log2(1 + gamma_e)]^+`` is against the
+    strongest (the standard multi-eavesdropper extension of eq. r_sec,G; the paper has one Eve).
+
+    :param g_eves: (E, ..., K) row channels to the E Eves. :param w: (..., K, n).
+    :param noise_w: sigma_e^2, a float or (E,) per Eve [W].
+    :return: (..., n) float64.
+    """
+    g = np.asarray(g_eves)
+    noise = np.asarray(noise_w, dtype=np.float64).reshape((-1,) + (1,) * (g.ndim - 1))
+    per_eve = eve_sinr(g, w, power_w, noise)  # type: ignore[arg-type]  # (E, ..., n)
+    return np.max(per_eve, axis=0)
+
+
 def achievable_rate(sinr: ArrayLike) -> NDArray[np.float64]:
     """``log2(1 + gamma)`` [bit/s/Hz]."""
     return np.log2(1.0 + np.asarray(sinr, dtype=np.float64))
@@ -269,7 +287,7 @@ def serve_users(
     noise_w: float,
     link: LinkConfig,
     g_eve: ArrayLike | None = None,
-    eve_noise_w: float | None = None,
+    eve_noise_w: float | ArrayLike | None = None,
     interference_w: ArrayLike | None = None,
 ) -> BSLinkResult:
     """Precoding, combining and rates of one BS serving ``n`` UAVs with equal power split.
@@ -282,26 +300,46 @@ def serve_users(
     :param h: (R, n, M, K) channels of the served UAVs (R may be 1 and broadcasts), or the
         same channels in path form (:class:`~sagin.phy.channel.LowRankChannels`; the same result
         to rounding, and faster: ``docs/PERFORMANCE.md``).
-    :param g_eve: (R, K) row channel to Eve, or None if the link has no eavesdropper.
+    :param g_eve: (R, K) row channel to Eve, or (E, R, K) to each of E Eves (the secrecy rate
+        is then against the strongest, non-colluding Eves; :func:`strongest_eve_sinr`), or None
+        if the link has no eavesdropper.
+    :param eve_noise_w: Eve's noise power [W]: a float, or (E,) with several Eves.
     :param interference_w: (n,) or (R, n) power of other transmitters at each UAV after its
         combiner [W], added to the noise of its SINR (not known to the precoder); single-path
         (A2S) channels only (:func:`satellite_interference_w`).
     """
     if g_eve is not None and eve_noise_w is None:
         raise ValueError("eve_noise_w is required with g_eve")
+    several_eves = False
+    if g_eve is None:
+        eve_noise_w = None  # a link without an eavesdropper ignores it
+    elif np.ndim(g_eve) == 3 and np.shape(g_eve)[0] > 1:
+        several_eves = True
+    else:  # one Eve, as (R, K) or as (1, R, K): the paper's case
+        g_eve = np.asarray(g_eve).reshape(np.shape(g_eve)[-2:])
+        eve_noise_w = float(np.asarray(eve_noise_w, dtype=np.float64).reshape(-1)[0])
     if isinstance(h, LowRankChannels) and h.rx.shape[1] == 1:
         return _serve_one_path(h, total_power_w, noise_w, link, g_eve, eve_noise_w, interference_w)
     if interference_w is not None:
         raise ValueError("interference_w: only single-path (A2S) channels take it")
     if (
         kernels.ENABLED
+        and not several_eves  # the kernel computes one Eve's SINR; several take NumPy
         and isinstance(h, LowRankChannels)
         and kernels.serve_applies(h.rx, h.gains, h.tx, g_eve)
     ):
         n = h.rx.shape[0]
         alpha = rzf_regularization(n, noise_w, total_power_w, link.rzf_regularization)
         sinr, esinr, solved = kernels.serve_paths(
-            h.rx, h.gains, h.tx, total_power_w, noise_w, alpha, link.combining, g_eve, eve_noise_w
+            h.rx,
+            h.gains,
+            h.tx,
+            total_power_w,
+            noise_w,
+            alpha,
+            link.combining,
+            g_eve,
+            eve_noise_w,  # type: ignore[arg-type]  # a float (or None) here
         )
         if not solved.all():
             # The rare ill-conditioned realization: the reference answers for it.
@@ -330,7 +368,7 @@ def _serve_one_path(
     noise_w: float,
     link: LinkConfig,
     g_eve: ArrayLike | None,
-    eve_noise_w: float | None,
+    eve_noise_w: float | ArrayLike | None,
     interference_w: ArrayLike | None = None,
 ) -> BSLinkResult:
     """:func:`serve_users` for single-path channels (A2S), in closed form.
@@ -380,7 +418,8 @@ def satellite_interference_w(
         ``flatnonzero(links == b)``.
     """
     cfg = scenario.config
-    sats = [b for b in range(LEO0, scenario.num_bs) if np.any(links == b)]
+    first = scenario.first_satellite
+    sats = [b for b in range(first, scenario.num_bs) if np.any(links == b)]
     served = {b: np.flatnonzero(links == b) for b in sats}
     own = {b: source.a2s_factors(b, slot, uav_positions_m[served[b]]) for b in sats}
     precoders = {
@@ -400,7 +439,7 @@ def satellite_interference_w(
             rx_gain = np.abs(np.sum(np.conj(v) * cross.rx[:, 0, :], axis=-1)) ** 2  # (n_b,)
             beams = np.abs(np.conj(cross.tx[:, 0, :]) @ precoders[b2]) ** 2  # (n_b, n_b2)
             p2 = float(scenario.tx_power_w[b2]) / served[b2].size
-            visible = elevations_deg[b2 - LEO0, served[b]] > 0.0
+            visible = elevations_deg[b2 - first, served[b]] > 0.0
             total += visible * np.abs(cross.gains[0, :, 0]) ** 2 * rx_gain * p2 * beams.sum(-1)
         out[b] = total
     return out
@@ -412,7 +451,7 @@ def _serve_numpy(
     noise_w: float,
     link: LinkConfig,
     g_eve: ArrayLike | None,
-    eve_noise_w: float | None,
+    eve_noise_w: float | ArrayLike | None,
 ) -> BSLinkResult:
     """:func:`serve_users` in NumPy, batched over realizations: the reference formulation
     (dominant singular vectors, RZF, MMSE or SVD combining, Eve), function by function."""
@@ -441,14 +480,18 @@ def _with_eve(
     w: NDArray[np.complex128],
     power: NDArray[np.float64],
     g_eve: ArrayLike | None,
-    eve_noise_w: float | None,
+    eve_noise_w: float | ArrayLike | None,
 ) -> BSLinkResult:
-    """Rates from the legitimate SINR, and Eve's SINR and the secrecy rate where she listens."""
+    """Rates from the legitimate SINR, and Eve's SINR and the secrecy rate where she listens
+    (the strongest Eve's where several do)."""
     if g_eve is None:
         return BSLinkResult(sinr, None, achievable_rate(sinr))
     if eve_noise_w is None:
         raise ValueError("eve_noise_w is required with g_eve")
-    ge = eve_sinr(g_eve, w, power, eve_noise_w)
+    if np.ndim(g_eve) == 3:
+        ge = strongest_eve_sinr(g_eve, w, power, eve_noise_w)
+    else:
+        ge = eve_sinr(g_eve, w, power, float(eve_noise_w))  # type: ignore[arg-type]
     return BSLinkResult(sinr, ge, secrecy_rate(sinr, ge))
 
 
@@ -484,7 +527,9 @@ def visible_links(
     UAV's horizon (the visibility part of eq. mask_link)."""
     pos = np.asarray(uav_positions_m)
     vis = np.ones((len(pos), scenario.num_bs), bool)
-    vis[:, LEO0:] = (satellite_elevations_deg(scenario, slot, pos) >= min_elevation_deg).T
+    vis[:, scenario.first_satellite :] = (
+        satellite_elevations_deg(scenario, slot, pos) >= min_elevation_deg
+    ).T
     return vis
 
 
@@ -527,7 +572,8 @@ def slot_secrecy_rates(
     esinr = np.zeros((r, u))
     elev = None
     leo_interference: dict[int, NDArray[np.float64]] = {}
-    if cfg.link.leo_interference and np.count_nonzero(np.unique(links) >= LEO0) > 1:
+    first_sat = scenario.first_satellite
+    if cfg.link.leo_interference and np.count_nonzero(np.unique(links) >= first_sat) > 1:
         elev = satellite_elevations_deg(scenario, slot, pos)
         leo_interference = satellite_interference_w(scenario, source, slot, pos, links, elev)
     for b in range(scenario.num_bs):
@@ -540,7 +586,7 @@ def slot_secrecy_rates(
                 f"{scenario.capacity[b]} (eq. association_capacity)"
             )
         # Channels in path form: serve_users works on the L paths, not the M x K matrices.
-        if b in (GBS, ABS):
+        if b < first_sat:
             # The whole swarm's paths, then the served UAVs': a CSI source asked at the same
             # positions in the same slot (candidate gains) answers from its memo.
             h = source.a2g_factors(b, pos, ma, fading.uav[b]).take(served)
@@ -548,22 +594,22 @@ def slot_secrecy_rates(
             if elev is None:
                 elev = satellite_elevations_deg(scenario, slot, pos)
             h = source.a2s_factors(b, slot, pos[served])
-        g_eve = source.eve_channel(fading.eve) if b == GBS else None
+        g_eve = source.eve_channels(b, fading) if b in scenario.eavesdropped else None
         res = serve_users(
             h,
             float(scenario.tx_power_w[b]),
             scenario.uav_noise_w,
             cfg.link,
             g_eve,
-            scenario.eve_noise_w,
+            scenario.eve_noises_w,
             leo_interference.get(b),
         )
         out_rate = np.broadcast_to(res.rate, (r, served.size))
         out_sinr = np.broadcast_to(res.sinr, (r, served.size))
-        if b >= LEO0:
+        if b >= first_sat:
             # Below the horizon the Earth blocks the satellite: no service (docs/MODEL.md).
             assert elev is not None
-            visible = elev[b - LEO0, served] > 0.0
+            visible = elev[b - first_sat, served] > 0.0
             out_rate, out_sinr = out_rate * visible, out_sinr * visible
         rate[:, served] = out_rate
         sinr[:, served] = out_sinr

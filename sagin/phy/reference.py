@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sagin.phy.channel import FastFading
-from sagin.phy.scenario import ABS, GBS, LEO0, Scenario
+from sagin.phy.scenario import Scenario
 
 __all__ = ["slot_secrecy_rates_loop"]
 
@@ -64,7 +64,7 @@ def _a2g_matrix(
 def _a2s_matrix(
     scenario: Scenario, b: int, slot: int, rx: NDArray[np.float64]
 ) -> NDArray[np.complex128]:
-    s = b - LEO0
+    s = b - scenario.first_satellite
     wl = float(scenario.wavelength_m[b])
     q = scenario.sat_positions_m[s, slot]
     d = float(np.linalg.norm(rx - q))
@@ -101,7 +101,7 @@ def slot_secrecy_rates_loop(
             hs = []
             for u in served:
                 rx = np.array([*uav_positions_m[u], scenario.uav_altitude_m])
-                if b in (GBS, ABS):
+                if b < scenario.num_a2g:
                     elems = np.array([[x, y, 0.0] for x, y in ma_positions_m[u]])
                     hs.append(_a2g_matrix(scenario, b, rx, elems, fading.uav[b, r, u]))
                 else:
@@ -119,10 +119,12 @@ def slot_secrecy_rates_loop(
             )
             w = np.conj(heff.T) @ np.linalg.inv(heff @ np.conj(heff.T) + alpha * np.eye(n))
             w = w / np.linalg.norm(w, axis=0, keepdims=True)
-            g_e = None
-            if b == GBS:
-                eve = scenario.eve_position_m
-                g_e = _a2g_matrix(scenario, GBS, eve, np.zeros((1, 3)), fading.eve[r])[0]
+            g_es = []  # one row channel per Eve where the Eves listen (the GBSs)
+            if b in scenario.eavesdropped:
+                g = scenario.eavesdropped.index(b)
+                for e, eve in enumerate(scenario.eve_positions_m):
+                    f_e = fading.eve[e, g, r]
+                    g_es.append(_a2g_matrix(scenario, b, eve, np.zeros((1, 3)), f_e)[0])
             for i, u in enumerate(served):
                 h = hs[i]
                 g_own = h @ w[:, i]
@@ -142,12 +144,15 @@ def slot_secrecy_rates_loop(
                     p_user * abs(np.conj(v) @ (h @ w[:, k])) ** 2 for k in range(n) if k != i
                 )
                 rate = math.log2(1 + desired / (interf + sigma2))
-                if g_e is not None:
+                eve_rates = [0.0]
+                for g_e, noise_e in zip(g_es, scenario.eve_noises_w, strict=False):
                     e_des = p_user * abs(g_e @ w[:, i]) ** 2
                     e_int = sum(p_user * abs(g_e @ w[:, k]) ** 2 for k in range(n) if k != i)
-                    rate = max(rate - math.log2(1 + e_des / (e_int + scenario.eve_noise_w)), 0.0)
-                if b >= LEO0:
-                    q_s = scenario.sat_positions_m[b - LEO0, slot]
+                    eve_rates.append(math.log2(1 + e_des / (e_int + float(noise_e))))
+                if g_es:  # against the strongest Eve
+                    rate = max(rate - max(eve_rates), 0.0)
+                if b >= scenario.first_satellite:
+                    q_s = scenario.sat_positions_m[b - scenario.first_satellite, slot]
                     rx = np.array([*uav_positions_m[u], scenario.uav_altitude_m])
                     if q_s[2] - rx[2] <= 0:
                         rate = 0.0

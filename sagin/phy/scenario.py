@@ -1,9 +1,13 @@
 """The static world of one scenario (Sec. II-A, V-A): base stations, Eve, scatterers, satellites.
 
 A :class:`Scenario` is built once from a :class:`~sagin.config.ScenarioConfig` and holds every
-array the channel model needs, batch-first, in SI units. Base stations are indexed
-``b = 0`` (GBS), ``b = 1`` (ABS), ``b = 2 .. 1+S`` (LEO satellites); a link choice of ``-1``
-means "no BS" (eq. association_unique allows a zero sum).
+array the channel model needs, batch-first, in SI units. Base stations are indexed: first the
+``A`` A2G stations, the GBSs then the ABSs (``b < Scenario.num_a2g``), then the ``S`` LEO
+satellites (``b >= Scenario.first_satellite``); a link choice of ``-1`` means "no BS" (eq.
+association_unique allows a zero sum). The paper's scenario has one GBS and one ABS, so there
+``b = 0`` (GBS), ``b = 1`` (ABS), ``b = 2 .. 1+S`` (satellites): :data:`GBS`, :data:`ABS`,
+:data:`LEO0` name those indices; code that works for any scenario uses the scenario's own
+(:attr:`Scenario.a2g_kinds`, :attr:`Scenario.num_a2g`, :attr:`Scenario.eavesdropped`).
 
 UAV start and goal layout (paper silent, ``docs/MODEL.md``): the UAVs start on a north-south
 line ``edge_margin_m`` inside the west edge, evenly spaced, and each flies to the point at the
@@ -20,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from sagin.config import RANDOM_LAYOUT_GAP, ScenarioConfig, to_dict
+from sagin.config import RANDOM_LAYOUT_GAP, ScenarioConfig, TerrestrialBSConfig, to_dict
 from sagin.phy import arrays
 from sagin.phy.ephemeris import ecef_to_enu_m, scenario_ephemeris_enu_m
 from sagin.phy.units import dbm_to_w, linear_to_db, wavelength_m
@@ -28,11 +32,11 @@ from sagin.phy.units import dbm_to_w, linear_to_db, wavelength_m
 __all__ = ["ABS", "GBS", "LEO0", "Scenario", "build_scenario", "scenario_hash"]
 
 GBS = 0
-"""Index of the ground base station."""
+"""Index of the (first) ground base station."""
 ABS = 1
-"""Index of the aerial base station."""
+"""Index of the aerial base station in the paper's scenario (one GBS)."""
 LEO0 = 2
-"""Index of the first LEO satellite."""
+"""Index of the first LEO satellite in the paper's scenario (one GBS, one ABS)."""
 
 
 def scenario_hash(cfg: ScenarioConfig) -> str:
@@ -50,13 +54,18 @@ def noise_power_w(psd_dbm_hz: float, bandwidth_hz: float, noise_figure_db: float
 class Scenario:
     """Everything static about one scenario; arrays are read-only.
 
-    Shapes: ``B = 2 + S`` base stations, ``L`` paths, ``K_b`` BS elements, ``K_u`` UAV ULA
-    elements, ``M`` movable antennas, ``N`` slots, ``U`` UAVs.
+    Shapes: ``B = A + S`` base stations (``A`` A2G, ``S`` satellites), ``L`` paths, ``K_b`` BS
+    elements, ``K_u`` UAV ULA elements, ``M`` movable antennas, ``N`` slots, ``U`` UAVs, ``E``
+    eavesdroppers, ``G`` eavesdropped (GBS) links.
     """
 
     config: ScenarioConfig
     names: tuple[str, ...]
-    """(B,) display names: GBS, ABS, LEO1, ..."""
+    """(B,) display names: GBS, ABS, LEO1, ... (GBS1, GBS2, ... where there are several)."""
+    a2g_kinds: tuple[str, ...]
+    """(A,) ``"gbs"`` or ``"abs"`` of each A2G station, in index order."""
+    a2g_configs: tuple[TerrestrialBSConfig, ...]
+    """(A,) each A2G station's configuration."""
     carrier_hz: NDArray[np.float64]
     """(B,) carrier frequencies [Hz]."""
     wavelength_m: NDArray[np.float64]
@@ -66,17 +75,17 @@ class Scenario:
     capacity: NDArray[np.int64]
     """(B,) connectivity capacities C_b^max."""
     a2g_positions_m: NDArray[np.float64]
-    """(2, 3) GBS and ABS array reference points [m]."""
-    a2g_elements_m: tuple[NDArray[np.float64], NDArray[np.float64]]
-    """GBS and ABS element offsets, each (K_b, 3) [m]."""
+    """(A, 3) A2G array reference points [m]."""
+    a2g_elements_m: tuple[NDArray[np.float64], ...]
+    """(A,) A2G element offsets, each (K_b, 3) [m]."""
     scatterers_m: NDArray[np.float64]
-    """(2, L-1, 3) static scatterers of the GBS and ABS links [m]."""
+    """(A, L-1, 3) static scatterers of the A2G links [m]."""
     sat_positions_m: NDArray[np.float64]
     """(S, N+1, 3) satellite positions at the slot instants, local ENU [m]."""
     sat_elements_m: NDArray[np.float64]
     """(S, N+1, K_s, 3) nadir-pointing satellite UPA element offsets [m]."""
-    eve_position_m: NDArray[np.float64]
-    """(3,) Eve's known position q_e [m]."""
+    eve_positions_m: NDArray[np.float64]
+    """(E, 3) the Eves' known positions q_e [m]."""
     uav_ula_m: NDArray[np.float64]
     """(K_u, 3) upper ULA element offsets (A2S links) [m]."""
     ma_wavelength_m: float
@@ -97,15 +106,46 @@ class Scenario:
     """(U, 2) final horizontal positions q_u^fin [m]."""
     uav_noise_w: float
     """sigma^2 at a UAV receiver over its bandwidth [W]."""
-    eve_noise_w: float
-    """sigma_e^2 at Eve over the same bandwidth [W]."""
+    eve_noises_w: NDArray[np.float64]
+    """(E,) sigma_e^2 at each Eve over the same bandwidth [W]."""
     hash: str
     """:func:`scenario_hash` of ``config``."""
 
     @property
     def num_bs(self) -> int:
-        """B, the number of base stations (GBS, ABS and the satellites)."""
+        """B, the number of base stations (A2G stations and satellites)."""
         return len(self.names)
+
+    @property
+    def num_a2g(self) -> int:
+        """A, the number of A2G base stations (GBSs and ABSs); satellites follow them."""
+        return len(self.a2g_kinds)
+
+    @property
+    def first_satellite(self) -> int:
+        """Index of the first LEO satellite (``A``)."""
+        return len(self.a2g_kinds)
+
+    @property
+    def eavesdropped(self) -> tuple[int, ...]:
+        """(G,) the BSs whose downlink the Eves overhear: every GBS (Sec. II-C: Eve on the GBS
+        band; the ABS and the satellites are not eavesdropped)."""
+        return tuple(b for b, kind in enumerate(self.a2g_kinds) if kind == "gbs")
+
+    @property
+    def num_eves(self) -> int:
+        """E, the number of eavesdroppers."""
+        return int(self.eve_positions_m.shape[0])
+
+    @property
+    def eve_position_m(self) -> NDArray[np.float64]:
+        """(3,) the first Eve's position (the paper's single Eve) [m]."""
+        return self.eve_positions_m[0]
+
+    @property
+    def eve_noise_w(self) -> float:
+        """sigma_e^2 of the first Eve (the paper's single Eve) [W]."""
+        return float(self.eve_noises_w[0])
 
     @property
     def num_uavs(self) -> int:
@@ -124,6 +164,7 @@ class Scenario:
 
 
 def _ma_reference_wavelength_m(cfg: ScenarioConfig) -> float:
+    """The wavelength sizing the MA region (``ma.reference``; the first GBS's and ABS's)."""
     wl_gbs = float(wavelength_m(cfg.gbs.carrier_hz))
     wl_abs = float(wavelength_m(cfg.abs.carrier_hz))
     return {"gbs": wl_gbs, "abs": wl_abs, "longest_a2g": max(wl_gbs, wl_abs)}[cfg.ma.reference]
@@ -178,26 +219,48 @@ def random_start_goal_layout(
 
 
 def _scatterers_m(cfg: ScenarioConfig) -> NDArray[np.float64]:
-    """Static single-bounce scatterers, seeded by ``cfg.seed`` (paper silent, MODEL.md)."""
-    rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 0x5CA7]))
+    """Static single-bounce scatterers (A, L-1, 3), seeded by ``cfg.seed`` (paper silent,
+    MODEL.md).
+
+    The first GBS's and ABS's come from one stream (as they always have); every further
+    station's from its own, so adding a station moves none of the others' scatterers.
+    """
     n = cfg.channel.num_paths - 1
     a = cfg.area
     lo, hi = cfg.channel.scatterer_height_m
-    xy = rng.uniform([a.x_min_m, a.y_min_m], [a.x_max_m, a.y_max_m], size=(2, n, 2))
-    z = rng.uniform(lo, hi, size=(2, n, 1))
-    return np.concatenate([xy, z], -1)
+
+    def draw(key: list[int], count: int) -> NDArray[np.float64]:
+        rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 0x5CA7, *key]))
+        xy = rng.uniform([a.x_min_m, a.y_min_m], [a.x_max_m, a.y_max_m], size=(count, n, 2))
+        z = rng.uniform(lo, hi, size=(count, n, 1))
+        return np.concatenate([xy, z], -1)
+
+    first = draw([], 2)  # [first GBS, first ABS]
+    extra_gbs = [draw([1, i], 1) for i in range(len(cfg.extra_gbs))]
+    extra_abs = [draw([2, i], 1) for i in range(len(cfg.extra_abs))]
+    return np.concatenate([first[:1], *extra_gbs, first[1:], *extra_abs])
+
+
+def _names(kinds: list[str], num_satellites: int) -> tuple[str, ...]:
+    """GBS, ABS, LEO1, ...: a number after GBS or ABS only where there are several."""
+    out = []
+    for kind in ("gbs", "abs"):
+        count = kinds.count(kind)
+        out += [kind.upper() if count == 1 else f"{kind.upper()}{i + 1}" for i in range(count)]
+    return (*out, *(f"LEO{i + 1}" for i in range(num_satellites)))
 
 
 def build_scenario(cfg: ScenarioConfig) -> Scenario:
     """Build the static world of ``cfg`` (propagates the satellites, draws the scatterers)."""
     s = cfg.leo.count
-    names = ("GBS", "ABS", *(f"LEO{i + 1}" for i in range(s)))
-    carrier = np.array([cfg.gbs.carrier_hz, cfg.abs.carrier_hz] + [cfg.leo.carrier_hz] * s)
+    stations = [bs for _key, bs in cfg.a2g_stations()]
+    kinds = ["gbs"] * (1 + len(cfg.extra_gbs)) + ["abs"] * (1 + len(cfg.extra_abs))
+    first_sat = len(stations)
+    names = _names(kinds, s)
+    carrier = np.array([bs.carrier_hz for bs in stations] + [cfg.leo.carrier_hz] * s)
     wl = wavelength_m(carrier)
-    power = dbm_to_w(
-        np.array([cfg.gbs.tx_power_dbm, cfg.abs.tx_power_dbm] + [cfg.leo.tx_power_dbm] * s)
-    )
-    capacity = np.array([cfg.gbs.capacity, cfg.abs.capacity] + [cfg.leo.capacity] * s, np.int64)
+    power = dbm_to_w(np.array([bs.tx_power_dbm for bs in stations] + [cfg.leo.tx_power_dbm] * s))
+    capacity = np.array([bs.capacity for bs in stations] + [cfg.leo.capacity] * s, np.int64)
 
     a2g_elements = tuple(
         arrays.tilted_upa_positions_m(
@@ -206,7 +269,7 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
             math.radians(bs.boresight_azimuth_deg),
             math.radians(bs.tilt_deg),
         )
-        for i, bs in enumerate((cfg.gbs, cfg.abs))
+        for i, bs in enumerate(stations)
     )
     sat_pos = scenario_ephemeris_enu_m(cfg)
     earth_centre = ecef_to_enu_m(
@@ -214,28 +277,31 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
     )
     nadir = arrays.unit(earth_centre - sat_pos)
     sat_elements = arrays.nadir_upa_positions_m(
-        cfg.leo.array_shape, cfg.leo.spacing_wavelengths * float(wl[LEO0]), nadir
+        cfg.leo.array_shape, cfg.leo.spacing_wavelengths * float(wl[first_sat]), nadir
     )
     ula = arrays.ula_positions_m(
-        cfg.uav.ula_elements, cfg.uav.ula_spacing_wavelengths * float(wl[LEO0])
+        cfg.uav.ula_elements, cfg.uav.ula_spacing_wavelengths * float(wl[first_sat])
     )
 
     ma_wl = _ma_reference_wavelength_m(cfg)
     starts, goals = _start_goal_layout(cfg)
     psd = cfg.channel.noise_psd_dbm_hz
+    eves = cfg.eavesdroppers()
     scen = Scenario(
         config=cfg,
         names=names,
+        a2g_kinds=tuple(kinds),
+        a2g_configs=tuple(stations),
         carrier_hz=carrier,
         wavelength_m=wl,
         tx_power_w=power,
         capacity=capacity,
-        a2g_positions_m=np.array([cfg.gbs.position_m, cfg.abs.position_m], dtype=np.float64),
-        a2g_elements_m=a2g_elements,  # type: ignore[arg-type]
+        a2g_positions_m=np.array([bs.position_m for bs in stations], dtype=np.float64),
+        a2g_elements_m=a2g_elements,
         scatterers_m=_scatterers_m(cfg),
         sat_positions_m=sat_pos,
         sat_elements_m=sat_elements,
-        eve_position_m=np.array(cfg.eve.position_m, dtype=np.float64),
+        eve_positions_m=np.array([e.position_m for _k, e in eves], dtype=np.float64),
         uav_ula_m=ula,
         ma_wavelength_m=ma_wl,
         ma_nominal_m=arrays.nominal_ma_positions_m(cfg.ma, ma_wl),
@@ -246,7 +312,9 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
         starts_m=starts,
         goals_m=goals,
         uav_noise_w=noise_power_w(psd, cfg.uav.bandwidth_hz, cfg.uav.noise_figure_db),
-        eve_noise_w=noise_power_w(psd, cfg.uav.bandwidth_hz, cfg.eve.noise_figure_db),
+        eve_noises_w=np.array(
+            [noise_power_w(psd, cfg.uav.bandwidth_hz, e.noise_figure_db) for _k, e in eves]
+        ),
         hash=scenario_hash(cfg),
     )
     for value in vars(scen).values():

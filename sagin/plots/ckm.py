@@ -14,7 +14,7 @@ import numpy as np
 
 from sagin.ckm.map import ChannelKnowledgeMap, path_features
 from sagin.phy import channel
-from sagin.phy.scenario import ABS, GBS, Scenario
+from sagin.phy.scenario import GBS, Scenario
 from sagin.plots import style
 
 __all__ = ["feature_label", "plot_map_error"]
@@ -52,7 +52,7 @@ def plot_map_error(
     gx, gy = ckm.grid_x_m, ckm.grid_y_m
     xx, yy = np.meshgrid(gx, gy)
     i = ckm.feature_names.index(feature)
-    est = ckm.features[(GBS, ABS).index(bs), i]
+    est = ckm.features[bs, i]
     true = path_features(channel.a2g_paths(scenario, bs, np.stack([xx, yy], -1)))[..., i]
     words, unit = feature_label(feature)
     name = scenario.names[bs]
@@ -68,7 +68,7 @@ def plot_map_error(
         rmse = float(np.sqrt(np.mean(err**2)))
         axes[1].set_title(f"map - truth (RMSE {rmse:.3g} {unit})")
         fig.colorbar(im1, ax=axes[1], label=f"error [{unit}]")
-        bs_xy = scenario.a2g_positions_m[(GBS, ABS).index(bs), :2]
+        bs_xy = scenario.a2g_positions_m[bs, :2]
         for ax in axes:
             ax.plot(*bs_xy, "k^", ms=7, label=name)
             ax.set_xlabel("x (east) [m]")

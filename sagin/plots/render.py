@@ -42,7 +42,7 @@ from matplotlib.patches import Patch, Rectangle
 from numpy.typing import ArrayLike, NDArray
 
 from sagin.ckm.csi import PerfectCSI
-from sagin.phy.scenario import ABS, GBS, LEO0, Scenario
+from sagin.phy.scenario import Scenario
 from sagin.plots import style
 
 if TYPE_CHECKING:
@@ -63,7 +63,10 @@ __all__ = [
 ]
 
 _NO_LINK_COLOR = "0.6"
-_A2G_COLORS = ("tab:blue", "tab:orange")
+_A2G_COLORS = {  # by kind: the first of each is the paper's GBS and ABS
+    "gbs": ("tab:blue", "navy", "cornflowerblue", "teal"),
+    "abs": ("tab:orange", "saddlebrown", "goldenrod", "coral"),
+}
 _LEO_COLORS = ("tab:purple", "tab:pink", "tab:brown", "tab:olive", "tab:cyan", "tab:green")
 _DPI = 120
 
@@ -103,9 +106,15 @@ class EpisodeFigures(NamedTuple):
 
 def link_colors(scenario: Scenario) -> dict[int, str]:
     """Colour of each link index (``-1`` = no BS, then GBS, ABS, LEO1, ...)."""
-    colors = {-1: _NO_LINK_COLOR, GBS: _A2G_COLORS[0], ABS: _A2G_COLORS[1]}
-    for b in range(LEO0, scenario.num_bs):
-        colors[b] = _LEO_COLORS[(b - LEO0) % len(_LEO_COLORS)]
+    colors = {-1: _NO_LINK_COLOR}
+    seen = {"gbs": 0, "abs": 0}
+    for b, kind in enumerate(scenario.a2g_kinds):
+        palette = _A2G_COLORS[kind]
+        colors[b] = palette[seen[kind] % len(palette)]
+        seen[kind] += 1
+    first = scenario.first_satellite
+    for b in range(first, scenario.num_bs):
+        colors[b] = _LEO_COLORS[(b - first) % len(_LEO_COLORS)]
     return colors
 
 
@@ -238,7 +247,9 @@ def _draw_world(ax: Axes, scenario: Scenario) -> list[Any]:
     colors = link_colors(scenario)
     handles: list[Any] = []
     arrow_m = 0.08 * width_m
-    for b, (bs_cfg, fmt) in enumerate(((cfg.gbs, "^"), (cfg.abs, "s"))):
+    markers = {"gbs": "^", "abs": "s"}
+    for b, (bs_cfg, kind) in enumerate(zip(scenario.a2g_configs, scenario.a2g_kinds, strict=True)):
+        fmt = markers[kind]
         x, y, z = scenario.a2g_positions_m[b]
         name = scenario.names[b]
         label = f"{name} ({z:.0f} m)"
@@ -265,10 +276,11 @@ def _draw_world(ax: Axes, scenario: Scenario) -> list[Any]:
             label="BS boresight (antenna array broadside)",
         )
     )
-    eve = scenario.eve_position_m
-    label = f"Eve ({eve[2]:.1f} m)"
-    handles.append(_markers(ax, eve[:2], "X", label, ms=11, mfc="tab:red"))
-    ax.annotate("Eve", (eve[0], eve[1]), xytext=(7, -12), color="tab:red", **_LABEL_STYLE)
+    for e, eve in enumerate(scenario.eve_positions_m):
+        name = "Eve" if scenario.num_eves == 1 else f"Eve {e + 1}"
+        label = f"{name} ({eve[2]:.1f} m)"
+        handles.append(_markers(ax, eve[:2], "X", label, ms=11, mfc="tab:red"))
+        ax.annotate(name, (eve[0], eve[1]), xytext=(7, -12), color="tab:red", **_LABEL_STYLE)
     ms = 6 if scenario.num_uavs <= 30 else 3
     handles.append(_markers(ax, scenario.starts_m, "o", "UAV start", ms=ms, mfc="white", zorder=4))
     handles.append(
@@ -332,7 +344,7 @@ def plot_scenario(
     ax_sky.set_theta_zero_location("N")
     ax_sky.set_theta_direction(-1)
     for s in range(az.shape[0]):
-        b = LEO0 + s
+        b = scenario.first_satellite + s
         th, r = np.radians(az[s]), 90.0 - el[s]
         ax_sky.plot(th, r, "-", color=colors[b], lw=2.5, label=names[b])
         ax_sky.plot(th[0], r[0], "o", color=colors[b], ms=6)

@@ -63,7 +63,6 @@ from sagin.phy.link import (
     secrecy_rate,
     serve_users,
 )
-from sagin.phy.scenario import ABS, GBS, LEO0
 
 __all__ = [
     "AO_VARIANTS",
@@ -193,12 +192,13 @@ class AOPolicy:
         self._offsets = env.layout.offsets
         r = sc.config.channel.num_realizations
         k_u = len(sc.uav_ula_m)
+        sats = sc.num_bs - sc.first_satellite
         self._dims = np.array(
-            [[self._m, len(sc.a2g_elements_m[GBS])], [self._m, len(sc.a2g_elements_m[ABS])]]
-            + [[k_u, int(np.prod(sc.config.leo.array_shape))]] * (sc.num_bs - LEO0),
+            [[self._m, len(elements)] for elements in sc.a2g_elements_m]
+            + [[k_u, int(np.prod(sc.config.leo.array_shape))]] * sats,
             np.int64,
         )
-        self._reals = np.array([r, r] + [1] * (sc.num_bs - LEO0), np.int64)
+        self._reals = np.array([r] * sc.num_a2g + [1] * sats, np.int64)
         self._paths = sc.config.channel.num_paths + 1
         self.reset(0)
 
@@ -357,7 +357,7 @@ class AOPolicy:
         out = np.zeros((u, b_all))
         elev = None
         for b in range(b_all):
-            if b in (GBS, ABS):
+            if b < sc.first_satellite:
                 h = env.csi.a2g_channels(b, pos, ma, fading.uav[b])
             else:
                 h = env.csi.a2s_channels(b, slot, pos)
@@ -367,8 +367,12 @@ class AOPolicy:
                 float(sc.tx_power_w[b]),
                 sc.uav_noise_w,
                 sc.config.link,
-                np.repeat(env.csi.eve_channel(fading.eve), u, axis=0) if b == GBS else None,
-                sc.eve_noise_w,
+                (  # (E, R u, K): every Eve's channel, once per UAV of the batch
+                    np.repeat(env.csi.eve_channels(b, fading), u, axis=1)
+                    if b in sc.eavesdropped
+                    else None
+                ),
+                sc.eve_noises_w,
             )
             share = load[b] + (links != b)  # (U,) UAVs sharing the power if u joins
             sinr = res.sinr.reshape(r, u) / share
@@ -379,10 +383,10 @@ class AOPolicy:
             out[:, b] = rate.mean(axis=0)
             m_b, n_b = self._dims[b]
             self._mults += float(self._reals[b] * u * (m_b**2 * n_b + m_b * n_b))
-            if b >= LEO0:
+            if b >= sc.first_satellite:
                 if elev is None:
                     elev = satellite_elevations_deg(sc, slot, pos)
-                out[:, b] *= elev[b - LEO0] > 0.0
+                out[:, b] *= elev[b - sc.first_satellite] > 0.0
         return out
 
     def _link_block(
@@ -432,7 +436,7 @@ class AOPolicy:
         grid = sc.ma_grid_m  # (G, 2)
         idx = a[:, 2:].copy()
         serving = plan.links
-        a2g = (serving == GBS) | (serving == ABS)
+        a2g = (serving >= 0) & (serving < sc.num_a2g)
         if not a2g.any():
             return None
         rows = np.arange(u)
@@ -445,7 +449,7 @@ class AOPolicy:
             gains = env.csi.candidate_gains(
                 plan.positions_m, env.slot + 1, cand, agents=[]
             )  # (U, B, G)
-            for b in (GBS, ABS):
+            for b in range(sc.num_a2g):
                 m_b, n_b = self._dims[b]
                 self._mults += float(u * g * (m_b * n_b * self._paths + m_b**2 * n_b))
             val = np.where(ok, gains[rows, np.maximum(serving, 0)], -np.inf)
