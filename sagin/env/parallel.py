@@ -368,10 +368,12 @@ class MaskedMultiDiscrete(spaces.MultiDiscrete):
             mask = self._current_mask()
         elif isinstance(mask, np.ndarray):  # the flat form (mask_format="flat")
             mask = tuple(np.split(mask.astype(np.int8), np.cumsum(self.nvec)[:-1]))
-        return super().sample(mask=mask, probability=probability)
+        # (asarray: gymnasium 1.2's stubs type the sample as any integer array; it is int64)
+        return np.asarray(super().sample(mask=mask, probability=probability), dtype=np.int64)
 
 
 def _copy_box(box: spaces.Space[Any]) -> spaces.Box:
     """A new Box equal to ``box`` (per-agent spaces must not share an RNG)."""
     assert isinstance(box, spaces.Box)
-    return spaces.Box(box.low, box.high, box.shape, box.dtype)
+    dtype: Any = box.dtype  # (gymnasium's stubs differ between versions on this argument)
+    return spaces.Box(box.low, box.high, box.shape, dtype)

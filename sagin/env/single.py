@@ -72,19 +72,22 @@ class SwarmGymEnv(gymnasium.Env[dict[str, NDArray[np.float32]], NDArray[np.int64
         u, nvec = self.swarm.num_agents, self.swarm.layout.nvec
         self._shape = (u, len(nvec))
         # Spaces, built once and returned as the same objects.
-        self.action_space = spaces.MultiDiscrete(np.tile(nvec, u))
+        # Through Any: gymnasium's stubs type a MultiDiscrete's elements and a Dict space's
+        # differently from version to version (1.2: integer / dict of Spaces, 1.4 ...); both
+        # are right at run time (int64 arrays; dicts of arrays).
+        action_space: Any = spaces.MultiDiscrete(np.tile(nvec, u))
+        self.action_space = action_space
         local_shape = self.swarm.observation_space["local"].shape
         global_shape = self.swarm.observation_space["global"].shape
         assert local_shape is not None and global_shape is not None  # Boxes always have one
         d_local, d_global = local_shape[0], global_shape[0]
-        # The ignore: gymnasium types a Dict space as Space[dict[str, Space]], though its
-        # elements are dicts of the subspaces' elements (here arrays).
-        self.observation_space = spaces.Dict(  # type: ignore[assignment]
+        observation_space: Any = spaces.Dict(
             {
                 "local": spaces.Box(-np.inf, np.inf, (u * d_local,), np.float32),
                 "global": spaces.Box(-np.inf, np.inf, (d_global,), np.float32),
             }
         )
+        self.observation_space = observation_space
 
     @staticmethod
     def _flat(obs: dict[str, NDArray[np.float32]]) -> dict[str, NDArray[np.float32]]:

@@ -42,7 +42,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv
@@ -188,7 +187,7 @@ class SwarmVecEnv(VecEnv):
         return [result] * len(idx)
 
     def env_is_wrapped(
-        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
+        self, wrapper_class: type[object], indices: VecEnvIndices = None
     ) -> list[bool]:
         """The simulator is no ``gymnasium.Env``, so never wrapped."""
         del wrapper_class
