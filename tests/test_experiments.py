@@ -8,6 +8,7 @@ import argparse
 import csv
 import json
 import math
+import shutil
 import sys
 import types
 from pathlib import Path
@@ -469,3 +470,79 @@ def test_projected_wall_time_schedules_the_longest_runs_first():
     assert projected_wall_s([1.0, 1.0], 64, 5.0) == 5.0 and projected_wall_s([], 4, 5.0) == 0.0
     with pytest.raises(ValueError, match="cores"):
         projected_wall_s([1.0], 0, 1.0)
+
+
+def test_training_csv_keeps_the_rows_of_a_run_resumed_on_another_machine(tmp_path):
+    """A run committed mid-way with its training.csv (not its events) and resumed elsewhere:
+    the new events add their missions, the committed rows stay, the events win on overlap."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    from sagin.experiments.runner import read_training, write_training_csv
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.yaml").write_text("scenario:\n  mission: {num_slots: 4}\n  uav: {count: 5}\n")
+    per_mission = 20
+    writer = SummaryWriter(str(run / "tb" / "first"))
+    for ep in (1, 2, 3):
+        writer.add_scalar("swarm/see_bpj", 100.0 + ep, ep * per_mission)
+    writer.close()
+    first = read_training(write_training_csv(run))
+    np.testing.assert_array_equal(first["train_see_bpj"], [101.0, 102.0, 103.0])
+    # The other machine: the committed training.csv, the events of the continuation only.
+    shutil.rmtree(run / "tb")
+    writer = SummaryWriter(str(run / "tb" / "second"))
+    for ep in (3, 4, 5):
+        writer.add_scalar("swarm/see_bpj", 200.0 + ep, ep * per_mission)
+        writer.add_scalar("train/value_loss", 0.5, ep * per_mission)
+    writer.close()
+    merged = read_training(write_training_csv(run))
+    np.testing.assert_array_equal(merged["episode"], [1, 2, 3, 4, 5])
+    np.testing.assert_array_equal(merged["train_see_bpj"], [101.0, 102.0, 203.0, 204.0, 205.0])
+    assert np.isnan(merged["value_loss"][0]) and merged["value_loss"][4] == 0.5
+
+
+def test_a_terminated_driver_ends_its_workers(tmp_path):
+    """SIGTERM to a driver (kill, a scheduler's stop) ends its running workers as Ctrl-C does:
+    no run keeps training unowned after its driver is gone (issue 14, item 5)."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    (tmp_path / "slowexec.py").write_text(
+        "import os, time\n"
+        "def execute(spec, root, cwd):\n"
+        "    open(os.path.join(root, 'worker.pid'), 'w').write(str(os.getpid()))\n"
+        "    time.sleep(120)\n"
+    )
+    code = (
+        f"import sys; sys.path.insert(0, {str(tmp_path)!r})\n"
+        "from pathlib import Path\n"
+        "from sagin.experiments.backends import LocalBackend\n"
+        "from slowexec import execute\n"
+        f"LocalBackend(1).run(['run'], Path({str(tmp_path)!r}), lambda r: None, execute)\n"
+    )
+    driver = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
+    pid_file = tmp_path / "worker.pid"
+    deadline = time.monotonic() + 60
+    while not (pid_file.is_file() and pid_file.read_text()) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    worker = int(pid_file.read_text())
+    driver.send_signal(signal.SIGTERM)
+    driver.wait(timeout=30)
+    assert driver.returncode != 0
+
+    def alive(pid: int) -> bool:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().split()[2]
+        except FileNotFoundError:
+            return False
+        return state != "Z"
+
+    deadline = time.monotonic() + 20
+    while alive(worker) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    if alive(worker):
+        os.kill(worker, signal.SIGKILL)
+        pytest.fail("the worker outlived its terminated driver")

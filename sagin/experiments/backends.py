@@ -21,6 +21,8 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing as mp
 import os
+import signal
+import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -81,6 +83,26 @@ class LocalBackend:
         for key, value in WORKER_ENV.items():  # inherited by the spawned workers
             os.environ.setdefault(key, value)
         # One fresh process per run (max_tasks_per_child, Python >= 3.11 as requires-python).
+        # A SIGTERM (kill, a job scheduler's stop) ends the workers as Ctrl-C does: without
+        # this the driver would die and leave its runs training on, unowned.
+        previous = None
+        if threading.current_thread() is threading.main_thread():
+            previous = signal.signal(signal.SIGTERM, _interrupt)
+        try:
+            return self._run_pool(specs, root, on_done, execute, cwd, results)
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+
+    def _run_pool(
+        self,
+        specs: Sequence[RunSpec],
+        root: Path,
+        on_done: OnDone,
+        execute: Execute,
+        cwd: str,
+        results: list[RunResult],
+    ) -> list[RunResult]:
         with cf.ProcessPoolExecutor(
             max_workers=self.workers, mp_context=mp.get_context("spawn"), max_tasks_per_child=1
         ) as pool:
@@ -102,6 +124,12 @@ class LocalBackend:
                 pool.shutdown(wait=False, cancel_futures=True)
                 raise
         return results
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    """SIGTERM handler of the local backend: stop as on Ctrl-C (KeyboardInterrupt)."""
+    del signum, frame
+    raise KeyboardInterrupt
 
 
 class RayBackend:

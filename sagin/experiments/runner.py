@@ -421,12 +421,16 @@ def write_training_csv(run_dir: Path) -> Path:
 
     ``episode`` is ``agent_steps / (N U)`` (SB3 counts one step per agent and slot); a column
     is empty for the missions where its scalar was not logged.
+
+    An existing ``training.csv`` keeps its rows of the missions the events do not cover: a run
+    interrupted on one machine, committed with its ``training.csv`` (not its events) and
+    resumed on another ends with the whole curve (the events win where both have a mission).
     """
     import yaml
 
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
     per_mission = cfg["scenario"]["mission"]["num_slots"] * cfg["scenario"]["uav"]["count"]
-    scalars = read_scalars(run_dir / "tb")
+    scalars = read_scalars(run_dir / "tb") if (run_dir / "tb").is_dir() else {}
     table: dict[int, dict[str, float]] = {}
     for column, tags in TRAINING_TAGS.items():
         tag = next((t for t in tags if t in scalars), None)
@@ -435,6 +439,11 @@ def write_training_csv(run_dir: Path) -> Path:
             for s, v in zip(steps, values, strict=True):
                 table.setdefault(round(s / per_mission), {})[column] = float(v)
     path = run_dir / "training.csv"
+    if path.is_file():
+        old = read_training(path)
+        for i, ep in enumerate(old["episode"].astype(int).tolist()):
+            if ep not in table:
+                table[ep] = {c: float(old[c][i]) for c in TRAINING_TAGS if np.isfinite(old[c][i])}
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["episode", "agent_steps", *TRAINING_TAGS])
