@@ -324,13 +324,21 @@ def main(argv: list[str] | None = None) -> int:
         f"agent-steps; run folder {run_dir}"
     )
     if remaining > 0:
-        model.learn(
-            remaining,
-            callback=callbacks,
-            tb_log_name="train",
-            reset_num_timesteps=not args.resume,
-            progress_bar=False,  # MissionProgressCallback counts missions, not agent-steps
-        )
+        try:
+            model.learn(
+                remaining,
+                callback=callbacks,
+                tb_log_name="train",
+                reset_num_timesteps=not args.resume,
+                progress_bar=False,  # MissionProgressCallback counts missions, not agent-steps
+            )
+        except KeyboardInterrupt:  # Ctrl-C (or SIGINT): the last update is on disk
+            print(
+                f"\ninterrupted: {latest} holds the model after the last finished update; "
+                f"continue exactly where it stopped with: python train.py --resume {run_dir}",
+                file=sys.stderr,
+            )
+            return 130
     save_atomic(run_dir / "final_model.zip", model.save)
     mean, ci = evaluate(model)
     # The final model is a model-selection candidate like every periodic evaluation.

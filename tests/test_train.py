@@ -344,3 +344,26 @@ def test_training_prints_progress_in_missions(tmp_path):
     lines = [x for x in proc.stdout.splitlines() if x.startswith("mission")]
     assert len(lines) == 2 and "2/2 (100 %)" in lines[-1]
     assert "missions/s" in lines[-1] and "ETA" in lines[-1] and "k bit/J" in lines[-1]
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_training_with_a_resume_line_and_no_traceback(tmp_path):
+    import signal
+    import time
+
+    proc = subprocess.Popen(
+        [sys.executable, str(ROOT / "train.py"), *TINY, "--episodes", "50", "--no-progress",
+         "--logdir", str(tmp_path / "logs")],
+        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None:
+        if list((tmp_path / "logs").glob("*/checkpoints/latest.zip")):
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "python train.py --resume" in err
+    (latest,) = (tmp_path / "logs").glob("*/checkpoints/latest.zip")
+    assert str(latest.parents[1]) in err
