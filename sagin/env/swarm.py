@@ -531,13 +531,11 @@ class SwarmEnv:
             h_eff = effective_channels(h, dominant_left_singular_vectors(h))[0]  # (n, K)
             gain = np.sum(np.abs(h_eff) ** 2, axis=-1)  # sigma_max^2
             p = float(sc.tx_power_w[b])
-            eve_rate = None
-            for e in range(sc.num_eves):
-                g_e = self.csi.eve_channel(np.ones((1, paths)), b, e)[0]  # (K,)
-                leak = np.abs(np.conj(h_eff) @ g_e) ** 2 / np.maximum(gain, 1e-300)  # |g_e w|^2
-                rate = np.log2(1.0 + p * leak / float(sc.eve_noises_w[e]))
-                eve_rate = rate if eve_rate is None else np.maximum(eve_rate, rate)
-            assert eve_rate is not None  # a scenario has at least one Eve
+            g_e = np.stack(  # (E, K): each Eve's static channel
+                [self.csi.eve_channel(np.ones((1, paths)), b, e)[0] for e in range(sc.num_eves)]
+            )
+            leak = np.abs(np.conj(h_eff) @ g_e.T) ** 2 / np.maximum(gain, 1e-300)[:, None]
+            eve_rate = np.max(np.log2(1.0 + p * leak / sc.eve_noises_w), axis=1)  # strongest
             out[:, g] = np.log2(1.0 + p * gain / sc.uav_noise_w) - eve_rate
         return out
 
