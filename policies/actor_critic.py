@@ -14,7 +14,10 @@ Departures from sb3-contrib's :class:`MaskableActorCriticPolicy`, each marked in
    the same values at a fraction of the cost);
 5. the default Adam runs its fused implementation (one kernel per step instead of a dozen
    per parameter tensor: the same update up to float rounding), unless ``optimizer_kwargs``
-   choose ``foreach`` or ``fused``.
+   choose ``foreach`` or ``fused``;
+6. optionally (``link_head_columns``, not in the paper) the link head's logits come from one
+   small network shared by all BSs, applied to each BS's own observation columns
+   (:class:`PerBSLinkHead`) instead of the parent's linear layer on the actor's latent.
 
 The action distribution is the parent's masked MultiCategorical: one masked categorical per
 head (heading, link, MA shift — or per antenna), so the joint log-probability and entropy are
@@ -34,9 +37,9 @@ from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
 from policies.distributions import VectorizedMaskableMultiCategoricalDistribution
-from policies.extractors import CentralCriticExtractor, LocalExtractor
+from policies.extractors import LINK_HEAD, CentralCriticExtractor, LocalExtractor
 
-__all__ = ["MAPPOPolicy", "SplitMlpExtractor", "ValueNormalizer"]
+__all__ = ["MAPPOPolicy", "PerBSLinkHead", "SplitMlpExtractor", "ValueNormalizer"]
 
 
 class SplitMlpExtractor(nn.Module):
@@ -52,12 +55,15 @@ class SplitMlpExtractor(nn.Module):
         vf_dim: int,
         net_arch: dict[str, list[int]],
         activation_fn: type[nn.Module],
+        pass_features: bool = False,
     ) -> None:
         super().__init__()
         pi, vf = list(net_arch["pi"]), list(net_arch["vf"])
         self.policy_net = nn.Sequential(*create_mlp(pi_dim, -1, pi, activation_fn))
         self.value_net = nn.Sequential(*create_mlp(vf_dim, -1, vf, activation_fn))
-        self.latent_dim_pi = pi[-1] if pi else pi_dim
+        self.pass_features = pass_features
+        """The actor's latent is followed by its input features (for :class:`PerBSLinkHead`)."""
+        self.latent_dim_pi = (pi[-1] if pi else pi_dim) + (pi_dim if pass_features else 0)
         self.latent_dim_vf = vf[-1] if vf else vf_dim
 
     def forward(self, features: tuple[th.Tensor, th.Tensor]) -> tuple[th.Tensor, th.Tensor]:
@@ -65,10 +71,74 @@ class SplitMlpExtractor(nn.Module):
         return self.forward_actor(pi), self.forward_critic(vf)
 
     def forward_actor(self, features: th.Tensor) -> th.Tensor:
+        if self.pass_features:
+            return th.cat([self.policy_net(features), features], dim=1)
         return self.policy_net(features)
 
     def forward_critic(self, features: th.Tensor) -> th.Tensor:
         return self.value_net(features)
+
+
+class PerBSLinkHead(nn.Module):
+    """Action logits whose link head scores every BS with one shared network (departure 6).
+
+    The input is the actor's latent followed by its raw local observation
+    (``SplitMlpExtractor(pass_features=True)``). The logits of the other heads are a linear
+    layer of the latent, as the parent's action net; the link logit of BS ``b`` is
+    ``score([obs[columns[b]], onehot(b), W latent])``: the same small MLP for every BS, on the
+    BS's own features (``SwarmEnv.link_feature_columns``: its gains, whether it is the current
+    link, its load), the BS's identity and a projection of the latent. A rule such as "the
+    stronger, less loaded BS" is then one function of a BS's features, not one per BS and
+    position, which is what has to carry over to layouts not seen in training (issue 13).
+
+    :param latent_dim: width of the actor's latent. :param action_dims: the MultiDiscrete
+        sizes. :param link_index: which head is the link head. :param columns: (B, F) columns.
+    :param hidden: width of the shared scoring MLP. :param context: width of the latent's
+        projection.
+    """
+
+    columns: th.Tensor
+    identity: th.Tensor
+
+    def __init__(
+        self,
+        latent_dim: int,
+        action_dims: list[int],
+        link_index: int,
+        columns: list[list[int]],
+        hidden: int = 64,
+        context: int = 32,
+    ) -> None:
+        super().__init__()
+        self.latent_dim = latent_dim
+        self.num_bs = len(columns)
+        if action_dims[link_index] != self.num_bs:
+            raise ValueError(
+                f"link head of size {action_dims[link_index]} but columns for {self.num_bs} BSs"
+            )
+        self.start = int(sum(action_dims[:link_index]))
+        self.register_buffer("columns", th.as_tensor(columns, dtype=th.long), persistent=False)
+        self.register_buffer("identity", th.eye(self.num_bs), persistent=False)
+        self.others = nn.Linear(latent_dim, int(sum(action_dims)) - self.num_bs)
+        self.context = nn.Linear(latent_dim, context)
+        width = self.columns.shape[1] + self.num_bs + context
+        hidden_layer, out_layer = nn.Linear(width, hidden), nn.Linear(hidden, 1)
+        self.score = nn.Sequential(hidden_layer, nn.Tanh(), out_layer)
+        # As the parent's action net: orthogonal, small final gains (near-uniform start).
+        layers = ((self.others, 0.01), (self.context, 1.0), (hidden_layer, 1.0), (out_layer, 0.01))
+        for layer, gain in layers:
+            nn.init.orthogonal_(layer.weight, gain=gain)
+            nn.init.zeros_(layer.bias)
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        latent, obs = x[:, : self.latent_dim], x[:, self.latent_dim :]
+        n = x.shape[0]
+        own = obs[:, self.columns]  # (n, B, F)
+        ctx = self.context(latent).unsqueeze(1).expand(n, self.num_bs, -1)
+        ident = self.identity.unsqueeze(0).expand(n, -1, -1)
+        link = self.score(th.cat([own, ident, ctx], dim=2)).squeeze(2)  # (n, B)
+        rest = self.others(latent)
+        return th.cat([rest[:, : self.start], link, rest[:, self.start :]], dim=1)
 
 
 class ValueNormalizer(nn.Module):
@@ -139,6 +209,8 @@ class MAPPOPolicy(MaskableActorCriticPolicy):
         (:class:`CentralCriticExtractor` for MAPPO, :class:`LocalExtractor` for IPPO).
     :param critic_extractor_kwargs: its keyword arguments (e.g. ``num_agents``, ``num_bs``).
     :param value_normalization: predict normalized values (:class:`ValueNormalizer`).
+    :param link_head_columns: (B, F) columns of ``obs["local"]`` per BS: the link head is a
+        :class:`PerBSLinkHead` on them (None: the parent's linear action net).
     Other parameters as :class:`MaskableActorCriticPolicy`; ``net_arch`` defaults to the
     paper's ``dict(pi=[128, 128], vf=[256, 256, 256])`` and ``activation_fn`` to Tanh.
     """
@@ -154,8 +226,10 @@ class MAPPOPolicy(MaskableActorCriticPolicy):
         critic_extractor_class: type[BaseFeaturesExtractor] = CentralCriticExtractor,
         critic_extractor_kwargs: dict[str, Any] | None = None,
         value_normalization: bool = True,
+        link_head_columns: list[list[int]] | None = None,
         **kwargs: Any,
     ) -> None:
+        self.link_head_columns = link_head_columns
         self.critic_extractor_class = critic_extractor_class
         self.critic_extractor_kwargs = critic_extractor_kwargs or {}
         self.value_normalization = value_normalization
@@ -184,6 +258,21 @@ class MAPPOPolicy(MaskableActorCriticPolicy):
                 self.action_dist.action_dims
             )
         super()._build(lr_schedule)
+        if self.link_head_columns is not None:
+            # Departure 6: the action net with a shared per-BS link head, and the parent's
+            # optimizer on the parameters it now has.
+            if not isinstance(self.action_space, spaces.MultiDiscrete):
+                raise ValueError("link_head_columns needs a MultiDiscrete action space")
+            latent = self.mlp_extractor.latent_dim_pi - self.pi_features_extractor.features_dim
+            self.action_net = PerBSLinkHead(
+                latent,
+                [int(n) for n in self.action_space.nvec],
+                LINK_HEAD,
+                self.link_head_columns,
+            )
+            self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
+                self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+            )
         if (
             type(self.optimizer) is th.optim.Adam
             and self.optimizer_kwargs.get("foreach") is None
@@ -211,6 +300,7 @@ class MAPPOPolicy(MaskableActorCriticPolicy):
             self.vf_features_extractor.features_dim,
             self.net_arch,
             self.activation_fn,
+            pass_features=self.link_head_columns is not None,
         )
 
     def evaluate_actions_per_head(
@@ -238,5 +328,6 @@ class MAPPOPolicy(MaskableActorCriticPolicy):
             critic_extractor_class=self.critic_extractor_class,
             critic_extractor_kwargs=self.critic_extractor_kwargs,
             value_normalization=self.value_normalization,
+            link_head_columns=self.link_head_columns,
         )
         return data

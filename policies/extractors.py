@@ -19,6 +19,7 @@ __all__ = [
     "LINK_HEAD",
     "CentralCriticExtractor",
     "LocalExtractor",
+    "LocalGlobalExtractor",
     "SwarmDims",
     "global_state_layout",
     "swarm_dims",
@@ -99,6 +100,21 @@ class LocalExtractor(BaseFeaturesExtractor):
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
         return observations["local"]
+
+
+class LocalGlobalExtractor(BaseFeaturesExtractor):
+    """``obs["local"]`` followed by ``obs["global"]``: an actor that sees the whole swarm.
+
+    Not decentralized execution: a diagnostic (``train.actor_input: global``) that measures how
+    much of a gap is the actor's missing information rather than its learning (issue 13).
+    """
+
+    def __init__(self, observation_space: spaces.Dict) -> None:
+        width = _width(observation_space, "local") + _width(observation_space, "global")
+        super().__init__(observation_space, width)
+
+    def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
+        return th.cat([observations["local"], observations["global"]], dim=1)
 
 
 class CentralCriticExtractor(BaseFeaturesExtractor):

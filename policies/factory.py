@@ -17,6 +17,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.utils import LinearSchedule
 from torch import nn
 
+from policies.extractors import LocalGlobalExtractor
 from policies.maddpg import MADDPG
 from policies.mappo import IPPO, MAPPO
 
@@ -130,6 +131,11 @@ def _make_ppo(cls: type[MAPPO]) -> Builder:
             "activation_fn": _ACTIVATIONS[train.activation],
             "value_normalization": train.value_normalization,
         }
+        if train.actor_input == "global":
+            policy_kwargs["features_extractor_class"] = LocalGlobalExtractor
+        if train.link_head == "per_bs":
+            columns = env.env_method("link_feature_columns", indices=[0])[0]
+            policy_kwargs["link_head_columns"] = [[int(c) for c in row] for row in columns]
         if cls is MAPPO and opts.num_bs is not None:
             policy_kwargs["critic_extractor_kwargs"] = {"num_bs": opts.num_bs}
         learning_rate: float | LinearSchedule = train.learning_rate

@@ -667,6 +667,18 @@ class TrainConfig:
     eve_feature: bool = False
     """Observation option: each UAV's single-user secrecy margin on the GBS link from the
     known Eve channel (``EnvOptions.eve_feature``; not in the paper, MODEL.md)."""
+    rank_feature: bool = False
+    """Observation option: each UAV's rank among the swarm's UAVs by its best gain on every BS
+    (``EnvOptions.rank_feature``; not in the paper, MODEL.md)."""
+    actor_input: Literal["local", "global"] = "local"
+    """What the actor reads: its local observation (decentralized execution, the paper) or
+    the local observation and the critic's global state (``global``: a diagnostic of how much
+    of a gap is missing information, not a deployable policy; MODEL.md)."""
+    link_head: Literal["linear", "per_bs"] = "linear"
+    """The actor's link head: a linear layer of the actor's latent, one logit per BS (the
+    paper's, SB3's), or one small network shared by all BSs scoring each BS from its own
+    observation columns (``per_bs``, :class:`policies.actor_critic.PerBSLinkHead`; not in the
+    paper, MODEL.md)."""
     reward_position: Literal["next", "current"] = "next"
     """Where the training reward scores a slot's link and MA (``EnvOptions.reward_position``):
     the position the UAV flies to (``next``, the project's objective) or the position the

@@ -53,6 +53,7 @@ class Variant(NamedTuple):
             credit=config.train.credit,
             lookahead=self.options.lookahead or config.train.lookahead,
             eve_feature=self.options.eve_feature or config.train.eve_feature,
+            rank_feature=self.options.rank_feature or config.train.rank_feature,
             reward_position=config.train.reward_position,
             **overrides,  # type: ignore[arg-type]
         )

@@ -518,3 +518,135 @@ def test_loading_a_crafted_model_runs_no_code_from_it(tmp_path, vec):
     with pytest.raises(ValueError, match="evil"):
         load_model("mappo", other, vec, cfg, 4, 40, device="cpu")
     assert not marker.exists()
+
+
+@pytest.mark.parametrize(("lookahead", "rank"), [(False, False), (True, False), (True, True)])
+def test_link_feature_columns_are_each_bs_own_entries(lookahead, rank):
+    """``SwarmEnv.link_feature_columns`` reads, for every BS, exactly its link flag, its gain
+    features of every shift (and every heading's look-ahead, its rank) and its load."""
+    _, vec = _vec(lookahead=lookahead, rank_feature=rank)
+    env = vec.swarm
+    obs = vec.reset()["local"]
+    rng = np.random.default_rng(0)
+    for _ in range(3):  # after some slots: links and loads are no longer all zero
+        masks = vec.action_masks().reshape(vec.num_envs, -1)
+        nvec = vec.action_space.nvec
+        acts, start = [], 0
+        for n in nvec:
+            m = masks[:, start : start + n]
+            acts.append([rng.choice(np.flatnonzero(row)) for row in m])
+            start += n
+        obs = vec.step(np.array(acts).T)[0]["local"]
+    cols = env.link_feature_columns()
+    nb, ns = env.scenario.num_bs, len(env.scenario.ma_shifts_m)
+    nk = env.layout.num_headings
+    assert cols.shape == (nb, 1 + ns + (nk * ns if lookahead else 0) + rank + 1)
+    assert len(np.unique(cols)) == cols.size  # no column read twice
+    gains = env._gain_features(env.candidate_gains)  # (U, B, S)
+    load = env.load / env.scenario.capacity
+    for b in range(nb):
+        np.testing.assert_array_equal(obs[:, cols[b, 0]], (env.links == b).astype(np.float32))
+        np.testing.assert_allclose(obs[:, cols[b, 1 : 1 + ns]], gains[:, b], rtol=1e-6)
+        np.testing.assert_allclose(obs[:, cols[b, -1]], load[b], rtol=1e-6)
+        if lookahead:
+            ahead = env._gain_features(env._lookahead)[:, :, b].reshape(vec.num_envs, -1)
+            end = -2 if rank else -1
+            np.testing.assert_allclose(obs[:, cols[b, 1 + ns : end]], ahead, rtol=1e-6)
+        if rank:
+            np.testing.assert_allclose(obs[:, cols[b, -2]], env.gain_ranks()[:, b], rtol=1e-6)
+
+
+def test_gain_ranks_order_the_swarm_on_every_bs():
+    """0 for the weakest UAV on a BS, 1 for the strongest, ties halved; a closed form."""
+    _, vec = _vec()
+    env = vec.swarm
+    vec.reset()
+    gains = np.array(
+        [[[1.0, 2.0], [5.0, 0.0]], [[3.0, 0.5], [5.0, 1.0]], [[0.1, 0.2], [9.0, 0.0]]]
+    )  # (U = 3, B = 2, S = 2): best gains B0: 2, 3, 0.2; B1: 5, 5, 9
+    np.testing.assert_array_equal(env.gain_ranks(gains), [[0.5, 0.25], [1.0, 0.25], [0.0, 1.0]])
+    ranks = env.gain_ranks()
+    assert ranks.shape == (3, 4) and np.all((ranks >= 0) & (ranks <= 1))
+
+
+def test_per_bs_link_head_trains_saves_and_loads(tmp_path):
+    """``train.link_head: per_bs``: one scoring network shared by the BSs; the other heads'
+    logits unchanged in kind; training updates it; a saved model predicts the same."""
+    from policies.actor_critic import PerBSLinkHead
+    from policies.factory import make_model
+
+    cfg, vec = _vec(["train.link_head=per_bs", "train.episodes=8"])
+    model = make_model("mappo", vec, cfg, seed=0, device="cpu")
+    head = model.policy.action_net
+    assert isinstance(head, PerBSLinkHead)
+    assert head.columns.tolist() == vec.swarm.link_feature_columns().tolist()
+    params = {id(p) for g in model.policy.optimizer.param_groups for p in g["params"]}
+    assert all(id(p) in params for p in head.parameters())  # the optimizer trains the head
+    obs = vec.reset()
+    masks = vec.action_masks()
+    t_obs = {k: th.as_tensor(v) for k, v in obs.items()}
+    latent = model.policy.mlp_extractor.forward_actor(model.policy.extract_features(t_obs)[0])
+    logits = head(latent)
+    assert logits.shape == (vec.num_envs, int(sum(vec.action_space.nvec)))
+    before = [p.detach().clone() for p in head.score.parameters()]
+    model.learn(total_timesteps=2 * model.n_steps * vec.num_envs)  # lr anneals to 0 at the end
+    assert any(not th.equal(a, p) for a, p in zip(before, head.score.parameters(), strict=True))
+    model.save(tmp_path / "m.zip")
+    loaded = MAPPO.load(tmp_path / "m.zip", device="cpu")
+    assert isinstance(loaded.policy.action_net, PerBSLinkHead)
+    a1, _ = model.predict(obs, action_masks=masks, deterministic=True)
+    a2, _ = loaded.predict(obs, action_masks=masks, deterministic=True)
+    np.testing.assert_array_equal(a1, a2)
+    with th.no_grad():
+        logp = [
+            m.policy.evaluate_actions(t_obs, th.as_tensor(a1), th.as_tensor(masks))[1]
+            for m in (model, loaded)
+        ]
+    th.testing.assert_close(logp[0], logp[1])
+
+
+def test_per_bs_link_head_scores_bss_by_their_own_features():
+    """Two BSs with the same features, identity aside, get logits that differ only by what the
+    identity adds; swapping two BSs' features swaps their feature-driven scores."""
+    from policies.actor_critic import PerBSLinkHead
+
+    th.manual_seed(0)
+    cols = [[0, 1], [2, 3], [4, 5]]
+    head = PerBSLinkHead(4, [3, 3, 2], 1, cols)
+    nn_init = th.nn.init
+    for layer in (head.score[0], head.score[2]):
+        nn_init.normal_(layer.weight)
+    with th.no_grad():
+        head.score[0].weight[:, 2:5] = 0.0  # no identity: the score is one function of features
+    latent = th.randn(5, 4)
+    obs = th.randn(5, 6)
+    out = head(th.cat([latent, obs], 1))
+    swapped = obs[:, [2, 3, 0, 1, 4, 5]]
+    out2 = head(th.cat([latent, swapped], 1))
+    th.testing.assert_close(out2[:, 3:6], out[:, [4, 3, 5]])
+    th.testing.assert_close(out2[:, :3], out[:, :3])  # other heads: latent only
+    with pytest.raises(ValueError, match="link head of size 2"):
+        PerBSLinkHead(4, [3, 2, 2], 1, cols)
+
+
+def test_actor_input_global_is_a_diagnostic_actor_that_sees_the_swarm():
+    """``train.actor_input: global``: the actor's input is the local observation followed by
+    the global state, so a change to another UAV's state changes this UAV's action logits."""
+    from policies.extractors import LocalGlobalExtractor
+    from policies.factory import make_model
+
+    cfg, vec = _vec(["train.actor_input=global"])
+    model = make_model("mappo", vec, cfg, seed=0, device="cpu")
+    ext = model.policy.pi_features_extractor
+    assert isinstance(ext, LocalGlobalExtractor)
+    space = vec.observation_space
+    assert ext.features_dim == space["local"].shape[0] + space["global"].shape[0]
+    obs = {k: th.as_tensor(v) for k, v in vec.reset().items()}
+    base = model.policy.get_distribution(obs).log_probs()
+    g = obs["global"].clone()
+    g[:, -8] += 1.0  # another agent's state entry, not in UAV 0's local observation
+    moved = model.policy.get_distribution({**obs, "global": g}).log_probs()
+    assert not th.allclose(base, moved)
+    cfg_local, local_vec = _vec()
+    local = make_model("mappo", local_vec, cfg_local, seed=0, device="cpu")
+    assert type(local.policy.pi_features_extractor) is LocalExtractor  # the default

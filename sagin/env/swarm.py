@@ -161,6 +161,12 @@ class EnvOptions:
     secrecy margin on the GBS link, :meth:`SwarmEnv.eve_margins` (one value at the current
     position, plus one per heading's next position with ``lookahead``); from the CSI source's
     paths and the known Eve channel, no acquisition (MODEL.md, issue 13)."""
+    rank_feature: bool = False
+    """Add the swarm-rank feature to the local observation: for every BS, where the UAV's best
+    candidate gain on it ranks among the swarm's (:meth:`SwarmEnv.gain_ranks`, 0 the weakest,
+    1 the strongest; ``B`` values). From the same map features every UAV already has, so no
+    acquisition; what a UAV needs to know whether it is the one that should yield a shared BS
+    (MODEL.md, issue 13)."""
     reward_position: Literal["next", "current"] = "next"
     """Where the reward scores a slot's link and MA: at the position the UAV flies to
     (``next``, the objective every method is measured on) or at the position the observation
@@ -259,7 +265,15 @@ class SwarmEnv:
             if opt.eve_feature
             else 0
         )
-        d_local = d_state + self._lookahead_dim + self._eve_dim + 3 * opt.num_neighbors + sc.num_bs
+        self._rank_dim = sc.num_bs if opt.rank_feature else 0
+        d_local = (
+            d_state
+            + self._lookahead_dim
+            + self._eve_dim
+            + self._rank_dim
+            + 3 * opt.num_neighbors
+            + sc.num_bs
+        )
         d_global = self.num_agents * d_state + sc.num_bs
         self.observation_space = spaces.Dict(
             {
@@ -282,6 +296,33 @@ class SwarmEnv:
     def _state_dim(self) -> int:
         sc = self.scenario
         return 2 + 2 + 2 + (sc.num_bs + 1) + sc.num_bs * len(sc.ma_shifts_m) + self._ma_dim()
+
+    def link_feature_columns(self) -> NDArray[np.int64]:
+        """(B, F) columns of ``obs["local"]`` that describe BS ``b``, the same kinds in the
+        same order for every BS: whether ``b`` is the UAV's current link, its candidate gain
+        features of every rigid-body shift, with ``lookahead`` those at every heading's next
+        position (heading-major), with ``rank_feature`` its rank (:meth:`gain_ranks`), and
+        its load.
+
+        For link heads that score every BS with one shared function of its own features
+        (``MAPPOPolicy(link_head_columns=...)``, ``train.link_head: per_bs``).
+        """
+        sc = self.scenario
+        nb, ns, nk = sc.num_bs, len(sc.ma_shifts_m), self.layout.num_headings
+        link0 = 2 + 2 + 2  # position, goal, slack, remaining slots
+        gains0 = link0 + nb + 1
+        d_local = int(self.observation_space["local"].shape[0])  # type: ignore[index]
+        rows = []
+        for b in range(nb):
+            cols = [link0 + 1 + b] + [gains0 + b * ns + s for s in range(ns)]
+            if self.options.lookahead:
+                la0 = self._state_dim()
+                cols += [la0 + (k * nb + b) * ns + s for k in range(nk) for s in range(ns)]
+            if self.options.rank_feature:
+                cols.append(self._state_dim() + self._lookahead_dim + self._eve_dim + b)
+            cols.append(d_local - nb + b)
+            rows.append(cols)
+        return np.asarray(rows, np.int64)
 
     # ------------------------------------------------------------------ gym-like API
 
@@ -538,6 +579,21 @@ class SwarmEnv:
             eve_rate = np.max(np.log2(1.0 + p * leak / sc.eve_noises_w), axis=1)  # strongest
             out[:, g] = np.log2(1.0 + p * gain / sc.uav_noise_w) - eve_rate
         return out
+
+    def gain_ranks(self, gains: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """(U, B) where each UAV's best candidate gain on each BS ranks among the swarm's:
+        the fraction of the other UAVs whose gain is lower (ties count half), so 0 is the
+        weakest UAV on that BS and 1 the strongest; 0.5 for a swarm of one.
+
+        :param gains: (U, B, N_sh) candidate gains (default: :attr:`candidate_gains`).
+        """
+        g = (self._feats if gains is None else gains).max(axis=-1)  # (U, B)
+        u = g.shape[0]
+        if u == 1:
+            return np.full_like(g, 0.5)
+        lower = (g[None, :, :] < g[:, None, :]).sum(axis=1)  # (U, B): others below u
+        ties = (g[None, :, :] == g[:, None, :]).sum(axis=1) - 1
+        return (lower + 0.5 * ties) / (u - 1)
 
     def _eve_feature(self) -> NDArray[np.float64]:
         """(U, G [+ G K_dir]) :meth:`eve_margins` at the current (and look-ahead) positions."""
@@ -833,6 +889,8 @@ class SwarmEnv:
             parts.append(self._gain_features(self._lookahead).reshape(self.num_agents, -1))
         if self.options.eve_feature:
             parts.append(self._eve / 10.0)  # bit/s/Hz, to O(1)
+        if self.options.rank_feature:
+            parts.append(self.gain_ranks())
         parts += [self._neighbours(), np.broadcast_to(load, (self.num_agents, load.size))]
         local = np.concatenate(parts, 1, dtype=np.float32)
         if not np.all(np.isfinite(local)):
