@@ -57,6 +57,9 @@ scenario:
     - 300.0
     - 1.5
     noise_figure_db: 7.0
+  extra_gbs: []
+  extra_abs: []
+  extra_eves: []
   uav:
     count: 20
     altitude_m: 100.0
