@@ -98,6 +98,14 @@ def _check_updates(algo: str, cfg: Config) -> None:
             f"train.episodes: {tr.episodes} missions are not whole PPO updates of "
             f"train.episodes_per_update = {tr.episodes_per_update} missions"
         )
+    # Options of the PPO actor that MADDPG's actor does not have: refuse, never ignore.
+    if get_variant(algo).algorithm == "maddpg":
+        for key, default in (("link_head", "linear"), ("actor_input", "local")):
+            if getattr(tr, key) != default:
+                raise ConfigError(
+                    f"train.{key}: {getattr(tr, key)!r} is an option of the MAPPO/IPPO actor; "
+                    f"{algo} has none (leave it at {default!r})"
+                )
 
 
 def _check_device(device: str) -> None:

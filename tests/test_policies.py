@@ -520,11 +520,21 @@ def test_loading_a_crafted_model_runs_no_code_from_it(tmp_path, vec):
     assert not marker.exists()
 
 
-@pytest.mark.parametrize(("lookahead", "rank"), [(False, False), (True, False), (True, True)])
-def test_link_feature_columns_are_each_bs_own_entries(lookahead, rank):
+@pytest.mark.parametrize(
+    ("lookahead", "rank", "extra"),
+    [
+        (False, False, {}),
+        (True, False, {}),
+        (True, True, {}),
+        (True, True, {"eve_feature": True, "num_neighbors": 0}),
+        (False, True, {"ma_mode": "antenna", "eve_feature": True}),
+    ],
+)
+def test_link_feature_columns_are_each_bs_own_entries(lookahead, rank, extra):
     """``SwarmEnv.link_feature_columns`` reads, for every BS, exactly its link flag, its gain
-    features of every shift (and every heading's look-ahead, its rank) and its load."""
-    _, vec = _vec(lookahead=lookahead, rank_feature=rank)
+    features of every shift (and every heading's look-ahead, its rank) and its load, whatever
+    the other observation options."""
+    _, vec = _vec(lookahead=lookahead, rank_feature=rank, **extra)
     env = vec.swarm
     obs = vec.reset()["local"]
     rng = np.random.default_rng(0)

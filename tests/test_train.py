@@ -168,6 +168,14 @@ def test_train_refuses_a_budget_of_partial_updates(tmp_path):
     assert "Traceback" not in proc.stderr and not any(tmp_path.iterdir())
 
 
+def test_train_refuses_ppo_actor_options_for_maddpg(tmp_path):
+    for key in ("train.link_head=per_bs", "train.actor_input=global"):
+        args = [str(ROOT / "train.py"), "--algo", "maddpg-csi", "--set", key]
+        proc = _run([*args, "--logdir", str(tmp_path)], tmp_path)
+        assert proc.returncode == 2 and key.split("=")[0] in proc.stderr, proc.stderr
+        assert "Traceback" not in proc.stderr and not any(tmp_path.iterdir())
+
+
 def test_save_atomic_keeps_the_old_file_when_the_save_dies(tmp_path):
     from policies.callbacks import save_atomic
 
