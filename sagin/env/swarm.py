@@ -10,7 +10,9 @@ local observation    (U, D_local) float32, eq. uav_observation_feature: own stat
                      gains of every (link, shift), last MA configuration), the ``K_nb`` nearest
                      neighbours within range (relative position, present flag), BS loads;
                      with ``lookahead=True`` also the candidate gains of every (link, shift)
-                     at the position each heading leads to (``K_dir B N_sh`` more values)
+                     at the position each heading leads to (``K_dir B N_sh`` more values);
+                     with ``rank_feature=True`` the UAV's rank on every BS among the swarm
+                     (``B`` more values, :meth:`SwarmEnv.gain_ranks`)
 global state         (U, D_global) float32, eq. uav_state_feature: every UAV's ``x_v``
                      (same order for all agents) and the BS loads; for the centralized critic
 reward               ``beta r_ind + (1 - beta) mean_v r_ind`` (eq. reward_sec and the hybrid
