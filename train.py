@@ -36,7 +36,7 @@ from typing import Any
 import yaml
 
 from sagin import cli, plugins
-from sagin.config import Config, ConfigError, from_dict, to_dict
+from sagin.config import Config, ConfigError, TrainConfig, from_dict, to_dict
 from sagin.provenance import provenance
 from sagin.variants import VARIANTS, get_variant
 
@@ -100,7 +100,8 @@ def _check_updates(algo: str, cfg: Config) -> None:
         )
     # Options of the PPO actor that MADDPG's actor does not have: refuse, never ignore.
     if get_variant(algo).algorithm == "maddpg":
-        for key, default in (("link_head", "linear"), ("actor_input", "local")):
+        for key in ("link_head", "actor_input"):
+            default = getattr(TrainConfig(), key)  # the paper's actor, which MADDPG's matches
             if getattr(tr, key) != default:
                 raise ConfigError(
                     f"train.{key}: {getattr(tr, key)!r} is an option of the MAPPO/IPPO actor; "
