@@ -57,7 +57,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     cli.add_config_arguments(
         ap, profile_help="configuration profile (paper: Table III, about 2 h on 2 cores; "
-        "quick: 3 min)",
+        "quick: 11 min)",
     )  # fmt: skip
     ap.add_argument("--seed", type=int, default=0, help="seed of the networks and the missions")
     ap.add_argument("--episodes", type=int, default=None, help="training missions (train.episodes)")

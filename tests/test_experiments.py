@@ -30,7 +30,7 @@ from sagin.experiments import (
     run_experiment,
 )
 from sagin.experiments.__main__ import main as cli
-from sagin.experiments.driver import MixedRunError
+from sagin.experiments.driver import MixedRunError, config_drift, resolved_config
 from sagin.experiments.measure import count_multiplications
 from sagin.experiments.registry import BASELINE_KINDS, Arm, Experiment
 from sagin.experiments.runner import read_evaluation, write_json_atomic
@@ -189,6 +189,59 @@ def test_identical_runs_are_reused_across_experiments(tmp_path):
     assert calls == ["a__s0", "b__s0"]  # "a" of "other" is the copy of "tiny"'s
     done = json.loads((tmp_path / "other" / "quick" / "a__s0" / "done.json").read_text())
     assert done["spec"]["experiment"] == "other" and done["reused_from"].endswith("a__s0")
+
+
+def _fake_execute_with_config(calls: list[str]):
+    """A fake runner that, as the real one, writes the configuration the spec resolves to."""
+    plain = _fake_execute(calls)
+
+    def execute(spec: RunSpec, root: str, cwd: str | None = None) -> RunResult:
+        run = Path(root) / spec.run_name
+        run.mkdir(parents=True, exist_ok=True)
+        (run / "config.yaml").write_text(yaml.safe_dump(resolved_config(spec)))
+        return plain(spec, root, cwd)
+
+    return execute
+
+
+def _as_if_run_under_older_defaults(run: Path, key: str, value) -> None:
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    section, name = key.split(".")
+    cfg[section][name] = value
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg))
+
+
+def test_a_run_under_a_profiles_earlier_defaults_is_neither_skipped_nor_reused(tmp_path):
+    """Same spec (profile and overrides), other resolved values: the profile changed since."""
+    exp = _experiment(Arm("a", "mappo-rbhr-csi", "learned"), Arm("ao", "ao-joint-csi", "ao"))
+    specs = _specs(exp, seeds=2)
+    calls: list[str] = []
+    execute = _fake_execute_with_config(calls)
+    root = tmp_path / "tiny" / "quick"
+    run_experiment(exp, specs, root, LocalBackend(0), "quick", execute, False)
+    assert all(config_drift(s, root / s.run_name) == [] for s in specs)
+    # A baseline does not read train.*, and ao.seed is the run's own seed: no drift.
+    _as_if_run_under_older_defaults(root / "ao__s1", "train.episodes", 600)
+    _as_if_run_under_older_defaults(root / "ao__s1", "ao.seed", 1)
+    by_name = {s.run_name: s for s in specs}
+    assert config_drift(by_name["ao__s1"], root / "ao__s1") == []
+    calls.clear()
+    run_experiment(exp, specs, root, LocalBackend(0), "quick", execute, False)
+    assert calls == []
+    # A learned run trained with another budget than the profile gives now is refused.
+    _as_if_run_under_older_defaults(root / "a__s1", "train.episodes", 600)
+    assert config_drift(by_name["a__s1"], root / "a__s1") == ["train.episodes: 600 (now 2)"]
+    with pytest.raises(MixedRunError, match=r"another configuration .*train.episodes: 600"):
+        run_experiment(exp, specs, root, LocalBackend(0), "quick", execute, False)
+    # ... and another experiment does not copy it as if it were the same run.
+    other = Experiment("other", *[getattr(exp, f) for f in ("paper_ref", "title", "arms",
+                                                             "output")])  # fmt: skip
+    run_experiment(
+        other, _specs(other, seeds=2), tmp_path / "other" / "quick", LocalBackend(0), "quick",
+        execute, False, experiments_dir=tmp_path,
+    )  # fmt: skip
+    assert calls == ["a__s1"]  # run again; a__s0 and both AO runs are copies
+    assert (tmp_path / "other" / "quick" / "a__s0" / "done.json").is_file()
 
 
 def test_execute_run_redoes_an_unfinished_folder(tmp_path):
@@ -352,8 +405,8 @@ def test_cost_estimate_from_a_measured_fraction(tmp_path):
     exp = _experiment(Arm("mappo-rbhr-csi", "mappo-rbhr-csi", "learned"))
     path = run_estimate(exp, "quick", 3, 2, tmp_path, LocalBackend(0), 3, progress=False)
     md = path.read_text()
-    # one row per arm: the quick profile's 600 missions, projected from 3
-    assert "| mappo-rbhr-csi | 600 |" in md and "core-hours" in md, md
+    # one row per arm: the quick profile's 3000 missions, projected from 3
+    assert "| mappo-rbhr-csi | 3000 |" in md and "core-hours" in md, md
     done = json.loads((tmp_path / "mappo-rbhr-csi__s0" / "done.json").read_text())
     assert "train.episodes=3" in done["spec"]["overrides"]
 
@@ -388,6 +441,33 @@ def test_export_keeps_the_small_artifacts_and_refuses_a_different_run(tmp_path):
     with pytest.raises(ValueError, match="another resolved configuration"):
         export_runs(tmp_path / "root", dest, [spec])
     assert (out / "config.yaml").read_text() == "a: 1\n"
+
+
+def test_a_seed_of_another_configuration_is_not_exported_beside_the_others(tmp_path, capsys):
+    from sagin.experiments.aggregate import aggregate
+    from sagin.experiments.records import export_runs
+
+    exp = _experiment(Arm("a", "mappo-rbhr-csi", "learned"))
+    specs = _specs(exp, seeds=2)
+    root, dest = tmp_path / "root", tmp_path / "results"
+    for spec in specs:
+        run = root / spec.run_name
+        (run / "evaluation").mkdir(parents=True)
+        (run / "evaluation" / "evaluation.csv").write_text("policy,seed,see_bpj\na,1,1.0\n")
+        (run / "config.yaml").write_text(yaml.safe_dump(resolved_config(spec)))
+        write_json_atomic(run / "done.json", {"spec": spec._asdict(), "wall_s": 1.0})
+    export_runs(root, dest, specs[:1])
+    # seed 1 trained after the profile's budget changed
+    _as_if_run_under_older_defaults(root / specs[1].run_name, "train.episodes", 3000)
+    with pytest.raises(ValueError, match=r"seed 1 of 'a' ran with train.episodes = 3000"):
+        export_runs(root, dest, specs[1:])
+    assert not (dest / specs[1].run_name).exists()
+    # Copied in by hand instead: the aggregation says so, in its table too.
+    shutil.copytree(root / specs[1].run_name, dest / specs[1].run_name)
+    aggregate(exp, dest, specs, "quick")
+    assert "seeds of 'a' ran under different configurations" in capsys.readouterr().err
+    md = (dest / "results" / "summary.md").read_text()
+    assert "train.episodes: 2 in seed 0, 3000 in seed 1" in md
 
 
 def test_a_bound_run_reads_like_any_baseline(tmp_path):

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -37,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sagin.experiments import tables
-from sagin.experiments.records import RunRecord, load_runs, write_csv
+from sagin.experiments.records import RunRecord, load_runs, mixed_configurations, write_csv
 from sagin.experiments.registry import BASELINE_KINDS, Experiment, RunSpec
 from sagin.names import display_name, figure_name
 from sagin.plots import experiments as plots
@@ -110,7 +111,12 @@ def summarize(
     return rows
 
 
-def _summary_md(experiment: Experiment, profile: str, rows: list[dict[str, Any]]) -> str:
+def _summary_md(
+    experiment: Experiment,
+    profile: str,
+    rows: list[dict[str, Any]],
+    mixed: dict[str, list[str]] | None = None,
+) -> str:
     ref = experiment.reference
     ref_name = display_name(ref) if ref else "-"
     lines = [
@@ -135,6 +141,9 @@ def _summary_md(experiment: Experiment, profile: str, rows: list[dict[str, Any]]
     missing = [r["label"] for r in rows if r["seeds"] == 0]
     if missing:
         lines += ["", f"Not run (or not finished): {', '.join(missing)}."]
+    for label, keys in (mixed or {}).items():
+        lines += ["", f"**{label}: its seeds ran under different configurations** "
+                  f"({'; '.join(keys[:3])}); its mean mixes them."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
@@ -294,6 +303,13 @@ def aggregate(
 ) -> list[Path]:
     """Write the experiment's results from its finished runs; returns the files written."""
     records = load_runs(root, specs)
+    mixed = mixed_configurations(records)
+    for label, keys in mixed.items():
+        print(
+            f"warning: {root}: the seeds of {label!r} ran under different configurations "
+            f"({'; '.join(keys[:3])}): its mean mixes them",
+            file=sys.stderr,
+        )
     out = root / "results"
     out.mkdir(parents=True, exist_ok=True)
     written = [
@@ -344,7 +360,7 @@ def aggregate(
     ]
     written.append(write_csv(out / "summary.csv", keys, [[r[k] for k in keys] for r in rows]))
     md = out / "summary.md"
-    md.write_text(_summary_md(experiment, profile, rows))
+    md.write_text(_summary_md(experiment, profile, rows, mixed))
     written.append(md)
     written += write_robust(experiment, specs, records, profile, out)
     bands = curves(records)

@@ -8,9 +8,10 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple, cast
 
 from sagin.experiments.backends import Backend, Execute
+from sagin.experiments.records import config_differences, read_config
 from sagin.experiments.registry import BASELINE_KINDS, Experiment, RunSpec, expected_cost
 from sagin.experiments.runner import (
     DONE,
@@ -27,6 +28,7 @@ __all__ = [
     "ExperimentReport",
     "MixedRunError",
     "available",
+    "config_drift",
     "default_root",
     "prepare_ckms",
     "run_experiment",
@@ -85,6 +87,49 @@ def _check_same(spec: RunSpec, run_dir: Path) -> None:
             f"{run_dir} is a finished run of another spec ({found}); not {spec}. Use another "
             f"--root, or delete the folder to redo it."
         )
+    drift = config_drift(spec, run_dir)
+    if drift:
+        more = f" and {len(drift) - 3} more" if len(drift) > 3 else ""
+        raise MixedRunError(
+            f"{run_dir} is a finished run of the same spec but another configuration than "
+            f"profile {spec.profile!r} resolves to now ({'; '.join(drift[:3])}{more}): the "
+            f"profile's defaults changed since it ran. Use another --root, or delete the "
+            f"folder to redo it."
+        )
+
+
+def resolved_config(spec: RunSpec) -> dict[str, Any]:
+    """The configuration ``spec`` resolves to today (profile, then its overrides), as the
+    ``config.yaml`` its run writes."""
+    from sagin.config import load_config, to_dict
+
+    extra = []
+    args = list(spec.train_args)
+    if "--episodes" in args[:-1]:  # train.py's flag for train.episodes
+        extra.append(f"train.episodes={args[args.index('--episodes') + 1]}")
+    return cast(dict[str, Any], to_dict(load_config(spec.profile, None, [*spec.overrides, *extra])))
+
+
+def config_drift(spec: RunSpec, run_dir: Path) -> list[str]:
+    """Where a finished run's ``config.yaml`` differs from :func:`resolved_config` of its
+    spec, as ``key: was (now ...)`` strings; empty when they agree or it has no file.
+
+    The spec names the profile and the overrides, not the profile's values: a run finished
+    before a profile's defaults changed has the same spec as a new one, and must neither be
+    skipped nor reused as if it were one. Keys added since (absent from the file) take
+    their defaults, as when the file is loaded.
+    """
+    path = run_dir / "config.yaml"
+    if not path.is_file():
+        return []
+    try:
+        have = read_config(run_dir)
+    except ValueError as exc:
+        return [str(exc)]
+    return [
+        f"{key}: {was!r} (now {now!r})"
+        for key, was, now in config_differences(spec, have, resolved_config(spec))
+    ]
 
 
 def reuse_finished(spec: RunSpec, root: Path, experiments_dir: Path) -> Path | None:
@@ -99,6 +144,8 @@ def reuse_finished(spec: RunSpec, root: Path, experiments_dir: Path) -> Path | N
         if other.name == spec.experiment or not is_finished(source):
             continue
         if _spec_of(source)._replace(experiment=spec.experiment) != spec:
+            continue
+        if config_drift(spec, source):  # run under a profile's earlier defaults
             continue
         staging = root / ".staging" / spec.run_name
         shutil.rmtree(staging, ignore_errors=True)

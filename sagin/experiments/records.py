@@ -19,7 +19,7 @@ import csv
 import json
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,7 +28,17 @@ from sagin.atomic import copy_atomic
 from sagin.experiments.registry import RunSpec
 from sagin.experiments.runner import is_finished, read_done, read_evaluation, read_training
 
-__all__ = ["KEPT", "MAX_MODEL_BYTES", "RunRecord", "export_runs", "load_runs", "write_csv"]
+__all__ = [
+    "KEPT",
+    "MAX_MODEL_BYTES",
+    "RunRecord",
+    "config_differences",
+    "export_runs",
+    "load_runs",
+    "mixed_configurations",
+    "read_config",
+    "write_csv",
+]
 
 KEPT = (
     "done.json",
@@ -78,6 +88,7 @@ def export_runs(root: Path, dest: Path, specs: Sequence[RunSpec]) -> list[Path]:
                     f"{target}: holds a run of the same spec with another resolved "
                     "configuration (config.yaml differs); not overwritten"
                 )
+        _refuse_mixing(spec, run, dest)
         names = list(KEPT)
         model = run / "best_model.zip"
         if model.is_file() and model.stat().st_size < MAX_MODEL_BYTES:
@@ -88,6 +99,88 @@ def export_runs(root: Path, dest: Path, specs: Sequence[RunSpec]) -> list[Path]:
                 copy_atomic(run / name, target / name)
         out.append(target)
     return out
+
+
+def read_config(run_dir: Path) -> dict[str, Any]:
+    """A run's ``config.yaml`` as :func:`~sagin.config.to_dict` of the loaded configuration:
+    keys added to the project since the run took their defaults, as when it is loaded.
+
+    :raises ValueError: the file does not load (naming it).
+    """
+    import yaml
+
+    from sagin.config import Config, ConfigError, from_dict, to_dict
+
+    path = run_dir / "config.yaml"
+    try:
+        return cast(dict[str, Any], to_dict(from_dict(Config, yaml.safe_load(path.read_text()))))
+    except (OSError, ConfigError, yaml.YAMLError) as exc:
+        raise ValueError(f"{path}: does not load ({exc})") from None
+
+
+def config_differences(
+    spec: RunSpec, a: dict[str, Any], b: dict[str, Any]
+) -> list[tuple[str, Any, Any]]:
+    """``(dotted key, value in a, value in b)`` where two resolved configurations of runs of
+    ``spec``'s kind differ in a key that can change its result: a baseline does not read
+    ``train.*``, and ``ao.seed`` is the run's own seed (the AO runner writes it)."""
+    return [
+        (key, x, y)
+        for key, x, y in _differences(a, b, "")
+        if key != "ao.seed" and (spec.kind == "learned" or not key.startswith("train."))
+    ]
+
+
+def _differences(a: Any, b: Any, prefix: str) -> list[tuple[str, Any, Any]]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for key in sorted(set(a) | set(b)):
+            out += _differences(a.get(key), b.get(key), f"{prefix}.{key}" if prefix else key)
+        return out
+    return [] if a == b else [(prefix, a, b)]
+
+
+def mixed_configurations(records: Sequence[RunRecord]) -> dict[str, list[str]]:
+    """Arms whose seeds ran under different configurations (e.g. a seed added after the
+    profile's defaults changed): label -> ``key: value in seed s, value in seed t``."""
+    first: dict[str, tuple[RunRecord, dict[str, Any]]] = {}
+    mixed: dict[str, list[str]] = {}
+    for rec in records:
+        if not (rec.run_dir / "config.yaml").is_file():
+            continue
+        cfg = read_config(rec.run_dir)
+        if rec.spec.label not in first:
+            first[rec.spec.label] = (rec, cfg)
+            continue
+        ref, ref_cfg = first[rec.spec.label]
+        for key, x, y in config_differences(rec.spec, ref_cfg, cfg):
+            mixed.setdefault(rec.spec.label, []).append(
+                f"{key}: {x!r} in seed {ref.spec.seed}, {y!r} in seed {rec.spec.seed}"
+            )
+    return mixed
+
+
+def _refuse_mixing(spec: RunSpec, run: Path, dest: Path) -> None:
+    """Refuse to export a seed next to seeds of the same arm that ran under another
+    configuration: their mean would mix two experiments (a seed added after the profile's
+    defaults changed)."""
+    others = [
+        other
+        for other in sorted(dest.glob(f"{spec.run_name.rsplit('__s', 1)[0]}__s*"))
+        if other.name != spec.run_name and is_finished(other) and (other / "config.yaml").is_file()
+    ]
+    if not others or not (run / "config.yaml").is_file():
+        return
+    mine = read_config(run)
+    for other in others:
+        diff = config_differences(spec, read_config(other), mine)
+        if diff:
+            key, theirs, ours = diff[0]
+            raise ValueError(
+                f"{dest / spec.run_name}: seed {spec.seed} of {spec.label!r} ran with {key} = "
+                f"{ours!r}, {other.name} with {theirs!r} ({len(diff)} keys differ): export it "
+                "to another folder, not beside seeds of another configuration"
+            )
 
 
 class RunRecord(NamedTuple):

@@ -126,9 +126,9 @@ class ExperimentProfile(NamedTuple):
 
 
 PROFILES: dict[str, ExperimentProfile] = {
-    # The quick configuration's own budget (600 missions; MODEL.md: the from-scratch policy
-    # is still learning at 150). 177-185 s per run (results/compare/quick).
-    "quick": ExperimentProfile("quick", (), 10, 185.0),
+    # The quick configuration's own budget (3000 missions with the swarm-rank feature;
+    # MODEL.md). 600-680 s per run two at a time (results/compare/quick-rank-e3000).
+    "quick": ExperimentProfile("quick", (), 10, 650.0),
     # 8215 s: the shipped model's run beside other work (results/paper).
     "paper": ExperimentProfile("paper", (), 20, 8215.0),
     # 20 UAVs as the paper at a 2-core budget (configs/swarm20.yaml); 1192-1251 s per run
