@@ -231,6 +231,17 @@ def test_a_run_under_a_profiles_earlier_defaults_is_neither_skipped_nor_reused(t
     # A learned run trained with another budget than the profile gives now is refused.
     _as_if_run_under_older_defaults(root / "a__s1", "train.episodes", 600)
     assert config_drift(by_name["a__s1"], root / "a__s1") == ["train.episodes: 600 (now 2)"]
+    # a probe counts the training's acquisitions: train.* matters to it too
+    probe = by_name["a__s1"]._replace(kind="probe")
+    assert config_drift(probe, root / "a__s1") == ["train.episodes: 600 (now 2)"]
+    # train.py's --episodes among a spec's arguments is part of what it resolves to
+    for args in (
+        ("--episodes", "600"),
+        ("--episodes=600",),
+        ("--episodes", "5", "--episodes", "600"),
+    ):
+        longer = by_name["a__s1"]._replace(train_args=(*TRAIN_ARGS, *args))
+        assert config_drift(longer, root / "a__s1") == []
     with pytest.raises(MixedRunError, match=r"another configuration .*train.episodes: 600"):
         run_experiment(exp, specs, root, LocalBackend(0), "quick", execute, False)
     # ... and another experiment does not copy it as if it were the same run.

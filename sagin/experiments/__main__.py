@@ -101,6 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     from sagin.experiments.driver import (
         MixedRunError,
         available,
+        config_drift,
         default_root,
         run_experiment,
     )
@@ -136,6 +137,8 @@ def main(argv: list[str] | None = None) -> int:
             for s in specs:
                 why = available(s)
                 status = why or ("finished" if is_finished(root / s.run_name) else "to run")
+                if status == "finished" and config_drift(s, root / s.run_name):
+                    status = "stale"  # another configuration: the run refuses it
                 cost = expected_cost(s)
                 todo += cost if status == "to run" else 0.0
                 print(f"{s.run_name:<40} {s.kind:<8} {status:<10} cost {cost:5.2f}")

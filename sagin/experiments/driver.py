@@ -105,8 +105,11 @@ def resolved_config(spec: RunSpec) -> dict[str, Any]:
 
     extra = []
     args = list(spec.train_args)
-    if "--episodes" in args[:-1]:  # train.py's flag for train.episodes
-        extra.append(f"train.episodes={args[args.index('--episodes') + 1]}")
+    for i, arg in enumerate(args):  # train.py's flag for train.episodes; the last one wins
+        if arg == "--episodes" and i + 1 < len(args):
+            extra.append(f"train.episodes={args[i + 1]}")
+        elif arg.startswith("--episodes="):
+            extra.append(f"train.episodes={arg.split('=', 1)[1]}")
     return cast(dict[str, Any], to_dict(load_config(spec.profile, None, [*spec.overrides, *extra])))
 
 

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sagin.atomic import copy_atomic
-from sagin.experiments.registry import RunSpec
+from sagin.experiments.registry import BASELINE_KINDS, RunSpec
 from sagin.experiments.runner import is_finished, read_done, read_evaluation, read_training
 
 __all__ = [
@@ -122,12 +122,13 @@ def config_differences(
     spec: RunSpec, a: dict[str, Any], b: dict[str, Any]
 ) -> list[tuple[str, Any, Any]]:
     """``(dotted key, value in a, value in b)`` where two resolved configurations of runs of
-    ``spec``'s kind differ in a key that can change its result: a baseline does not read
-    ``train.*``, and ``ao.seed`` is the run's own seed (the AO runner writes it)."""
+    ``spec``'s kind differ in a key that can change its result: a baseline (AO, greedy,
+    bound) does not read ``train.*`` (a probe does: it counts the training's acquisitions),
+    and ``ao.seed`` is the run's own seed (the AO runner writes it)."""
     return [
         (key, x, y)
         for key, x, y in _differences(a, b, "")
-        if key != "ao.seed" and (spec.kind == "learned" or not key.startswith("train."))
+        if key != "ao.seed" and not (spec.kind in BASELINE_KINDS and key.startswith("train."))
     ]
 
 
@@ -148,7 +149,11 @@ def mixed_configurations(records: Sequence[RunRecord]) -> dict[str, list[str]]:
     for rec in records:
         if not (rec.run_dir / "config.yaml").is_file():
             continue
-        cfg = read_config(rec.run_dir)
+        try:
+            cfg = read_config(rec.run_dir)
+        except ValueError as exc:  # e.g. a key since removed from the project
+            mixed.setdefault(rec.spec.label, []).append(str(exc))
+            continue
         if rec.spec.label not in first:
             first[rec.spec.label] = (rec, cfg)
             continue
