@@ -815,6 +815,10 @@ class MADDPGConfig:
     """Temperature of the Gumbel-softmax relaxation of every discrete head."""
     max_grad_norm: float = 0.5
     """Gradient clipping of actor and critic."""
+    rank_feature: bool | None = None
+    """MADDPG's own choice of the swarm-rank observation; None follows ``train.rank_feature``.
+    The quick profile sets it false: MADDPG keeps the observation its results were measured
+    with (MODEL.md)."""
 
     def __post_init__(self) -> None:
         _require(all(w >= 1 for w in self.actor_hidden), "maddpg.actor_hidden", "widths >= 1")

@@ -53,10 +53,16 @@ class Variant(NamedTuple):
             credit=config.train.credit,
             lookahead=self.options.lookahead or config.train.lookahead,
             eve_feature=self.options.eve_feature or config.train.eve_feature,
-            rank_feature=self.options.rank_feature or config.train.rank_feature,
+            rank_feature=self.options.rank_feature or self._rank_feature(config),
             reward_position=config.train.reward_position,
             **overrides,  # type: ignore[arg-type]
         )
+
+    def _rank_feature(self, config: Config) -> bool:
+        """``train.rank_feature``, or for MADDPG ``maddpg.rank_feature`` where it is set."""
+        if self.algorithm == "maddpg" and config.maddpg.rank_feature is not None:
+            return config.maddpg.rank_feature
+        return config.train.rank_feature
 
 
 _CSI = EnvOptions(csi="perfect")

@@ -231,6 +231,11 @@ def test_a_run_under_a_profiles_earlier_defaults_is_neither_skipped_nor_reused(t
     # A learned run trained with another budget than the profile gives now is refused.
     _as_if_run_under_older_defaults(root / "a__s1", "train.episodes", 600)
     assert config_drift(by_name["a__s1"], root / "a__s1") == ["train.episodes: 600 (now 2)"]
+    # only MADDPG reads maddpg.*
+    _as_if_run_under_older_defaults(root / "a__s0", "maddpg.rank_feature", True)
+    assert config_drift(by_name["a__s0"], root / "a__s0") == []
+    maddpg = by_name["a__s0"]._replace(variant="maddpg-csi")
+    assert config_drift(maddpg, root / "a__s0") == ["maddpg.rank_feature: True (now False)"]
     # a probe counts the training's acquisitions: train.* matters to it too
     probe = by_name["a__s1"]._replace(kind="probe")
     assert config_drift(probe, root / "a__s1") == ["train.episodes: 600 (now 2)"]

@@ -99,6 +99,24 @@ def _obs_tensors(model, batch, rng):
     }
 
 
+def test_maddpg_keeps_its_observation_where_the_profile_adds_the_rank_feature():
+    """quick turns on train.rank_feature for the PPO variants; maddpg.rank_feature: false
+    keeps MADDPG's (its 10-mission learning check: 1.55x random without, 1.19x with it)."""
+    from sagin.variants import VARIANTS
+
+    cfg = load_config("quick")
+    assert cfg.train.rank_feature and cfg.maddpg.rank_feature is False
+    assert VARIANTS["mappo-rbhr-ckm"].env_options(cfg).rank_feature
+    assert not VARIANT.env_options(cfg).rank_feature
+    follows = load_config("quick", overrides=["maddpg.rank_feature=null"])
+    assert VARIANT.env_options(follows).rank_feature  # None: as train.rank_feature
+    paper = load_config("paper")
+    assert paper.maddpg.rank_feature is None and not VARIANT.env_options(paper).rank_feature
+    on = load_config("paper", overrides=["maddpg.rank_feature=true"])
+    assert VARIANT.env_options(on).rank_feature
+    assert not VARIANTS["mappo-rbhr-csi"].env_options(on).rank_feature
+
+
 def test_variant_and_config_wiring(setup):
     cfg, vec = setup
     assert VARIANT.algorithm == "maddpg" and algorithm_class("maddpg") is MADDPG

@@ -15,3 +15,5 @@ train:
   reward_beta: 0.0            # team reward: beta = 0.5 collapses 5 UAVs onto the ABS
   rank_feature: true          # each UAV's rank by map gain per BS: unseen layouts -10.6 % -> +3.7 %
   num_seeds: 3
+maddpg:
+  rank_feature: false         # MADDPG keeps its measured observation: 1.55x random -> 1.19x with it

@@ -124,12 +124,25 @@ def config_differences(
     """``(dotted key, value in a, value in b)`` where two resolved configurations of runs of
     ``spec``'s kind differ in a key that can change its result: a baseline (AO, greedy,
     bound) does not read ``train.*`` (a probe does: it counts the training's acquisitions),
-    and ``ao.seed`` is the run's own seed (the AO runner writes it)."""
+    only MADDPG reads ``maddpg.*``, and ``ao.seed`` is the run's own seed (the AO runner
+    writes it)."""
+    ignored: list[str] = ["ao.seed"]
+    if spec.kind in BASELINE_KINDS:
+        ignored.append("train.")
+    if spec.kind in BASELINE_KINDS or not _is_maddpg(spec.variant):
+        ignored.append("maddpg.")
     return [
         (key, x, y)
         for key, x, y in _differences(a, b, "")
-        if key != "ao.seed" and not (spec.kind in BASELINE_KINDS and key.startswith("train."))
+        if not any(key == i or (i.endswith(".") and key.startswith(i)) for i in ignored)
     ]
+
+
+def _is_maddpg(variant: str) -> bool:
+    """Whether a learned variant trains with MADDPG (an unknown one counts as if it did)."""
+    from sagin.variants import VARIANTS
+
+    return variant not in VARIANTS or VARIANTS[variant].algorithm == "maddpg"
 
 
 def _differences(a: Any, b: Any, prefix: str) -> list[tuple[str, Any, Any]]:
