@@ -8,7 +8,7 @@ scenario:
   channel:
     num_realizations: 16
 train:
-  episodes: 3000              # 600: AO-Joint +1.8 %; with the rank feature 3000 give +4.7 % (3 seeds)
+  episodes: 3000              # 600: AO-Joint +1.8 %; with the rank feature 3000 give +4.6 % (3 seeds)
   episodes_per_update: 4      # 4 x 5 UAVs x 40 slots = 800 samples, as one 20-UAV mission
   learning_rate: 1.0e-3       # 1e-4 learns too slowly in 600 missions
   learning_rate_final: 0.0    # annealed linearly: the final model ends near the best one
