@@ -308,7 +308,7 @@ class MAPPOPolicy(MaskableActorCriticPolicy):
     ) -> tuple[th.Tensor, th.Tensor, th.Tensor | None]:
         """:meth:`evaluate_actions` with the log-probability of each action head apart:
         ``(values, (batch, heads) log-probabilities, entropy)`` (per-head credit,
-        ``MAPPO(myopic_heads=True)``)."""
+        ``MAPPO(myopic_heads=True)`` or ``MAPPO(team_heads=True)``)."""
         features = self.extract_features(obs)
         if self.share_features_extractor:
             latent_pi, latent_vf = self.mlp_extractor(features)

@@ -161,6 +161,7 @@ def _make_ppo(cls: type[MAPPO]) -> Builder:
             device=opts.device,
             verbose=0,
             myopic_heads=train.myopic_heads,
+            team_heads=train.team_heads,
         )
 
     return build

@@ -17,7 +17,17 @@ exposes the value loss. Its departures, each marked ``# MAPPO:`` in the code:
    choice acts on the slot it is made in, get the one-step TD residual
    ``delta_t = r_t + gamma V(s_{t+1}) - V(s_t)`` (GAE with lambda = 0, recovered exactly from
    the stored advantages), and the clipped surrogate is the sum of one per head, each with its
-   own ratio. Off by default: the default update is the one above, unchanged.
+   own ratio. Off by default: the default update is the one above, unchanged;
+6. an option, ``team_heads=True`` (not in the paper; ``train.team_heads``): the same per-head
+   surrogates, with the link and MA heads on the team's credit. Their advantage is the mean
+   over the VecEnv's sub-environments (on ``SwarmVecEnv``, the swarm's UAVs) of the agents'
+   GAE advantages at the same step. With the hybrid reward
+   ``r_u = beta r_ind,u + (1 - beta) mean_v r_ind,v`` the agents' rewards average to the team
+   reward and GAE is linear in rewards and values, so this mean is exactly the GAE(lambda)
+   advantage of the team reward with the agents' mean value as its baseline: no second critic.
+   The heading head keeps the UAV's own hybrid advantage. A link choice shares a BS's power
+   and interference with the UAVs it joins, which the individual term does not charge;
+   a heading mostly changes the UAV's own channel, which the team term dilutes by ``1/U``.
 
 ``IPPO`` is MAPPO with a decentralized critic on the local observation.
 """
@@ -37,7 +47,7 @@ from stable_baselines3.common.utils import explained_variance
 from policies.actor_critic import MAPPOPolicy
 from policies.extractors import CentralCriticExtractor, LocalExtractor, with_swarm_dims
 
-__all__ = ["IPPO", "MAPPO", "clipped_value_loss", "td_residuals"]
+__all__ = ["IPPO", "MAPPO", "clipped_value_loss", "td_residuals", "team_advantages"]
 
 
 def td_residuals(
@@ -51,6 +61,19 @@ def td_residuals(
     delta = np.array(advantages, dtype=np.float64, copy=True)
     delta[:-1] -= gamma * gae_lambda * (1.0 - episode_starts[1:]) * advantages[1:]
     return delta
+
+
+def team_advantages(advantages: np.ndarray) -> np.ndarray:
+    """The team's advantage (n_steps, n_envs): every agent's GAE advantage replaced by the
+    mean over the agents (sub-environments) at the same step.
+
+    With rewards ``r_u = beta r_ind,u + (1 - beta) mean_v r_ind,v`` the mean of the agents'
+    rewards is the team reward ``mean_v r_ind,v``, and GAE is linear in the rewards and the
+    values, so the mean of the agents' GAE advantages is the team reward's GAE advantage
+    with the agents' mean value as its baseline (MAPPO departure 6).
+    """
+    adv = np.asarray(advantages, dtype=np.float64)
+    return np.broadcast_to(adv.mean(axis=1, keepdims=True), adv.shape).copy()
 
 
 def clipped_value_loss(
@@ -78,6 +101,7 @@ class MAPPO(MaskablePPO):
     ``policy_kwargs=dict(critic_extractor_kwargs=dict(num_agents=U, num_bs=B))`` overrides it.
 
     :param myopic_heads: per-head credit (departure 5; ``train.myopic_heads``).
+    :param team_heads: per-head team credit (departure 6; ``train.team_heads``).
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MultiInputPolicy": MAPPOPolicy}
@@ -89,10 +113,14 @@ class MAPPO(MaskablePPO):
         env: GymEnv | str,
         *args: Any,
         myopic_heads: bool = False,
+        team_heads: bool = False,
         policy_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
+        if myopic_heads and team_heads:
+            raise ValueError("myopic_heads and team_heads: one credit per head, choose one")
         self.myopic_heads = myopic_heads
+        self.team_heads = team_heads
         policy_kwargs = dict(policy_kwargs or {})
         policy_class = (
             self.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
@@ -114,18 +142,23 @@ class MAPPO(MaskablePPO):
         super().__init__(policy, env, *args, **kwargs)
 
     def _pack_head_credit(self) -> int:
-        """Per-head credit (departure 5): replace the buffer's ``advantages`` (n_steps, n_envs)
-        by (n_steps, n_envs, 2 + H) ``[GAE advantage, TD residual, H old per-head
-        log-probabilities]``, which the buffer's minibatches then carry flattened; returns H.
+        """Per-head credit (departures 5 and 6): replace the buffer's ``advantages``
+        (n_steps, n_envs) by (n_steps, n_envs, 2 + H) ``[GAE advantage, the link and MA heads'
+        credit, H old per-head log-probabilities]``, which the buffer's minibatches then carry
+        flattened; returns H.
 
-        The TD residual inverts GAE's recursion ``A_t = delta_t + gamma lambda (1 - d_{t+1})
-        A_{t+1}`` (the last step's advantage is its residual). The old per-head
-        log-probabilities are those of the parameters that collected the rollout: no update
-        has happened since.
+        The link and MA heads' credit is the TD residual (``myopic_heads``), which inverts
+        GAE's recursion ``A_t = delta_t + gamma lambda (1 - d_{t+1}) A_{t+1}`` (the last
+        step's advantage is its residual), or the team's advantage (``team_heads``,
+        :func:`team_advantages`). The old per-head log-probabilities are those of the
+        parameters that collected the rollout: no update has happened since.
         """
         buf = self.rollout_buffer
         adv = buf.advantages
-        delta = td_residuals(adv, buf.episode_starts, self.gamma, self.gae_lambda)
+        if self.team_heads:
+            delta = team_advantages(adv)
+        else:
+            delta = td_residuals(adv, buf.episode_starts, self.gamma, self.gae_lambda)
         n_steps, n_envs = adv.shape
         heads = len(self.action_space.nvec)  # type: ignore[attr-defined]
         assert isinstance(buf.observations, dict)  # a Dict observation space's buffer
@@ -146,7 +179,7 @@ class MAPPO(MaskablePPO):
     def train(self) -> None:
         """Update policy using the currently gathered rollout buffer."""
         self.policy.set_training_mode(True)
-        heads = self._pack_head_credit() if self.myopic_heads else 0
+        heads = self._pack_head_credit() if self.myopic_heads or self.team_heads else 0
         self._update_learning_rate(self.policy.optimizer)
         clip_range = self.clip_range(self._current_progress_remaining)  # type: ignore[operator]
         clip_range_vf = None
@@ -173,7 +206,7 @@ class MAPPO(MaskablePPO):
                 if isinstance(self.action_space, spaces.Discrete):
                     actions = rollout_data.actions.long().flatten()
                 if heads:
-                    # MAPPO (5): per-head credit and one clipped surrogate per head.
+                    # MAPPO (5, 6): per-head credit and one clipped surrogate per head.
                     values, head_lp, entropy = self.policy.evaluate_actions_per_head(
                         rollout_data.observations,
                         actions,
@@ -185,7 +218,7 @@ class MAPPO(MaskablePPO):
                         credit = (credit - credit.mean(0)) / (credit.std(0) + 1e-8)
                     per_head = th.cat(
                         [credit[:, :1], credit[:, 1:2].expand(-1, heads - 1)], dim=1
-                    )  # heading: GAE; link and MA heads: TD residual
+                    )  # heading: own GAE; link and MA heads: TD residual or team GAE
                     log_prob = head_lp.sum(dim=1)
                     ratio = th.exp(head_lp - packed[:, 2:])
                     surrogate = th.min(

@@ -664,6 +664,11 @@ class TrainConfig:
     myopic_heads: bool = False
     """Per-head credit (``MAPPO(myopic_heads=True)``): the link and MA heads learn from the
     one-step TD residual, the heading head from GAE(lambda); not in the paper, MODEL.md."""
+    team_heads: bool = False
+    """Per-head credit (``MAPPO(team_heads=True)``): the link and MA heads learn from the
+    swarm's mean advantage (the team reward's GAE, exactly: the hybrid rewards average to the
+    team reward), the heading head from the UAV's own hybrid advantage; not in the paper,
+    MODEL.md."""
     eve_feature: bool = False
     """Observation option: each UAV's single-user secrecy margin on the GBS link from the
     known Eve channel (``EnvOptions.eve_feature``; not in the paper, MODEL.md)."""
@@ -710,6 +715,11 @@ class TrainConfig:
         _non_negative("train.vf_coef", self.vf_coef)
         _positive("train.target_kl", self.target_kl)
         _require(self.episodes >= 1, "train.episodes", "must be >= 1")
+        _require(
+            not (self.myopic_heads and self.team_heads),
+            "train.team_heads",
+            "cannot be combined with train.myopic_heads (one credit per head)",
+        )
         _require(self.episodes_per_update >= 1, "train.episodes_per_update", "must be >= 1")
         _require(self.num_seeds >= 1, "train.num_seeds", "must be >= 1")
         _require(self.bc_missions >= 1, "train.bc_missions", "must be >= 1")

@@ -426,6 +426,69 @@ def test_td_residuals_are_gae_with_lambda_zero():
     np.testing.assert_allclose(got, bufs[0.0].advantages, rtol=1e-5, atol=1e-5)
 
 
+def test_team_advantages_are_the_team_rewards_gae():
+    """The agents' mean hybrid GAE advantage is the team reward's GAE with the mean value as
+    baseline: checked against SB3's own GAE run on the team reward (one sub-environment)."""
+    from gymnasium import spaces
+    from stable_baselines3.common.buffers import RolloutBuffer
+
+    from policies.mappo import team_advantages
+
+    n, u, beta = 30, 4, 0.5
+    r = np.random.default_rng(3)
+    own = r.normal(size=(n, u))
+    rewards = beta * own + (1 - beta) * own.mean(axis=1, keepdims=True)
+    values = r.normal(size=(n, u))
+    starts = np.repeat(r.random((n, 1)) < 0.15, u, axis=1)  # a swarm's episodes end together
+    last_values, done = r.normal(size=u), np.full(u, r.random() < 0.5)
+
+    def gae(rew, val, last, dones):
+        b = RolloutBuffer(
+            n,
+            spaces.Box(-1, 1, (2,)),
+            spaces.Discrete(2),
+            gamma=0.9,
+            gae_lambda=0.95,
+            n_envs=rew.shape[1],
+        )
+        b.rewards[:], b.values[:], b.episode_starts[:] = rew, val, starts[:, : rew.shape[1]]
+        b.full = True
+        b.compute_returns_and_advantage(th.as_tensor(last), dones)
+        return b.advantages
+
+    agents = gae(rewards, values, last_values, done)
+    team = gae(
+        own.mean(1, keepdims=True),
+        values.mean(1, keepdims=True),
+        last_values.mean(keepdims=True),
+        done[:1],
+    )
+    got = team_advantages(agents)
+    assert got.shape == (n, u)
+    np.testing.assert_allclose(got, np.repeat(team, u, axis=1), rtol=1e-5, atol=1e-5)
+    assert not np.allclose(agents, got)  # the agents' own credit differs from the team's
+
+
+def test_team_heads_train_and_refuse_a_second_credit(vec):
+    default = _model(vec)
+    default.learn(40 * vec.num_envs)
+    team = _model(vec, team_heads=True)
+    team.learn(40 * vec.num_envs)
+    logged = team.logger.name_to_value
+    for key in ("train/policy_gradient_loss", "train/approx_kl", "train/clip_fraction"):
+        assert np.isfinite(logged[key]), key
+    assert any(
+        not th.equal(a, b)
+        for a, b in zip(default.policy.parameters(), team.policy.parameters(), strict=True)
+    )
+    with pytest.raises(ValueError, match="one credit per head"):
+        _model(vec, team_heads=True, myopic_heads=True)
+    from sagin.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"train\.team_heads"):
+        load_config("quick", overrides=["train.team_heads=true", "train.myopic_heads=true"])
+
+
 def test_per_head_log_probs_sum_to_the_joint_one(model, vec):
     obs = vec.reset()
     masks = get_action_masks(vec)
