@@ -222,9 +222,15 @@ def test_a_run_under_a_profiles_earlier_defaults_is_neither_skipped_nor_reused(t
     assert all(config_drift(s, root / s.run_name) == [] for s in specs)
     # A baseline does not read train.*, and ao.seed is the run's own seed: no drift.
     _as_if_run_under_older_defaults(root / "ao__s1", "train.episodes", 600)
-    _as_if_run_under_older_defaults(root / "ao__s1", "ao.seed", 1)
+    assert yaml.safe_load((root / "ao__s1" / "config.yaml").read_text())["ao"]["seed"] == 1
     by_name = {s.run_name: s for s in specs}
     assert config_drift(by_name["ao__s1"], root / "ao__s1") == []
+    # ... but a folder whose AO run has another seed's ao.seed holds another seed's run.
+    _as_if_run_under_older_defaults(root / "ao__s1", "ao.seed", 0)
+    assert config_drift(by_name["ao__s1"], root / "ao__s1") == [
+        "ao.seed: 0 (now 1, the run's seed)"
+    ]
+    _as_if_run_under_older_defaults(root / "ao__s1", "ao.seed", 1)
     calls.clear()
     run_experiment(exp, specs, root, LocalBackend(0), "quick", execute, False)
     assert calls == []

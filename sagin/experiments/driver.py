@@ -110,6 +110,8 @@ def resolved_config(spec: RunSpec) -> dict[str, Any]:
             extra.append(f"train.episodes={args[i + 1]}")
         elif arg.startswith("--episodes="):
             extra.append(f"train.episodes={arg.split('=', 1)[1]}")
+    if spec.kind == "ao":  # the AO runner passes the run's seed as AO's own (--seed)
+        extra.append(f"ao.seed={spec.seed}")
     return cast(dict[str, Any], to_dict(load_config(spec.profile, None, [*spec.overrides, *extra])))
 
 
@@ -129,10 +131,16 @@ def config_drift(spec: RunSpec, run_dir: Path) -> list[str]:
         have = read_config(run_dir)
     except ValueError as exc:
         return [str(exc)]
-    return [
+    drift = [
         f"{key}: {was!r} (now {now!r})"
         for key, was, now in config_differences(spec, have, resolved_config(spec))
     ]
+    # config_differences ignores ao.seed (an AO arm's seeds differ in it); a run's own must
+    # be its spec's seed, or the folder holds another seed's run.
+    stored_seed = have.get("ao", {}).get("seed")
+    if spec.kind == "ao" and stored_seed != spec.seed:
+        drift.append(f"ao.seed: {stored_seed!r} (now {spec.seed!r}, the run's seed)")
+    return drift
 
 
 def reuse_finished(spec: RunSpec, root: Path, experiments_dir: Path) -> Path | None:
