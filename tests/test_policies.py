@@ -469,6 +469,11 @@ def test_team_advantages_are_the_team_rewards_gae():
     assert not np.allclose(agents, got)  # the agents' own credit differs from the team's
 
 
+def packed_width(model) -> int:
+    """Columns of a per-head credit buffer: own advantage, link/MA credit, one per head."""
+    return 2 + len(model.action_space.nvec)
+
+
 def test_team_heads_train_and_refuse_a_second_credit(vec):
     default = _model(vec)
     default.learn(40 * vec.num_envs)
@@ -477,6 +482,14 @@ def test_team_heads_train_and_refuse_a_second_credit(vec):
     logged = team.logger.name_to_value
     for key in ("train/policy_gradient_loss", "train/approx_kl", "train/clip_fraction"):
         assert np.isfinite(logged[key]), key
+    # the update's link and MA credit is the swarm's mean of the agents' own advantages
+    # (SB3's get() has flattened the buffer env-major: (n_envs * n_steps, 2 + heads))
+    packed = team.rollout_buffer.advantages.reshape(vec.num_envs, -1, packed_width(team))
+    own, link_credit = packed[..., 0], packed[..., 1]  # (n_envs, n_steps)
+    np.testing.assert_allclose(
+        link_credit, np.repeat(own.mean(axis=0, keepdims=True), vec.num_envs, 0), atol=1e-5
+    )
+    assert not np.allclose(own, link_credit)
     assert any(
         not th.equal(a, b)
         for a, b in zip(default.policy.parameters(), team.policy.parameters(), strict=True)
