@@ -9,10 +9,11 @@
 Each run writes ``logs/<algo>__<profile>__s<seed>__<time>/``: ``config.yaml`` (the resolved
 configuration), ``run.json``, TensorBoard events in ``tb/`` (``tensorboard --logdir logs``),
 ``checkpoints/`` (SB3 CheckpointCallback every ``--checkpoint-every`` missions, and
-``latest.zip`` for ``--resume``: at every PPO update, once per mission for MADDPG, whose
-replay buffer goes to ``latest_replay_buffer.npz`` every ``--checkpoint-every`` missions and
-at the end), ``best_model.zip`` (best evaluation SEE on the true channel) and
-``final_model.zip``. Evaluate with ``python -m sagin.evaluate RUN``.
+``latest.zip`` for ``--resume``: at every PPO update; for MADDPG every ``--checkpoint-every``
+missions and at the end, together with its replay buffer (``latest_replay_buffer.npz``), so
+that a resumed run is bit-identical to an uninterrupted one), ``best_model.zip`` (best
+evaluation SEE on the true channel) and ``final_model.zip``. Evaluate with
+``python -m sagin.evaluate RUN``.
 """
 
 from __future__ import annotations
@@ -72,7 +73,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="model-selection missions per evaluation (the final model is a candidate too)",
     )
     ap.add_argument(
-        "--checkpoint-every", type=int, default=None, help="missions between checkpoints"
+        "--checkpoint-every",
+        type=int,
+        default=None,
+        help="missions between checkpoints (MADDPG: also its latest.zip and replay buffer)",
     )
     ap.add_argument(
         "--no-progress", action="store_true", help="no progress lines (missions, ETA, SEE)"
@@ -317,8 +321,9 @@ def main(argv: list[str] | None = None) -> int:
             ),
             LatestCheckpointCallback(
                 latest,
-                # Off-policy rollouts are train_freq slots: save once per mission instead.
-                min_interval_steps=n_slots * u if off_policy else 0,
+                # Off-policy: the model only with its replay buffer (a resume continues
+                # exactly), every --checkpoint-every missions, not at every train_freq rollout.
+                min_interval_steps=ckpt_every * n_slots * u if off_policy else 0,
                 replay_buffer_path=latest_buffer if off_policy else None,
                 replay_buffer_interval_steps=ckpt_every * n_slots * u,
             ),
@@ -343,7 +348,8 @@ def main(argv: list[str] | None = None) -> int:
             )
         except KeyboardInterrupt:  # Ctrl-C (or SIGINT): the last update is on disk
             print(
-                f"\ninterrupted: {latest} holds the model after the last finished update; "
+                f"\ninterrupted: {latest} holds the model after the last "
+                f"{'checkpoint' if off_policy else 'finished update'}; "
                 f"continue exactly where it stopped with: python train.py --resume {run_dir}",
                 file=sys.stderr,
             )

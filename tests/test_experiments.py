@@ -30,7 +30,8 @@ from sagin.experiments import (
     run_experiment,
 )
 from sagin.experiments.__main__ import main as cli
-from sagin.experiments.driver import MixedRunError, config_drift, resolved_config
+from sagin.experiments.configs import config_drift, resolved_config
+from sagin.experiments.driver import MixedRunError
 from sagin.experiments.measure import count_multiplications
 from sagin.experiments.registry import BASELINE_KINDS, Arm, Experiment
 from sagin.experiments.runner import read_evaluation, write_json_atomic
@@ -648,3 +649,94 @@ def test_a_terminated_driver_ends_its_workers(tmp_path):
     if alive(worker):
         os.kill(worker, signal.SIGKILL)
         pytest.fail("the worker outlived its terminated driver")
+
+
+_KILLABLE = """
+import json, sys
+from sagin.experiments.registry import RunSpec
+from sagin.experiments.runner import execute_run
+spec = {k: tuple(v) if isinstance(v, list) else v for k, v in json.loads(sys.argv[1]).items()}
+execute_run(RunSpec(**spec), sys.argv[2])
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "variant, extra",
+    [
+        ("mappo-rbhr-csi", ()),
+        ("maddpg-csi", ("maddpg.batch_size=16", "maddpg.learning_starts=40")),
+    ],
+)
+def test_an_experiment_run_killed_mid_training_is_continued_bit_identically(
+    tmp_path, variant, extra
+):
+    """A driver killed (SIGKILL) during a learned run's training: the next attempt continues
+    the staged training with ``train.py --resume`` and ends with the models and evaluation of
+    an uninterrupted run; a staged training of another configuration is redone instead."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    import zipfile
+
+    import torch
+
+    from policies import MADDPG, MAPPO
+    from sagin.experiments.runner import resumable_training
+
+    (spec,) = _specs(_experiment(Arm("a", variant, "learned")), eval_episodes=1)
+    spec = spec._replace(overrides=(*spec.overrides, "train.episodes=3", *extra))
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    assert execute_run(spec, whole).ok
+
+    steps_per_mission = 2 * 40  # U N agent-steps
+    victim = subprocess.Popen(
+        [sys.executable, "-c", _KILLABLE, json.dumps(spec._asdict()), str(part)],
+        cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    staging = part / ".staging" / spec.run_name
+    deadline, seen = time.monotonic() + 300, False
+    while time.monotonic() < deadline and victim.poll() is None and not seen:
+        for latest in staging.glob("*/checkpoints/latest.zip"):
+            try:
+                with zipfile.ZipFile(latest) as zf:
+                    seen = json.loads(zf.read("data"))["num_timesteps"] == steps_per_mission
+            except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+                pass  # being replaced
+        time.sleep(0.01)
+    victim.send_signal(signal.SIGKILL)
+    victim.wait()
+    assert seen, "the run ended before its first checkpoint was seen"
+    assert not (part / spec.run_name).exists()
+    # Another configuration under the same name is not continued.
+    assert resumable_training(spec._replace(overrides=(*spec.overrides, "train.gamma=0.9")),
+                              staging) is None  # fmt: skip
+    trained = resumable_training(spec, staging)
+    assert trained is not None
+
+    res = execute_run(spec, part)
+    assert res.ok, res.error
+    a_run, b_run = whole / spec.run_name, part / spec.run_name
+    done = json.loads((b_run / "done.json").read_text())
+    assert (
+        done["resumed"] is True
+        and json.loads((a_run / "done.json").read_text())["resumed"] is False
+    )
+    assert "continuing the interrupted training" in (b_run / "log.txt").read_text()
+    assert len(json.loads((b_run / "run.json").read_text())["resumes"]) == 1
+    cls = MADDPG if variant.startswith("maddpg") else MAPPO
+    for name in ("final_model.zip", "best_model.zip"):
+        a = cls.load(a_run / name, device="cpu").policy.state_dict()
+        b = cls.load(b_run / name, device="cpu").policy.state_dict()
+        for key in a:
+            assert torch.equal(a[key], b[key]), (name, key)
+    np.testing.assert_array_equal(
+        read_evaluation(a_run / "evaluation" / "evaluation.csv"),
+        read_evaluation(b_run / "evaluation" / "evaluation.csv"),
+    )
+    assert (a_run / "training.csv").read_text() == (b_run / "training.csv").read_text()
+    # Only what a continuation reads is dropped: no replay buffer, no periodic model files.
+    for run in (a_run, b_run):
+        left = sorted(p.name for p in (run / "checkpoints").iterdir())
+        assert "latest.zip" in left and not [p for p in left if "replay" in p or "_steps" in p]

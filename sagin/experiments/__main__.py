@@ -98,13 +98,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     from sagin.config import ConfigError
     from sagin.experiments.backends import BackendError, make_backend
-    from sagin.experiments.driver import (
-        MixedRunError,
-        available,
-        config_drift,
-        default_root,
-        run_experiment,
-    )
+    from sagin.experiments.configs import config_drift
+    from sagin.experiments.driver import MixedRunError, available, default_root, run_experiment
     from sagin.experiments.runner import is_finished
 
     experiment = get_experiment(args.name)

@@ -117,8 +117,8 @@ class LocalBackend:
                     on_done(res)
             except KeyboardInterrupt:
                 # Stop now rather than wait for the running runs (their folders stay
-                # unfinished and are redone next time). The pool has no public way to end
-                # its workers, hence the private attribute.
+                # unfinished and are continued or redone next time). The pool has no public
+                # way to end its workers, hence the private attribute.
                 for proc in list(getattr(pool, "_processes", {}).values()):
                     proc.terminate()
                 pool.shutdown(wait=False, cancel_futures=True)

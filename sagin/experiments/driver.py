@@ -8,10 +8,10 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NamedTuple, cast
+from typing import NamedTuple
 
 from sagin.experiments.backends import Backend, Execute
-from sagin.experiments.records import config_differences, read_config
+from sagin.experiments.configs import config_drift
 from sagin.experiments.registry import BASELINE_KINDS, Experiment, RunSpec, expected_cost
 from sagin.experiments.runner import (
     DONE,
@@ -28,7 +28,6 @@ __all__ = [
     "ExperimentReport",
     "MixedRunError",
     "available",
-    "config_drift",
     "default_root",
     "prepare_ckms",
     "run_experiment",
@@ -96,51 +95,6 @@ def _check_same(spec: RunSpec, run_dir: Path) -> None:
             f"profile's defaults changed since it ran. Use another --root, or delete the "
             f"folder to redo it."
         )
-
-
-def resolved_config(spec: RunSpec) -> dict[str, Any]:
-    """The configuration ``spec`` resolves to today (profile, then its overrides), as the
-    ``config.yaml`` its run writes."""
-    from sagin.config import load_config, to_dict
-
-    extra = []
-    args = list(spec.train_args)
-    for i, arg in enumerate(args):  # train.py's flag for train.episodes; the last one wins
-        if arg == "--episodes" and i + 1 < len(args):
-            extra.append(f"train.episodes={args[i + 1]}")
-        elif arg.startswith("--episodes="):
-            extra.append(f"train.episodes={arg.split('=', 1)[1]}")
-    if spec.kind == "ao":  # the AO runner passes the run's seed as AO's own (--seed)
-        extra.append(f"ao.seed={spec.seed}")
-    return cast(dict[str, Any], to_dict(load_config(spec.profile, None, [*spec.overrides, *extra])))
-
-
-def config_drift(spec: RunSpec, run_dir: Path) -> list[str]:
-    """Where a finished run's ``config.yaml`` differs from :func:`resolved_config` of its
-    spec, as ``key: was (now ...)`` strings; empty when they agree or it has no file.
-
-    The spec names the profile and the overrides, not the profile's values: a run finished
-    before a profile's defaults changed has the same spec as a new one, and must neither be
-    skipped nor reused as if it were one. Keys added since (absent from the file) take
-    their defaults, as when the file is loaded.
-    """
-    path = run_dir / "config.yaml"
-    if not path.is_file():
-        return []
-    try:
-        have = read_config(run_dir)
-    except ValueError as exc:
-        return [str(exc)]
-    drift = [
-        f"{key}: {was!r} (now {now!r})"
-        for key, was, now in config_differences(spec, have, resolved_config(spec))
-    ]
-    # config_differences ignores ao.seed (an AO arm's seeds differ in it); a run's own must
-    # be its spec's seed, or the folder holds another seed's run.
-    stored_seed = have.get("ao", {}).get("seed")
-    if spec.kind == "ao" and stored_seed != spec.seed:
-        drift.append(f"ao.seed: {stored_seed!r} (now {spec.seed!r}, the run's seed)")
-    return drift
 
 
 def reuse_finished(spec: RunSpec, root: Path, experiments_dir: Path) -> Path | None:
@@ -213,8 +167,9 @@ def run_experiment(
     """Run the unfinished ``specs`` of ``experiment`` on ``backend``, then aggregate all.
 
     A finished run (``done.json``) is skipped when it is the same spec and refused
-    (:class:`MixedRunError`) when it is not; an unfinished folder is redone from scratch by
-    the runner. Runs start longest first (:func:`expected_cost`).
+    (:class:`MixedRunError`) when it is not; an unfinished folder is continued (a staged
+    training of the spec's configuration) or redone from scratch by the runner. Runs start
+    longest first (:func:`expected_cost`).
 
     :param experiments_dir: where other experiments' folders are (``logs/experiments``): a
         finished identical run there is copied instead of run again (:func:`reuse_finished`).

@@ -19,24 +19,23 @@ import csv
 import json
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NamedTuple, cast
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from sagin.atomic import copy_atomic
-from sagin.experiments.registry import BASELINE_KINDS, RunSpec
+from sagin.experiments.configs import config_differences, read_config
+from sagin.experiments.registry import RunSpec
 from sagin.experiments.runner import is_finished, read_done, read_evaluation, read_training
 
 __all__ = [
     "KEPT",
     "MAX_MODEL_BYTES",
     "RunRecord",
-    "config_differences",
     "export_runs",
     "load_runs",
     "mixed_configurations",
-    "read_config",
     "write_csv",
 ]
 
@@ -99,59 +98,6 @@ def export_runs(root: Path, dest: Path, specs: Sequence[RunSpec]) -> list[Path]:
                 copy_atomic(run / name, target / name)
         out.append(target)
     return out
-
-
-def read_config(run_dir: Path) -> dict[str, Any]:
-    """A run's ``config.yaml`` as :func:`~sagin.config.to_dict` of the loaded configuration:
-    keys added to the project since the run took their defaults, as when it is loaded.
-
-    :raises ValueError: the file does not load (naming it).
-    """
-    import yaml
-
-    from sagin.config import Config, ConfigError, from_dict, to_dict
-
-    path = run_dir / "config.yaml"
-    try:
-        return cast(dict[str, Any], to_dict(from_dict(Config, yaml.safe_load(path.read_text()))))
-    except (OSError, ConfigError, yaml.YAMLError) as exc:
-        raise ValueError(f"{path}: does not load ({exc})") from None
-
-
-def config_differences(
-    spec: RunSpec, a: dict[str, Any], b: dict[str, Any]
-) -> list[tuple[str, Any, Any]]:
-    """``(dotted key, value in a, value in b)`` where two resolved configurations of runs of
-    ``spec``'s kind differ in a key that can change its result: a baseline (AO, greedy,
-    bound) does not read ``train.*`` (a probe does: it counts the training's acquisitions),
-    only MADDPG reads ``maddpg.*``, and ``ao.seed`` is the run's own seed (the AO runner
-    writes it)."""
-    ignored: list[str] = ["ao.seed"]
-    if spec.kind in BASELINE_KINDS:
-        ignored.append("train.")
-    if spec.kind in BASELINE_KINDS or not _is_maddpg(spec.variant):
-        ignored.append("maddpg.")
-    return [
-        (key, x, y)
-        for key, x, y in _differences(a, b, "")
-        if not any(key == i or (i.endswith(".") and key.startswith(i)) for i in ignored)
-    ]
-
-
-def _is_maddpg(variant: str) -> bool:
-    """Whether a learned variant trains with MADDPG (an unknown one counts as if it did)."""
-    from sagin.variants import VARIANTS
-
-    return variant not in VARIANTS or VARIANTS[variant].algorithm == "maddpg"
-
-
-def _differences(a: Any, b: Any, prefix: str) -> list[tuple[str, Any, Any]]:
-    if isinstance(a, dict) and isinstance(b, dict):
-        out = []
-        for key in sorted(set(a) | set(b)):
-            out += _differences(a.get(key), b.get(key), f"{prefix}.{key}" if prefix else key)
-        return out
-    return [] if a == b else [(prefix, a, b)]
 
 
 def mixed_configurations(records: Sequence[RunRecord]) -> dict[str, list[str]]:

@@ -3,8 +3,12 @@
 A run folder ``<root>/<label>__s<seed>/`` is *finished* when ``done.json`` exists: it is
 written last, atomically (write, then rename). Everything else is staged: a learned run trains
 in ``<root>/.staging/<run>/`` and is moved into place when training has finished, and a run
-folder without ``done.json`` (interrupted, or failed after the move) is deleted and redone,
-never completed or mixed with a new attempt.
+folder without ``done.json`` (failed after the move) is deleted and redone, never completed or
+mixed with a new attempt. A training interrupted in the staging folder (a killed driver, a
+machine shut down) is *continued* by the next attempt, with ``train.py --resume``, when it
+trained with the configuration its spec resolves to now (:func:`resumable_training`): the
+continuation is bit-identical to an uninterrupted run, so nothing but the time since its
+last checkpoint is lost (PPO: the last update; MADDPG: :data:`OFF_POLICY_CHECKPOINTS` per run).
 
 What a finished run folder holds:
 
@@ -45,6 +49,7 @@ import numpy as np
 import yaml
 
 from sagin.atomic import write_json_atomic
+from sagin.experiments.configs import config_drift, resolved_config, uses_maddpg
 from sagin.experiments.registry import EVAL_SEED, RunSpec
 
 __all__ = [
@@ -56,11 +61,16 @@ __all__ = [
     "read_evaluation",
     "read_scalars",
     "read_training",
+    "resumable_training",
     "write_json_atomic",
     "write_training_csv",
 ]
 
 DONE = "done.json"
+OFF_POLICY_CHECKPOINTS = 30
+"""Checkpoints of an off-policy (MADDPG) training run by an experiment: its model, generators
+and replay buffer together (a buffer of 10^5 agent transitions, saved whole each time); an
+on-policy run saves its model at every update."""
 TRAINING_TAGS: dict[str, tuple[str, ...]] = {
     "train_see_bpj": ("swarm/see_bpj",),
     "episode_return": ("swarm/episode_return",),
@@ -195,18 +205,48 @@ def execute_run(spec: RunSpec, root: str | Path, cwd: str | None = None) -> RunR
         return RunResult(spec.run_name, False, time.perf_counter() - t0, f"{exc}; not touched")
 
 
+def resumable_training(spec: RunSpec, staging: Path) -> Path | None:
+    """The training folder an interrupted attempt of ``spec`` left in ``staging``, when
+    ``train.py --resume`` can continue it: a learned run's only folder there, with
+    ``checkpoints/latest.zip``, the spec's algorithm and seed in its ``run.json``, and the
+    configuration the spec resolves to now (:func:`~sagin.experiments.configs.config_drift`).
+    None otherwise: the attempt is then redone from scratch, never continued under another
+    configuration."""
+    if spec.kind != "learned" or not staging.is_dir():
+        return None
+    folders = [p for p in staging.iterdir() if p.is_dir()]
+    if len(folders) != 1 or not (folders[0] / "checkpoints" / "latest.zip").is_file():
+        return None
+    (trained,) = folders
+    try:
+        meta = json.loads((trained / "run.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(meta, dict) or (meta.get("algo"), meta.get("seed")) != (
+        spec.variant,
+        spec.seed,
+    ):
+        return None
+    return None if config_drift(spec, trained) else trained
+
+
 def _execute_owned(
     spec: RunSpec, run_dir: Path, staging: Path, log_path: Path, t0: float
 ) -> RunResult:
     """:func:`execute_run` once this process owns the run's lock."""
     try:
-        for stale in (run_dir, staging):
-            if stale.exists():
-                shutil.rmtree(stale)
-        staging.mkdir(parents=True)
-        log_path.unlink(missing_ok=True)
+        if run_dir.exists():
+            shutil.rmtree(run_dir)
+        resume = resumable_training(spec, staging)
+        if resume is None:
+            if staging.exists():
+                shutil.rmtree(staging)
+            staging.mkdir(parents=True)
+            log_path.unlink(missing_ok=True)
         with _redirected(log_path):
-            phases = _execute(spec, run_dir, staging)
+            if resume is not None:
+                print(f"continuing the interrupted training in {resume}", flush=True)
+            phases = _execute(spec, run_dir, staging, resume)
         summary = _summary(run_dir)
         shutil.move(str(log_path), run_dir / "log.txt")
         shutil.rmtree(staging, ignore_errors=True)
@@ -218,6 +258,7 @@ def _execute_owned(
                 "wall_s": wall,
                 "phases_s": phases,
                 **summary,
+                "resumed": resume is not None,
                 "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
                 "host": platform.node(),
                 "python": sys.version.split()[0],
@@ -237,8 +278,19 @@ def _execute_owned(
         )
 
 
-def _execute(spec: RunSpec, run_dir: Path, staging: Path) -> dict[str, float]:
-    """The phases of one run; returns their wall times [s]."""
+def _checkpoint_every(spec: RunSpec) -> int:
+    """``train.py --checkpoint-every`` of an experiment's learned run [missions]."""
+    if not uses_maddpg(spec.variant):
+        return 10**9  # latest.zip is saved at every update anyway; no periodic model files
+    episodes = int(resolved_config(spec)["train"]["episodes"])
+    return max(1, -(-episodes // OFF_POLICY_CHECKPOINTS))
+
+
+def _execute(
+    spec: RunSpec, run_dir: Path, staging: Path, resume: Path | None = None
+) -> dict[str, float]:
+    """The phases of one run; returns their wall times [s]. ``resume``: the training
+    folder of an interrupted attempt to continue (:func:`resumable_training`)."""
     import torch
 
     torch.set_num_threads(1)  # one core per run, as train.py's default
@@ -246,25 +298,22 @@ def _execute(spec: RunSpec, run_dir: Path, staging: Path) -> dict[str, float]:
     t = time.perf_counter()
     if spec.kind == "learned":
         train = _train_module()
-        _call(
-            train.main,
-            [
-                "--algo", spec.variant,
-                "--profile", spec.profile,
-                "--seed", str(spec.seed),
-                "--logdir", str(staging),
-                "--no-progress",
-                # No periodic checkpoints: runs are redone, not resumed.
-                "--checkpoint-every", str(10**9),
-                *spec.train_args,
-                *_sets(spec.overrides),
-            ],
-            "train.py",
-        )  # fmt: skip
+        ckpt = ["--checkpoint-every", str(_checkpoint_every(spec))]
+        if resume is None:
+            argv = ["--algo", spec.variant, "--profile", spec.profile, "--seed", str(spec.seed),
+                    "--logdir", str(staging), "--no-progress", *ckpt, *spec.train_args,
+                    *_sets(spec.overrides)]  # fmt: skip
+        else:  # its configuration is the spec's (resumable_training); the schedules are too
+            argv = ["--resume", str(resume), "--no-progress", *ckpt, *spec.train_args]
+        _call(train.main, argv, "train.py")
         (trained,) = [p for p in staging.iterdir() if p.is_dir()]
-        # MADDPG saves its replay buffer beside latest.zip at the end of training (2.2 GB on
-        # the paper profile); experiment runs are redone, never resumed, so it is not kept.
-        (trained / "checkpoints" / "latest_replay_buffer.npz").unlink(missing_ok=True)
+        # What only a continuation reads: MADDPG's replay buffer (2.2 GB on the paper profile)
+        # and its periodic model files. The run folder keeps latest.zip, best and final.
+        checkpoints = trained / "checkpoints"
+        for buffer in ("latest_replay_buffer.npz", "latest_replay_buffer.json"):
+            (checkpoints / buffer).unlink(missing_ok=True)
+        for periodic in checkpoints.glob("model_*_steps.zip"):
+            periodic.unlink()
         os.replace(trained, run_dir)
         phases["train_s"] = time.perf_counter() - t
         t = time.perf_counter()
