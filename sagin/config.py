@@ -475,6 +475,11 @@ class MissionConfig:
     """Eavesdropper position: ``fixed`` (``eve.position_m``) or ``random``: drawn per mission
     from its seed, uniform over the area at the height of ``eve.position_m`` (issue 13; paper
     silent: one known Eve)."""
+    collision_check: Literal["instant", "segment"] = "instant"
+    """Where ``d_min`` holds (eq. mobility_collision): ``instant``, at the slot instants (the
+    paper's check), or ``segment``, at every time, on the straight segments flown between
+    them (the masks and the resolver keep every UAV able to fall back to its goal path,
+    :func:`sagin.env.actions.resolve_segment_collisions`; MODEL.md)."""
 
     @property
     def duration_s(self) -> float:

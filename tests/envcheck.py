@@ -10,7 +10,10 @@ area, goals, capacities, ``d_min``, MA region half-width and minimum MA spacing:
 * eq. mobility_speed: every flown step is exactly ``v delta_D`` long, except the landing
   (``<= v delta_D``, the documented deviation of ``sagin.env.actions``);
 * eq. mobility_boundary, eq. mobility_collision, eq. association_capacity, eq. problem_c7 and
-  the MA region ``[-D, D]^2``.
+  the MA region ``[-D, D]^2``;
+* with ``scenario.mission.collision_check: segment``, ``d_min`` on the flown segments too
+  (their closest approach, every pair and slot), and heading masks that keep each UAV's move
+  followed by its forced flight to the goal clear of the others' forced flights.
 
 :class:`Checker` and the helpers here serve ``test_env_*.py`` and ``test_env_properties.py``.
 Environments use the ``quick`` profile (5 UAVs) and ``csi="perfect"``; where the physics does not
@@ -25,8 +28,10 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, settings
 
 from sagin.config import load_config
+from sagin.env.actions import closest_approach_m
 from sagin.env.swarm import EnvOptions, SwarmEnv
 from sagin.phy.energy import propulsion_power_w
 from sagin.phy.link import satellite_elevations_deg
@@ -50,6 +55,16 @@ MA_TOL_M = 1e-9
 OVERRIDE_KEYS = ("heading", "collision", "link", "unserved", "ma_spacing", "invalid")
 VIOLATION_KEYS = ("boundary", "collision", "capacity", "ma_region", "ma_spacing", "arrival")
 Policy = Callable[[SwarmEnv], np.ndarray]
+
+
+def hyp(n: int) -> settings:
+    """Hypothesis settings of the environment's property tests: ``n`` derandomized examples."""
+    return settings(
+        derandomize=True,
+        deadline=None,
+        max_examples=n,
+        suppress_health_check=[HealthCheck.too_slow],
+    )
 
 
 def make_env(*overrides: str, profile: str = "quick", fast: tuple[str, ...] = CHEAP, **options):
@@ -183,9 +198,39 @@ class Checker:
         self.num_bs = 2 + cfg.leo.count
         self.half_width = sc.ma_region_half_width_m
         self.ma_spacing = sc.ma_min_spacing_m
-        self.goals = sc.goals_m
         self.csi_counts = env.options.csi == "perfect" if csi_counts is None else csi_counts
         self.cruise_w = float(propulsion_power_w(cfg.uav.speed_mps, cfg.uav.propulsion))
+        self.segment = cfg.mission.collision_check == "segment"
+
+    @property
+    def goals(self) -> np.ndarray:
+        """The mission's goals (``mission.layout: random`` draws them at every reset)."""
+        return self.env.scenario.goals_m
+
+    def forced_paths(self, q: np.ndarray, n: int) -> np.ndarray:
+        """Instants ``n ... N`` of UAVs at ``q`` (..., U, 2) that fly the forced move in every
+        slot: one step toward the goal (through it, when closer; along the start-goal line on
+        it), onto the goal in the last slot; (..., U, N - n + 1, 2)."""
+        line = self.goals - self.env.scenario.starts_m
+        line_dir = line / np.linalg.norm(line, axis=1, keepdims=True)
+        out = [q]
+        for m in range(n, self.n_slots):
+            if m + 1 == self.n_slots:
+                q = np.broadcast_to(self.goals, q.shape)
+            else:
+                to_goal = self.goals - q
+                dist = np.linalg.norm(to_goal, axis=-1, keepdims=True)
+                q = q + self.step_m * np.where(
+                    dist > TOL_M, to_goal / np.maximum(dist, 1e-300), line_dir
+                )
+            out.append(q)
+        return np.stack(out, axis=-2)
+
+    def closest(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Closest approach over all slots of paths ``a`` and ``b`` (..., T + 1, 2)."""
+        return closest_approach_m(a[..., :-1, :], a[..., 1:, :], b[..., :-1, :], b[..., 1:, :]).min(
+            axis=-1
+        )
 
     # -- per state ---------------------------------------------------------------------
 
@@ -247,6 +292,18 @@ class Checker:
             reserve = RESERVE_M + sc.config.uav.min_separation_m
             budget = (self.n_slots - n - 1) * self.step_m - reserve
             heading &= np.linalg.norm(nxt - self.goals[:, None], axis=-1) <= budget + TOL_M
+            if self.segment:
+                # every pair (i, j): i's move with heading k then its forced flight, against
+                # j's forced flight from where it is now
+                plans = self.forced_paths(p, n)  # (U, T + 1, 2)
+                tails = self.forced_paths(nxt.transpose(1, 0, 2), n + 1)  # (K, U, T, 2)
+                cand = np.concatenate([np.broadcast_to(p[None, :, None], (k, self.u, 1, 2)),
+                                       tails], axis=2).transpose(1, 0, 2, 3)  # fmt: skip
+                gap = self.closest(cand[:, :, None], plans[None, None])  # (U, K, U)
+                gap[np.arange(self.u), :, np.arange(self.u)] = np.inf
+                clear = gap.min(axis=2) >= self.d_min - TOL_M
+                had = heading.any(axis=1)  # UAVs with a heading before the segment rule
+                heading &= np.where(had[:, None], clear, True)
             none = ~heading.any(axis=1)
             heading[none, nearest[none]] = True
             self.fallback = none
@@ -370,6 +427,11 @@ class Checker:
         assert len(self.positions) == n  # exactly one slot per step
         prev = self.positions[-1]
         flown = np.linalg.norm(env.positions - prev, axis=-1)
+        if self.segment and self.u > 1:
+            iu = np.triu_indices(self.u, 1)
+            d = closest_approach_m(prev[:, None], env.positions[:, None], prev[None],
+                                   env.positions[None])[iu]  # fmt: skip
+            assert d.min() >= self.d_min - TOL_M, f"collision between slots {n - 1}, {n}: {d.min()}"
         if n < self.n_slots:
             np.testing.assert_allclose(flown, self.step_m, atol=TOL_M, err_msg=f"slot {n}")
         else:  # the landing

@@ -26,6 +26,7 @@ from envcheck import (
     Checker,
     area_centre,
     assert_same_state,
+    hyp,
     make_env,
     outward_targets,
     random_actions,
@@ -35,20 +36,11 @@ from envcheck import (
     snapshot,
     steer,
 )
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sagin.env.actions import InvalidActionError
 from sagin.env.swarm import SwarmEnv
-
-
-def hyp(n: int) -> settings:
-    return settings(
-        derandomize=True,
-        deadline=None,
-        max_examples=n,
-        suppress_health_check=[HealthCheck.too_slow],
-    )
 
 
 @functools.lru_cache(maxsize=64)
@@ -416,34 +408,3 @@ def test_closest_approach_is_the_minimum_over_the_slot(a0, a1, b0, b1):
     dv = np.linalg.norm((a1 - a0) - (b1 - b0))
     assert got >= sampled - dv / 2000 - 1e-9
     assert got <= min(np.linalg.norm(a0 - b0), np.linalg.norm(a1 - b1)) + 1e-12
-
-
-def test_the_paper_instant_check_lets_uavs_pass_closer_than_d_min_mid_slot():
-    """Measures the defect of eq. mobility_collision's instant check (issue 14 item 13)."""
-    from sagin.config import load_config
-    from sagin.env.actions import closest_approach_m
-    from sagin.env.missions import random_policy
-    from sagin.env.swarm import EnvOptions, SwarmEnv
-
-    cfg = load_config(
-        "quick", overrides=["scenario.uav.count=20", "scenario.channel.num_realizations=1"]
-    )
-    env = SwarmEnv(cfg, EnvOptions(csi="perfect", true_metrics=False))
-    d_min = cfg.scenario.uav.min_separation_m
-    at_instants, between = np.inf, np.inf
-    for seed in range(2):
-        obs, _ = env.reset(seed=seed)
-        pol = random_policy(env.layout.nvec, seed=seed)
-        done = False
-        while not done:
-            before = env.positions.copy()
-            obs, _, _, done, _ = env.step(pol(obs, env.action_masks()))
-            d = closest_approach_m(
-                before[:, None], env.positions[:, None], before[None], env.positions[None]
-            )
-            e = np.linalg.norm(env.positions[:, None] - env.positions[None], axis=-1)
-            np.fill_diagonal(d, np.inf)
-            np.fill_diagonal(e, np.inf)
-            between, at_instants = min(between, float(d.min())), min(at_instants, float(e.min()))
-    assert at_instants >= d_min - 1e-6  # the constraint as the paper states it holds
-    assert between < d_min  # and UAVs still pass closer in between

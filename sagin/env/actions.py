@@ -61,14 +61,21 @@ __all__ = [
     "InfeasibleStepError",
     "InvalidActionError",
     "Overrides",
+    "SegmentPaths",
     "closest_approach_m",
+    "fallback_paths_m",
+    "goal_directions",
     "heading_masks",
     "heading_vectors",
     "link_masks",
+    "path_conflicts",
     "random_masked_actions",
     "resolve_capacity",
     "resolve_collisions",
     "resolve_ma_spacing",
+    "resolve_segment_collisions",
+    "segment_paths",
+    "segment_safe_heading_masks",
     "slack_reserve_m",
 ]
 
@@ -274,6 +281,230 @@ def closest_approach_m(
     t = np.where(vv > 0, -np.sum(d0 * dv, axis=-1) / np.where(vv > 0, vv, 1.0), 0.0)
     t = np.clip(t, 0.0, 1.0)
     return np.linalg.norm(d0 + t[..., None] * dv, axis=-1)
+
+
+def goal_directions(
+    positions_m: NDArray[np.float64],
+    goals_m: NDArray[np.float64],
+    line_dirs: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """(..., 2) unit direction of the forced move: toward the goal, or along the start-goal
+    line (``line_dirs``) on the goal itself, where the goal direction is undefined.
+
+    A UAV closer to its goal than one step flies through it and turns back (the constant
+    speed has no hover), so a UAV that arrives early oscillates on its line through the goal.
+    """
+    to_goal = goals_m - positions_m
+    dist = np.sqrt(np.sum(to_goal * to_goal, axis=-1, keepdims=True))
+    return np.where(dist > TOL_M, to_goal / np.maximum(dist, 1e-300), line_dirs)
+
+
+def fallback_paths_m(
+    positions_m: NDArray[np.float64],
+    goals_m: NDArray[np.float64],
+    line_dirs: NDArray[np.float64],
+    slot: int,
+    num_slots: int,
+    step_m: float,
+) -> NDArray[np.float64]:
+    """Instants ``slot ... num_slots`` of UAVs flying the forced move in every slot; ``(...,
+    num_slots - slot + 1, 2)`` with ``positions_m`` (..., 2) first.
+
+    The forced move (:func:`goal_directions` at full speed, onto the goal in the last slot)
+    is what the resolver falls back to and what NoTra flies; it always keeps the goal
+    reachable, and the path from any of its instants is the rest of it. That is what makes
+    the segment collision check (``mission.collision_check: segment``) always feasible: a
+    swarm whose fallback paths are clear of each other can always fly them.
+    """
+    pos = np.asarray(positions_m, np.float64)
+    out = [pos]
+    for n in range(slot, num_slots):  # over the slots left (<= N), vectorized over UAVs
+        if n + 1 >= num_slots:
+            pos = np.broadcast_to(goals_m, pos.shape)
+        else:
+            pos = pos + step_m * goal_directions(pos, goals_m, line_dirs)
+        out.append(pos)
+    return np.stack(out, axis=-2)
+
+
+def path_conflicts(
+    paths_m: NDArray[np.float64],
+    others_m: NDArray[np.float64],
+    min_separation_m: float,
+) -> NDArray[np.bool_]:
+    """Whether each path of ``paths_m`` (P, T + 1, 2) comes closer than ``d_min`` to each path
+    of ``others_m`` (Q, T + 1, 2) at any time; (P, Q) bool.
+
+    Both follow their instants on straight segments at constant velocity
+    (:func:`closest_approach_m` in every slot). Only pairs and slots that can conflict are
+    solved: pairs whose bounding boxes lie ``d_min`` apart are clear, and in a slot whose
+    end-point distances exceed ``d_min`` by half the two segments' lengths (the most the
+    distance can dip in between) the pair is clear too.
+    """
+    p, q = paths_m.shape[0], others_m.shape[0]
+    out = np.zeros((p, q), bool)
+    if p == 0 or q == 0:
+        return out
+    lo_a, hi_a = paths_m.min(axis=1), paths_m.max(axis=1)  # (P, 2)
+    lo_b, hi_b = others_m.min(axis=1), others_m.max(axis=1)
+    near = np.all(
+        (lo_a[:, None] <= hi_b[None] + min_separation_m)
+        & (lo_b[None] <= hi_a[:, None] + min_separation_m),
+        axis=-1,
+    )
+    ia, ib = np.nonzero(near)
+    if ia.size == 0:
+        return out
+    len_a = np.linalg.norm(np.diff(paths_m, axis=1), axis=-1)  # (P, T) segment lengths
+    len_b = np.linalg.norm(np.diff(others_m, axis=1), axis=-1)
+    a, b = paths_m[ia], others_m[ib]  # (M, T + 1, 2)
+    gap = np.linalg.norm(a - b, axis=-1)  # at the instants
+    dip = 0.5 * (len_a[ia] + len_b[ib])
+    close = np.minimum(gap[:, :-1], gap[:, 1:]) - dip < min_separation_m - TOL_M  # (M, T)
+    out[ia, ib] = gap.min(axis=1) < min_separation_m - TOL_M
+    m, s = np.nonzero(close & ~out[ia, ib][:, None])
+    if m.size:
+        d = closest_approach_m(a[m, s], a[m, s + 1], b[m, s], b[m, s + 1])
+        hit = np.zeros(ia.size, bool)
+        np.logical_or.at(hit, m, d < min_separation_m - TOL_M)
+        out[ia, ib] |= hit
+    return out
+
+
+class SegmentPaths(NamedTuple):
+    """The future paths a slot's segment check works with (``mission.collision_check:
+    segment``), instants ``n ... N`` of each."""
+
+    plans: NDArray[np.float64]
+    """(U, T + 1, 2) each UAV's fallback path from where it is (:func:`fallback_paths_m`)."""
+    headings: NDArray[np.float64]
+    """(U, K, T + 1, 2) each UAV's move with heading ``k`` followed by its fallback path."""
+
+
+def segment_paths(
+    positions_m: NDArray[np.float64],
+    goals_m: NDArray[np.float64],
+    line_dirs: NDArray[np.float64],
+    slot: int,
+    num_slots: int,
+    step_m: float,
+    directions: NDArray[np.float64],
+) -> SegmentPaths:
+    """:class:`SegmentPaths` of the move from slot ``slot`` (one pass of the recurrence)."""
+    u, k = positions_m.shape[0], directions.shape[0]
+    last = slot + 1 >= num_slots
+    if last:
+        firsts = np.broadcast_to(goals_m[:, None], (u, k + 1, 2))
+    else:
+        forced = positions_m + step_m * goal_directions(positions_m, goals_m, line_dirs)
+        moved = positions_m[:, None, :] + step_m * directions[None]  # (U, K, 2)
+        firsts = np.concatenate([forced[:, None], moved], axis=1)  # (U, 1 + K, 2)
+    tails = fallback_paths_m(firsts, goals_m[:, None], line_dirs[:, None], slot + 1, num_slots,
+                             step_m)  # fmt: skip
+    paths = np.concatenate(
+        [np.broadcast_to(positions_m[:, None, None], (u, k + 1, 1, 2)), tails], axis=2
+    )
+    return SegmentPaths(paths[:, 0], paths[:, 1:])
+
+
+def segment_safe_heading_masks(
+    mask: NDArray[np.bool_],
+    fallback: NDArray[np.bool_],
+    paths: SegmentPaths,
+    goals_m: NDArray[np.float64],
+    positions_m: NDArray[np.float64],
+    directions: NDArray[np.float64],
+    min_separation_m: float,
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """:func:`heading_masks` that also keep the swarm able to fly clear of itself
+    (``mission.collision_check: segment``).
+
+    Heading ``k`` stays allowed for UAV ``i`` iff its move followed by its fallback path
+    (``paths.headings[i, k]``) comes nowhere closer than ``d_min`` to any other UAV's fallback
+    path from where it is now (``paths.plans``), at any time, between instants included. A
+    UAV left with no heading falls back to the forced move, which is clear as long as the
+    fallback paths are (the invariant :func:`resolve_segment_collisions` keeps). Returns
+    ``(mask, fallback)``.
+    """
+    mask, fallback = mask.copy(), fallback.copy()
+    free = np.flatnonzero(~fallback)
+    if paths.plans.shape[1] <= 2 or free.size == 0:  # the last move lands on the goals
+        return mask, fallback
+    u, k = mask.shape
+    cand = paths.headings[free].reshape(free.size * k, *paths.plans.shape[1:])
+    hit = path_conflicts(cand, paths.plans, min_separation_m).reshape(free.size, k, u)
+    hit[np.arange(free.size), :, free] = False  # not against its own path
+    mask[free] &= ~hit.any(axis=2)
+    stuck = free[~mask[free].any(axis=1)]
+    if stuck.size:
+        nearest = _nearest_heading(directions, goals_m[stuck] - positions_m[stuck])
+        mask[stuck, nearest] = True
+        fallback[stuck] = True
+    return mask, fallback
+
+
+def resolve_segment_collisions(
+    proposed_m: NDArray[np.float64],
+    forced: NDArray[np.bool_],
+    requested: NDArray[np.float64],
+    plans: NDArray[np.float64],
+    slack_m: NDArray[np.float64],
+    min_separation_m: float,
+    alternatives: Callable[[int], tuple[NDArray[np.float64], NDArray[np.float64]]] | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Joint collision resolution on the flown segments (``mission.collision_check:
+    segment``): no two UAVs come closer than ``d_min`` at any time, not only at the instants.
+
+    Invariant: the fallback paths of all UAVs (:func:`fallback_paths_m`) are clear of each
+    other. A UAV's move is accepted when its move followed by its fallback path is clear of
+    every other UAV's future path: the executed one of a UAV placed before it (least slack
+    first), the fallback path of the others (the masks of :func:`segment_safe_heading_masks`
+    checked that already). A conflicting UAV takes its next allowed heading that is clear,
+    else its forced move, which is always clear: so the step is always feasible and the
+    invariant holds at the next slot.
+
+    :param proposed_m: (U, 2) positions after each UAV's own (masked) move.
+    :param forced: (U,) UAVs whose proposed move is their forced move (fallback, NoTra).
+    :param requested: (U, T + 1, 2) each UAV's proposed move followed by its fallback path.
+    :param plans: (U, T + 1, 2) each UAV's fallback path (:class:`SegmentPaths`).
+    :param slack_m: (U,) the placing order's key (least first, ties by index).
+    :param alternatives: ``alternatives(i)`` gives UAV i's other allowed moves, nearest to its
+        chosen one first: ``(positions (k, 2), paths (k, T + 1, 2))``; called only for UAVs in
+        a conflict.
+    :return: ``(next positions (U, 2), changed (U,))``.
+    """
+    nxt = proposed_m.copy()
+    changed = np.zeros(len(nxt), bool)
+    free = np.flatnonzero(~forced)
+    if requested.shape[1] <= 2 or free.size < 2:
+        return nxt, changed  # forced moves are clear of everything (the invariant)
+    paths = requested[free]
+    hit = path_conflicts(paths, paths, min_separation_m)
+    np.fill_diagonal(hit, False)
+    if not hit.any():
+        return nxt, changed  # the common case: the requested moves are clear of each other
+    kept = np.zeros(free.size, bool)  # free UAVs placed with their requested move
+    detours: list[NDArray[np.float64]] = []  # executed paths of those placed with another
+    for j in np.lexsort((free, slack_m[free])):
+        i = int(free[j])
+        if not hit[j, kept].any() and not (
+            detours and path_conflicts(paths[j : j + 1], np.stack(detours), min_separation_m).any()
+        ):
+            kept[j] = True
+            continue
+        changed[i] = True
+        placed = np.concatenate([paths[kept], *([np.stack(detours)] if detours else [])])
+        moves, cand = (np.zeros((0, 2)), None) if alternatives is None else alternatives(i)
+        if cand is not None and len(cand):
+            ok = ~path_conflicts(cand, placed, min_separation_m).any(axis=1)
+            if ok.any():
+                pick = int(np.argmax(ok))
+                nxt[i] = moves[pick]
+                detours.append(cand[pick])
+                continue
+        # The forced move: its path is the UAV's fallback path, clear of every other path.
+        nxt[i] = plans[i, 1]
+    return nxt, changed
 
 
 def resolve_collisions(

@@ -249,6 +249,8 @@ class SwarmEnv:
         """Index of the rigid-body shift closest to zero: the array at its nominal place."""
         self._set_layout(sc.starts_m, sc.goals_m)
         self._reserve_m = act.slack_reserve_m(s_cfg.uav.min_separation_m)
+        self._segment: act.SegmentPaths | None = None
+        """The slot's future paths when ``mission.collision_check`` is ``segment``."""
         self._nominal_grid = np.argmin(
             np.linalg.norm(sc.ma_grid_m[None] - sc.ma_nominal_m[:, None], axis=-1), axis=1
         )
@@ -361,6 +363,8 @@ class SwarmEnv:
         u = self.num_agents
         self.slot = 0
         self.positions = sc.starts_m.copy()
+        if mission.collision_check == "segment":
+            self._check_fallback_paths_clear()
         self.links = np.full(u, -1, np.int64)
         self.load = np.zeros(sc.num_bs, np.int64)
         if self.options.ma_mode == "shift":
@@ -626,13 +630,9 @@ class SwarmEnv:
         self, headings: NDArray[np.int64]
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         sc = self.scenario
-        to_goal = sc.goals_m - self.positions
-        dist = np.linalg.norm(to_goal, axis=-1)
         # On the goal the goal direction is undefined: keep the constant speed along the
         # start-goal line (away and back; the edge margin covers one step, checked for NoTra).
-        goal_dir = np.where(
-            dist[:, None] > act.TOL_M, to_goal / np.maximum(dist, 1e-300)[:, None], self._line_dir
-        )
+        goal_dir = act.goal_directions(self.positions, sc.goals_m, self._line_dir)
         if self.options.trajectory == "straight":
             dirs = goal_dir
             forced = np.ones(self.num_agents, bool)
@@ -658,18 +658,44 @@ class SwarmEnv:
             def allowed_dirs(i: int) -> NDArray[np.float64]:
                 return self._ranked_allowed_dirs(i, int(chosen[i]))
 
-        nxt, moved = act.resolve_collisions(
-            self.positions,
-            proposed,
-            sc.goals_m,
-            self.slot,
-            self.num_slots,
-            self.step_m,
-            sc.config.uav.min_separation_m,
-            self.area_lo,
-            self.area_hi,
-            allowed_dirs,
-        )
+        if self._segment is not None:
+            seg = self._segment
+            agents = np.arange(self.num_agents)
+            hard = forced | (opt.trajectory != "learned") | (n_next >= self.num_slots)
+            requested = np.where(
+                hard[:, None, None], seg.plans, seg.headings[agents, np.where(hard, 0, a[:, 0])]
+            )
+            reach = (self.num_slots - n_next) * self.step_m
+            slack = reach - np.linalg.norm(proposed - sc.goals_m, axis=-1)
+            alternatives = None
+            if opt.trajectory == "learned":
+
+                def alternatives(i: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+                    ks = self._ranked_allowed(i, int(a[i, 0]))
+                    return seg.headings[i, ks, 1], seg.headings[i, ks]
+
+            nxt, moved = act.resolve_segment_collisions(
+                proposed,
+                hard,
+                requested,
+                seg.plans,
+                slack,
+                sc.config.uav.min_separation_m,
+                alternatives,
+            )
+        else:
+            nxt, moved = act.resolve_collisions(
+                self.positions,
+                proposed,
+                sc.goals_m,
+                self.slot,
+                self.num_slots,
+                self.step_m,
+                sc.config.uav.min_separation_m,
+                self.area_lo,
+                self.area_hi,
+                allowed_dirs,
+            )
         flown = np.linalg.norm(nxt - self.positions, axis=-1)
         heading_overrides = int(np.sum((forced & (opt.trajectory == "learned")) | moved))
 
@@ -736,6 +762,23 @@ class SwarmEnv:
         norm = np.linalg.norm(line, axis=1, keepdims=True)
         self._line_dir = np.where(norm > 0, line / np.maximum(norm, 1e-300), [1.0, 0.0])
 
+    def _check_fallback_paths_clear(self) -> None:
+        """The segment check's invariant at the start: the UAVs' straight start-goal flights
+        (their fallback paths) keep ``d_min`` at every time, or no step is guaranteed."""
+        sc = self.scenario
+        paths = act.fallback_paths_m(
+            self.positions, sc.goals_m, self._line_dir, 0, self.num_slots, self.step_m
+        )
+        hit = act.path_conflicts(paths, paths, sc.config.uav.min_separation_m)
+        np.fill_diagonal(hit, False)
+        if hit.any():
+            i, j = (int(x) for x in np.argwhere(hit)[0])
+            raise act.InfeasibleStepError(
+                f"scenario.mission.collision_check=segment: UAVs {i} and {j} come within d_min "
+                f"flying straight from their starts to their goals; the layout needs start-goal "
+                f"lines that keep d_min at constant speed"
+            )
+
     def visible_links(self, positions: NDArray[np.float64], slot: int) -> NDArray[np.bool_]:
         """(U, B) bool: which BSs UAVs at ``positions`` (U, 2) [m] can be served by at ``slot``
         (:func:`sagin.phy.link.visible_links` at this scenario's minimum elevation)."""
@@ -759,6 +802,27 @@ class SwarmEnv:
             self.directions,
             self._reserve_m,
         )
+        self._segment = None
+        if sc.config.mission.collision_check == "segment":
+            self._segment = act.segment_paths(
+                self.positions,
+                sc.goals_m,
+                self._line_dir,
+                self.slot,
+                self.num_slots,
+                self.step_m,
+                self.directions,
+            )
+            if self.options.trajectory == "learned":
+                h_mask, self._heading_fallback = act.segment_safe_heading_masks(
+                    h_mask,
+                    self._heading_fallback,
+                    self._segment,
+                    sc.goals_m,
+                    self.positions,
+                    self.directions,
+                    sc.config.uav.min_separation_m,
+                )
         if self.options.trajectory == "straight":
             h_mask = np.zeros_like(h_mask)
             h_mask[:, 0] = True  # the heading is ignored: one valid placeholder
@@ -817,12 +881,16 @@ class SwarmEnv:
             a[u, d] = ok[np.argmin(gap)]
         return a, len(bad)
 
-    def _ranked_allowed_dirs(self, i: int, chosen: int) -> NDArray[np.float64]:
-        """UAV i's allowed headings, nearest in angle to its chosen one first; (k, 2)."""
+    def _ranked_allowed(self, i: int, chosen: int) -> NDArray[np.int64]:
+        """UAV i's allowed heading indices, nearest in angle to its chosen one first."""
         k = self.layout.num_headings
         ok = np.flatnonzero(self._masks[i, :k])
         gap = np.minimum((ok - chosen) % k, (chosen - ok) % k)
-        return self.directions[ok[np.argsort(gap, kind="stable")]]
+        return ok[np.argsort(gap, kind="stable")]
+
+    def _ranked_allowed_dirs(self, i: int, chosen: int) -> NDArray[np.float64]:
+        """UAV i's allowed headings, nearest in angle to its chosen one first; (k, 2)."""
+        return self.directions[self._ranked_allowed(i, chosen)]
 
     def _config_gains(
         self,
