@@ -55,6 +55,7 @@ EPISODE_SLOTS = 40
 SCALING_UAVS = (5, 10, 20, 50, 100)
 SCALING_REALIZATIONS = (16, 50, 100, 200)
 TARGET_RATIO = 10.0
+SEGMENT = "csi=perfect, collision_check=segment"
 
 
 class ZeroCostVecEnv(VecEnv):
@@ -144,8 +145,9 @@ class ZeroCostVecEnv(VecEnv):
 # ----------------------------------------------------------------------------- helpers
 
 
-def _config(uavs: int, realizations: int, quick: bool) -> Config:
+def _config(uavs: int, realizations: int, quick: bool, *extra: str) -> Config:
     overrides = [f"scenario.uav.count={uavs}", f"scenario.channel.num_realizations={realizations}"]
+    overrides += extra
     if quick:  # a coarse map: builds in a few seconds instead of ~25 s
         overrides += ["ckm.spacing_m=50.0", "ckm.map_spacing_m=10.0", "ckm.n_closest_points=16"]
     return load_config("paper", overrides=overrides)
@@ -332,6 +334,9 @@ def main() -> None:
         "csi=ckm, true_metrics=False": EnvOptions(csi="ckm", true_metrics=False),
     }
     envs = {name: SwarmEnv(cfg, opt, scenario=sc, ckm=ckm) for name, opt in variants.items()}
+    # The segment collision check (MODEL.md) against the paper's instant one, same physics.
+    seg = _config(uavs, n_ff, q, "scenario.mission.collision_check=segment")
+    envs[SEGMENT] = SwarmEnv(seg, EnvOptions(csi="perfect"), scenario=build_scenario(seg.scenario))
     env_rate: dict[str, float] = {}
     print("\nSwarmEnv, random masked actions (median [min] per step; only reset/step timed):")
     for name, env in envs.items():
@@ -354,6 +359,8 @@ def main() -> None:
         f"{train_rate:8.1f} agent-steps/s"
     )
 
+    segment_cost = env_rate["csi=perfect"] / env_rate[SEGMENT]
+    print(f"\nsegment collision check: {segment_cost:.2f}x the instant check's step time")
     print(f"\nenv / training throughput (target >= {TARGET_RATIO:g}x):")
     for name, rate in env_rate.items():
         r = rate / train_rate
@@ -388,6 +395,7 @@ def main() -> None:
         ckm_train_agent_steps_per_s=env_rate["csi=ckm, true_metrics=False"],
         maskable_ppo_agent_steps_per_s=train_rate,
         env_vs_training=env_rate["csi=perfect"] / train_rate,
+        segment_check_step_cost=segment_cost,
         **{f"ms_per_step_u{u}": ms for u, ms in scaling.items()},
         **{f"ms_per_step_nff{r}": ms for r, ms in scaling_ff.items()},
     )

@@ -91,6 +91,7 @@ scenario:
     slot_s: 1.0                        # (open)
     num_headings: 8                    # (open)
     epoch_utc: "2026-03-20T04:00:00"   # (open)
+    collision_check: instant           # d_min at the slot instants (eq. mobility_collision); segment: also between them (MODEL.md)
 ckm:
   layout: grid
   spacing_m: 12.5                      # (open) 41 x 41 = 1681 measurement points

@@ -363,7 +363,7 @@ class SwarmEnv:
         u = self.num_agents
         self.slot = 0
         self.positions = sc.starts_m.copy()
-        if mission.collision_check == "segment":
+        if sc.config.mission.collision_check == "segment":
             self._check_fallback_paths_clear()
         self.links = np.full(u, -1, np.int64)
         self.load = np.zeros(sc.num_bs, np.int64)

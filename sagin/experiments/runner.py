@@ -21,7 +21,8 @@ What a finished run folder holds:
                                    inference time per slot (learned: counted from the loaded
                                    networks; AO: from its own loops)
 ``log.txt``                        everything the run printed
-``done.json``                      the spec, phase wall times, the SEE summary
+``done.json``                      the spec, phase wall times (of the last attempt when
+                                   ``resumed``), the SEE summary
 =================================  ============================================================
 """
 
