@@ -34,6 +34,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
+from torch.utils.flop_counter import FlopCounterMode
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_env import ZeroCostVecEnv, time_learn, time_training
@@ -119,6 +120,23 @@ def measure_learner(
         {k: float(np.mean(v)) for k, v in epochs.items()},
         float(np.median(maskable)),
     )
+
+
+def epoch_gflop(model: Any) -> float:
+    """GFLOP of one epoch of ``model``'s PPO update: forward and backward of the policy on
+    every mini-batch of its (full) rollout buffer, counted by torch's ``FlopCounterMode``
+    (matrix products; the elementwise work is not counted). Training does ``n_epochs`` of
+    them (MAPPO fewer where its KL stop ends the update)."""
+    policy = model.policy
+    with FlopCounterMode(display=False) as counter:
+        for batch in model.rollout_buffer.get(model.batch_size):
+            values, log_prob, entropy = policy.evaluate_actions(
+                batch.observations, batch.actions, action_masks=batch.action_masks
+            )
+            loss = values.sum() + log_prob.sum() + (0.0 if entropy is None else entropy.sum())
+            loss.backward()
+    policy.zero_grad()
+    return counter.get_total_flops() / 1e9
 
 
 def report(name: str, res: LearnerResult) -> None:

@@ -3,7 +3,8 @@
 Measures, in one run: agent-steps per second of ``MAPPO.learn`` on the real ``SwarmVecEnv``
 (environment, rollouts and updates, Algorithm 1's one mission per update, Table III), and of
 sb3-contrib ``MaskablePPO.learn`` on ``ZeroCostVecEnv`` (same spaces and masks, free steps, the
-paper's network sizes; from ``bench_env.py``). Prints their ratio (target >= 0.8) and the
+paper's network sizes; from ``bench_env.py``). Prints their ratio (target >= 2.0, issue 19;
+0.8 before it) and the
 paper profile's expected wall time (10 000 missions) estimated from the measured fraction.
 ``--algo maddpg-csi`` times MADDPG the same way, per mission (``N / train_freq`` updates),
 after its random warm-up (the PPO ratio does not apply to it).
@@ -35,7 +36,7 @@ from summary import emit  # benchmarks/summary.py (the script's folder)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_env import time_learn, zero_cost_maskable_ppo
-from bench_learner import measure_learner, report
+from bench_learner import epoch_gflop, measure_learner, report
 
 from policies.factory import make_model
 from sagin.ckm.map import load_or_build
@@ -43,6 +44,9 @@ from sagin.config import PROFILES, load_config
 from sagin.env.vec import SwarmVecEnv
 from sagin.phy.scenario import build_scenario
 from sagin.variants import get_variant
+
+TARGET = 2.0
+"""Issue 19: full training at twice MaskablePPO's throughput on the zero-cost env."""
 
 
 def main() -> None:
@@ -101,7 +105,7 @@ def main() -> None:
     print(f"MaskablePPO on zero-cost env: {t_zero:7.2f} s/update  {thr_zero:8.1f} agent-steps/s")
     ratio = round_ratio
     target = (
-        f"target >= 0.8): {'PASS' if ratio >= 0.8 else 'FAIL'}"
+        f"target >= {TARGET}): {'PASS' if ratio >= TARGET else 'FAIL'}"
         if variant.algorithm != "maddpg"
         else "the PPO target does not apply)"
     )
@@ -135,14 +139,37 @@ def main() -> None:
         cpu_time_ratio=cpu_ratio,
         hours_per_run=hours,
     )
-    if variant.algorithm == "maddpg" or args.learner_rounds < 1:
+    if variant.algorithm == "maddpg":
+        return
+    # The arithmetic of an update bounds the ratio: at MaskablePPO's FLOP rate and with a free
+    # environment, MAPPO could be at most (MaskablePPO's GFLOP / MAPPO's) times faster.
+    gflop = epoch_gflop(model) * float(np.mean(epochs))
+    zero_gflop = epoch_gflop(zero_model) * zero_model.n_epochs
+    print(
+        f"arithmetic per update (torch FlopCounterMode, forward + backward of every "
+        f"mini-batch): {args.algo} {gflop:.1f} GFLOP, MaskablePPO {zero_gflop:.1f} GFLOP; "
+        f"the ratio cannot exceed {zero_gflop / gflop:.2f} at equal FLOP rates even with a "
+        f"free environment"
+    )
+    emit("bench_train_flops", algo=args.algo, gflop=gflop, maskable_ppo_gflop=zero_gflop)
+    if args.learner_rounds < 1:
         return
     res = measure_learner(variant.algorithm, cfg, vec, sc.num_bs, args.updates, args.learner_rounds)
     report(args.algo, res)
-    env_s = t_full - res.mappo_s["slot-shared"]
+    learner_s = res.mappo_s["slot-shared"]
+    env_s = t_full - learner_s
     print(
         f"environment share of {args.algo}'s {t_full:.2f} s/mission: ~{env_s:.2f} s "
-        f"({100 * env_s / t_full:.0f} %), learner ~{res.mappo_s['slot-shared']:.2f} s"
+        f"({100 * env_s / t_full:.0f} %), learner ~{learner_s:.2f} s"
+    )
+    # MaskablePPO's learner rate (its zero-cost rollouts are nearly free) and the ratio if
+    # MAPPO's learner ran at that rate, with the environment as measured.
+    rate = zero_gflop / res.maskable_s
+    ceiling = res.maskable_s / (gflop / rate + max(env_s, 0.0))
+    print(
+        f"FLOP rates: {args.algo}'s learner {gflop / learner_s:.1f} GFLOP/s, MaskablePPO's "
+        f"{rate:.1f} GFLOP/s; at MaskablePPO's rate, with this environment, the ratio would be "
+        f"{ceiling:.2f}"
     )
 
 

@@ -17,7 +17,12 @@ Departures from sb3-contrib's :class:`MaskableActorCriticPolicy`, each marked in
    choose ``foreach`` or ``fused``;
 6. optionally (``link_head_columns``, not in the paper) the link head's logits come from one
    small network shared by all BSs, applied to each BS's own observation columns
-   (:class:`PerBSLinkHead`) instead of the parent's linear layer on the actor's latent.
+   (:class:`PerBSLinkHead`) instead of the parent's linear layer on the actor's latent;
+7. with :class:`CentralCriticExtractor`, the critic's first layer applies its weights on the
+   columns that a swarm slot's agents share (pooled embedding, BS loads) once per distinct
+   global state (:meth:`SplitMlpExtractor.forward_critic_grouped`): the same values up to float
+   rounding, for a tenth less arithmetic per update (``docs/PERFORMANCE.md``).
+   ``grouped_critic=False`` computes it per sample, as the parent.
 
 The action distribution is the parent's masked MultiCategorical: one masked categorical per
 head (heading, link, MA shift — or per antenna), so the joint log-probability and entropy are
@@ -28,16 +33,25 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import torch as th
 from gymnasium import spaces
 from sb3_contrib.common.maskable.distributions import MaskableMultiCategoricalDistribution
 from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.preprocessing import preprocess_obs
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
+from torch.nn import functional as F
 
 from policies.distributions import VectorizedMaskableMultiCategoricalDistribution
-from policies.extractors import LINK_HEAD, CentralCriticExtractor, LocalExtractor
+from policies.extractors import (
+    LINK_HEAD,
+    CentralCriticExtractor,
+    GroupedFeatures,
+    LocalExtractor,
+)
 
 __all__ = ["MAPPOPolicy", "PerBSLinkHead", "SplitMlpExtractor", "ValueNormalizer"]
 
@@ -77,6 +91,28 @@ class SplitMlpExtractor(nn.Module):
 
     def forward_critic(self, features: th.Tensor) -> th.Tensor:
         return self.value_net(features)
+
+    def forward_critic_grouped(self, features: GroupedFeatures, embedding_dim: int) -> th.Tensor:
+        """:meth:`forward_critic` of features given as :class:`GroupedFeatures` (columns
+        ``[shared[:, :E], local, shared[:, E:]]``, ``E = embedding_dim``).
+
+        The first linear layer's weights on the shared columns multiply each distinct row of
+        ``features.shared`` once; the result is gathered for the samples and added to the
+        local columns' product: ``W x + b = W_s s + W_l l + b``, the same value up to float
+        rounding (the sum's order) with the shared part's arithmetic done once per group.
+        """
+        first = self.value_net[0] if len(self.value_net) else None
+        if not isinstance(first, nn.Linear):  # no hidden critic layer: nothing to share
+            shared = features.shared.index_select(0, features.inverse)
+            e = embedding_dim
+            full = th.cat([shared[:, :e], features.local, shared[:, e:]], dim=1)
+            return self.forward_critic(full)
+        e, d = embedding_dim, features.local.shape[1]
+        w = first.weight
+        w_shared = th.cat([w[:, :e], w[:, e + d :]], dim=1)
+        hidden = F.linear(features.shared, w_shared).index_select(0, features.inverse)
+        hidden = hidden + F.linear(features.local, w[:, e : e + d], first.bias)
+        return self.value_net[1:](hidden)
 
 
 class PerBSLinkHead(nn.Module):
@@ -211,6 +247,8 @@ class MAPPOPolicy(MaskableActorCriticPolicy):
     :param value_normalization: predict normalized values (:class:`ValueNormalizer`).
     :param link_head_columns: (B, F) columns of ``obs["local"]`` per BS: the link head is a
         :class:`PerBSLinkHead` on them (None: the parent's linear action net).
+    :param grouped_critic: the critic's first layer once per distinct global state
+        (departure 7; False: per sample, as the parent).
     Other parameters as :class:`MaskableActorCriticPolicy`; ``net_arch`` defaults to the
     paper's ``dict(pi=[128, 128], vf=[256, 256, 256])`` and ``activation_fn`` to Tanh.
     """
@@ -227,9 +265,11 @@ class MAPPOPolicy(MaskableActorCriticPolicy):
         critic_extractor_kwargs: dict[str, Any] | None = None,
         value_normalization: bool = True,
         link_head_columns: list[list[int]] | None = None,
+        grouped_critic: bool = True,
         **kwargs: Any,
     ) -> None:
         self.link_head_columns = link_head_columns
+        self.grouped_critic = grouped_critic
         self.critic_extractor_class = critic_extractor_class
         self.critic_extractor_kwargs = critic_extractor_kwargs or {}
         self.value_normalization = value_normalization
@@ -303,19 +343,60 @@ class MAPPOPolicy(MaskableActorCriticPolicy):
             pass_features=self.link_head_columns is not None,
         )
 
+    # ------------------------------------------------------------------ departure 7
+    # The parent's forward, evaluate_actions and predict_values, with the critic's latent from
+    # _latent_vf (grouped first layer) and the actor's from _latent_pi.
+
+    def _latent_pi(self, obs: Any) -> th.Tensor:
+        features = BasePolicy.extract_features(self, obs, self.pi_features_extractor)
+        return self.mlp_extractor.forward_actor(features)
+
+    def _latent_vf(self, obs: Any) -> th.Tensor:
+        extractor = self.vf_features_extractor
+        if self.grouped_critic and isinstance(extractor, CentralCriticExtractor):
+            preprocessed = preprocess_obs(obs, self.observation_space, self.normalize_images)
+            assert isinstance(preprocessed, dict)  # a Dict observation space
+            grouped = extractor.grouped(preprocessed)
+            if grouped is not None:
+                mlp = self.mlp_extractor
+                assert isinstance(mlp, SplitMlpExtractor)  # _build_mlp_extractor's
+                return mlp.forward_critic_grouped(grouped, extractor.embedding_dim)
+            return self.mlp_extractor.forward_critic(extractor(preprocessed))
+        features = BasePolicy.extract_features(self, obs, extractor)
+        return self.mlp_extractor.forward_critic(features)
+
+    def forward(
+        self, obs: Any, deterministic: bool = False, action_masks: np.ndarray | None = None
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        values = self.value_net(self._latent_vf(obs))
+        distribution = self._get_action_dist_from_latent(self._latent_pi(obs))
+        if action_masks is not None:
+            distribution.apply_masking(action_masks)
+        actions = distribution.get_actions(deterministic=deterministic)
+        log_prob = distribution.log_prob(actions)
+        actions = actions.reshape((-1, *self.action_space.shape))  # type: ignore[misc]
+        return actions, values, log_prob
+
+    def evaluate_actions(
+        self, obs: Any, actions: th.Tensor, action_masks: th.Tensor | None = None
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor | None]:
+        distribution = self._get_action_dist_from_latent(self._latent_pi(obs))
+        if action_masks is not None:
+            distribution.apply_masking(action_masks)
+        log_prob = distribution.log_prob(actions)
+        values = self.value_net(self._latent_vf(obs))
+        return values, log_prob, distribution.entropy()
+
+    def predict_values(self, obs: Any) -> th.Tensor:
+        return self.value_net(self._latent_vf(obs))
+
     def evaluate_actions_per_head(
         self, obs: Any, actions: th.Tensor, action_masks: th.Tensor | None = None
     ) -> tuple[th.Tensor, th.Tensor, th.Tensor | None]:
         """:meth:`evaluate_actions` with the log-probability of each action head apart:
         ``(values, (batch, heads) log-probabilities, entropy)`` (per-head credit,
         ``MAPPO(myopic_heads=True)`` or ``MAPPO(team_heads=True)``)."""
-        features = self.extract_features(obs)
-        if self.share_features_extractor:
-            latent_pi, latent_vf = self.mlp_extractor(features)
-        else:
-            pi_features, vf_features = features
-            latent_pi = self.mlp_extractor.forward_actor(pi_features)
-            latent_vf = self.mlp_extractor.forward_critic(vf_features)
+        latent_pi, latent_vf = self._latent_pi(obs), self._latent_vf(obs)
         distribution = self._get_action_dist_from_latent(latent_pi)
         if action_masks is not None:
             distribution.apply_masking(action_masks)
@@ -329,5 +410,6 @@ class MAPPOPolicy(MaskableActorCriticPolicy):
             critic_extractor_kwargs=self.critic_extractor_kwargs,
             value_normalization=self.value_normalization,
             link_head_columns=self.link_head_columns,
+            grouped_critic=self.grouped_critic,
         )
         return data

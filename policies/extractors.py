@@ -18,6 +18,7 @@ from torch import nn
 __all__ = [
     "LINK_HEAD",
     "CentralCriticExtractor",
+    "GroupedFeatures",
     "LocalExtractor",
     "LocalGlobalExtractor",
     "SwarmDims",
@@ -30,6 +31,21 @@ __all__ = [
 LINK_HEAD = 1
 """Index of the link head in a UAV's MultiDiscrete action ``[K_dir, B, ...]`` (both MA modes,
 :class:`sagin.env.actions.ActionLayout`): one value per BS, so its size is ``B``."""
+
+
+class GroupedFeatures(NamedTuple):
+    """A critic's features with the part that samples of one swarm slot share kept once.
+
+    The features of sample ``i`` are, in :class:`CentralCriticExtractor`'s column order,
+    ``[shared[inverse[i], :E], local[i], shared[inverse[i], E:]]``.
+    """
+
+    shared: th.Tensor
+    """(groups, E + B): each distinct global state's pooled embedding and BS loads."""
+    local: th.Tensor
+    """(n, D_local): each sample's own local observation."""
+    inverse: th.Tensor
+    """(n,) int64: the group of each sample."""
 
 
 class SwarmDims(NamedTuple):
@@ -148,6 +164,7 @@ class CentralCriticExtractor(BaseFeaturesExtractor):
         layers = create_mlp(self.state_dim, -1, list(encoder_dims), activation_fn)
         last = encoder_dims[-1] if encoder_dims else self.state_dim
         super().__init__(observation_space, last + d_local + num_bs)
+        self.local_dim = d_local
         self.encoder = nn.Sequential(*layers)
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
@@ -162,6 +179,30 @@ class CentralCriticExtractor(BaseFeaturesExtractor):
             pooled = self.pool(states.index_select(0, first)).index_select(0, inverse)
         loads = g[:, self.num_agents * self.state_dim :]
         return th.cat([pooled, observations["local"], loads], dim=1)
+
+    def grouped(self, observations: dict[str, th.Tensor]) -> GroupedFeatures | None:
+        """:meth:`forward`'s features with each distinct global state's part kept once;
+        ``None`` when no two samples share a global state (then :meth:`forward` serves).
+
+        Columns ``[:E]`` and ``[E + D_local:]`` of the features (the pooled embedding and the
+        loads) depend on ``obs["global"]`` alone, so a linear layer on the features can apply
+        its weights on those columns once per distinct state (``MAPPOPolicy``'s grouped
+        critic, departure 7).
+        """
+        g = observations["global"]
+        groups = unique_rows(g)
+        if groups is None:
+            return None
+        first, inverse = groups
+        distinct = g.index_select(0, first)
+        pooled = self.pool(distinct[:, : self.num_agents * self.state_dim])
+        loads = distinct[:, self.num_agents * self.state_dim :]
+        return GroupedFeatures(th.cat([pooled, loads], dim=1), observations["local"], inverse)
+
+    @property
+    def embedding_dim(self) -> int:
+        """E, the width of the pooled embedding (the first columns of the features)."""
+        return self.features_dim - self.num_bs - self.local_dim
 
     def pool(self, states: th.Tensor) -> th.Tensor:
         """(n, U * D_x) stacked agent states -> (n, encoder width), the mean of the encodings."""

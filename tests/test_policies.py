@@ -180,6 +180,56 @@ def test_critic_encodes_each_distinct_global_state_once(model, monkeypatch):
     th.testing.assert_close(out[:, : pooled.shape[1]], pooled.detach())
 
 
+def test_grouped_critic_equals_the_per_sample_critic_values_and_gradients(model):
+    """Departure 7: the first critic layer's shared columns once per distinct global state give
+    the per-sample values and gradients (to rounding), and the layer sees each state once."""
+    policy = model.policy
+    space = model.observation_space
+    states = th.randn(3, space["global"].shape[0])
+    slots = th.tensor([2, 0, 1, 0, 2, 2, 1])
+    obs = {"global": states[slots], "local": th.randn(len(slots), space["local"].shape[0])}
+    first = policy.mlp_extractor.value_net[0]
+    rows: list[int] = []
+    hook = policy.vf_features_extractor.register_forward_hook(
+        lambda m, i, o: rows.append(o.shape[0])
+    )
+
+    def values_and_grads(grouped: bool) -> tuple[th.Tensor, list[th.Tensor]]:
+        policy.grouped_critic = grouped
+        policy.zero_grad()
+        v = policy.predict_values(obs)
+        (v.squeeze(1) * th.linspace(-1.0, 1.0, len(slots))).sum().backward()
+        return v.detach(), [p.grad.clone() for p in policy.parameters() if p.grad is not None]
+
+    try:
+        ref, ref_grads = values_and_grads(False)
+        assert rows == [len(slots)]  # the extractor's features per sample
+        out, grads = values_and_grads(True)
+        assert rows == [len(slots)]  # grouped: the extractor's forward is not called
+    finally:
+        hook.remove()
+        policy.grouped_critic = True
+        policy.zero_grad()
+    th.testing.assert_close(out, ref)
+    assert len(grads) == len(ref_grads) and first.weight.grad is None
+    for g, r in zip(grads, ref_grads, strict=True):
+        th.testing.assert_close(g, r)
+
+
+def test_grouped_critic_update_matches_the_per_sample_update_to_1e_5():
+    """Issue 19's check: one PPO update with and without the grouped critic, from the same
+    parameters and rollout, ends at parameters equal to 1e-5."""
+    params = {}
+    for grouped in (True, False):
+        _, v = _vec()
+        m = _model(v)
+        m.policy.grouped_critic = grouped
+        m.learn(2 * 40 * v.num_envs)  # two updates: the second from a trained critic
+        params[grouped] = [p.detach().clone() for p in m.policy.parameters()]
+    for a, b in zip(params[True], params[False], strict=True):
+        th.testing.assert_close(a, b, rtol=0.0, atol=1e-5)
+
+
 def test_swarm_slot_global_states_are_grouped(model, vec):
     """SwarmVecEnv gives a slot's agents one global state, so the critic encodes it once."""
     t = _obs_tensor(model, vec.reset())
