@@ -27,6 +27,7 @@ import sys
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as train.py does
 
 import argparse
+import time
 import warnings
 from pathlib import Path
 
@@ -166,11 +167,25 @@ def main() -> None:
     # MAPPO's learner ran at that rate, with the environment as measured.
     rate = zero_gflop / res.maskable_s
     ceiling = res.maskable_s / (gflop / rate + max(env_s, 0.0))
+    peak = matmul_gflops()
     print(
         f"FLOP rates: {args.algo}'s learner {gflop / learner_s:.1f} GFLOP/s, MaskablePPO's "
-        f"{rate:.1f} GFLOP/s; at MaskablePPO's rate, with this environment, the ratio would be "
-        f"{ceiling:.2f}"
+        f"{rate:.1f} GFLOP/s, one large float32 matmul {peak:.1f} GFLOP/s; with this "
+        f"environment the ratio would be {ceiling:.2f} at MaskablePPO's rate and at most "
+        f"{res.maskable_s / (gflop / peak + max(env_s, 0.0)):.2f} at the matmul's"
     )
+
+
+def matmul_gflops(n: int = 1024, repeats: int = 5) -> float:
+    """This core's float32 matrix-product rate [GFLOP/s]: the best of ``repeats`` products of
+    two ``n x n`` matrices (the learner's layers are smaller, so slower per FLOP)."""
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        a @ b
+        best = min(best, time.perf_counter() - t0)
+    return 2 * n**3 / best / 1e9
 
 
 if __name__ == "__main__":

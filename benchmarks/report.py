@@ -35,6 +35,7 @@ BENCHMARKS: dict[str, list[str]] = {
     "bench_env": ["benchmarks/bench_env.py"],
     "bench_train": ["benchmarks/bench_train.py", "--updates", "11"],
     "bench_train_ckm": ["benchmarks/bench_train.py", "--algo", "mappo-rbhr-ckm", "--updates", "5"],
+    "bench_scaling": ["benchmarks/bench_scaling.py"],
 }
 """Name -> command line (relative to the repository root) of every benchmark in the report."""
 

@@ -64,3 +64,22 @@ def test_make_bench_writes_the_link_benchmark(tmp_path):
 def test_report_refuses_an_unknown_benchmark(capsys):
     assert report.main(["--only", "bench_nothing"]) == 2
     assert "bench_nothing" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_scaling_benchmark_prints_a_row_per_point_and_refuses_bad_flags():
+    cmd = [sys.executable, "benchmarks/bench_scaling.py", "--updates", "1", "--steps", "1"]
+    proc = subprocess.run(
+        [*cmd, "--uavs", "3", "--realizations", "4"],
+        cwd=ROOT, capture_output=True, text=True, timeout=600, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    rows = [line for line in proc.stdout.splitlines() if line.startswith("| 3 | 100 |")]
+    rows += [line for line in proc.stdout.splitlines() if line.startswith("| 20 | 4 |")]
+    assert len(rows) == 2
+    figures = summary.parse(proc.stdout)
+    assert figures is not None and figures["train_u3_nff100"] > 0 and "ratio_u20_nff4" in figures
+    bad = subprocess.run(
+        [*cmd, "--uavs", "0"], cwd=ROOT, capture_output=True, text=True, check=False
+    )
+    assert bad.returncode == 2 and "--uavs" in bad.stderr and "Traceback" not in bad.stderr
