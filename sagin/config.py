@@ -821,9 +821,10 @@ class MADDPGConfig:
     """Swarm transitions collected before the first update."""
     train_freq: int = 1
     """Updates every ``train_freq`` slots or missions (``train_freq_unit``)."""
-    train_freq_unit: Literal["slot", "mission"] = "slot"
-    """``slot``: DDPG's schedule (one update every slot, 40 per mission); ``mission``: the
-    paper's complexity ``O(E B_batch U (C_actor + C_Q))``, one update per episode (MODEL.md)."""
+    train_freq_unit: Literal["slot", "mission"] = "mission"
+    """``mission`` (default): the paper's complexity ``O(E B_batch U (C_actor + C_Q))``, one
+    update per episode; ``slot``: DDPG's schedule, one update every slot, 40 per mission
+    (MODEL.md, "MADDPG")."""
     gradient_steps: int = 1
     """Gradient steps per update."""
     gumbel_temperature: float = 1.0

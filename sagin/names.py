@@ -18,6 +18,7 @@ DISPLAY_NAMES: dict[str, str] = {
     "ippo-csi": "IPPO-CSI",
     "maddpg-csi": "MADDPG-CSI",
     "maddpg-csi-per-episode": "MADDPG-CSI, one update per episode",
+    "maddpg-csi-per-slot": "MADDPG-CSI, one update per slot",
     "mappo-hr-csi": "MAPPO-HR-CSI (per-antenna MA)",
     "mappo-rb-csi": "MAPPO-RB-CSI (individual reward)",
     "mappo-rbhr-csi-notra": "MAPPO-RBHR-CSI-NoTra",

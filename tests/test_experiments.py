@@ -68,8 +68,9 @@ def _png(path: Path) -> bool:
 def test_registry_matches_the_paper():
     labels = {name: [a.label for a in e.arms("paper")] for name, e in EXPERIMENTS.items()}
     assert labels["compare"] == [
-        "mappo-rbhr-ckm", "mappo-rbhr-ckm-bc", "mappo-rbhr-csi", "ippo-csi", "maddpg-csi",
-        "maddpg-csi-per-episode", "ao-joint-csi", "ao-fpa-csi", "ao-gn-csi", "ao-straight-csi",
+        "mappo-rbhr-ckm", "mappo-rbhr-ckm-bc", "mappo-rbhr-csi", "ippo-csi",
+        "maddpg-csi-per-episode", "maddpg-csi-per-slot", "ao-joint-csi", "ao-fpa-csi", "ao-gn-csi",
+        "ao-straight-csi",
         "greedy-ckm", "bound-greedy-ckm",
     ]  # fmt: skip
     assert labels["ablation"] == [

@@ -411,12 +411,17 @@ def test_latest_checkpoint_once_per_mission(setup, tmp_path):
 
 @pytest.mark.slow
 def test_maddpg_beats_a_random_masked_policy_on_a_tiny_instance():
-    """10 missions of training (2 of warm-up) against random masked actions, same seeds."""
+    """10 missions of training (2 of warm-up) against random masked actions, same seeds.
+
+    DDPG's schedule (an update every slot, 320 gradient steps): the learner's check. The
+    paper's (the default, one per mission) takes 8 steps in 10 missions, too few for any
+    learning check that fits the suite; its schedule is checked by counting updates above."""
     cfg, vec = _setup(
         [
             "scenario.channel.num_realizations=4",
             "maddpg.batch_size=64",
             "maddpg.learning_starts=80",
+            "maddpg.train_freq_unit=slot",
         ]
     )
     model = _model(cfg, vec)
@@ -463,7 +468,8 @@ def test_train_and_evaluate_maddpg_end_to_end(tmp_path):
     ):
         assert (run / name).is_file(), name
     model = MADDPG.load(run / "final_model.zip", device="cpu")
-    assert model.num_timesteps == 2 * 40 * 2 and model._n_updates == 40
+    # the paper's schedule (the default): one update per mission after the warm-up mission
+    assert model.num_timesteps == 2 * 40 * 2 and model._n_updates == 1
     (tb,) = (run / "tb").iterdir()
     assert tb.name == "train_1"
 
@@ -475,7 +481,7 @@ def test_train_and_evaluate_maddpg_end_to_end(tmp_path):
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert "at 160 of 240" in proc.stdout and "replay buffer restored: 80 slots" in proc.stdout
-    assert MADDPG.load(run / "final_model.zip", device="cpu")._n_updates == 80
+    assert MADDPG.load(run / "final_model.zip", device="cpu")._n_updates == 2
 
     proc = subprocess.run(
         [sys.executable, "-m", "sagin.evaluate", str(run), "--episodes", "1", "--no-plots"],

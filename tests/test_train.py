@@ -254,6 +254,10 @@ KILL_ALGOS = {
     # The replay buffer saved with every checkpoint (--checkpoint-every 1), as exactness needs.
     "maddpg": ["--algo", "maddpg-csi", "--checkpoint-every", "1", "--set", "maddpg.batch_size=16",
                "--set", "maddpg.learning_starts=40"],
+    # DDPG's schedule: updates inside a mission, between two checkpoints.
+    "maddpg-per-slot": ["--algo", "maddpg-csi", "--checkpoint-every", "1",
+                        "--set", "maddpg.batch_size=16", "--set", "maddpg.learning_starts=40",
+                        "--set", "maddpg.train_freq_unit=slot"],
 }  # fmt: skip
 
 
@@ -268,7 +272,7 @@ def test_a_killed_and_resumed_run_ends_bit_identical_to_an_uninterrupted_one(tmp
 
     from policies import MADDPG, MAPPO
 
-    cls = MADDPG if algo == "maddpg" else MAPPO
+    cls = MADDPG if algo.startswith("maddpg") else MAPPO
     common = [str(ROOT / "train.py"), *TINY, *KILL_ALGOS[algo], "--episodes", "3",
               "--eval-every", "1", "--eval-episodes", "1", "--no-progress"]  # fmt: skip
     proc = _run([*common, "--logdir", str(tmp_path / "whole")], tmp_path)
@@ -316,7 +320,7 @@ def test_a_killed_and_resumed_run_ends_bit_identical_to_an_uninterrupted_one(tmp
 
     a, b = read_scalars(whole / "tb"), read_scalars(part / "tb")
     keys = ("train/value_loss", "train/approx_kl", "train/policy_gradient_loss")
-    if algo == "maddpg":
+    if algo.startswith("maddpg"):
         keys = tuple(k for k in a if k.startswith("train/"))
         assert keys
     for key in keys:

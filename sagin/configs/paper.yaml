@@ -140,7 +140,7 @@ maddpg:                                # (open) the paper gives no MADDPG hyperp
   batch_size: 256
   learning_starts: 400
   train_freq: 1
-  train_freq_unit: slot                 # (open) DDPG per slot; "mission": the paper's O(E ...) schedule
+  train_freq_unit: mission              # one update per episode: the paper's O(E B_batch U (C_actor + C_Q)); "slot": DDPG's, 40 per mission
   gradient_steps: 1
   gumbel_temperature: 1.0
   max_grad_norm: 0.5

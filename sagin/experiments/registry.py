@@ -74,8 +74,9 @@ RELATIVE_COST = {
     "greedy": 0.02,
     "bound": 0.2,
     "probe": 0.01,
-    "maddpg-csi": 7.0,
+    "maddpg-csi-per-slot": 7.0,
     "maddpg-csi-per-episode": 1.8,  # 2271-2276 s against MAPPO 1192-1251 s on swarm20
+    "maddpg-csi": 1.8,  # its default schedule is the per-episode one
     # Variants that acquire CSI every slot, against MAPPO-RBHR-CKM's 1192-1251 s on swarm20:
     "mappo-rbhr-csi": 1.5,  # 1758-1944 s
     "mappo-rb-csi": 1.5,  # 1740-1907 s
@@ -281,15 +282,21 @@ EXPERIMENTS: dict[str, Experiment] = {
             "Fig. fig4",
             "SEE of the proposed algorithms and the baselines during training",
             _fixed(
-                *_learned(
-                    _PROPOSED, "mappo-rbhr-ckm-bc", "mappo-rbhr-csi", "ippo-csi", "maddpg-csi"
-                ),
-                # MADDPG at the paper's cost (one update per episode) beside DDPG's per slot.
+                *_learned(_PROPOSED, "mappo-rbhr-ckm-bc", "mappo-rbhr-csi", "ippo-csi"),
+                # MADDPG at the paper's cost (one update per episode, the default since
+                # 2026-12-23) beside DDPG's per slot; both schedules are named, so a run's
+                # label says which it is whatever the default.
                 Arm(
                     "maddpg-csi-per-episode",
                     "maddpg-csi",
                     "learned",
                     ("maddpg.train_freq=1", "maddpg.train_freq_unit=mission"),
+                ),
+                Arm(
+                    "maddpg-csi-per-slot",
+                    "maddpg-csi",
+                    "learned",
+                    ("maddpg.train_freq=1", "maddpg.train_freq_unit=slot"),
                 ),
                 *_ao(*AO_VARIANTS),
                 Arm("greedy-ckm", "greedy-ckm", "greedy"),
@@ -299,9 +306,9 @@ EXPERIMENTS: dict[str, Experiment] = {
             reference="mappo-rbhr-csi",
             paper_notes={
                 "ippo-csi": "MAPPO-RBHR-CSI +4.5 % over it",
-                "maddpg-csi": "MAPPO-RBHR-CSI +43 % over it",
-                "maddpg-csi-per-episode": "the paper's complexity O(E B_batch U ...): "
-                "one update per episode",
+                "maddpg-csi-per-episode": "MAPPO-RBHR-CSI +43 % over it; the paper's "
+                "complexity O(E B_batch U ...): one update per episode",
+                "maddpg-csi-per-slot": "not in the paper: DDPG's one update per slot",
                 "ao-joint-csi": "MAPPO-RBHR-CSI +12 % over it; best AO",
                 "mappo-rbhr-ckm": "below MAPPO-RBHR-CSI, above most baselines",
                 "mappo-rbhr-ckm-bc": "not in the paper: warm start by imitation of greedy-ckm",
