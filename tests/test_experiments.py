@@ -565,6 +565,19 @@ def test_runs_eta_from_the_finished_runs():
     assert RunsETA({"x": 1.0, "y": 60.0}, 1).finished("x", 120.0) == "1/2 runs, about 2.0 h left"
 
 
+def test_expected_cost_takes_a_profiles_own_measurement_first():
+    from sagin.experiments.registry import expected_cost
+
+    def cost(label, profile):
+        (spec,) = [s for s in EXPERIMENTS["compare"].runs(profile, seeds=1) if s.label == label]
+        return expected_cost(spec)
+
+    assert cost("maddpg-csi-per-slot", "quick") == 7.0  # RELATIVE_COST, measured on quick
+    assert cost("maddpg-csi-per-slot", "swarm20") == 36.0  # swarm20's own
+    assert cost("maddpg-csi-per-episode", "swarm20") == 1.8
+    assert cost("ao-joint-csi", "swarm20") == 0.5 and cost("mappo-rbhr-ckm", "paper") == 1.0
+
+
 def test_projected_wall_time_schedules_the_longest_runs_first():
     from sagin.experiments.registry import projected_wall_s
 

@@ -106,10 +106,23 @@ def projected_wall_s(costs: Sequence[float], cores: int, unit_s: float) -> float
     return max(free)
 
 
+PROFILE_RELATIVE_COST: dict[str, dict[str, float]] = {
+    # DDPG's per-slot MADDPG reads the whole swarm's joint observation at each of its 40
+    # gradient steps per mission, so its cost grows with U faster than MAPPO's.
+    "swarm20": {"maddpg-csi-per-slot": 36.0},  # 14.8 s per mission beside one other job
+    "paper": {"maddpg-csi-per-slot": 14.5},  # 33 h alone against MAPPO's 8215 s
+}
+"""Where a profile's measured cost departs from :data:`RELATIVE_COST` (by arm or variant)."""
+
+
 def expected_cost(spec: RunSpec) -> float:
-    """A run's wall time relative to a MAPPO run (:data:`RELATIVE_COST`: by arm, variant,
-    then kind)."""
-    return RELATIVE_COST.get(spec.label, RELATIVE_COST.get(spec.variant, RELATIVE_COST[spec.kind]))
+    """A run's wall time relative to a MAPPO run of its profile (:data:`PROFILE_RELATIVE_COST`
+    of the profile, then :data:`RELATIVE_COST`; by arm, variant, then kind)."""
+    for table in (PROFILE_RELATIVE_COST.get(spec.profile, {}), RELATIVE_COST):
+        for key in (spec.label, spec.variant):
+            if key in table:
+                return table[key]
+    return RELATIVE_COST[spec.kind]
 
 
 class ExperimentProfile(NamedTuple):
