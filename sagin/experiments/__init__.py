@@ -10,6 +10,8 @@ CSI-overhead tables, each a list of runs mapped over a backend and then aggregat
 ``aggregate``      run folders -> CSV, markdown, mean and 95 % CI over seeds; ``plots``: PNGs
 ``tables``         Tables online_complexity and csi_overhead2
 ``estimate``       an experiment's cost at a profile from a measured fraction
+``records``        finished run folders read back; results as data (``--export``)
+``rebuild``        every committed folder's tables again from its runs (``rebuild``)
 =================  ==========================================================================
 
 Command line: ``python -m sagin.experiments NAME --profile quick --seeds 3`` (see

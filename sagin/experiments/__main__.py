@@ -7,6 +7,7 @@
     python -m sagin.experiments compare --backend ray --address auto       # on a Ray cluster
     python -m sagin.experiments compare --dry-run                          # list runs and status
     python -m sagin.experiments list                                       # the experiments
+    python -m sagin.experiments rebuild [--check]        # every table under results/ again
 
 Run folders go to ``logs/experiments/<name>/<profile>/<label>__s<seed>/``; a finished run
 (``done.json``) is skipped on re-run, so an interrupted experiment resumes where it stopped.
@@ -40,7 +41,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         description=__doc__.splitlines()[0],
         formatter_class=cli.HelpFormatter,
     )
-    ap.add_argument("name", choices=[*EXPERIMENTS, "list"], help="experiment (or 'list')")
+    ap.add_argument(
+        "name",
+        choices=[*EXPERIMENTS, "list", "rebuild"],
+        help="experiment, 'list', or 'rebuild' (every experiment folder under --root, default "
+        "results/, aggregated again from its committed runs)",
+    )
     ap.add_argument(
         "--seeds", type=int, default=None, help="seeds 0..N-1 (default: train.num_seeds)"
     )
@@ -79,6 +85,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         "profile>/ and aggregate "
         "them there (results as data; runs nothing)",
     )
+    ap.add_argument(
+        "--check",
+        action="store_true",
+        help="with rebuild: rebuild in a temporary copy and exit 1 if a table differs from "
+        "the committed one",
+    )
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
     args.profile, args.overrides = cli.profile_of(args, "quick"), cli.overrides_of(args)
@@ -96,6 +108,8 @@ def main(argv: list[str] | None = None) -> int:
             labels = ", ".join(a.label for a in e.all_arms("quick"))
             print(f"{e.name:<13} {e.paper_ref:<24} {e.title}\n{'':<13} arms: {labels}")
         return 0
+    if args.name == "rebuild":
+        return _rebuild(args)
     from sagin.config import ConfigError
     from sagin.experiments.backends import BackendError, make_backend
     from sagin.experiments.configs import config_drift
@@ -190,6 +204,51 @@ def main(argv: list[str] | None = None) -> int:
     for res in report.failed:
         print(f"FAILED {res.run_name}: {res.error}", file=sys.stderr)
     return 1 if report.failed else 0
+
+
+def _rebuild(args: argparse.Namespace) -> int:
+    """``rebuild``: every experiment folder under ``--root`` (default ``results``) again."""
+    from sagin.experiments.rebuild import (
+        RebuildError,
+        experiment_folders,
+        infer_invocation,
+        rebuild_folder,
+        skipped_folders,
+    )
+
+    results = Path(args.root or "results")
+    if not results.is_dir():
+        print(f"error: --root: no folder {str(results)!r}", file=sys.stderr)
+        return 2
+    folders = experiment_folders(results)
+    differ = 0
+    try:
+        for i, folder in enumerate(folders, 1):
+            if args.dry_run:
+                print(infer_invocation(folder).command())
+                continue
+            outcome = rebuild_folder(folder, check=args.check)
+            what = (
+                f"differs: {', '.join(outcome.differs)}"
+                if outcome.differs
+                else ("same as committed" if args.check else f"{len(outcome.written)} files")
+            )
+            differ += bool(outcome.differs)
+            print(f"[{i}/{len(folders)}] {folder}: {what}", flush=True)
+            if outcome.differs:
+                print(f"    {outcome.invocation.command()}")
+    except (RebuildError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    skipped = skipped_folders(results)
+    if skipped and not args.dry_run:
+        print(
+            f"not experiment folders (no run specs; made by the commands RESULTS.md names): "
+            f"{', '.join(str(p) for p in skipped)}"
+        )
+    if args.check and not args.dry_run:
+        print(f"{len(folders) - differ} of {len(folders)} folders rebuild to the committed tables")
+    return 1 if differ else 0
 
 
 if __name__ == "__main__":

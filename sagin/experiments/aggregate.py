@@ -299,9 +299,17 @@ def _title(experiment: Experiment) -> str:
 
 
 def aggregate(
-    experiment: Experiment, root: Path, specs: Sequence[RunSpec], profile: str
+    experiment: Experiment,
+    root: Path,
+    specs: Sequence[RunSpec],
+    profile: str,
+    figures: bool = True,
 ) -> list[Path]:
-    """Write the experiment's results from its finished runs; returns the files written."""
+    """Write the experiment's results from its finished runs; returns the files written.
+
+    :param figures: draw the PNG/PDF figures too (``rebuild --check`` compares the tables
+        only, and drawing is most of the time).
+    """
     records = load_runs(root, specs)
     mixed = mixed_configurations(records)
     for label, keys in mixed.items():
@@ -375,6 +383,8 @@ def aggregate(
             ],
         )
     )
+    if not figures:
+        return written
     if experiment.output == "training":
         written.append(plots.training_figure(bands, out / "training.png", _title(experiment)))
     if experiment.output == "sweep" and any(r["seeds"] for r in rows):

@@ -21,6 +21,7 @@ from sagin.experiments.runner import (
     held_lock,
     is_finished,
     read_done,
+    read_spec,
     write_json_atomic,
 )
 
@@ -72,15 +73,8 @@ def available(spec: RunSpec) -> str | None:
     return None
 
 
-def _spec_of(run_dir: Path) -> RunSpec:
-    data = read_done(run_dir)["spec"]
-    return RunSpec(
-        **{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}  # type: ignore[arg-type]
-    )
-
-
 def _check_same(spec: RunSpec, run_dir: Path) -> None:
-    found = _spec_of(run_dir)
+    found = read_spec(run_dir)
     if found != spec:
         raise MixedRunError(
             f"{run_dir} is a finished run of another spec ({found}); not {spec}. Use another "
@@ -108,7 +102,7 @@ def reuse_finished(spec: RunSpec, root: Path, experiments_dir: Path) -> Path | N
         source = other / root.name / spec.run_name
         if other.name == spec.experiment or not is_finished(source):
             continue
-        if _spec_of(source)._replace(experiment=spec.experiment) != spec:
+        if read_spec(source)._replace(experiment=spec.experiment) != spec:
             continue
         if config_drift(spec, source):  # run under a profile's earlier defaults
             continue

@@ -61,6 +61,7 @@ __all__ = [
     "is_finished",
     "read_evaluation",
     "read_scalars",
+    "read_spec",
     "read_training",
     "resumable_training",
     "write_json_atomic",
@@ -114,6 +115,18 @@ def read_done(run_dir: Path) -> dict[str, Any]:
     if not isinstance(data, dict) or not isinstance(data.get("spec"), dict):
         raise ValueError(f"{path}: holds no run spec; delete it to redo the run")
     return data
+
+
+def read_spec(run_dir: Path) -> RunSpec:
+    """The :class:`RunSpec` a finished run's ``done.json`` records; ``ValueError`` naming the
+    file when it records none."""
+    data = read_done(run_dir)["spec"]
+    try:
+        return RunSpec(
+            **{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}  # type: ignore[arg-type]
+        )
+    except TypeError as exc:
+        raise ValueError(f"{run_dir / DONE}: not a run spec ({exc})") from None
 
 
 # ---------------------------------------------------------------------------- entry points

@@ -1,0 +1,104 @@
+"""``python -m sagin.experiments rebuild``: the committed tables come back from the committed
+runs (issue 18's acceptance), the command is read back from the runs' specs, and a folder
+that no single command made is refused by name."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sagin.experiments.__main__ import main
+from sagin.experiments.rebuild import (
+    RebuildError,
+    experiment_folders,
+    infer_invocation,
+    rebuild_folder,
+    skipped_folders,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+RESULTS = REPO / "results"
+FOLDERS = [p.relative_to(RESULTS).as_posix() for p in experiment_folders(RESULTS)]
+
+
+def test_every_committed_folder_has_a_command():
+    folders = experiment_folders(RESULTS)
+    assert len(folders) >= 30
+    assert sum(name.split("/")[1].startswith("swarm20") for name in FOLDERS) >= 9  # 20 UAVs
+    for folder in folders:
+        inv = infer_invocation(folder)
+        planned = {s.run_name for s in inv.specs()}
+        assert {p.parent.name for p in folder.glob("*/done.json")} <= planned
+    # The shipped models and the bound evaluations come from other commands.
+    assert RESULTS / "paper" / "mappo-rbhr-ckm__s0" in skipped_folders(RESULTS)
+
+
+def test_the_command_is_read_back_from_the_specs():
+    inv = infer_invocation(RESULTS / "compare" / "swarm20-e300-maddpg")
+    # Both MADDPG arms carry their own schedule overrides; the budget is the shared --set.
+    assert inv.command() == (
+        "python -m sagin.experiments compare --profile swarm20 --seeds 1 --aggregate-only "
+        "--set train.episodes=300 --only maddpg-csi-per-episode,maddpg-csi-per-slot "
+        f"--root {RESULTS / 'compare' / 'swarm20-e300-maddpg'}"
+    )
+    sweep = infer_invocation(RESULTS / "sweep-shifts" / "swarm20")
+    assert sweep.overrides == () and set(sweep.only) <= {f"N_sh={n}" for n in (1, 4, 9, 16, 25)}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", FOLDERS)
+def test_committed_tables_rebuild_byte_for_byte(name):
+    outcome = rebuild_folder(RESULTS / name, check=True)
+    assert outcome.differs == ()
+    assert any(p.name == "summary.csv" for p in outcome.written)
+
+
+def _copy(name: str, dest: Path) -> Path:
+    shutil.copytree(RESULTS / name, dest / Path(name).name)
+    return dest / Path(name).name
+
+
+def test_check_reports_an_edited_table_and_leaves_the_folder_alone(tmp_path, capsys):
+    folder = _copy("compare/swarm20-e300-maddpg", tmp_path / "compare")
+    md = folder / "results" / "summary.md"
+    md.write_text(md.read_text().replace("40,412.6", "50,412.6"))
+    edited = md.read_bytes()
+    assert main(["rebuild", "--check", "--root", str(tmp_path)]) == 1
+    out = capsys.readouterr().out
+    assert "differs: summary.md" in out and "0 of 1 folders" in out
+    assert md.read_bytes() == edited  # --check never writes the folder
+    assert main(["rebuild", "--root", str(tmp_path)]) == 0  # in place: the table is restored
+    committed = RESULTS / "compare/swarm20-e300-maddpg/results/summary.md"
+    assert md.read_bytes() == committed.read_bytes()
+
+
+def test_a_run_of_another_command_in_the_folder_is_refused_by_name(tmp_path):
+    folder = _copy("compare/swarm20-e300-maddpg", tmp_path / "compare")
+    shutil.copytree(
+        RESULTS / "compare/swarm20-e3000/mappo-rbhr-ckm__s0", folder / "mappo-rbhr-ckm__s0"
+    )  # --set train.episodes=3000, not 300
+    with pytest.raises(RebuildError, match=r"swarm20-e300-maddpg: the runs share no --set"):
+        infer_invocation(folder)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sagin.experiments", "rebuild", "--root", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("error: ") and "Traceback" not in proc.stderr
+
+
+def test_an_arm_the_experiment_lacks_is_refused_by_name(tmp_path):
+    folder = _copy("compare/swarm20-e300-maddpg", tmp_path / "compare")
+    done = folder / "maddpg-csi-per-slot__s0" / "done.json"
+    data = json.loads(done.read_text())
+    data["spec"]["label"] = "maddpg-csi-hourly"
+    done.write_text(json.dumps(data))
+    with pytest.raises(RebuildError, match=r"maddpg-csi-hourly__s0 is arm 'maddpg-csi-hourly'"):
+        infer_invocation(folder)
