@@ -575,7 +575,9 @@ def test_expected_cost_takes_a_profiles_own_measurement_first():
     assert cost("maddpg-csi-per-slot", "quick") == 7.0  # RELATIVE_COST, measured on quick
     assert cost("maddpg-csi-per-slot", "swarm20") == 36.0  # swarm20's own
     assert cost("maddpg-csi-per-episode", "swarm20") == 1.8
-    assert cost("ao-joint-csi", "swarm20") == 0.5 and cost("mappo-rbhr-ckm", "paper") == 1.0
+    # A kind of swarm20's own (AO plans 10 missions, no training) before the quick one's.
+    assert cost("ao-joint-csi", "swarm20") == 0.08 and cost("ao-joint-csi", "quick") == 0.5
+    assert cost("greedy-ckm", "swarm20") == 0.01 and cost("mappo-rbhr-ckm", "paper") == 1.0
 
 
 def test_projected_wall_time_schedules_the_longest_runs_first():

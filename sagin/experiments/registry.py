@@ -82,9 +82,10 @@ RELATIVE_COST = {
     "mappo-rb-csi": 1.5,  # 1740-1907 s
     "ippo-csi": 1.4,  # 1690-1807 s
     "mappo-rbhr-csi-nolink": 1.2,  # 1145-1576 s
-    "mappo-hr-csi": 1.5,  # as MAPPO-RBHR-CSI until measured
-    "mappo-rbhr-csi-notra": 1.5,  # as MAPPO-RBHR-CSI until measured
-    "mappo-rbhr-csi-noma": 1.5,  # as MAPPO-RBHR-CSI until measured
+    # results/ablation/swarm20, the same folder as MAPPO-RBHR-CSI's 1758-1944 s (x 1.5):
+    "mappo-hr-csi": 1.7,  # 1605-2839 s
+    "mappo-rbhr-csi-notra": 2.5,  # 2788-3387 s
+    "mappo-rbhr-csi-noma": 2.1,  # 2482-2980 s
 }
 """Wall time of a run relative to a MAPPO-RBHR-CKM run on 2 busy cores, measured on the quick
 profile (MAPPO ~190 s, MADDPG ~1300 s, AO ~90 s) or on swarm20 where a comment says so: the
@@ -109,7 +110,12 @@ def projected_wall_s(costs: Sequence[float], cores: int, unit_s: float) -> float
 PROFILE_RELATIVE_COST: dict[str, dict[str, float]] = {
     # DDPG's per-slot MADDPG reads the whole swarm's joint observation at each of its 40
     # gradient steps per mission, so its cost grows with U faster than MAPPO's.
-    "swarm20": {"maddpg-csi-per-slot": 36.0},  # 14.8 s per mission beside one other job
+    "swarm20": {
+        "maddpg-csi-per-slot": 36.0,  # 14.8 s per mission beside one other job
+        # results/compare/swarm20-e3000 and swarm20: AO plans 10 missions, no training.
+        "ao": 0.08,  # AO-Joint-CSI 84-138 s, AO-FPA/GN/Straight-CSI 30-72 s
+        "greedy": 0.01,  # Greedy-CKM 8-9 s
+    },
     "paper": {"maddpg-csi-per-slot": 14.5},  # 33 h alone against MAPPO's 8215 s
 }
 """Where a profile's measured cost departs from :data:`RELATIVE_COST` (by arm or variant)."""
@@ -119,10 +125,10 @@ def expected_cost(spec: RunSpec) -> float:
     """A run's wall time relative to a MAPPO run of its profile (:data:`PROFILE_RELATIVE_COST`
     of the profile, then :data:`RELATIVE_COST`; by arm, variant, then kind)."""
     for table in (PROFILE_RELATIVE_COST.get(spec.profile, {}), RELATIVE_COST):
-        for key in (spec.label, spec.variant):
+        for key in (spec.label, spec.variant, spec.kind):
             if key in table:
                 return table[key]
-    return RELATIVE_COST[spec.kind]
+    raise KeyError(f"no relative cost for run kind {spec.kind!r}")
 
 
 class ExperimentProfile(NamedTuple):
