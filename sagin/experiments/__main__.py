@@ -209,7 +209,6 @@ def main(argv: list[str] | None = None) -> int:
 def _rebuild(args: argparse.Namespace) -> int:
     """``rebuild``: every experiment folder under ``--root`` (default ``results``) again."""
     from sagin.experiments.rebuild import (
-        RebuildError,
         experiment_folders,
         infer_invocation,
         rebuild_folder,
@@ -237,7 +236,7 @@ def _rebuild(args: argparse.Namespace) -> int:
             print(f"[{i}/{len(folders)}] {folder}: {what}", flush=True)
             if outcome.differs:
                 print(f"    {outcome.invocation.command()}")
-    except (RebuildError, ValueError) as exc:
+    except ValueError as exc:  # RebuildError, or a done.json that is not one
         print(f"error: {exc}", file=sys.stderr)
         return 2
     skipped = skipped_folders(results)

@@ -25,7 +25,6 @@ from __future__ import annotations
 import shlex
 import shutil
 import tempfile
-from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
@@ -39,7 +38,6 @@ __all__ = [
     "RebuildOutcome",
     "experiment_folders",
     "infer_invocation",
-    "rebuild_all",
     "rebuild_folder",
     "skipped_folders",
 ]
@@ -189,25 +187,6 @@ def rebuild_folder(folder: Path, check: bool = False) -> RebuildOutcome:
         after = _outputs(copy)
     differs = sorted(k for k in before.keys() | after.keys() if before.get(k) != after.get(k))
     return RebuildOutcome(folder, invocation, tuple(written), tuple(differs))
-
-
-def rebuild_all(
-    results: Path,
-    check: bool = False,
-    report: Callable[[RebuildOutcome], None] | None = None,
-    folders: Sequence[Path] | None = None,
-) -> list[RebuildOutcome]:
-    """:func:`rebuild_folder` for every experiment folder under ``results`` (or ``folders``).
-
-    :param report: called with each outcome as it is done (progress).
-    """
-    outcomes = []
-    for folder in folders if folders is not None else experiment_folders(results):
-        outcome = rebuild_folder(folder, check)
-        if report is not None:
-            report(outcome)
-        outcomes.append(outcome)
-    return outcomes
 
 
 def skipped_folders(results: Path) -> list[Path]:
