@@ -102,3 +102,17 @@ def test_an_arm_the_experiment_lacks_is_refused_by_name(tmp_path):
     done.write_text(json.dumps(data))
     with pytest.raises(RebuildError, match=r"maddpg-csi-hourly__s0 is arm 'maddpg-csi-hourly'"):
         infer_invocation(folder)
+
+
+@pytest.mark.parametrize(
+    "flags",
+    [["--seeds", "2"], ["--set", "train.episodes=10"], ["--profile", "quick"], ["--only", "x"]],
+)
+def test_a_flag_rebuild_would_ignore_is_refused_by_name(flags, tmp_path, capsys):
+    assert main(["rebuild", "--root", str(tmp_path), *flags]) == 2
+    assert capsys.readouterr().err.startswith(f"error: {flags[0]}: not with rebuild")
+
+
+def test_check_without_rebuild_is_refused(capsys):
+    assert main(["compare", "--check", "--dry-run"]) == 2
+    assert "--check: only with rebuild" in capsys.readouterr().err

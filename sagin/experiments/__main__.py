@@ -93,6 +93,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
+    args.given = cli.given_config_flags(args)  # before the defaults fill them in
     args.profile, args.overrides = cli.profile_of(args, "quick"), cli.overrides_of(args)
     return args
 
@@ -110,6 +111,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.name == "rebuild":
         return _rebuild(args)
+    if args.check:
+        print("error: --check: only with rebuild", file=sys.stderr)
+        return 2
     from sagin.config import ConfigError
     from sagin.experiments.backends import BackendError, make_backend
     from sagin.experiments.configs import config_drift
@@ -215,6 +219,31 @@ def _rebuild(args: argparse.Namespace) -> int:
         skipped_folders,
     )
 
+    # Each folder's runs say how it was aggregated: a flag that would change it is refused.
+    ignored = [
+        *args.given,
+        *(
+            flag
+            for flag, value in (
+                ("--seeds", args.seeds),
+                ("--only", args.only),
+                ("--workers", args.workers),
+                ("--address", args.address),
+                ("--estimate", args.estimate),
+                ("--export", args.export),
+                ("--aggregate-only", args.aggregate_only),
+                ("--backend", args.backend != "local"),
+            )
+            if value not in (None, "", False)
+        ),
+    ]
+    if ignored:
+        print(
+            f"error: {ignored[0]}: not with rebuild (each folder's runs name their experiment, "
+            "profile, arms, seeds and --set)",
+            file=sys.stderr,
+        )
+        return 2
     results = Path(args.root or "results")
     if not results.is_dir():
         print(f"error: --root: no folder {str(results)!r}", file=sys.stderr)
