@@ -417,8 +417,9 @@ def test_cli_lists_and_dry_runs(tmp_path, capsys):
     assert cli(["ablation", "--dry-run", "--seeds", "1", "--root", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "mappo-rbhr-csi-nolink__s0" in out and "to run" in out
-    # six learned CSI arms: five of cost 1.5, NoLink 1.2 (RELATIVE_COST, measured on swarm20)
-    assert "to run: about 8.7 MAPPO runs" in out
+    # six learned CSI arms (RELATIVE_COST, measured on swarm20): RBHR 1.5, HR 1.7, RB 1.5,
+    # NoTra 2.5, NoMA 2.1, NoLink 1.2
+    assert "to run: about 10.5 MAPPO runs" in out
     assert cli(["compare", "--only", "nope", "--root", str(tmp_path)]) == 2
 
 
