@@ -192,6 +192,4 @@ def rebuild_folder(folder: Path, check: bool = False) -> RebuildOutcome:
 def skipped_folders(results: Path) -> list[Path]:
     """Folders two levels under ``results`` that are not experiment folders (other commands')."""
     found = set(experiment_folders(results))
-    return sorted(
-        p for p in results.glob("*/*") if p.is_dir() and p not in found and p.parent not in found
-    )
+    return sorted(p for p in results.glob("*/*") if p.is_dir() and p not in found)
