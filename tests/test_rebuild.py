@@ -47,7 +47,8 @@ def test_the_command_is_read_back_from_the_specs():
         f"--root {RESULTS / 'compare' / 'swarm20-e300-maddpg'}"
     )
     sweep = infer_invocation(RESULTS / "sweep-shifts" / "swarm20")
-    assert sweep.overrides == () and set(sweep.only) <= {f"N_sh={n}" for n in (1, 4, 9, 16, 25)}
+    assert sweep.overrides == () and sweep.seeds == 2
+    assert sweep.only == tuple(f"N_sh={n}" for n in (1, 4, 9, 16, 25))  # the experiment's order
 
 
 @pytest.mark.slow

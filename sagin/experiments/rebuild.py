@@ -121,12 +121,12 @@ def infer_invocation(folder: Path) -> Invocation:
         raise RebuildError(f"{folder}: unknown experiment {name!r} or profile {profile!r}")
     experiment = get_experiment(name)
     arms = {a.label: a for a in experiment.all_arms(PROFILES[profile].config_profile)}
+    head = len(PROFILES[profile].overrides) + len(experiment.run_overrides)
     shared: set[tuple[str, ...]] = set()
     for s in specs:
         arm = arms.get(s.label)
         if arm is None:
             raise RebuildError(f"{folder}: {s.run_name} is arm {s.label!r}, not one of {name}'s")
-        head = len(PROFILES[profile].overrides) + len(experiment.run_overrides)
         tail = len(s.overrides) - len(arm.overrides)
         if tuple(s.overrides[tail:]) != arm.overrides or tail < head:
             raise RebuildError(

@@ -118,7 +118,8 @@ PROFILE_RELATIVE_COST: dict[str, dict[str, float]] = {
     },
     "paper": {"maddpg-csi-per-slot": 14.5},  # 33 h alone against MAPPO's 8215 s
 }
-"""Where a profile's measured cost departs from :data:`RELATIVE_COST` (by arm or variant)."""
+"""Where a profile's measured cost departs from :data:`RELATIVE_COST` (by arm, variant or
+kind)."""
 
 
 def expected_cost(spec: RunSpec) -> float:
