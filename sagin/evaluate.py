@@ -22,7 +22,7 @@ from policies.factory import load_variant_model
 from sagin import cli, plugins
 from sagin.config import Config, ConfigError, apply_overrides, from_dict, to_dict
 from sagin.env.missions import (
-    TEST_SEED,
+    DEV_SEED,
     EvalResult,
     model_policy,
     random_policy,
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--seed",
         type=int,
-        default=TEST_SEED,
+        default=DEV_SEED,
         help="first evaluation seed (default: past train.py's model-selection missions)",
     )
     ap.add_argument("--random", action="store_true", help="also evaluate a random masked policy")

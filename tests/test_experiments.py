@@ -20,6 +20,7 @@ from scipy import stats
 from torch import nn
 
 from sagin.config import load_config, to_dict
+from sagin.env.missions import TEST_SEED
 from sagin.experiments import (
     EXPERIMENTS,
     LocalBackend,
@@ -98,6 +99,8 @@ def test_registry_matches_the_paper():
         for arm in e.arms("quick"):
             assert arm.kind in BASELINE_KINDS or arm.variant in VARIANTS, arm
     # The sweeps are of the proposed method, each value a valid configuration.
+    for arm in EXPERIMENTS["ao-budget"].arms("quick"):  # every budget a valid configuration
+        load_config("quick", overrides=list(arm.overrides))
     for name in ("sweep-lr", "sweep-ff", "sweep-shifts"):
         for arm in EXPERIMENTS[name].arms("quick"):
             assert arm.variant == "mappo-rbhr-ckm"
@@ -364,6 +367,38 @@ def test_curves_and_tables_in_process(tmp_path, fake_ao):
     rows = list(csv.DictReader(open(run / "training.csv")))
     assert [r["episode"] for r in rows] == ["1", "2"] and float(rows[1]["value_loss"]) > 0
     assert len(list(csv.DictReader(open(run / "evaluation" / "evaluation.csv")))) == 2
+    # The final model flies the same missions as the selected one, and both are reported.
+    final = list(csv.DictReader(open(run / "evaluation-final" / "evaluation.csv")))
+    assert [r["seed"] for r in final] == ["20000", "20001"]
+    assert "final model SEE" in (out / "summary.md").read_text()
+    assert "development, seeds 20000-20001" in (out / "summary.md").read_text()
+    per_seed = [
+        read_evaluation(tmp_path / f"mappo-rbhr-csi__s{s}" / "evaluation-final" / "evaluation.csv")
+        for s in (0, 1)
+    ]
+    assert float(summary[0]["see_final_mean_bpj"]) == pytest.approx(
+        np.mean([x.mean() for x in per_seed])
+    )
+    assert summary[1]["see_final_mean_bpj"] == "nan"  # AO has no final model
+    robust_final = {r["label"]: r for r in csv.DictReader(open(out / "robust-final.csv"))}
+    assert robust_final["ao-joint-csi"]["mean_bpj"] == robust["ao-joint-csi"]["mean_bpj"]
+    assert float(robust_final["mappo-rbhr-csi"]["mean_bpj"]) == pytest.approx(
+        np.mean(np.concatenate(per_seed))
+    )
+
+    # The sealed test block only when asked for, by name.
+    sealed = exp.runs("quick", 1, ("ao-joint-csi",), TINY, missions="test")
+    report = run_experiment(exp, sealed, tmp_path / "sealed", LocalBackend(0), "quick",
+                            progress=False)  # fmt: skip
+    assert not report.failed, report.failed
+    ev = tmp_path / "sealed" / "ao-joint-csi__s0" / "evaluation" / "evaluation.csv"
+    assert next(r["seed"] for r in csv.DictReader(open(ev))) == str(TEST_SEED)
+    assert (
+        "the sealed test block, seeds 50000-"
+        in (tmp_path / "sealed" / "results" / "summary.md").read_text()
+    )
+    with pytest.raises(ValueError, match="--missions: 'holdout'"):
+        exp.runs("quick", 1, missions="holdout")
 
     # The two tables from the same kinds of runs.
     for output, needle in (("complexity", "5.00e+06"), ("overhead", "1.23e+03")):
@@ -382,6 +417,24 @@ def test_curves_and_tables_in_process(tmp_path, fake_ao):
     assert "| 8.20e+01 | 2 | 1.64e+02 |" in md  # U (N + 1) = 82 per mission x 2 missions
     comp = list(csv.DictReader(open(tmp_path / "complexity" / "results" / "complexity.csv")))
     assert float(comp[0]["multiplications_per_slot"]) > 2 * 128 * 128  # two hidden layers
+
+
+def test_ao_budget_curve_reports_each_budgets_time(tmp_path, fake_ao):
+    exp = EXPERIMENTS["ao-budget"]
+    labels = [a.label for a in exp.all_arms("swarm20")]
+    assert labels[:2] == ["ao-joint-csi:R1xI1", "ao-joint-csi:R2xI3"] and len(labels) == 18
+    assert exp.reference == "ao-joint-csi:R2xI3"  # the default budget (config.ao)
+    specs = exp.runs("quick", 1, ("ao-joint-csi:R1xI1", "ao-fpa-csi:R8xI10"), TINY)
+    assert specs[1].overrides[-2:] == ("ao.restarts=8", "ao.iterations=10")
+    report = run_experiment(exp, specs, tmp_path, LocalBackend(0), "quick", progress=False)
+    assert not report.failed, report.failed
+    rows = {r["label"]: r for r in csv.DictReader(open(tmp_path / "results" / "budget.csv"))}
+    assert rows["ao-fpa-csi:R8xI10"]["restarts"] == "8"
+    assert rows["ao-fpa-csi:R8xI10"]["iterations"] == "10"
+    assert float(rows["ao-joint-csi:R1xI1"]["inference_ms_per_slot"]) == pytest.approx(10.0)
+    md = (tmp_path / "results" / "budget.md").read_text()
+    assert "| AO-FPA-CSI | 8 | 10 | 1 |" in md
+    assert _png(tmp_path / "results" / "budget.png")
 
 
 @pytest.mark.slow

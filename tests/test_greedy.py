@@ -10,6 +10,8 @@ import pytest
 from sagin.baselines.greedy import GREEDY_OPTIONS, GreedyPolicy, greedy_scores, main
 from sagin.config import ConfigError, load_config
 from sagin.env.missions import (
+    DEV_SEED,
+    TEST_BLOCK,
     TEST_SEED,
     VALIDATION_SEED,
     random_policy,
@@ -18,6 +20,7 @@ from sagin.env.missions import (
     validation_seeds,
 )
 from sagin.env.swarm import EnvOptions, SwarmEnv
+from sagin.experiments.registry import COUNTER_SEED
 
 
 @pytest.fixture(scope="module")
@@ -104,8 +107,8 @@ def test_greedy_respects_masks_acquires_no_csi_and_beats_random(ckm_env):
         if truncated:
             break
     assert info["episode"]["csi_acquisitions"] == 0
-    greedy = run_missions(env, policy, [TEST_SEED, TEST_SEED + 1]).see_bpj.mean()
-    rand = run_missions(env, random_policy(env.layout.nvec, 1), [TEST_SEED, TEST_SEED + 1])
+    greedy = run_missions(env, policy, [DEV_SEED, DEV_SEED + 1]).see_bpj.mean()
+    rand = run_missions(env, random_policy(env.layout.nvec, 1), [DEV_SEED, DEV_SEED + 1])
     assert greedy > 1.3 * rand.see_bpj.mean()
 
 
@@ -131,12 +134,16 @@ def test_training_seeds_are_disjoint_blocks_apart_from_validation_and_test():
     a, b = training_seeds(0, 10_000), training_seeds(1, 10_000)
     assert not set(a) & set(b)
     val = set(validation_seeds(0, 10_000, 10))
-    test = set(range(TEST_SEED, TEST_SEED + 1000))
+    dev = set(range(DEV_SEED, DEV_SEED + 1000))
+    sealed = set(range(TEST_SEED, TEST_SEED + TEST_BLOCK))
+    counters = set(range(COUNTER_SEED, COUNTER_SEED + 1000))
+    assert not dev & sealed and not val & sealed and not counters & sealed
+    assert max(val) < DEV_SEED and not counters & dev
     for block in (a, b, training_seeds(9, 10_000)):
-        assert not set(block) & val and not set(block) & test
+        assert not set(block) & val and not set(block) & dev and not set(block) & sealed
     assert validation_seeds(3, 200, 10) == list(range(VALIDATION_SEED, VALIDATION_SEED + 10))
     with pytest.raises(ConfigError, match="--eval-episodes"):
-        validation_seeds(0, 200, TEST_SEED)
+        validation_seeds(0, 200, DEV_SEED)
     with pytest.raises(ConfigError, match="--seed"):
         training_seeds(-1, 10)
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from sagin.config import load_config
-from sagin.env.missions import TEST_SEED, random_policy, run_missions
+from sagin.env.missions import DEV_SEED, random_policy, run_missions
 from sagin.env.swarm import EnvOptions, SwarmEnv
 
 
@@ -48,7 +48,7 @@ def env(tmp_path_factory) -> SwarmEnv:
 
 def test_a_heuristic_on_the_planning_api_keeps_every_constraint_and_beats_random(env):
     policy = goal_and_gain_heuristic(env)
-    obs, _ = env.reset(seed=TEST_SEED)
+    obs, _ = env.reset(seed=DEV_SEED)
     while True:
         masks = env.action_masks()
         a = policy(obs, masks)
@@ -61,7 +61,7 @@ def test_a_heuristic_on_the_planning_api_keeps_every_constraint_and_beats_random
         assert sum(info["violations"].values()) == 0
         if truncated:
             break
-    seeds = [TEST_SEED, TEST_SEED + 1]
+    seeds = [DEV_SEED, DEV_SEED + 1]
     mine = run_missions(env, policy, seeds).see_bpj.mean()
     rand = run_missions(env, random_policy(env.layout.nvec, 1), seeds).see_bpj.mean()
     assert mine > rand

@@ -117,3 +117,25 @@ def test_a_flag_rebuild_would_ignore_is_refused_by_name(flags, tmp_path, capsys)
 def test_check_without_rebuild_is_refused(capsys):
     assert main(["compare", "--check", "--dry-run"]) == 2
     assert "--check: only with rebuild" in capsys.readouterr().err
+
+
+def test_a_sealed_test_block_folder_is_rebuilt_with_its_block_and_never_mixed(tmp_path):
+    folder = _copy("compare/swarm20-e300-maddpg", tmp_path / "compare")
+    dones = sorted(folder.glob("*/done.json"))
+    for done in dones:
+        data = json.loads(done.read_text())
+        data["spec"]["missions"] = "test"
+        done.write_text(json.dumps(data))
+    inv = infer_invocation(folder)
+    assert inv.missions == "test" and "--missions test" in inv.command()
+    assert all(s.missions == "test" for s in inv.specs())
+    data = json.loads(dones[0].read_text())
+    data["spec"]["missions"] = "dev"  # one run scored on the development missions
+    dones[0].write_text(json.dumps(data))
+    with pytest.raises(RebuildError, match=r"several mission blocks \(\['dev', 'test'\]\)"):
+        infer_invocation(folder)
+
+
+def test_missions_is_a_flag_rebuild_refuses(tmp_path, capsys):
+    assert main(["rebuild", "--root", str(tmp_path), "--missions", "test"]) == 2
+    assert capsys.readouterr().err.startswith("error: --missions: not with rebuild")

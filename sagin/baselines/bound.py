@@ -578,7 +578,7 @@ def main(argv: list[str] | None = None) -> int:
     except plugins.PluginError as exc:
         return cli.refuse(exc, "error")
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from sagin.env.missions import TEST_SEED
+    from sagin.env.missions import DEV_SEED
     from sagin.stats import mean_ci95
 
     ap = argparse.ArgumentParser(
@@ -590,7 +590,7 @@ def main(argv: list[str] | None = None) -> int:
         ap, default_profile="quick", profile_help="with --along greedy-ckm", config=False
     )
     ap.add_argument("--episodes", type=int, default=5, help="missions (one per seed)")
-    ap.add_argument("--eval-seed", type=int, default=TEST_SEED, help="first mission seed")
+    ap.add_argument("--eval-seed", type=int, default=DEV_SEED, help="first mission seed")
     ap.add_argument(
         "--along",
         default="greedy-ckm",

@@ -97,7 +97,7 @@ class GreedyPolicy:
 def main(argv: list[str] | None = None) -> int:
     """Fly evaluation missions with Greedy-CKM and write the evaluation outputs."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from sagin.env.missions import TEST_SEED, run_missions, write_results
+    from sagin.env.missions import DEV_SEED, run_missions, write_results
 
     ap = argparse.ArgumentParser(
         prog="python -m sagin.baselines.greedy",
@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     cli.add_config_arguments(ap)
     ap.add_argument("--episodes", type=int, default=5, help="missions (one per seed)")
-    ap.add_argument("--eval-seed", type=int, default=TEST_SEED, help="first mission seed")
+    ap.add_argument("--eval-seed", type=int, default=DEV_SEED, help="first mission seed")
     ap.add_argument("--out", default=None, help="run folder (default logs/greedy-ckm__...)")
     args = ap.parse_args(argv)
     try:

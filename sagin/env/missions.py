@@ -5,9 +5,22 @@ arrays (``(U, 3)`` int actions); a stateful one (an optimizer such as the AO bas
 have ``reset(seed)``. :func:`model_policy` adapts any model with SB3's
 ``predict(obs, action_masks=...)``, so this module needs no learner.
 
-Mission seeds are split into disjoint blocks (issue 13): training seed ``s`` flies
-:func:`training_seeds`, model selection :func:`validation_seeds` (``VALIDATION_SEED ..``), and
-every reported number the test missions ``TEST_SEED ..``.
+Mission seeds are split into disjoint blocks:
+
+=======================  ==================================================================
+block                    used by
+=======================  ==================================================================
+``VALIDATION_SEED ..``   model selection in ``train.py`` (:func:`validation_seeds`)
+``DEV_SEED ..``          development: the command lines' default evaluation missions; every
+                         screen, default and table chosen or shown while the project was
+                         built was scored here
+``TEST_SEED ..``         the sealed test block (``TEST_BLOCK`` missions): only the final
+                         tables of a claim, asked for by name (``--missions test``)
+``TRAIN_SEED ..``        training seed ``s`` flies its own block (:func:`training_seeds`)
+=======================  ==================================================================
+
+With ``mission.layout: random`` the layout is drawn from the mission seed, so the validation,
+development and test layouts differ too.
 """
 
 from __future__ import annotations
@@ -28,6 +41,9 @@ from sagin.env.swarm import SwarmEnv
 from sagin.stats import mean_ci95
 
 __all__ = [
+    "DEV_SEED",
+    "MISSION_BLOCKS",
+    "TEST_BLOCK",
     "TEST_SEED",
     "TRAIN_SEED",
     "TRAIN_SEED_STRIDE",
@@ -46,9 +62,18 @@ __all__ = [
 
 VALIDATION_SEED = 10_000
 """First mission seed of ``train.py``'s periodic evaluations (which pick ``best_model.zip``)."""
-TEST_SEED = 20_000
-"""First mission seed of the final evaluations: distinct from the training missions and from
-the model-selection missions, so a reported SEE is not biased by the choice of the model."""
+DEV_SEED = 20_000
+"""First mission seed of the development missions, the default of every evaluation command:
+apart from the training and model-selection missions, but designs and defaults were chosen on
+them, so they are not a test set."""
+TEST_SEED = 50_000
+"""First mission seed of the sealed test block: no screen, default or figure was scored on
+it; it is used only for the final tables of a claim (``python -m sagin.experiments ...
+--missions test``)."""
+TEST_BLOCK = 1_000
+"""Missions in the sealed test block (``TEST_SEED .. TEST_SEED + TEST_BLOCK - 1``)."""
+MISSION_BLOCKS = {"dev": DEV_SEED, "test": TEST_SEED}
+"""First mission seed of each evaluation block, by the name ``--missions`` takes."""
 TRAIN_SEED = 1_000_000
 """First mission seed of training seed 0; training seed ``s`` flies missions
 ``TRAIN_SEED + s * TRAIN_SEED_STRIDE + k``: a block of its own per seed (issue 13)."""
@@ -77,13 +102,13 @@ def validation_seeds(train_seed: int, missions: int, count: int) -> list[int]:
     every seed's training missions (:func:`training_seeds`) and from the test missions.
 
     :raises ConfigError: the training missions do not fit their block, or the selection
-        missions would reach the test missions (``TEST_SEED ..``), which must stay unseen.
+        missions would reach the development missions (``DEV_SEED ..``).
     """
     training_seeds(train_seed, missions)
-    if VALIDATION_SEED + count > TEST_SEED:
+    if VALIDATION_SEED + count > DEV_SEED:
         raise ConfigError(
             f"--eval-episodes: {count} model-selection missions from {VALIDATION_SEED} would "
-            f"reach the evaluation missions {TEST_SEED}+"
+            f"reach the development missions {DEV_SEED}+"
         )
     return list(range(VALIDATION_SEED, VALIDATION_SEED + count))
 

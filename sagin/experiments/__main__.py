@@ -26,6 +26,7 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from sagin import cli, plugins  # noqa: E402
+from sagin.env.missions import MISSION_BLOCKS  # noqa: E402
 from sagin.experiments.registry import (  # noqa: E402
     EXPERIMENTS,
     PROFILES,
@@ -61,6 +62,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--root", default=None, help="experiment folder (default: logs/experiments/"
                     "<name>/<profile>)")  # fmt: skip
     ap.add_argument("--only", default="", help="comma-separated arm labels to run")
+    ap.add_argument(
+        "--missions",
+        choices=list(MISSION_BLOCKS),
+        default=None,
+        help="the final evaluations' missions: dev (the development missions, default) or test "
+        "(the sealed test block: for a claim's final tables only; use its own --root)",
+    )
     cli.add_config_arguments(
         ap,
         default_profile="quick",
@@ -133,7 +141,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: --seeds: must be >= 1, got {args.seeds}", file=sys.stderr)
         return 2
     try:
-        specs = experiment.runs(args.profile, args.seeds, only, tuple(args.overrides))
+        specs = experiment.runs(
+            args.profile, args.seeds, only, tuple(args.overrides), missions=args.missions or "dev"
+        )
         if args.estimate is not None:
             from sagin.experiments.estimate import run_estimate
 
@@ -227,6 +237,7 @@ def _rebuild(args: argparse.Namespace) -> int:
             for flag, value in (
                 ("--seeds", args.seeds),
                 ("--only", args.only),
+                ("--missions", args.missions),
                 ("--workers", args.workers),
                 ("--address", args.address),
                 ("--estimate", args.estimate),

@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from sagin.env.missions import MISSION_BLOCKS
 from sagin.experiments import tables
 from sagin.experiments.records import RunRecord, load_runs, mixed_configurations, write_csv
 from sagin.experiments.registry import BASELINE_KINDS, Experiment, RunSpec
@@ -54,7 +55,9 @@ from sagin.stats import (
 __all__ = [
     "aggregate",
     "curves",
+    "final_models",
     "marl_eval_json",
+    "missions_text",
     "robust_rows",
     "score_matrices",
     "summarize",
@@ -108,35 +111,82 @@ def summarize(
             row["ref_over_pct"] = 100 * (ref["see_mean_bpj"] / row["see_mean_bpj"] - 1)
         else:
             row["vs_ref_pct"] = row["ref_over_pct"] = math.nan
+    if any(r.see_final_bpj is not None for r in records):
+        for row in rows:
+            final = [
+                float(r.see_final_bpj.mean())
+                for r in by_label.get(row["label"], [])
+                if r.see_final_bpj is not None
+            ]
+            row["see_final_mean_bpj"], row["see_final_ci95_bpj"] = (
+                mean_ci95(final) if final else (math.nan, math.nan)
+            )
     return rows
+
+
+def final_models(records: Sequence[RunRecord]) -> list[RunRecord] | None:
+    """``records`` with each learned run's final model's evaluation in place of its selected
+    model's (the others unchanged); None when no run evaluated its final model."""
+    if not any(r.see_final_bpj is not None for r in records):
+        return None
+    return [r._replace(see_bpj=r.see_final_bpj) if r.spec.kind == "learned" else r
+            for r in records]  # fmt: skip
+
+
+def missions_text(specs: Sequence[RunSpec]) -> str:
+    """The evaluation missions of ``specs`` in words: their block(s) and seed range(s)."""
+    parts = []
+    for block in dict.fromkeys(s.missions for s in specs if s.kind != "probe"):
+        first = MISSION_BLOCKS[block]
+        count = max(s.eval_episodes for s in specs if s.missions == block)
+        name = "the sealed test block" if block == "test" else "development"
+        parts.append(f"{name}, seeds {first}-{first + count - 1}")
+    return "; ".join(parts) or "none"
 
 
 def _summary_md(
     experiment: Experiment,
     profile: str,
     rows: list[dict[str, Any]],
+    missions: str,
     mixed: dict[str, list[str]] | None = None,
 ) -> str:
     ref = experiment.reference
     ref_name = display_name(ref) if ref else "-"
+    final = any("see_final_mean_bpj" in r for r in rows)
     lines = [
         f"# {experiment.name}: {experiment.title} ({figure_name(experiment.paper_ref)}), "
         f"profile {profile}",
         "",
-        "SEE on the true channel of each run's final model (AO: its per-slot optimization), "
-        "mean over the run's evaluation missions; then mean and Student-t 95 % CI over seeds.",
+        "SEE on the true channel of each learned run's selected model (`best_model.zip`, the "
+        "best on the validation missions; AO: its per-slot optimization), mean over the run's "
+        "evaluation missions; then mean and Student-t 95 % CI over seeds."
+        + (
+            " The final-model columns: each run's `final_model.zip` on the same missions."
+            if final
+            else ""
+        ),
+        "",
+        f"Evaluation missions: {missions}.",
         "",
         f"| method | arm | kind | seeds | SEE mean [bit/J] | 95 % CI | vs {ref_name} | "
-        f"{ref_name} over it | wall per run [s] | paper |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        f"{ref_name} over it | "
+        + ("final model SEE [bit/J] | 95 % CI | " if final else "")
+        + "wall per run [s] | paper |",
+        "|---|---|---|---|---|---|---|---|" + ("---|---|" if final else "") + "---|---|",
     ]
     for r in rows:
         seeds = f"{r['seeds']}" + (f" of {r['planned']}" if r["seeds"] < r["planned"] else "")
+        fin = (
+            f"{_fmt(r['see_final_mean_bpj'])} | ± {_fmt(r['see_final_ci95_bpj'])} | "
+            if final
+            else ""
+        )
         lines.append(
             f"| {display_name(r['label'])} | `{r['label']}` | {r['kind']} | {seeds} | "
             f"{_fmt(r['see_mean_bpj'])} | "
             f"± {_fmt(r['see_ci95_bpj'])} | {_fmt(r['vs_ref_pct'])} % | "
-            f"{_fmt(r['ref_over_pct'])} % | {_fmt(r['wall_s_per_run'], 0)} | {r['paper']} |"
+            f"{_fmt(r['ref_over_pct'])} % | {fin}{_fmt(r['wall_s_per_run'], 0)} | {r['paper']} |"
         )
     missing = [r["label"] for r in rows if r["seeds"] == 0]
     if missing:
@@ -222,16 +272,25 @@ def write_robust(
     records: Sequence[RunRecord],
     profile: str,
     out: Path,
+    name: str = "robust",
 ) -> list[Path]:
-    """``robust.csv`` / ``robust.md`` (:func:`robust_rows`) and ``marl_eval.json``."""
+    """``<name>.csv`` / ``<name>.md`` (:func:`robust_rows`), and with the default name
+    ``marl_eval.json``; ``robust-final`` for :func:`final_models`' records."""
     rows = robust_rows(specs, records)
     if not rows:
         return []
     keys = list(rows[0])
-    written = [write_csv(out / "robust.csv", keys, [[r[k] for k in keys] for r in rows])]
+    written = [write_csv(out / f"{name}.csv", keys, [[r[k] for k in keys] for r in rows])]
     first = display_name(rows[0]["label"])
+    which = (
+        " Learned arms: each run's final model (`final_model.zip`)."
+        if name == "robust-final"
+        else ""
+    )
     lines = [
         f"# {experiment.name}, profile {profile}: robust statistics",
+        "",
+        f"Evaluation missions: {missions_text(specs)}.{which}",
         "",
         "Over seeds x evaluation missions: interquartile mean (IQM) and mean with hierarchical "
         "bootstrap 95 % CIs (seeds resampled as whole runs, then missions; 2000 resamples), and "
@@ -256,8 +315,10 @@ def write_robust(
             f"[{_fmt(r['iqm_low_bpj'])}, {_fmt(r['iqm_high_bpj'])}] | {_fmt(r['mean_bpj'])} | "
             f"[{_fmt(r['mean_low_bpj'])}, {_fmt(r['mean_high_bpj'])}] | {poi} |"
         )
-    md = out / "robust.md"
+    md = out / f"{name}.md"
     md.write_text("\n".join(lines) + "\n")
+    if name != "robust":
+        return [*written, md]
     js = out / "marl_eval.json"
     js.write_text(json.dumps(marl_eval_json(experiment, specs, records, profile), indent=1))
     return [*written, md, js]
@@ -363,14 +424,22 @@ def aggregate(
         "see_ci95_bpj",
         "vs_ref_pct",
         "ref_over_pct",
+        *(("see_final_mean_bpj", "see_final_ci95_bpj") if final_models(records) else ()),
         "wall_s_per_run",
         "paper",
     ]
     written.append(write_csv(out / "summary.csv", keys, [[r[k] for k in keys] for r in rows]))
     md = out / "summary.md"
-    md.write_text(_summary_md(experiment, profile, rows, mixed))
+    md.write_text(_summary_md(experiment, profile, rows, missions_text(specs), mixed))
     written.append(md)
     written += write_robust(experiment, specs, records, profile, out)
+    final = final_models(records)
+    if final is not None:
+        written += write_robust(experiment, specs, final, profile, out, "robust-final")
+    budget: list[dict[str, Any]] = []
+    if experiment.output == "budget":
+        files, budget = tables.write_budget(experiment, rows, records, profile, out)
+        written += files
     bands = curves(records)
     written.append(
         write_csv(
@@ -387,6 +456,8 @@ def aggregate(
         return written
     if experiment.output == "training":
         written.append(plots.training_figure(bands, out / "training.png", _title(experiment)))
+    if experiment.output == "budget" and any(r["seeds"] for r in budget):
+        written.append(plots.budget_figure(budget, out / "budget.png", _title(experiment)))
     if experiment.output == "sweep" and any(r["seeds"] for r in rows):
         written.append(
             plots.sweep_figure(rows, out / f"{experiment.name}_sweep.png", _title(experiment))

@@ -62,11 +62,13 @@ class Invocation(NamedTuple):
     overrides: tuple[str, ...]
     """``--set`` overrides every run shares besides its arm's own."""
     root: Path
+    missions: str = "dev"
+    """The final evaluations' block (``--missions``)."""
 
     def specs(self) -> list[RunSpec]:
         """The runs this command plans (finished or not)."""
         return get_experiment(self.experiment).runs(
-            self.profile, self.seeds, self.only, self.overrides
+            self.profile, self.seeds, self.only, self.overrides, missions=self.missions
         )
 
     def command(self) -> str:
@@ -79,6 +81,7 @@ class Invocation(NamedTuple):
             "--aggregate-only",
             *(f"--set {shlex.quote(o)}" for o in self.overrides),
             f"--only {shlex.quote(','.join(self.only))}",
+            *([f"--missions {self.missions}"] if self.missions != "dev" else []),
             f"--root {shlex.quote(str(self.root))}",
         ]
         return " ".join(parts)
@@ -139,6 +142,12 @@ def infer_invocation(folder: Path) -> Invocation:
             f"{folder}: the runs share no --set overrides ({sorted(shared)}): two commands' "
             "runs in one folder"
         )
+    blocks = {s.missions for s in specs}
+    if len(blocks) != 1:
+        raise RebuildError(
+            f"{folder}: runs evaluated on several mission blocks ({sorted(blocks)}); one folder "
+            "holds one command's runs"
+        )
     present = {s.label for s in specs}
     invocation = Invocation(
         name,
@@ -147,6 +156,7 @@ def infer_invocation(folder: Path) -> Invocation:
         tuple(label for label in arms if label in present),
         shared.pop(),
         folder,
+        blocks.pop(),
     )
     planned = set(invocation.specs())
     stray = [s.run_name for s in specs if s not in planned]

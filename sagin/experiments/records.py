@@ -6,11 +6,12 @@ small artifacts of finished runs copied where git can keep them.
 copies every finished run of the experiment folder to ``results/<experiment>/<profile>/
 <run>/``, keeping only what the aggregation and a reader need (:data:`KEPT`): the resolved
 configuration, ``run.json``, ``done.json``, the per-mission evaluation, the per-mission
-training curve and the counters, plus ``best_model.zip`` where it is under
-:data:`MAX_MODEL_BYTES`. No TensorBoard events, checkpoints or logs. ``--aggregate-only --root
-results/<experiment>/<profile>`` then rebuilds the tables and figures from what is committed,
-so seeds accumulate across machines. Files are written atomically; an exported run is
-replaced only by a finished run of the same spec and the same resolved configuration.
+training curve and the counters, plus ``best_model.zip`` and ``final_model.zip`` where they
+are under :data:`MAX_MODEL_BYTES`. No TensorBoard events, checkpoints or logs.
+``--aggregate-only --root results/<experiment>/<profile>`` then rebuilds the tables and
+figures from what is committed, so seeds accumulate across machines. Files are written
+atomically; an exported run is replaced only by a finished run of the same spec and the same
+resolved configuration.
 """
 
 from __future__ import annotations
@@ -27,7 +28,15 @@ from numpy.typing import NDArray
 from sagin.atomic import copy_atomic
 from sagin.experiments.configs import config_differences, read_config
 from sagin.experiments.registry import RunSpec
-from sagin.experiments.runner import is_finished, read_done, read_evaluation, read_training
+from sagin.experiments.runner import (
+    EVALUATION,
+    FINAL_EVALUATION,
+    is_finished,
+    read_done,
+    read_evaluation,
+    read_spec,
+    read_training,
+)
 
 __all__ = [
     "KEPT",
@@ -48,10 +57,12 @@ KEPT = (
     "evaluation/evaluation.csv",
     "evaluation/evaluation.md",
     "evaluation/bound.json",
+    "evaluation-final/evaluation.csv",
+    "evaluation-final/evaluation.md",
 )
 """Files of a run folder that are exported (those that exist)."""
 MAX_MODEL_BYTES = 1_000_000
-"""``best_model.zip`` is exported when it is smaller than this."""
+"""``best_model.zip`` and ``final_model.zip`` are exported when smaller than this."""
 
 
 def export_runs(root: Path, dest: Path, specs: Sequence[RunSpec]) -> list[Path]:
@@ -71,8 +82,8 @@ def export_runs(root: Path, dest: Path, specs: Sequence[RunSpec]) -> list[Path]:
         target = dest / spec.run_name
         old = target / "done.json"
         if old.is_file():
-            mine = json.loads(done.read_text())["spec"]
-            theirs = json.loads(old.read_text())["spec"]
+            # As specs (a field added since, such as ``missions``, takes its default).
+            mine, theirs = read_spec(run), read_spec(target)
             if mine != theirs:
                 raise ValueError(f"{target}: holds a different run ({theirs}); not overwritten")
             # The same spec under a profile whose defaults changed since (e.g. swarm20's
@@ -89,9 +100,10 @@ def export_runs(root: Path, dest: Path, specs: Sequence[RunSpec]) -> list[Path]:
                 )
         _refuse_mixing(spec, run, dest)
         names = list(KEPT)
-        model = run / "best_model.zip"
-        if model.is_file() and model.stat().st_size < MAX_MODEL_BYTES:
-            names.append("best_model.zip")
+        for model in ("best_model.zip", "final_model.zip"):
+            path = run / model
+            if path.is_file() and path.stat().st_size < MAX_MODEL_BYTES:
+                names.append(model)
         # done.json last: an interrupted export is not a finished run.
         for name in sorted(names, key=lambda n: n == "done.json"):
             if (run / name).is_file():
@@ -154,10 +166,13 @@ class RunRecord(NamedTuple):
     run_dir: Path
     done: dict[str, Any]
     see_bpj: NDArray[np.float64] | None
-    """(K,) SEE of each evaluation mission [bit/J] (None for probes)."""
+    """(K,) SEE of each evaluation mission [bit/J] (None for probes); learned runs: of the
+    selected model."""
     training: dict[str, NDArray[np.float64]] | None
     """``training.csv`` columns (learned runs)."""
     counters: dict[str, Any] | None
+    see_final_bpj: NDArray[np.float64] | None = None
+    """(K,) SEE of the final model on the same missions (learned runs that evaluated it)."""
 
 
 def load_runs(root: Path, specs: Sequence[RunSpec]) -> list[RunRecord]:
@@ -168,7 +183,8 @@ def load_runs(root: Path, specs: Sequence[RunSpec]) -> list[RunRecord]:
         if not is_finished(run_dir):
             continue
         done = read_done(run_dir)
-        ev = run_dir / "evaluation" / "evaluation.csv"
+        ev = run_dir / EVALUATION / "evaluation.csv"
+        fin = run_dir / FINAL_EVALUATION / "evaluation.csv"
         tr = run_dir / "training.csv"
         co = run_dir / "counters.json"
         records.append(
@@ -179,6 +195,7 @@ def load_runs(root: Path, specs: Sequence[RunSpec]) -> list[RunRecord]:
                 read_evaluation(ev) if ev.is_file() else None,
                 read_training(tr) if tr.is_file() else None,
                 json.loads(co.read_text()) if co.is_file() else None,
+                read_evaluation(fin) if fin.is_file() else None,
             )
         )
     return records

@@ -13,6 +13,8 @@ ablation        Fig. fig6        MAPPO-RBHR-CSI and its HR, RB, NoTra, NoMA, NoL
 sweep-lr        Fig. fig5a       MAPPO-RBHR-CKM at four learning rates
 sweep-ff        Fig. fig5b       MAPPO-RBHR-CKM at four numbers of fast-fading realizations
 sweep-shifts    Fig. fig5c       MAPPO-RBHR-CKM at N_sh = 1, 4, 9, 16, 25 rigid-body shifts
+ao-budget       (not a figure)   AO-Joint-CSI and AO-FPA-CSI as restarts R x iterations I_ao
+                                 grow, with each budget's per-slot time
 training        Fig. fig3        MAPPO-RBHR-CKM: return, SEE and critic loss per episode
 complexity      Table            the rows of Table online_complexity: one short run each, whose
                 online_complex.  networks and AO loops are counted and timed
@@ -32,9 +34,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Literal, NamedTuple
 
-from sagin.env.missions import TEST_SEED
+from sagin.env.missions import DEV_SEED, MISSION_BLOCKS
 
 __all__ = [
+    "AO_BUDGETS",
     "AO_VARIANTS",
     "BASELINE_KINDS",
     "EXPERIMENTS",
@@ -44,6 +47,8 @@ __all__ = [
     "Experiment",
     "ExperimentProfile",
     "RunSpec",
+    "budget_label",
+    "eval_seed",
     "expected_cost",
     "get_experiment",
     "register_arm",
@@ -61,8 +66,22 @@ BASELINE_KINDS = ("ao", "greedy", "bound")
 
 AO_VARIANTS = ("ao-joint-csi", "ao-fpa-csi", "ao-gn-csi", "ao-straight-csi")
 
-EVAL_SEED = TEST_SEED
-"""First mission seed of the final evaluations (:data:`sagin.env.missions.TEST_SEED`)."""
+EVAL_SEED = DEV_SEED
+"""First mission seed of the final evaluations by default (:data:`sagin.env.missions.DEV_SEED`);
+``--missions test`` takes the sealed block instead (:func:`eval_seed`)."""
+
+
+def eval_seed(spec: RunSpec) -> int:
+    """First mission seed of ``spec``'s final evaluation: its block's
+    (:data:`sagin.env.missions.MISSION_BLOCKS`)."""
+    try:
+        return MISSION_BLOCKS[spec.missions]
+    except KeyError:
+        raise ValueError(
+            f"--missions: {spec.missions!r} is not a mission block ({', '.join(MISSION_BLOCKS)})"
+        ) from None
+
+
 COUNTER_SEED = 30_000
 """First mission seed of the counter and timing missions (``complexity``, ``overhead``): apart
 from training, model selection and the final evaluations."""
@@ -185,6 +204,9 @@ class RunSpec(NamedTuple):
     eval_episodes: int
     train_args: tuple[str, ...] = ()
     """Extra ``train.py`` arguments (e.g. ``--eval-every`` for cost estimates)."""
+    missions: str = "dev"
+    """The block of the final evaluation's missions (:data:`sagin.env.missions.MISSION_BLOCKS`):
+    ``dev`` (the development missions) or ``test`` (the sealed test block)."""
 
     @property
     def run_name(self) -> str:
@@ -207,9 +229,9 @@ class Experiment:
     title: str
     arms: Callable[[str], tuple[Arm, ...]]
     """The arms for a configuration profile (sweep values can depend on it)."""
-    output: Literal["curves", "sweep", "training", "complexity", "overhead"]
+    output: Literal["curves", "sweep", "training", "complexity", "overhead", "budget"]
     """What the aggregation draws: SEE curves and final-SEE bars, the training panels of
-    Fig. fig3, or one of the two tables."""
+    Fig. fig3, one of the two tables, or an optimizer's SEE against its per-slot time."""
     reference: str | None = None
     """The label relative gains are computed against."""
     one_seed: bool = False
@@ -234,12 +256,19 @@ class Experiment:
         only: tuple[str, ...] = (),
         extra_overrides: tuple[str, ...] = (),
         train_args: tuple[str, ...] = (),
+        missions: str = "dev",
     ) -> list[RunSpec]:
         """The runs of the experiment at ``profile`` on seeds ``0 .. seeds-1``.
 
         :param seeds: number of seeds (default: the configuration's ``train.num_seeds``).
         :param only: restrict to these labels (empty: all).
+        :param missions: the final evaluations' block, ``dev`` or ``test`` (the sealed one).
+        :raises ValueError: an unknown arm or mission block.
         """
+        if missions not in MISSION_BLOCKS:
+            raise ValueError(
+                f"--missions: {missions!r} is not a mission block ({', '.join(MISSION_BLOCKS)})"
+            )
         prof = PROFILES[profile]
         if seeds is None:
             from sagin.config import load_config
@@ -264,6 +293,7 @@ class Experiment:
                 (*base, *arm.overrides),
                 1 if self.one_seed else prof.eval_episodes,
                 train_args,
+                missions,
             )
             for arm in arms
             if not only or arm.label in only
@@ -291,6 +321,28 @@ def _sweep(key: str, short: str, values: dict[str, list[str]]) -> Callable[[str]
         )
 
     return arms
+
+
+AO_BUDGETS: tuple[tuple[int, int], ...] = (
+    (1, 1), (2, 3), (4, 3), (2, 10), (8, 10), (16, 10), (32, 10), (64, 10), (120, 10),
+)  # fmt: skip
+"""(R restarts, I_ao iterations) of the AO budget curve, cheapest first. ``(2, 3)`` is the
+default (``config.ao``); R = 120 with ~5.5 allowed headings per slot is the paper's
+R n_dir = 660 CSI acquisitions per UAV and slot (Table csi_overhead2)."""
+
+
+def budget_label(variant: str, restarts: int, iterations: int) -> str:
+    """``ao-joint-csi:R2xI3``: the arm of one AO budget."""
+    return f"{variant}:R{restarts}xI{iterations}"
+
+
+def _budgets(*variants: str) -> Callable[[str], tuple[Arm, ...]]:
+    arms = tuple(
+        Arm(budget_label(v, r, i), v, "ao", (f"ao.restarts={r}", f"ao.iterations={i}"))
+        for v in variants
+        for r, i in AO_BUDGETS
+    )
+    return lambda profile: arms
 
 
 _PROPOSED = "mappo-rbhr-ckm"
@@ -405,6 +457,17 @@ EXPERIMENTS: dict[str, Experiment] = {
             "sweep",
             reference="N_sh=9",
             paper_notes={"N_sh=9": "best"},
+        ),
+        Experiment(
+            "ao-budget",
+            "AO budget",
+            "AO-Joint-CSI and AO-FPA-CSI against their search budget",
+            _budgets("ao-joint-csi", "ao-fpa-csi"),
+            "budget",
+            reference=budget_label("ao-joint-csi", 2, 3),
+            paper_notes={
+                budget_label("ao-joint-csi", 120, 10): "R n_dir = 660 as Table csi_overhead2",
+            },
         ),
         Experiment(
             "training",

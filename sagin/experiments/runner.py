@@ -16,7 +16,9 @@ What a finished run folder holds:
 ``config.yaml``, ``run.json``      the resolved configuration and the run's metadata
 ``tb/``, ``*_model.zip``           learned runs: ``train.py``'s TensorBoard events and models
 ``training.csv``                   learned runs: one row per training mission (from ``tb/``)
-``evaluation/evaluation.csv``      one row per evaluation mission on the true channel
+``evaluation/evaluation.csv``      one row per evaluation mission on the true channel (learned
+                                   runs: the selected model, ``best_model.zip``)
+``evaluation-final/evaluation.csv``  learned runs: the same missions flown by ``final_model.zip``
 ``counters.json``                  CSI acquisitions per mission; multiplications and measured
                                    inference time per slot (learned: counted from the loaded
                                    networks; AO: from its own loops)
@@ -51,9 +53,11 @@ import yaml
 
 from sagin.atomic import write_json_atomic
 from sagin.experiments.configs import config_drift, resolved_config, uses_maddpg
-from sagin.experiments.registry import EVAL_SEED, RunSpec
+from sagin.experiments.registry import RunSpec, eval_seed
 
 __all__ = [
+    "EVALUATION",
+    "FINAL_EVALUATION",
     "LockedError",
     "RunResult",
     "execute_run",
@@ -69,6 +73,10 @@ __all__ = [
 ]
 
 DONE = "done.json"
+EVALUATION = "evaluation"
+"""Folder of a run's final evaluation (learned runs: of the selected model)."""
+FINAL_EVALUATION = "evaluation-final"
+"""Folder of a learned run's final model's evaluation, on the same missions."""
 OFF_POLICY_CHECKPOINTS = 30
 """Checkpoints of an off-policy (MADDPG) training run by an experiment: its model, generators
 and replay buffer together (a buffer of 10^5 agent transitions, saved whole each time); an
@@ -333,17 +341,25 @@ def _execute(
         t = time.perf_counter()
         from sagin import evaluate
 
-        _call(
-            evaluate.main,
-            [
-                str(run_dir),
-                "--episodes", str(spec.eval_episodes),
-                "--seed", str(EVAL_SEED),
-                "--no-plots",
-                "--out", str(run_dir / "evaluation"),
-            ],
-            "python -m sagin.evaluate",
-        )  # fmt: skip
+        # The selected model (best_model.zip, picked on the validation missions) and the final
+        # one, scored on the same missions: a reader sees what the selection adds.
+        for model, out in (
+            (run_dir, EVALUATION),
+            (run_dir / "final_model.zip", FINAL_EVALUATION),
+        ):
+            if model != run_dir and not model.is_file():
+                continue  # e.g. an IPPO/MAPPO run resumed from an older layout
+            _call(
+                evaluate.main,
+                [
+                    str(model),
+                    "--episodes", str(spec.eval_episodes),
+                    "--seed", str(eval_seed(spec)),
+                    "--no-plots",
+                    "--out", str(run_dir / out),
+                ],
+                "python -m sagin.evaluate",
+            )  # fmt: skip
         phases["eval_s"] = time.perf_counter() - t
         t = time.perf_counter()
         write_training_csv(run_dir)
@@ -362,7 +378,7 @@ def _execute(
                 "--profile", spec.profile,
                 "--seed", str(spec.seed),
                 "--episodes", str(spec.eval_episodes),
-                "--eval-seed", str(EVAL_SEED),
+                "--eval-seed", str(eval_seed(spec)),
                 "--no-plots",
                 "--out", str(out),
                 *_sets(spec.overrides),
@@ -383,7 +399,7 @@ def _execute(
             [
                 "--profile", spec.profile,
                 "--episodes", str(spec.eval_episodes),
-                "--eval-seed", str(EVAL_SEED),
+                "--eval-seed", str(eval_seed(spec)),
                 "--out", str(out),
                 *_sets(spec.overrides),
             ],
@@ -402,7 +418,7 @@ def _execute(
                 "--profile", spec.profile,
                 "--along", spec.variant,
                 "--episodes", str(spec.eval_episodes),
-                "--eval-seed", str(EVAL_SEED),
+                "--eval-seed", str(eval_seed(spec)),
                 "--out", str(out / "evaluation"),
                 *_sets(spec.overrides),
             ],
@@ -430,14 +446,18 @@ def _execute(
 
 def _summary(run_dir: Path) -> dict[str, Any]:
     """SEE mean and 95 % CI over the run's evaluation missions (none for probes)."""
-    path = run_dir / "evaluation" / "evaluation.csv"
+    path = run_dir / EVALUATION / "evaluation.csv"
     if not path.is_file():
         return {}
     from sagin.stats import mean_ci95
 
     see = read_evaluation(path)
     mean, ci = mean_ci95(see)
-    return {"see_mean_bpj": mean, "see_ci95_bpj": ci, "eval_missions": len(see)}
+    out = {"see_mean_bpj": mean, "see_ci95_bpj": ci, "eval_missions": len(see)}
+    final = run_dir / FINAL_EVALUATION / "evaluation.csv"
+    if final.is_file():
+        out["see_final_mean_bpj"] = float(read_evaluation(final).mean())
+    return out
 
 
 # ---------------------------------------------------------------------------- files

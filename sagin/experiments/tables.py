@@ -1,4 +1,5 @@
-"""Tables online_complexity and csi_overhead2 (Sec. V-E) from the runs' ``counters.json``.
+"""Tables online_complexity and csi_overhead2 (Sec. V-E) and the AO budget curve from the runs'
+``counters.json``.
 
 Learned runs' counters are measured by :mod:`sagin.experiments.measure` (multiplications
 counted on the loaded networks, ``predict`` timed, CSI counters of one mission); AO runs'
@@ -16,7 +17,7 @@ from sagin.experiments.records import RunRecord, write_csv
 from sagin.experiments.registry import Experiment, RunSpec
 from sagin.names import display_name, figure_name
 
-__all__ = ["COMPLEXITY_FORMULAS", "OVERHEAD_FORMULAS", "write_table"]
+__all__ = ["COMPLEXITY_FORMULAS", "OVERHEAD_FORMULAS", "budget_rows", "write_budget", "write_table"]
 
 COMPLEXITY_FORMULAS = {
     "mappo-rbhr-ckm": "O(U C_actor^shift)",
@@ -179,3 +180,77 @@ def write_table(
     md_path = out / f"{experiment.output}.md"
     md_path.write_text("\n".join(md) + "\n")
     return [csv_path, md_path]
+
+
+def budget_rows(
+    summary: Sequence[dict[str, Any]], records: Sequence[RunRecord]
+) -> list[dict[str, Any]]:
+    """One row per AO budget arm of ``summary`` (:func:`~sagin.experiments.aggregate.summarize`
+    rows), with its restarts, iterations and the per-slot decision time and CSI acquisitions
+    per mission averaged over its seeds' ``counters.json``."""
+    out = []
+    for row in summary:
+        recs = [r for r in records if r.spec.label == row["label"] and r.counters]
+        counters = [r.counters for r in recs if r.counters is not None]
+        variant = row["label"].split(":", 1)[0]
+        cfg = dict(o.split("=", 1) for o in (recs[0].spec.overrides if recs else ()))
+
+        def mean(key: str, counters: list[dict[str, Any]] = counters) -> float:
+            return float(sum(c[key] for c in counters) / len(counters)) if counters else math.nan
+
+        out.append(
+            {
+                **row,
+                "variant": variant,
+                "restarts": int(cfg["ao.restarts"]) if "ao.restarts" in cfg else None,
+                "iterations": int(cfg["ao.iterations"]) if "ao.iterations" in cfg else None,
+                "inference_ms_per_slot": 1e3 * mean("inference_s_per_slot"),
+                "acquisitions_per_mission": mean("acquisitions_per_mission"),
+            }
+        )
+    return out
+
+
+def write_budget(
+    experiment: Experiment,
+    summary: Sequence[dict[str, Any]],
+    records: Sequence[RunRecord],
+    profile: str,
+    out: Path,
+) -> tuple[list[Path], list[dict[str, Any]]]:
+    """``budget.csv`` and ``budget.md``: each AO budget's SEE, its gain over the reference
+    budget and its per-slot time; returns the files and the rows (for the figure)."""
+    rows = budget_rows(summary, records)
+    header = ["label", "variant", "restarts", "iterations", "seeds", "see_mean_bpj",
+              "see_ci95_bpj", "vs_ref_pct", "inference_ms_per_slot",
+              "acquisitions_per_mission"]  # fmt: skip
+    csv_path = write_csv(out / "budget.csv", header, [[r[k] for k in header] for r in rows])
+    ref = display_name(experiment.reference) if experiment.reference else "-"
+    md = [
+        f"# {experiment.title}, profile {profile}",
+        "",
+        "SEE on the true channel, mean over each run's evaluation missions, then mean and "
+        "Student-t 95 % CI over AO seeds; decision time per slot (all UAVs) measured by the run "
+        "beside whatever else the machine ran; CSI acquisitions counted per mission.",
+        "",
+        f"| method | R | I_ao | seeds | SEE mean [bit/J] | 95 % CI | vs {ref} | "
+        "decision [ms/slot] | acquisitions per mission |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        md.append(
+            f"| {display_name(r['variant'])} | {r['restarts']} | {r['iterations']} | "
+            f"{r['seeds']} | {_num(r['see_mean_bpj'])} | ± {_num(r['see_ci95_bpj'])} | "
+            f"{_num(r['vs_ref_pct'], 1)} % | {_num(r['inference_ms_per_slot'])} | "
+            f"{_sci(r['acquisitions_per_mission'])} |"
+        )
+    missing = [r["label"] for r in rows if not r["seeds"]]
+    if missing:
+        md += ["", f"Not run (or not finished): {', '.join(missing)}."]
+    md_path = out / "budget.md"
+    md_path.write_text("\n".join(md) + "\n")
+    return [csv_path, md_path], rows
+
+
+def _num(x: float, digits: int = 0) -> str:
+    return "n/a" if not math.isfinite(x) else f"{x:,.{digits}f}"

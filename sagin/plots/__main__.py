@@ -22,7 +22,7 @@ from pathlib import Path
 
 from policies.factory import load_variant_model
 from sagin import cli, plugins
-from sagin.env.missions import TEST_SEED, model_policy, resolve_run, run_missions
+from sagin.env.missions import DEV_SEED, model_policy, resolve_run, run_missions
 from sagin.env.swarm import SwarmEnv
 from sagin.experiments.aggregate import aggregate
 from sagin.experiments.registry import RunSpec, get_experiment
@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
         formatter_class=cli.HelpFormatter,
     )
     ap.add_argument("path", help="an experiment folder or a train.py run folder")
-    ap.add_argument("--seed", type=int, default=TEST_SEED, help="mission of a run's figures")
+    ap.add_argument("--seed", type=int, default=DEV_SEED, help="mission of a run's figures")
     ap.add_argument("--out", default=None, help="figures of a run (default: RUN/figures)")
     args = ap.parse_args(argv)
     try:

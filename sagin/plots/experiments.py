@@ -24,7 +24,7 @@ from sagin.names import display_name, sweep_value
 from sagin.plots import style
 from sagin.stats import Band
 
-__all__ = ["curves_figure", "final_figure", "training_figure"]
+__all__ = ["budget_figure", "curves_figure", "final_figure", "training_figure"]
 
 SEE_LABEL = "SEE [bit/J]"
 
@@ -179,6 +179,38 @@ def training_figure(bands: dict[tuple[str, str], Band], path: Path, title: str) 
             axes[1].legend()
         fig.suptitle(f"{title} (mean, 95 % CI over seeds)")
         fig.set_layout_engine("constrained")
+        out = style.save(fig, path)
+        plt.close(fig)
+    return out
+
+
+def budget_figure(rows: list[dict[str, Any]], path: Path, title: str) -> Path:
+    """An optimizer's SEE (mean, 95 % CI over seeds) against its decision time per slot (log
+    axis), one line per method through its budgets in order of time, each point marked
+    ``R x I``."""
+    by_method: dict[str, list[dict[str, Any]]] = {}
+    for r in rows:
+        if r["seeds"] and math.isfinite(r["see_mean_bpj"]):
+            by_method.setdefault(r["variant"], []).append(r)
+    if not by_method:
+        raise ValueError("no finished budget arm to plot")
+    with style.context():
+        fig, ax = plt.subplots(figsize=style.SINGLE_COLUMN)
+        for i, (method, pts) in enumerate(by_method.items()):
+            pts = sorted(pts, key=lambda r: r["inference_ms_per_slot"])
+            x = [r["inference_ms_per_slot"] for r in pts]
+            ax.errorbar(x, [r["see_mean_bpj"] for r in pts],
+                        yerr=[r["see_ci95_bpj"] for r in pts], fmt="o-", capsize=3,
+                        color=style.color(i), label=display_name(method))  # fmt: skip
+            for r, xi in zip(pts, x, strict=True):
+                ax.annotate(f"{r['restarts']}x{r['iterations']}", (xi, r["see_mean_bpj"]),
+                            textcoords="offset points", xytext=(3, -9), fontsize=6)  # fmt: skip
+        ax.set_xscale("log")
+        ax.set_xlabel("decision time per slot [ms] (R restarts x I_ao iterations)")
+        ax.set_ylabel(SEE_LABEL)
+        style.si_ticks(ax.yaxis)
+        ax.legend(loc="best")
+        ax.set_title(f"{title}\n(mean, 95 % CI over seeds)")
         out = style.save(fig, path)
         plt.close(fig)
     return out

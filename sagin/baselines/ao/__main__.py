@@ -18,7 +18,7 @@ import yaml
 from sagin import cli
 from sagin.baselines.ao.policy import AO_VARIANTS, evaluate_ao
 from sagin.config import ConfigError, to_dict
-from sagin.env.missions import TEST_SEED, write_results
+from sagin.env.missions import DEV_SEED, write_results
 from sagin.phy.scenario import build_scenario
 from sagin.plots import render
 
@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     cli.add_config_arguments(ap)
     ap.add_argument("--seed", type=int, default=None, help="AO's own seed (ao.seed; default 0)")
     ap.add_argument("--episodes", type=int, default=5, help="missions (one per seed)")
-    ap.add_argument("--eval-seed", type=int, default=TEST_SEED, help="first mission seed")
+    ap.add_argument("--eval-seed", type=int, default=DEV_SEED, help="first mission seed")
     ap.add_argument("--out", default=None, help="run folder (default logs/<variant>__...)")
     ap.add_argument("--no-plots", action="store_true")
     args = ap.parse_args(argv)

@@ -53,7 +53,7 @@ from scipy.optimize import linear_sum_assignment
 
 from sagin.config import AOConfig, Config, ConfigError
 from sagin.env.actions import random_masked_actions
-from sagin.env.missions import TEST_SEED, EvalResult, run_missions
+from sagin.env.missions import DEV_SEED, EvalResult, run_missions
 from sagin.env.swarm import EnvOptions, SlotPlan, SwarmEnv
 from sagin.phy import channel
 from sagin.phy.energy import propulsion_power_w
@@ -467,7 +467,7 @@ def evaluate_ao(
     cfg: Config,
     variant: AOVariant,
     episodes: int,
-    first_seed: int = TEST_SEED,
+    first_seed: int = DEV_SEED,
     progress: bool = False,
 ) -> tuple[Any, dict[str, float]]:
     """Fly ``episodes`` missions with ``variant``; ``(EvalResult, mean counters per mission)``."""
