@@ -789,6 +789,11 @@ class AOConfig:
     """Relative objective gain below which the outer iterations stop early."""
     seed: int = 0
     """Seed of the random restarts and of AO's own fast-fading draws."""
+    objective: Literal["slot", "mission"] = "slot"
+    """What each slot's optimization maximizes: ``slot``, the slot's own swarm SEE (bits over
+    energy of the slot, the paper's per-slot AO); ``mission``, the mission's SEE so far with
+    this slot added, ``(bits so far + slot bits) / (energy so far + slot energy)``: problem
+    P1's ratio rather than a ratio of one slot (the same at slot 0)."""
 
     def __post_init__(self) -> None:
         _require(self.iterations >= 1, "ao.iterations", "must be >= 1")

@@ -233,3 +233,33 @@ def test_ao_seed_is_given_once(tmp_path, capsys):
     rc = main(["ao-joint-csi", "--seed", "3", "--set", "ao.seed=5", "--out", str(tmp_path)])
     assert rc == 2
     assert "ao.seed" in capsys.readouterr().err
+
+
+def test_mission_objective_is_the_missions_see_with_the_slot_added(cfg):
+    """``ao.objective: mission`` scores a candidate by (bits so far + its bits) / (energy so far
+    + its energy), problem P1's ratio; at slot 0 that is the slot's own SEE."""
+    variant = AO_VARIANTS["ao-joint-csi"]
+    mission_cfg = dataclasses.replace(cfg.ao, objective="mission")
+    env = SwarmEnv(cfg, variant.options)
+    slot_ao, mission_ao = AOPolicy(env, variant, cfg.ao), AOPolicy(env, variant, mission_cfg)
+    obs, _ = env.reset(seed=5)
+    from sagin.phy import channel
+
+    fading = channel.draw_fast_fading(np.random.default_rng(0), env.scenario)
+    plan = env.preview(random_policy(env.layout.nvec, 0)(obs, env.action_masks()))
+    assert mission_ao._objective(plan, fading) == pytest.approx(slot_ao._objective(plan, fading))
+    for _ in range(3):
+        obs, *_ = env.step(slot_ao(obs, env.action_masks()))
+    bits, joules = env.mission_totals()
+    assert bits > 0 and joules > 0
+    plan = env.preview(random_policy(env.layout.nvec, 1)(obs, env.action_masks()))
+    slot_see = slot_ao._objective(plan, fading)
+    sc = env.scenario
+    from sagin.phy.energy import propulsion_power_w
+
+    dt = sc.config.mission.slot_s
+    slot_joules = propulsion_power_w(plan.flown_m / dt, sc.config.uav.propulsion).sum() * dt
+    expected = (bits + slot_see * slot_joules) / (joules + slot_joules)
+    assert mission_ao._objective(plan, fading) == pytest.approx(expected, rel=1e-9)
+    with pytest.raises(ConfigError, match=r"ao\.objective"):
+        load_config("quick", overrides=["ao.objective=episode"])

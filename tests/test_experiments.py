@@ -422,7 +422,8 @@ def test_curves_and_tables_in_process(tmp_path, fake_ao):
 def test_ao_budget_curve_reports_each_budgets_time(tmp_path, fake_ao):
     exp = EXPERIMENTS["ao-budget"]
     labels = [a.label for a in exp.all_arms("swarm20")]
-    assert labels[:2] == ["ao-joint-csi:R1xI1", "ao-joint-csi:R2xI3"] and len(labels) == 18
+    assert labels[:2] == ["ao-joint-csi:R1xI1", "ao-joint-csi:R2xI3"] and len(labels) == 21
+    assert labels[-1] == "ao-joint-csi:R16xI10:mission"
     assert exp.reference == "ao-joint-csi:R2xI3"  # the default budget (config.ao)
     specs = exp.runs("quick", 1, ("ao-joint-csi:R1xI1", "ao-fpa-csi:R8xI10"), TINY)
     assert specs[1].overrides[-2:] == ("ao.restarts=8", "ao.iterations=10")
@@ -433,7 +434,7 @@ def test_ao_budget_curve_reports_each_budgets_time(tmp_path, fake_ao):
     assert rows["ao-fpa-csi:R8xI10"]["iterations"] == "10"
     assert float(rows["ao-joint-csi:R1xI1"]["inference_ms_per_slot"]) == pytest.approx(10.0)
     md = (tmp_path / "results" / "budget.md").read_text()
-    assert "| AO-FPA-CSI | 8 | 10 | 1 |" in md
+    assert "| AO-FPA-CSI | slot | 8 | 10 | 1 |" in md
     assert _png(tmp_path / "results" / "budget.png")
 
 

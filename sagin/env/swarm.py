@@ -1014,6 +1014,12 @@ class SwarmEnv:
             "length": self.slot,
         }
 
+    def mission_totals(self) -> tuple[float, float]:
+        """(secrecy bits [bit], energy [J]) of the whole swarm in the slots flown so far, on the
+        true channel: the numerator and denominator of the mission's SEE (problem P1)."""
+        ep = self._episode
+        return float(ep["bits"].sum()), float(ep["joules"].sum())
+
     def history(self) -> dict[str, NDArray[Any]]:
         """The episode so far: ``positions_m`` (n+1, U, 2), ``ma_positions_m`` (n+1, U, M, 2),
         ``links`` (n, U) and true ``secrecy_rate_bps_hz`` (n, U), slot instants 0..n."""

@@ -194,6 +194,7 @@ def budget_rows(
         counters = [r.counters for r in recs if r.counters is not None]
         variant = row["label"].split(":", 1)[0]
         cfg = dict(o.split("=", 1) for o in (recs[0].spec.overrides if recs else ()))
+        objective = row["label"].split(":")[2] if row["label"].count(":") > 1 else "slot"
 
         def mean(key: str, counters: list[dict[str, Any]] = counters) -> float:
             return float(sum(c[key] for c in counters) / len(counters)) if counters else math.nan
@@ -202,6 +203,7 @@ def budget_rows(
             {
                 **row,
                 "variant": variant,
+                "objective": objective,
                 "restarts": int(cfg["ao.restarts"]) if "ao.restarts" in cfg else None,
                 "iterations": int(cfg["ao.iterations"]) if "ao.iterations" in cfg else None,
                 "inference_ms_per_slot": 1e3 * mean("inference_s_per_slot"),
@@ -221,7 +223,7 @@ def write_budget(
     """``budget.csv`` and ``budget.md``: each AO budget's SEE, its gain over the reference
     budget and its per-slot time; returns the files and the rows (for the figure)."""
     rows = budget_rows(summary, records)
-    header = ["label", "variant", "restarts", "iterations", "seeds", "see_mean_bpj",
+    header = ["label", "variant", "objective", "restarts", "iterations", "seeds", "see_mean_bpj",
               "see_ci95_bpj", "vs_ref_pct", "inference_ms_per_slot",
               "acquisitions_per_mission"]  # fmt: skip
     csv_path = write_csv(out / "budget.csv", header, [[r[k] for k in header] for r in rows])
@@ -233,13 +235,14 @@ def write_budget(
         "Student-t 95 % CI over AO seeds; decision time per slot (all UAVs) measured by the run "
         "beside whatever else the machine ran; CSI acquisitions counted per mission.",
         "",
-        f"| method | R | I_ao | seeds | SEE mean [bit/J] | 95 % CI | vs {ref} | "
+        f"| method | objective | R | I_ao | seeds | SEE mean [bit/J] | 95 % CI | vs {ref} | "
         "decision [ms/slot] | acquisitions per mission |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         md.append(
-            f"| {display_name(r['variant'])} | {r['restarts']} | {r['iterations']} | "
+            f"| {display_name(r['variant'])} | {r['objective']} | {r['restarts']} | "
+            f"{r['iterations']} | "
             f"{r['seeds']} | {_num(r['see_mean_bpj'])} | ± {_num(r['see_ci95_bpj'])} | "
             f"{_num(r['vs_ref_pct'], 1)} % | {_num(r['inference_ms_per_slot'])} | "
             f"{_sci(r['acquisitions_per_mission'])} |"

@@ -191,7 +191,10 @@ def budget_figure(rows: list[dict[str, Any]], path: Path, title: str) -> Path:
     by_method: dict[str, list[dict[str, Any]]] = {}
     for r in rows:
         if r["seeds"] and math.isfinite(r["see_mean_bpj"]):
-            by_method.setdefault(r["variant"], []).append(r)
+            name = display_name(r["variant"])
+            if r.get("objective", "slot") != "slot":
+                name += f", {r['objective']} SEE"
+            by_method.setdefault(name, []).append(r)
     if not by_method:
         raise ValueError("no finished budget arm to plot")
     with style.context():
@@ -201,7 +204,7 @@ def budget_figure(rows: list[dict[str, Any]], path: Path, title: str) -> Path:
             x = [r["inference_ms_per_slot"] for r in pts]
             ax.errorbar(x, [r["see_mean_bpj"] for r in pts],
                         yerr=[r["see_ci95_bpj"] for r in pts], fmt="o-", capsize=3,
-                        color=style.color(i), label=display_name(method))  # fmt: skip
+                        color=style.color(i), label=method)  # fmt: skip
             for r, xi in zip(pts, x, strict=True):
                 ax.annotate(f"{r['restarts']}x{r['iterations']}", (xi, r["see_mean_bpj"]),
                             textcoords="offset points", xytext=(3, -9), fontsize=6)  # fmt: skip

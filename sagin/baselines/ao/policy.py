@@ -264,7 +264,8 @@ class AOPolicy:
             a[:, 1] = np.where(plan.links >= 0, plan.links, a[:, 1])
 
     def _objective(self, plan: SlotPlan, fading: channel.FastFading) -> float:
-        """Slot swarm SEE ``sum_u B R_u / sum_u P_u`` [bit/J] on AO's fading sample."""
+        """Slot swarm SEE ``sum_u B R_u / sum_u P_u`` [bit/J] on AO's fading sample; with
+        ``objective: mission`` the mission's SEE with this slot added to the slots flown."""
         env = self.env
         sc = env.scenario
         rates = env.csi.slot_rates(
@@ -274,7 +275,12 @@ class AOPolicy:
         self._mults += link_layer_multiplications(served, self._dims, self._reals)
         speed = plan.flown_m / sc.config.mission.slot_s
         power = propulsion_power_w(speed, sc.config.uav.propulsion)
-        return float(sc.config.uav.bandwidth_hz * rates.sum() / power.sum())
+        bits_per_s = sc.config.uav.bandwidth_hz * rates.sum()
+        if self.config.objective == "slot":
+            return float(bits_per_s / power.sum())
+        dt = sc.config.mission.slot_s
+        bits, joules = env.mission_totals()
+        return float((bits + bits_per_s * dt) / (joules + power.sum() * dt))
 
     def _probes(self, masks: NDArray[np.bool_], restart: int) -> int:
         """CSI acquisitions of one restart: every allowed candidate position of every UAV
