@@ -139,3 +139,15 @@ def test_a_sealed_test_block_folder_is_rebuilt_with_its_block_and_never_mixed(tm
 def test_missions_is_a_flag_rebuild_refuses(tmp_path, capsys):
     assert main(["rebuild", "--root", str(tmp_path), "--missions", "test"]) == 2
     assert capsys.readouterr().err.startswith("error: --missions: not with rebuild")
+
+
+def test_a_finished_run_without_its_evaluation_is_refused_by_name(tmp_path, capsys):
+    folder = _copy("compare/swarm20-e300-maddpg", tmp_path / "compare")
+    table = folder / "results" / "summary.csv"
+    before = table.read_bytes()
+    missing = folder / "maddpg-csi-per-slot__s0" / "evaluation" / "evaluation.csv"
+    missing.unlink()
+    assert main(["rebuild", "--root", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {missing}: missing from a finished run")
+    assert table.read_bytes() == before  # no table with a wrong seed count is written

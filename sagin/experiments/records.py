@@ -176,7 +176,11 @@ class RunRecord(NamedTuple):
 
 
 def load_runs(root: Path, specs: Sequence[RunSpec]) -> list[RunRecord]:
-    """The finished runs among ``specs`` (unfinished ones are left out)."""
+    """The finished runs among ``specs`` (unfinished ones are left out).
+
+    :raises ValueError: a finished run other than a probe has no ``evaluation.csv`` (a table
+        would count its seed without its SEE), naming the file.
+    """
     records = []
     for spec in specs:
         run_dir = root / spec.run_name
@@ -184,6 +188,11 @@ def load_runs(root: Path, specs: Sequence[RunSpec]) -> list[RunRecord]:
             continue
         done = read_done(run_dir)
         ev = run_dir / EVALUATION / "evaluation.csv"
+        if spec.kind != "probe" and not ev.is_file():
+            raise ValueError(
+                f"{ev}: missing from a finished run; restore it (e.g. git checkout) or delete "
+                f"{run_dir} to redo the run"
+            )
         fin = run_dir / FINAL_EVALUATION / "evaluation.csv"
         tr = run_dir / "training.csv"
         co = run_dir / "counters.json"
