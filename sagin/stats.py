@@ -6,8 +6,8 @@
   "Deep RL at the edge of the statistical precipice", NeurIPS 2021; Gorsane et al., "Towards a
   standardised performance evaluation protocol for cooperative MARL", NeurIPS 2022), on a score
   matrix ``(S seeds, K missions)`` per arm: :func:`iqm` (interquartile mean),
-  :func:`hierarchical_bootstrap_ci` and :func:`probability_of_improvement` (``P(X > Y)`` per
-  mission, averaged over missions).
+  :func:`hierarchical_bootstrap_ci`, :func:`probability_of_improvement` (``P(X > Y)`` per
+  mission, averaged over missions) and :func:`iqm_ratio` (one method's IQM over another's).
 
 Which bootstrap. rliable's *stratified* bootstrap (:func:`stratified_bootstrap_ci`, seeds
 resampled independently within each column) assumes the runs of different columns are
@@ -35,6 +35,7 @@ __all__ = [
     "band",
     "hierarchical_bootstrap_ci",
     "iqm",
+    "iqm_ratio",
     "mean_ci95",
     "moving_average",
     "probability_of_improvement",
@@ -194,6 +195,32 @@ def probability_of_improvement(
     xa = np.swapaxes(a[ra[:, :, None], rk[:, None, :]], 1, 2)  # (B, K, S)
     yb = np.swapaxes(b[rb[:, :, None], rk[:, None, :]], 1, 2)  # (B, K, S')
     lo, hi = _percentile_ci(_poi(xa, yb).mean(axis=1), confidence)
+    return BootstrapCI(estimate, lo, hi)
+
+
+def iqm_ratio(
+    x: ArrayLike,
+    y: ArrayLike,
+    confidence: float = 0.95,
+    n_resamples: int = 2000,
+    seed: int = 0,
+) -> BootstrapCI:
+    """``iqm(x) / iqm(y)`` of two methods' score matrices on the same K missions (``x`` (S, K),
+    ``y`` (S', K)), with the hierarchical bootstrap interval of
+    :func:`probability_of_improvement`: each method's seeds resampled as whole rows, the
+    shared missions resampled once for both. A claim such as "1.10x the baseline" is read
+    against this interval."""
+    a, b = _columns(x, "x"), _columns(y, "y")
+    if a.shape[1] != b.shape[1]:
+        raise ValueError(f"x and y need the same missions, got {a.shape[1]} and {b.shape[1]}")
+    k = a.shape[1]
+    estimate = float(iqm(a)) / float(iqm(b))
+    rng = np.random.default_rng(seed)
+    ra, rk = _hierarchical_indices(rng, n_resamples, a.shape[0], k)
+    rb = rng.integers(0, b.shape[0], (n_resamples, b.shape[0]))
+    xa = a[ra[:, :, None], rk[:, None, :]].reshape(n_resamples, -1)
+    yb = b[rb[:, :, None], rk[:, None, :]].reshape(n_resamples, -1)
+    lo, hi = _percentile_ci(np.asarray(iqm(xa, axis=1)) / np.asarray(iqm(yb, axis=1)), confidence)
     return BootstrapCI(estimate, lo, hi)
 
 

@@ -156,6 +156,9 @@ def _fake_execute(calls: list[str]):
         calls.append(spec.run_name)
         run = Path(root) / spec.run_name
         run.mkdir(parents=True, exist_ok=True)
+        if spec.kind != "probe":  # a finished run has its evaluation (records.load_runs)
+            (run / "evaluation").mkdir(exist_ok=True)
+            (run / "evaluation" / "evaluation.csv").write_text("policy,seed,see_bpj\nx,1,1.0\n")
         write_json_atomic(run / "done.json", {"spec": spec._asdict(), "wall_s": 0.0})
         return RunResult(spec.run_name, True, 0.0)
 

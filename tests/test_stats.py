@@ -11,6 +11,7 @@ from scipy import stats
 from sagin.stats import (
     hierarchical_bootstrap_ci,
     iqm,
+    iqm_ratio,
     mean_ci95,
     probability_of_improvement,
     stratified_bootstrap_ci,
@@ -99,3 +100,16 @@ def test_hierarchical_bootstrap_keeps_the_seed_to_seed_spread():
     assert one.low < one.high
     flat = hierarchical_bootstrap_ci(np.full((2, 5), 7.0), "iqm")
     assert flat == (7.0, 7.0, 7.0)
+
+
+def test_iqm_ratio_is_the_ratio_of_the_iqms_with_a_bracketing_interval():
+    rng = np.random.default_rng(3)
+    y = 100.0 + rng.normal(0, 2, (5, 10))
+    x = 1.1 * y[::-1] + rng.normal(0, 1, (5, 10))
+    r = iqm_ratio(x, y)
+    assert r.estimate == pytest.approx(float(iqm(x)) / float(iqm(y)))
+    assert r.low < r.estimate < r.high and r.low < 1.1 < r.high
+    same = iqm_ratio(np.full((3, 4), 2.0), np.full((2, 4), 1.0))
+    assert same == (2.0, 2.0, 2.0)  # nothing varies: a zero-width interval
+    with pytest.raises(ValueError, match="same missions"):
+        iqm_ratio(x, y[:, :3])

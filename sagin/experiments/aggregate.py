@@ -47,6 +47,7 @@ from sagin.stats import (
     Band,
     band,
     hierarchical_bootstrap_ci,
+    iqm_ratio,
     mean_ci95,
     moving_average,
     probability_of_improvement,
@@ -225,6 +226,7 @@ def robust_rows(specs: Sequence[RunSpec], records: Sequence[RunRecord]) -> list[
         a = hierarchical_bootstrap_ci(m, "mean")
         same = label != first and scores[first].shape[1] == m.shape[1]
         poi = probability_of_improvement(scores[first], m) if same else None
+        ratio = iqm_ratio(scores[first], m) if same else None
         rows.append(
             {
                 "label": label,
@@ -240,6 +242,9 @@ def robust_rows(specs: Sequence[RunSpec], records: Sequence[RunRecord]) -> list[
                 "poi": poi.estimate if poi is not None else math.nan,
                 "poi_low": poi.low if poi is not None else math.nan,
                 "poi_high": poi.high if poi is not None else math.nan,
+                "iqm_ratio": ratio.estimate if ratio is not None else math.nan,
+                "iqm_ratio_low": ratio.low if ratio is not None else math.nan,
+                "iqm_ratio_high": ratio.high if ratio is not None else math.nan,
             }
         )
     return rows
@@ -296,18 +301,23 @@ def write_robust(
         "bootstrap 95 % CIs (seeds resampled as whole runs, then missions; 2000 resamples), and "
         "the "
         f"probability that a run of {first} scores above a run of the arm on a mission "
-        "(Mann-Whitney, averaged over missions; 0.5 = no difference). Agarwal et al., "
-        "NeurIPS 2021; `sagin.stats`.",
+        "(Mann-Whitney, averaged over missions; 0.5 = no difference), and the ratio of its IQM "
+        "to the arm's with the same bootstrap. Agarwal et al., NeurIPS 2021; `sagin.stats`.",
         "",
         f"| method | arm | seeds x missions | IQM [bit/J] | 95 % CI | mean [bit/J] | 95 % CI | "
-        f"P({first} > arm) | 95 % CI |",
-        "|---|---|---|---|---|---|---|---|---|",
+        f"P({first} > arm) | 95 % CI | IQM of {first} / arm's | 95 % CI |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         poi = (
             f"{r['poi']:.2f} | [{r['poi_low']:.2f}, {r['poi_high']:.2f}]"
             if math.isfinite(r["poi"])
             else "— | —"
+        )
+        poi += (
+            f" | {r['iqm_ratio']:.3f} | [{r['iqm_ratio_low']:.3f}, {r['iqm_ratio_high']:.3f}]"
+            if math.isfinite(r["iqm_ratio"])
+            else " | — | —"
         )
         lines.append(
             f"| {display_name(r['label'])} | `{r['label']}` | {r['seeds']} x {r['missions']} | "
