@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sagin.env.missions import MISSION_BLOCKS
-from sagin.experiments import tables
+from sagin.experiments import stability, tables
 from sagin.experiments.records import RunRecord, load_runs, mixed_configurations, write_csv
 from sagin.experiments.registry import BASELINE_KINDS, Experiment, RunSpec
 from sagin.names import display_name, figure_name
@@ -446,6 +446,7 @@ def aggregate(
     final = final_models(records)
     if final is not None:
         written += write_robust(experiment, specs, final, profile, out, "robust-final")
+    written += stability.write_stability(stability.stability_rows(records), out)
     budget: list[dict[str, Any]] = []
     if experiment.output == "budget":
         files, budget = tables.write_budget(experiment, rows, records, profile, out)

@@ -1,0 +1,142 @@
+"""Training stability of learned runs: drops of the training SEE and the final model's gap.
+
+A run *collapses* when its training SEE, as a moving mean over :data:`WINDOW` missions, stays
+more than :data:`DROP` below its running peak for more than :data:`MIN_MISSIONS` consecutive
+missions (a drop that lasts, not the noise of one fading draw). The final-vs-best gap compares
+the two models a learned run reports on the same evaluation missions: the selected
+``best_model.zip`` and ``final_model.zip``.
+
+    stability.csv / stability.md   one row per learned run, then one per arm
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sagin.experiments.records import RunRecord, write_csv
+from sagin.names import display_name
+from sagin.stats import moving_average
+
+__all__ = ["DROP", "MIN_MISSIONS", "WINDOW", "Drops", "stability_rows", "training_drops",
+           "write_stability"]  # fmt: skip
+
+WINDOW = 150
+"""Missions of the moving mean the drops are measured on."""
+DROP = 0.05
+"""Relative fall below the running peak that counts as a drop."""
+MIN_MISSIONS = 200
+"""A drop lasting longer than this many missions is a collapse."""
+
+
+class Drops(NamedTuple):
+    """Drops of one training curve below its running peak."""
+
+    max_drawdown: float
+    """Largest relative fall of the moving mean below its running peak."""
+    longest_missions: int
+    """Longest stretch of consecutive missions more than :data:`DROP` below the peak."""
+    final_over_peak: float
+    """The moving mean at the last mission over its peak."""
+
+    @property
+    def collapsed(self) -> bool:
+        """A drop of more than :data:`DROP` that lasted more than :data:`MIN_MISSIONS`."""
+        return self.longest_missions > MIN_MISSIONS
+
+
+def training_drops(see_bpj: NDArray[np.float64], window: int = WINDOW) -> Drops:
+    """Drops of a training SEE curve (one value per mission, in order).
+
+    :param see_bpj: (E,) training SEE of each mission [bit/J], E >= ``window``.
+    :raises ValueError: fewer missions than the window.
+    """
+    see = np.asarray(see_bpj, np.float64)
+    if see.size < window:
+        raise ValueError(f"a training curve of {see.size} missions is shorter than {window}")
+    mean = moving_average(see, window)[window - 1 :]  # full windows only
+    peak = np.maximum.accumulate(mean)
+    drawdown = 1.0 - mean / peak
+    below = np.concatenate([[False], drawdown > DROP, [False]])
+    edges = np.flatnonzero(np.diff(below.astype(np.int8)))
+    longest = int(np.max(edges[1::2] - edges[::2])) if edges.size else 0
+    return Drops(float(drawdown.max()), longest, float(mean[-1] / peak[-1]))
+
+
+def stability_rows(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
+    """One row per learned run with a training curve: its :class:`Drops` and, where both
+    models were evaluated, the final model's gap below the selected one [%]."""
+    rows = []
+    for r in records:
+        if r.spec.kind != "learned" or r.training is None:
+            continue
+        see = r.training.get("train_see_bpj")
+        if see is None or see.size < WINDOW:
+            continue
+        d = training_drops(see)
+        gap = math.nan
+        if r.see_bpj is not None and r.see_final_bpj is not None:
+            gap = 100.0 * (1.0 - float(r.see_final_bpj.mean()) / float(r.see_bpj.mean()))
+        rows.append(
+            {
+                "label": r.spec.label,
+                "seed": r.spec.seed,
+                "missions": int(see.size),
+                "max_drawdown_pct": 100.0 * d.max_drawdown,
+                "longest_drop_missions": d.longest_missions,
+                "collapsed": d.collapsed,
+                "final_over_peak": d.final_over_peak,
+                "final_vs_selected_gap_pct": gap,
+            }
+        )
+    return rows
+
+
+def write_stability(rows: list[dict[str, Any]], out: Path) -> list[Path]:
+    """``stability.csv`` (one row per run) and ``stability.md`` (per run, then per arm: the
+    fraction of runs that collapsed and the mean final-vs-selected gap)."""
+    if not rows:
+        return []
+    keys = list(rows[0])
+    csv_path = write_csv(out / "stability.csv", keys, [[r[k] for k in keys] for r in rows])
+    lines = [
+        "# Training stability of the learned runs",
+        "",
+        f"Training SEE as a {WINDOW}-mission moving mean; a *collapse* is a stretch of more "
+        f"than {MIN_MISSIONS} missions more than {100 * DROP:.0f} % below the running peak. "
+        "Gap: the final model's SEE below the selected model's on the same evaluation missions "
+        "(n/a where only the selected model was evaluated).",
+        "",
+        "| arm | runs | collapsed | max drop [%] (worst run) | final gap [%] (mean) |",
+        "|---|---|---|---|---|",
+    ]
+    for label in dict.fromkeys(r["label"] for r in rows):
+        mine = [r for r in rows if r["label"] == label]
+        gaps = [r["final_vs_selected_gap_pct"] for r in mine]
+        gap = "n/a" if any(math.isnan(g) for g in gaps) else f"{np.mean(gaps):.2f}"
+        lines.append(
+            f"| {display_name(label)} | {len(mine)} | {sum(r['collapsed'] for r in mine)} | "
+            f"{max(r['max_drawdown_pct'] for r in mine):.1f} | {gap} |"
+        )
+    lines += [
+        "",
+        "| arm | seed | missions | max drop [%] | longest drop [missions] | collapsed | "
+        "final / peak | final gap [%] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        gap = r["final_vs_selected_gap_pct"]
+        lines.append(
+            f"| {display_name(r['label'])} | {r['seed']} | {r['missions']} | "
+            f"{r['max_drawdown_pct']:.1f} | {r['longest_drop_missions']} | "
+            f"{'yes' if r['collapsed'] else 'no'} | {r['final_over_peak']:.3f} | "
+            f"{'n/a' if math.isnan(gap) else f'{gap:.2f}'} |"
+        )
+    md = out / "stability.md"
+    md.write_text("\n".join(lines) + "\n")
+    return [csv_path, md]
