@@ -184,17 +184,11 @@ def probability_of_improvement(
     averaged over the K missions both were evaluated on (``x`` (S, K), ``y`` (S', K)), with
     its hierarchical bootstrap percentile interval (each method's seeds resampled as whole
     rows, then the shared missions). 0.5 means no difference; ties count half."""
-    a, b = _columns(x, "x"), _columns(y, "y")
-    if a.shape[1] != b.shape[1]:
-        raise ValueError(f"x and y need the same missions, got {a.shape[1]} and {b.shape[1]}")
-    k = a.shape[1]
+    a, b, xa, yb = _paired_resamples(x, y, n_resamples, seed)
     estimate = float(_poi(a.T, b.T).mean())
-    rng = np.random.default_rng(seed)
-    ra, rk = _hierarchical_indices(rng, n_resamples, a.shape[0], k)
-    rb = rng.integers(0, b.shape[0], (n_resamples, b.shape[0]))
-    xa = np.swapaxes(a[ra[:, :, None], rk[:, None, :]], 1, 2)  # (B, K, S)
-    yb = np.swapaxes(b[rb[:, :, None], rk[:, None, :]], 1, 2)  # (B, K, S')
-    lo, hi = _percentile_ci(_poi(xa, yb).mean(axis=1), confidence)
+    lo, hi = _percentile_ci(
+        _poi(np.swapaxes(xa, 1, 2), np.swapaxes(yb, 1, 2)).mean(axis=1), confidence
+    )
     return BootstrapCI(estimate, lo, hi)
 
 
@@ -210,18 +204,27 @@ def iqm_ratio(
     :func:`probability_of_improvement`: each method's seeds resampled as whole rows, the
     shared missions resampled once for both. A claim such as "1.10x the baseline" is read
     against this interval."""
+    a, b, xa, yb = _paired_resamples(x, y, n_resamples, seed)
+    estimate = float(iqm(a)) / float(iqm(b))
+    flat = (n_resamples, -1)
+    ratios = np.asarray(iqm(xa.reshape(flat), axis=1)) / np.asarray(iqm(yb.reshape(flat), axis=1))
+    lo, hi = _percentile_ci(ratios, confidence)
+    return BootstrapCI(estimate, lo, hi)
+
+
+def _paired_resamples(
+    x: ArrayLike, y: ArrayLike, n_resamples: int, seed: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Two methods' ``(S, K)`` and ``(S', K)`` score matrices and their hierarchical
+    resamples ``(B, S, K)``, ``(B, S', K)``: each method's seeds drawn as whole rows, the
+    shared missions drawn once for both (paired)."""
     a, b = _columns(x, "x"), _columns(y, "y")
     if a.shape[1] != b.shape[1]:
         raise ValueError(f"x and y need the same missions, got {a.shape[1]} and {b.shape[1]}")
-    k = a.shape[1]
-    estimate = float(iqm(a)) / float(iqm(b))
     rng = np.random.default_rng(seed)
-    ra, rk = _hierarchical_indices(rng, n_resamples, a.shape[0], k)
+    ra, rk = _hierarchical_indices(rng, n_resamples, a.shape[0], a.shape[1])
     rb = rng.integers(0, b.shape[0], (n_resamples, b.shape[0]))
-    xa = a[ra[:, :, None], rk[:, None, :]].reshape(n_resamples, -1)
-    yb = b[rb[:, :, None], rk[:, None, :]].reshape(n_resamples, -1)
-    lo, hi = _percentile_ci(np.asarray(iqm(xa, axis=1)) / np.asarray(iqm(yb, axis=1)), confidence)
-    return BootstrapCI(estimate, lo, hi)
+    return a, b, a[ra[:, :, None], rk[:, None, :]], b[rb[:, :, None], rk[:, None, :]]
 
 
 def _hierarchical_indices(
