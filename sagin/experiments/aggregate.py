@@ -425,6 +425,7 @@ def aggregate(
         written += tables.write_table(experiment, records, specs, profile, out)
         return written
     rows = summarize(experiment, specs, records)
+    final = final_models(records)
     keys = [
         "label",
         "kind",
@@ -434,7 +435,7 @@ def aggregate(
         "see_ci95_bpj",
         "vs_ref_pct",
         "ref_over_pct",
-        *(("see_final_mean_bpj", "see_final_ci95_bpj") if final_models(records) else ()),
+        *(("see_final_mean_bpj", "see_final_ci95_bpj") if final is not None else ()),
         "wall_s_per_run",
         "paper",
     ]
@@ -443,7 +444,6 @@ def aggregate(
     md.write_text(_summary_md(experiment, profile, rows, missions_text(specs), mixed))
     written.append(md)
     written += write_robust(experiment, specs, records, profile, out)
-    final = final_models(records)
     if final is not None:
         written += write_robust(experiment, specs, final, profile, out, "robust-final")
     written += stability.write_stability(stability.stability_rows(records), out)
