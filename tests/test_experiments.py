@@ -425,8 +425,8 @@ def test_curves_and_tables_in_process(tmp_path, fake_ao):
 def test_ao_budget_curve_reports_each_budgets_time(tmp_path, fake_ao):
     exp = EXPERIMENTS["ao-budget"]
     labels = [a.label for a in exp.all_arms("swarm20")]
-    assert labels[:2] == ["ao-joint-csi:R1xI1", "ao-joint-csi:R2xI3"] and len(labels) == 21
-    assert labels[-1] == "ao-joint-csi:R16xI10:mission"
+    assert labels[:2] == ["ao-joint-csi:R1xI1", "ao-joint-csi:R2xI3"] and len(labels) == 18
+    assert labels[-1] == "ao-fpa-csi:R120xI10"
     assert exp.reference == "ao-joint-csi:R2xI3"  # the default budget (config.ao)
     specs = exp.runs("quick", 1, ("ao-joint-csi:R1xI1", "ao-fpa-csi:R8xI10"), TINY)
     assert specs[1].overrides[-2:] == ("ao.restarts=8", "ao.iterations=10")

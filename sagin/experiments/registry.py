@@ -331,11 +331,6 @@ default (``config.ao``); R = 120 with ~5.5 allowed headings per slot is the pape
 R n_dir = 660 CSI acquisitions per UAV and slot (Table csi_overhead2)."""
 
 
-AO_MISSION_BUDGETS: tuple[tuple[int, int], ...] = ((2, 3), (8, 10), (16, 10))
-"""Budgets at which AO-Joint-CSI also maximizes the mission's SEE so far
-(``ao.objective: mission``) instead of the slot's."""
-
-
 def budget_label(variant: str, restarts: int, iterations: int, objective: str = "slot") -> str:
     """``ao-joint-csi:R2xI3`` (``:mission`` appended for ``ao.objective: mission``): the arm
     of one AO budget."""
@@ -350,9 +345,7 @@ def _budget_arm(variant: str, r: int, i: int, objective: str = "slot") -> Arm:
 
 
 def _budgets(*variants: str) -> Callable[[str], tuple[Arm, ...]]:
-    arms = tuple(_budget_arm(v, r, i) for v in variants for r, i in AO_BUDGETS) + tuple(
-        _budget_arm(variants[0], r, i, "mission") for r, i in AO_MISSION_BUDGETS
-    )
+    arms = tuple(_budget_arm(v, r, i) for v in variants for r, i in AO_BUDGETS)
     return lambda profile: arms
 
 
