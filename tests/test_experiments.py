@@ -34,7 +34,7 @@ from sagin.experiments.__main__ import main as cli
 from sagin.experiments.configs import config_drift, resolved_config
 from sagin.experiments.driver import MixedRunError
 from sagin.experiments.measure import count_multiplications
-from sagin.experiments.registry import BASELINE_KINDS, Arm, Experiment
+from sagin.experiments.registry import BASELINE_KINDS, STRONGEST_AO, Arm, Experiment
 from sagin.experiments.runner import read_evaluation, write_json_atomic
 from sagin.stats import band, moving_average
 
@@ -84,6 +84,12 @@ def test_registry_matches_the_paper():
     ]
     assert labels["sweep-shifts"] == ["N_sh=1", "N_sh=4", "N_sh=9", "N_sh=16", "N_sh=25"]
     assert labels["training"] == ["mappo-rbhr-ckm"]
+    # the headline: the learners against AO at its strongest measured budget, its default and
+    # its smallest, and the first arm (the one P(improvement) is of) is the proposed method
+    strongest = "ao-joint-csi:R{}xI{}".format(*STRONGEST_AO)
+    assert labels["headline"][0] == "mappo-rbhr-ckm"
+    assert {strongest, "ao-joint-csi", "ao-joint-csi:R1xI1"} <= set(labels["headline"])
+    assert EXPERIMENTS["headline"].reference == strongest
     # Table online_complexity's and Table csi_overhead2's rows, in the paper's order.
     assert labels["complexity"] == [
         "mappo-rbhr-ckm", "ippo-csi", "maddpg-csi",

@@ -15,6 +15,8 @@ sweep-ff        Fig. fig5b       MAPPO-RBHR-CKM at four numbers of fast-fading r
 sweep-shifts    Fig. fig5c       MAPPO-RBHR-CKM at N_sh = 1, 4, 9, 16, 25 rigid-body shifts
 ao-budget       (not a figure)   AO-Joint-CSI and AO-FPA-CSI as restarts R x iterations I_ao
                                  grow, with each budget's per-slot time
+headline        Fig. fig4        MAPPO-RBHR-CKM and the CSI learners against AO-Joint-CSI at its
+                                 strongest measured budget, its default and its smallest
 training        Fig. fig3        MAPPO-RBHR-CKM: return, SEE and critic loss per episode
 complexity      Table            the rows of Table online_complexity: one short run each, whose
                 online_complex.  networks and AO loops are counted and timed
@@ -43,6 +45,7 @@ __all__ = [
     "EXPERIMENTS",
     "EXTRA_ARMS",
     "PROFILES",
+    "STRONGEST_AO",
     "Arm",
     "Experiment",
     "ExperimentProfile",
@@ -331,6 +334,11 @@ default (``config.ao``); R = 120 with ~5.5 allowed headings per slot is the pape
 R n_dir = 660 CSI acquisitions per UAV and slot (Table csi_overhead2)."""
 
 
+STRONGEST_AO: tuple[int, int] = (8, 10)
+"""(R, I_ao) of the strongest AO-Joint-CSI measured on the development missions at 20 UAVs
+(``results/ao-budget/swarm20/``): the budget the headline compares against."""
+
+
 def budget_label(variant: str, restarts: int, iterations: int, objective: str = "slot") -> str:
     """``ao-joint-csi:R2xI3`` (``:mission`` appended for ``ao.objective: mission``): the arm
     of one AO budget."""
@@ -471,6 +479,33 @@ EXPERIMENTS: dict[str, Experiment] = {
             reference=budget_label("ao-joint-csi", 2, 3),
             paper_notes={
                 budget_label("ao-joint-csi", 120, 10): "R n_dir = 660 as Table csi_overhead2",
+            },
+        ),
+        Experiment(
+            "headline",
+            "Fig. fig4",
+            "The proposed method against the strongest AO, on the sealed test block",
+            _fixed(
+                *_learned(_PROPOSED, "mappo-rbhr-csi", "ippo-csi"),
+                Arm(
+                    "maddpg-csi-per-episode",
+                    "maddpg-csi",
+                    "learned",
+                    ("maddpg.train_freq=1", "maddpg.train_freq_unit=mission"),
+                ),
+                _budget_arm("ao-joint-csi", *STRONGEST_AO),
+                _budget_arm("ao-fpa-csi", *STRONGEST_AO),
+                *_ao("ao-joint-csi"),
+                _budget_arm("ao-joint-csi", 1, 1),
+            ),
+            "curves",
+            reference=budget_label("ao-joint-csi", *STRONGEST_AO),
+            paper_notes={
+                _PROPOSED: "+12 % over AO-Joint-CSI (MAPPO-RBHR-CSI's margin)",
+                budget_label("ao-joint-csi", *STRONGEST_AO): "the strongest AO measured",
+                "ao-joint-csi": "the default budget (R x I = 2 x 3)",
+                budget_label("ao-joint-csi", 1, 1): "the smallest budget: the closest to the "
+                "learned policies' online time",
             },
         ),
         Experiment(
