@@ -13,9 +13,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from sagin.experiments.records import RunRecord, write_csv
 from sagin.experiments.registry import Experiment, RunSpec
 from sagin.names import display_name, figure_name
+from sagin.stats import mean_ci95
 
 __all__ = ["COMPLEXITY_FORMULAS", "OVERHEAD_FORMULAS", "budget_rows", "write_budget", "write_table"]
 
@@ -182,12 +186,23 @@ def write_table(
     return [csv_path, md_path]
 
 
+def _per_mission(records: Sequence[RunRecord], label: str) -> NDArray[np.float64] | None:
+    """(K,) SEE of each evaluation mission averaged over the arm's seeds (None if not run)."""
+    runs = [r.see_bpj for r in records if r.spec.label == label and r.see_bpj is not None]
+    if not runs:
+        return None
+    k = min(len(x) for x in runs)
+    return np.mean([x[:k] for x in runs], axis=0)
+
+
 def budget_rows(
-    summary: Sequence[dict[str, Any]], records: Sequence[RunRecord]
+    summary: Sequence[dict[str, Any]], records: Sequence[RunRecord], reference: str | None
 ) -> list[dict[str, Any]]:
     """One row per AO budget arm of ``summary`` (:func:`~sagin.experiments.aggregate.summarize`
-    rows), with its restarts, iterations and the per-slot decision time and CSI acquisitions
-    per mission averaged over its seeds' ``counters.json``."""
+    rows), with its restarts, iterations, the per-slot decision time and CSI acquisitions per
+    mission averaged over its seeds' ``counters.json``, and its gain over ``reference`` paired
+    on the shared missions (mean and Student-t 95 % CI over missions of ``x_k / ref_k - 1``)."""
+    ref = _per_mission(records, reference) if reference else None
     out = []
     for row in summary:
         recs = [r for r in records if r.spec.label == row["label"] and r.counters]
@@ -199,6 +214,12 @@ def budget_rows(
         def mean(key: str, counters: list[dict[str, Any]] = counters) -> float:
             return float(sum(c[key] for c in counters) / len(counters)) if counters else math.nan
 
+        mine = _per_mission(records, row["label"])
+        gain, gain_ci = math.nan, math.nan
+        if mine is not None and ref is not None:
+            k = min(len(mine), len(ref))
+            gain, gain_ci = (100 * g for g in mean_ci95(mine[:k] / ref[:k] - 1.0))
+
         out.append(
             {
                 **row,
@@ -206,6 +227,8 @@ def budget_rows(
                 "objective": objective,
                 "restarts": int(cfg["ao.restarts"]) if "ao.restarts" in cfg else None,
                 "iterations": int(cfg["ao.iterations"]) if "ao.iterations" in cfg else None,
+                "paired_gain_pct": gain,
+                "paired_gain_ci95_pct": gain_ci,
                 "inference_ms_per_slot": 1e3 * mean("inference_s_per_slot"),
                 "acquisitions_per_mission": mean("acquisitions_per_mission"),
             }
@@ -222,29 +245,33 @@ def write_budget(
 ) -> tuple[list[Path], list[dict[str, Any]]]:
     """``budget.csv`` and ``budget.md``: each AO budget's SEE, its gain over the reference
     budget and its per-slot time; returns the files and the rows (for the figure)."""
-    rows = budget_rows(summary, records)
+    rows = budget_rows(summary, records, experiment.reference)
     header = ["label", "variant", "objective", "restarts", "iterations", "seeds", "see_mean_bpj",
-              "see_ci95_bpj", "vs_ref_pct", "inference_ms_per_slot",
-              "acquisitions_per_mission"]  # fmt: skip
+              "see_ci95_bpj", "vs_ref_pct", "paired_gain_pct", "paired_gain_ci95_pct",
+              "inference_ms_per_slot", "acquisitions_per_mission"]  # fmt: skip
     csv_path = write_csv(out / "budget.csv", header, [[r[k] for k in header] for r in rows])
     ref = display_name(experiment.reference) if experiment.reference else "-"
     md = [
         f"# {experiment.title}, profile {profile}",
         "",
         "SEE on the true channel, mean over each run's evaluation missions, then mean and "
-        "Student-t 95 % CI over AO seeds; decision time per slot (all UAVs) measured by the run "
-        "beside whatever else the machine ran; CSI acquisitions counted per mission.",
+        "Student-t 95 % CI over AO seeds (n/a for one seed); the gain over the reference budget "
+        "paired on the same missions, with its Student-t 95 % CI over missions; decision time "
+        "per slot (all UAVs) measured by the run beside whatever else the machine ran; CSI "
+        "acquisitions counted per mission.",
         "",
-        f"| method | objective | R | I_ao | seeds | SEE mean [bit/J] | 95 % CI | vs {ref} | "
-        "decision [ms/slot] | acquisitions per mission |",
+        f"| method | objective | R | I_ao | seeds | SEE mean [bit/J] | 95 % CI | vs {ref} "
+        "(paired) | decision [ms/slot] | acquisitions per mission |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         md.append(
             f"| {display_name(r['variant'])} | {r['objective']} | {r['restarts']} | "
             f"{r['iterations']} | "
-            f"{r['seeds']} | {_num(r['see_mean_bpj'])} | ± {_num(r['see_ci95_bpj'])} | "
-            f"{_num(r['vs_ref_pct'], 1)} % | {_num(r['inference_ms_per_slot'])} | "
+            f"{r['seeds']} | {_num(r['see_mean_bpj'])} | "
+            f"{'n/a' if r['seeds'] < 2 else '± ' + _num(r['see_ci95_bpj'])} | "
+            f"{_num(r['paired_gain_pct'], 1)} ± {_num(r['paired_gain_ci95_pct'], 1)} % | "
+            f"{_num(r['inference_ms_per_slot'])} | "
             f"{_sci(r['acquisitions_per_mission'])} |"
         )
     missing = [r["label"] for r in rows if not r["seeds"]]
