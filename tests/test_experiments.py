@@ -642,6 +642,10 @@ def test_expected_cost_takes_a_profiles_own_measurement_first():
     # A kind of swarm20's own (AO plans 10 missions, no training) before the quick one's.
     assert cost("ao-joint-csi", "swarm20") == 0.08 and cost("ao-joint-csi", "quick") == 0.5
     assert cost("greedy-ckm", "swarm20") == 0.01 and cost("mappo-rbhr-ckm", "paper") == 1.0
+    # An AO budget costs in proportion to its restarts (and a little more with 10 iterations).
+    budget = {s.label: expected_cost(s) for s in EXPERIMENTS["ao-budget"].runs("swarm20", 1)}
+    assert budget["ao-joint-csi:R2xI3"] == pytest.approx(0.08)
+    assert budget["ao-joint-csi:R8xI10"] == pytest.approx(0.08 * 4 * 1.26)
 
 
 def test_projected_wall_time_schedules_the_longest_runs_first():

@@ -144,13 +144,29 @@ PROFILE_RELATIVE_COST: dict[str, dict[str, float]] = {
 kind)."""
 
 
+_BUDGET = re.compile(r"^[a-z-]+:R(\d+)xI(\d+)")
+
+
+def budget_scale(label: str) -> float:
+    """An AO budget arm's time relative to the default budget R x I = 2 x 3: proportional to
+    the restarts, and 1.26x from 3 to 10 iterations (most slots stop early; measured on
+    swarm20: 2x3 173 s, 2x10 218 s, 4x3 397 s, 8x10 1016 s per 10 missions). 1 for any other
+    label."""
+    m = _BUDGET.match(label)
+    if m is None:
+        return 1.0
+    restarts, iterations = int(m.group(1)), int(m.group(2))
+    return restarts / 2 * (1.26 if iterations > 3 else 1.0)
+
+
 def expected_cost(spec: RunSpec) -> float:
     """A run's wall time relative to a MAPPO run of its profile (:data:`PROFILE_RELATIVE_COST`
-    of the profile, then :data:`RELATIVE_COST`; by arm, variant, then kind)."""
+    of the profile, then :data:`RELATIVE_COST`; by arm, variant, then kind; an AO budget arm
+    scaled by :func:`budget_scale`)."""
     for table in (PROFILE_RELATIVE_COST.get(spec.profile, {}), RELATIVE_COST):
         for key in (spec.label, spec.variant, spec.kind):
             if key in table:
-                return table[key]
+                return table[key] * budget_scale(spec.label)
     raise KeyError(f"no relative cost for run kind {spec.kind!r}")
 
 
