@@ -362,7 +362,7 @@ def budget_label(variant: str, restarts: int, iterations: int, objective: str = 
 
 
 def _budget_arm(variant: str, r: int, i: int, objective: str = "slot") -> Arm:
-    sets = (f"ao.restarts={r}", f"ao.iterations={i}")
+    sets: tuple[str, ...] = (f"ao.restarts={r}", f"ao.iterations={i}")
     if objective != "slot":
         sets += (f"ao.objective={objective}",)
     return Arm(budget_label(variant, r, i, objective), variant, "ao", sets)

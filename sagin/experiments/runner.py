@@ -343,7 +343,7 @@ def _execute(
 
         # The selected model (best_model.zip, picked on the validation missions) and the final
         # one, scored on the same missions: a reader sees what the selection adds.
-        for model, out in (
+        for model, folder in (
             (run_dir, EVALUATION),
             (run_dir / "final_model.zip", FINAL_EVALUATION),
         ):
@@ -356,7 +356,7 @@ def _execute(
                     "--episodes", str(spec.eval_episodes),
                     "--seed", str(eval_seed(spec)),
                     "--no-plots",
-                    "--out", str(run_dir / out),
+                    "--out", str(run_dir / folder),
                 ],
                 "python -m sagin.evaluate",
             )  # fmt: skip
