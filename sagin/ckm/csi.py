@@ -16,6 +16,11 @@ One interface, two sources:
 Both give (a) channels for the link layer (:meth:`CSISource.slot_rates`), and (b) the
 per-candidate (link, MA configuration) channel gains that go into observations
 (:meth:`CSISource.candidate_gains`). Eve's channel is known to the GBS in both (Sec. II-C).
+
+Every source reads the world it describes from a :class:`MissionWorld`: the environment builds
+one per instance and gives it to its CSI source and to the true channel that scores the slots,
+so a mission's own layout and Eves (``mission.layout: random``, ``mission.eve: random``) reach
+them all by one assignment, and no source can go on describing a previous mission's world.
 """
 
 from __future__ import annotations
@@ -31,23 +36,47 @@ from sagin.phy import channel, link
 from sagin.phy.channel import A2GPaths, FastFading, LowRankChannels
 from sagin.phy.scenario import Scenario
 
-__all__ = ["CKMCSI", "CSISource", "PerfectCSI"]
+__all__ = ["CKMCSI", "CSISource", "MissionWorld", "PerfectCSI"]
+
+
+class MissionWorld:
+    """The world of the current mission (BSs, scatterers, Eves, starts and goals): the one
+    place that says which :class:`~sagin.phy.scenario.Scenario` is in force.
+
+    A scenario is frozen; a mission that draws its own layout or Eves replaces it here, and
+    every source built on this world reads the replacement (:attr:`CSISource.scenario`).
+
+    :param scenario: the world of the first mission.
+    """
+
+    __slots__ = ("scenario",)
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        """The scenario in force; assign a new one to change the world of every reader."""
 
 
 class CSISource(ABC):
     """Channel state information as one party of the system sees it.
 
-    :param scenario: the static world.
+    :param world: the world it describes: a :class:`MissionWorld` shared with the environment
+        and its other sources, or a scenario (a world of its own that never changes).
     """
 
     name: ClassVar[str]
     counts_acquisitions: ClassVar[bool]
 
-    def __init__(self, scenario: Scenario) -> None:
-        self.scenario = scenario
-        self.acquisitions = np.zeros(scenario.num_uavs, dtype=np.int64)
+    def __init__(self, world: Scenario | MissionWorld) -> None:
+        self.world = world if isinstance(world, MissionWorld) else MissionWorld(world)
+        self.acquisitions = np.zeros(self.scenario.num_uavs, dtype=np.int64)
         """(U,) CSI acquisitions per agent since the last :meth:`reset_counters`."""
-        self._paths_memo: dict[int, tuple[bytes, A2GPaths]] = {}
+        self._paths_memo: dict[int, tuple[Scenario, bytes, A2GPaths]] = {}
+
+    @property
+    def scenario(self) -> Scenario:
+        """The world this source describes now (:attr:`MissionWorld.scenario`; read-only here:
+        change the world, not one reader of it)."""
+        return self.world.scenario
 
     # -- what differs between sources ------------------------------------------------------
 
@@ -62,19 +91,21 @@ class CSISource(ABC):
 
         A slot asks twice at the same positions (the observation's candidate gains and the
         link layer's rates); the paths are a deterministic function of the positions, so the
-        second answer is the first. The key is the positions' bytes (a copy), so a caller that
-        changes its array in place gets fresh paths; the result's arrays are read-only.
+        second answer is the first. The key is the world and the positions' bytes (a copy), so
+        a caller that changes its array in place, or a new mission's world, gets fresh paths;
+        the result's arrays are read-only.
         """
         pos = np.ascontiguousarray(uav_positions_m, dtype=np.float64)
         key = pos.shape.__repr__().encode() + pos.tobytes()
+        world = self.scenario
         hit = self._paths_memo.get(bs)
-        if hit is not None and hit[0] == key:
-            return hit[1]
+        if hit is not None and hit[0] is world and hit[1] == key:
+            return hit[2]
         for b, out in self._paths_at(bs, pos).items():
             for a in out:
                 a.setflags(write=False)  # shared by the callers: read-only, so none can alter it
-            self._paths_memo[b] = (key, out)
-        return self._paths_memo[bs][1]
+            self._paths_memo[b] = (world, key, out)
+        return self._paths_memo[bs][2]
 
     def _paths_at(self, bs: int, positions_m: NDArray[np.float64]) -> dict[int, A2GPaths]:
         """Paths of ``bs`` (and of other BSs where they come at no extra cost) for the memo."""
@@ -213,15 +244,15 @@ class PerfectCSI(CSISource):
 class CKMCSI(CSISource):
     """The channel knowledge map plus ephemerides; no acquisitions.
 
-    :param ckm: a map built for ``scenario`` (checked).
+    :param ckm: a map built for the world's scenario (checked).
     """
 
     name = "ckm"
     counts_acquisitions = False
 
-    def __init__(self, scenario: Scenario, ckm: ChannelKnowledgeMap) -> None:
-        ckm.check_scenario(scenario)
-        super().__init__(scenario)
+    def __init__(self, world: Scenario | MissionWorld, ckm: ChannelKnowledgeMap) -> None:
+        super().__init__(world)
+        ckm.check_scenario(self.scenario)
         self.ckm = ckm
 
     def a2g_paths(self, bs: int, uav_positions_m: ArrayLike) -> A2GPaths:

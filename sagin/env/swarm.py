@@ -43,7 +43,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from sagin.ckm.csi import CKMCSI, CSISource, PerfectCSI
+from sagin.ckm.csi import CKMCSI, CSISource, MissionWorld, PerfectCSI
 from sagin.ckm.map import ChannelKnowledgeMap, load_or_build
 from sagin.config import Config, ConfigError
 from sagin.env import actions as act
@@ -205,9 +205,9 @@ class SwarmEnv:
         self.config = config
         self.options = options or EnvOptions()
         sc = scenario or build_scenario(config.scenario)
-        self.scenario = sc
-        """The static world of the current mission (its starts and goals change per mission
-        with ``mission.layout: random``; the channel geometry never does)."""
+        self.world = MissionWorld(sc)
+        """The current mission's world, shared with the CSI source and the true channel: a
+        mission that draws its own layout or Eves replaces it once, for all of them."""
         self._base_scenario = sc
         opt = self.options
         s_cfg = sc.config
@@ -215,12 +215,12 @@ class SwarmEnv:
         self.ckm: ChannelKnowledgeMap | None
         if opt.csi == "ckm":
             self.ckm = ckm or load_or_build(sc, config.ckm, progress=False)
-            self.csi = CKMCSI(sc, self.ckm)
+            self.csi = CKMCSI(self.world, self.ckm)
         else:
             self.ckm = ckm
-            self.csi = PerfectCSI(sc)
+            self.csi = PerfectCSI(self.world)
         # The true channel that scores every slot (a source never asked to acquire: no counts).
-        self._truth = self.csi if isinstance(self.csi, PerfectCSI) else PerfectCSI(sc)
+        self._truth = self.csi if isinstance(self.csi, PerfectCSI) else PerfectCSI(self.world)
         self.num_agents = sc.num_uavs
         self.num_slots = s_cfg.mission.num_slots
         self.step_m = s_cfg.uav.speed_mps * s_cfg.mission.slot_s
@@ -287,6 +287,13 @@ class SwarmEnv:
         )
         self._rng = np.random.default_rng()
         self._started = False
+
+    @property
+    def scenario(self) -> Scenario:
+        """The static world of the current mission (:attr:`world`; its starts, goals and Eves
+        change per mission with ``mission.layout`` or ``mission.eve: random``; the channel
+        geometry never does)."""
+        return self.world.scenario
 
     # ------------------------------------------------------------------ state features
 
@@ -746,7 +753,8 @@ class SwarmEnv:
         eve_m: NDArray[np.float64] | None = None,
     ) -> None:
         """Use ``starts_m`` and ``goals_m`` (U, 2) (and the Eves at ``eve_m`` (E, 3), if given)
-        for the next missions; the CSI source follows (Eve's channel is known to the GBS)."""
+        for the next missions: one new world, which the CSI source and the true channel read
+        (:class:`~sagin.ckm.csi.MissionWorld`; Eve's channel is known to the GBS)."""
         if (
             starts_m is not self.scenario.starts_m
             or goals_m is not self.scenario.goals_m
@@ -754,10 +762,9 @@ class SwarmEnv:
         ):
             eve = self._base_scenario.eve_positions_m if eve_m is None else eve_m
             eve.setflags(write=False)
-            self.scenario = dataclasses.replace(
+            self.world.scenario = dataclasses.replace(
                 self._base_scenario, starts_m=starts_m, goals_m=goals_m, eve_positions_m=eve
             )
-            self.csi.scenario = self.scenario
         line = goals_m - starts_m
         norm = np.linalg.norm(line, axis=1, keepdims=True)
         self._line_dir = np.where(norm > 0, line / np.maximum(norm, 1e-300), [1.0, 0.0])
