@@ -440,7 +440,9 @@ class LinkConfig:
     combining: Literal["mmse", "svd"] = "mmse"
     """Receive combiner: MMSE given the precoders, or the dominant left singular vector."""
     rzf_regularization: Literal["mmse", "zf"] = "mmse"
-    """RZF regularization: ``mmse`` (n sigma^2 / P, the MMSE precoder) or ``zf`` (none)."""
+    """RZF regularization: ``mmse`` (n sigma^2 / P, the MMSE precoder) or ``zf`` (none; where
+    the served UAVs' effective channels are linearly dependent, e.g. several on one satellite,
+    the pseudo-inverse, :func:`sagin.phy.link.rzf_precoders`)."""
     leo_interference: bool = False
     """Add, at each LEO-served UAV, the downlinks of the other satellites on the same carrier
     as interference (full frequency reuse, Sec. V-A); off: the paper's eq. received_sinr, which

@@ -139,3 +139,21 @@ def test_hermitian_solve_matches_solve_and_refuses_indefinite(rng):
     np.testing.assert_allclose(linalg.hermitian_solve(a, b), np.linalg.solve(a, b), rtol=1e-9)
     with pytest.raises(np.linalg.LinAlgError):
         linalg.hermitian_solve(-a, b)
+
+
+def test_psd_solve_is_cholesky_where_definite_and_the_pseudo_inverse_where_singular(rng):
+    """A definite batch takes the Cholesky solve unchanged; a batch with one singular matrix
+    (rank 2 of 4, as the zero-forcing Gram of 4 UAVs on 2 antennas) is solved by the
+    pseudo-inverse, for every matrix of the batch, and stays finite."""
+    b = _cn(rng, 6, 4, 3)
+    definite = 1e-3 * np.eye(4) + _psd(rng, 6, 4, 6)
+    np.testing.assert_array_equal(
+        linalg.psd_solve(definite, b), linalg.hermitian_solve(definite, b)
+    )
+    mixed = definite.copy()
+    mixed[2] = _psd(rng, 1, 4, 2)[0]
+    with pytest.raises(np.linalg.LinAlgError):
+        linalg.hermitian_solve(mixed, b)
+    x = linalg.psd_solve(mixed, b)
+    assert np.all(np.isfinite(x))
+    np.testing.assert_allclose(x, np.linalg.pinv(mixed, hermitian=True) @ b, rtol=1e-8, atol=0)

@@ -105,6 +105,44 @@ def test_zero_forcing_nulls_interference(rng, n, m, k):
     np.testing.assert_allclose(sinr, power * gain / noise, rtol=1e-8)
 
 
+@pytest.mark.parametrize(("n", "k"), [(4, 2), (3, 8)])
+def test_zero_forcing_on_dependent_rows_is_the_pseudo_inverse(rng, n, k):
+    """A singular ZF Gram (4 UAVs on 2 antennas; 3 UAVs of which two have the same effective
+    channel) has no interference-nulling precoder: the precoders are the unit-norm columns of
+    ``Heff^+``, the limit of RZF as alpha -> 0, and finite."""
+    heff = _cn(rng, 2, n, k)
+    heff[:, 1] = heff[:, 0] * (0.5 - 0.25j)  # two UAVs along one direction
+    w = link.rzf_precoders(heff, 1e-3, 1.0, "zf")
+    pinv = np.linalg.pinv(heff)
+    np.testing.assert_allclose(w, pinv / np.linalg.norm(pinv, axis=-2, keepdims=True), atol=1e-9)
+
+
+def test_zero_forcing_serves_the_whole_swarm_on_one_satellite():
+    """The worst geometry for ZF: every UAV of the quick profile on the first satellite for the
+    whole mission (single-path channels from one far satellite, nearly parallel). The mission
+    runs and every rate is finite and non-negative."""
+    from sagin.env.swarm import EnvOptions, SwarmEnv
+
+    cfg = load_config(
+        "quick",
+        overrides=["scenario.link.rzf_regularization=zf", "scenario.channel.num_realizations=2"],
+    )
+    env = SwarmEnv(cfg, EnvOptions(csi="perfect"))
+    env.reset(seed=0)
+    k = int(env.layout.nvec[0])
+    rates = []
+    for _ in range(env.num_slots):
+        a = np.zeros((env.num_agents, 3), np.int64)
+        a[:, 0] = env.action_masks()[:, :k].argmax(axis=1)  # the first allowed heading
+        a[:, 1] = env.scenario.first_satellite
+        a[:, 2] = env.nominal_shift
+        *_, info = env.step(a)
+        assert info["link_shares"][env.scenario.names[env.scenario.first_satellite]] == 1.0
+        rates.append(info["secrecy_rate_bps_hz"])
+    assert np.all(np.isfinite(rates)) and np.min(rates) >= 0.0
+    assert np.isfinite(info["episode"]["see_swarm_bpj"])
+
+
 def test_received_sinr_by_hand_two_users():
     """Eq. (received_sinr) for n = 2, M = 1 written out term by term."""
     t = np.array([[[1.0 + 1.0j, 0.5j]], [[0.2, -2.0]]])  # T[u, 0, k] = h_u w_k, (2, 1, 2)

@@ -44,6 +44,8 @@ from types import ModuleType
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sagin.phy.linalg import PIVOT_TOLERANCE
+
 __all__ = ["ENABLED", "serve_applies", "serve_paths", "static_gains", "static_gains_apply"]
 
 numba: ModuleType | None
@@ -59,9 +61,6 @@ switch it)."""
 RESIDUAL_TOLERANCE = 1e-10
 """Relative residual ``||G v - lambda v|| / lambda_1`` of a closed-form eigenvector above which
 the realization is handed back (near-degenerate top eigenvalues)."""
-
-PIVOT_TOLERANCE = 8 * np.finfo(np.float64).eps
-"""A Cholesky pivot must exceed this times the matrix size times its diagonal entry."""
 
 
 def _jit(fn):  # type: ignore[no-untyped-def]

@@ -6,7 +6,8 @@ RZF precoder), for the observations the largest singular value of every candidat
 and Hermitian positive definite solves (the RZF precoder, MMSE combining). Here they are the
 plain dense formulations on LAPACK, batched over every leading axis: ``numpy.linalg.eigh`` /
 ``eigvalsh`` of the smaller Gram matrix, and a Cholesky factorization followed by two
-triangular solves (as Sionna's RZF precoder), never an explicit inverse.
+triangular solves (as Sionna's RZF precoder), never an explicit inverse. A Gram that may be
+singular (zero forcing, :func:`psd_solve`) falls back to the pseudo-inverse.
 
 This is the reference and the fallback: the hot path is the compiled kernel
 (:mod:`sagin.phy.kernels`, closed forms for the tiny problems of the path form), which the
@@ -21,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "PIVOT_TOLERANCE",
     "dominant_eigenvectors",
     "dominant_left_singular_vectors",
     "hermitian_solve",
@@ -28,7 +30,12 @@ __all__ = [
     "largest_eigenvalues",
     "largest_singular_values_squared",
     "norms",
+    "psd_solve",
 ]
+
+PIVOT_TOLERANCE = 8 * np.finfo(np.float64).eps
+"""A Cholesky pivot must exceed this times the matrix size times its diagonal entry for the
+matrix to count as numerically definite (here and in the compiled kernel's Cholesky)."""
 
 
 def norms(x: ArrayLike, axis: int = -1, keepdims: bool = False) -> NDArray[np.float64]:
@@ -78,6 +85,45 @@ def hermitian_solve(a: ArrayLike, b: ArrayLike) -> NDArray[np.complex128]:
     """
     a = np.asarray(a, dtype=np.complex128)
     return _cholesky_solve(np.linalg.cholesky(a), np.asarray(b, dtype=np.complex128))
+
+
+def psd_solve(a: ArrayLike, b: ArrayLike) -> NDArray[np.complex128]:
+    """``A^+ B`` for each (..., d, d) Hermitian positive semidefinite ``A`` and (..., d, c) ``B``.
+
+    Where every ``A`` of the batch is numerically definite (each Cholesky pivot above
+    :data:`PIVOT_TOLERANCE` ``d`` times its diagonal entry, the compiled kernel's test) this is
+    :func:`hermitian_solve`. Otherwise the batch takes the pseudo-inverse (``eigh``; eigenvalues
+    at or below :data:`PIVOT_TOLERANCE` ``d`` times the largest count as zero), the
+    minimum-norm least-squares solution: for the zero-forcing Gram ``Heff Heff^H`` of UAVs
+    whose effective channels are linearly dependent (more UAVs than antennas, or several on one
+    satellite, whose single-path channels are nearly parallel) no precoder nulls every other
+    UAV, and ``Heff^+`` is the limit of the RZF precoder as its regularization goes to 0.
+    A matrix with a NaN or infinite entry gives NaN, as the Cholesky solve does.
+
+    :return: (..., d, c) complex128.
+    """
+    a = np.asarray(a, dtype=np.complex128)
+    b = np.asarray(b, dtype=np.complex128)
+    d = a.shape[-1]
+    try:
+        low = np.linalg.cholesky(a)
+    except np.linalg.LinAlgError:
+        low = None
+    if low is not None:
+        pivots = np.diagonal(low, axis1=-2, axis2=-1).real ** 2
+        # NaN compares False: a matrix of NaNs (a zero channel upstream) stays NaN, as before.
+        if not np.any(pivots <= PIVOT_TOLERANCE * d * np.diagonal(a, axis1=-2, axis2=-1).real):
+            return _cholesky_solve(low, b)
+    batch = np.broadcast_shapes(a.shape[:-2], b.shape[:-2])
+    a, b = np.broadcast_to(a, (*batch, d, d)), np.broadcast_to(b, (*batch, *b.shape[-2:]))
+    out = np.full(b.shape, np.nan, dtype=np.complex128)
+    finite = np.all(np.isfinite(a), axis=(-2, -1))
+    lam, vec = np.linalg.eigh(a[finite])
+    keep = lam > PIVOT_TOLERANCE * d * lam[..., -1:]
+    inv = np.where(keep, 1.0 / np.where(keep, lam, 1.0), 0.0)
+    vh = np.conj(np.swapaxes(vec, -1, -2))
+    out[finite] = vec @ (inv[..., None] * (vh @ b[finite]))
+    return out
 
 
 def inverse_quadratic_forms(q: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:

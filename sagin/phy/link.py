@@ -19,7 +19,7 @@ Shapes are batch-first: ``...`` (typically realizations ``R``), ``n`` served UAV
 
 from __future__ import annotations
 
-from typing import NamedTuple, Protocol, cast
+from typing import NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -113,7 +113,11 @@ def rzf_precoders(
     """RZF / MMSE transmit precoders with unit-norm columns.
 
     ``W = Heff^H (Heff Heff^H + alpha I)^-1``, ``alpha = n sigma^2 / P`` (``mmse``) or 0 (``zf``).
-    For one user this is maximum-ratio transmission, ``w = h^H / ||h||``.
+    For one user this is maximum-ratio transmission, ``w = h^H / ||h||``. Zero forcing on
+    linearly dependent rows (a singular Gram: more UAVs than antennas, several UAVs on one
+    satellite) is ``W = Heff^+``, the limit of RZF as ``alpha -> 0`` (:func:`linalg.psd_solve
+    <sagin.phy.linalg.psd_solve>`); a column it leaves at zero stays zero (that UAV gets no
+    signal).
 
     :param h_eff: (..., n, K) effective channel rows of the served UAVs.
     :return: (..., K, n) complex128; column ``k`` is ``w_k``.
@@ -123,8 +127,9 @@ def rzf_precoders(
     alpha = rzf_regularization(n, noise_w, total_power_w, regularization)
     gram = h @ np.conj(np.swapaxes(h, -1, -2)) + alpha * np.eye(n)  # (..., n, n)
     # W^H = (Heff Heff^H + alpha I)^-1 Heff: a Cholesky solve, as Sionna's RZF precoder.
-    w = np.conj(np.swapaxes(linalg.hermitian_solve(gram, h), -1, -2))  # (..., K, n)
-    return cast(NDArray[np.complex128], w / linalg.norms(w, axis=-2, keepdims=True))
+    w = np.conj(np.swapaxes(linalg.psd_solve(gram, h), -1, -2))  # (..., K, n)
+    norm = linalg.norms(w, axis=-2, keepdims=True)
+    return np.divide(w, norm, out=np.zeros_like(w), where=norm > 0)
 
 
 def beamformed_channels(h: ArrayLike | LowRankChannels, w: ArrayLike) -> NDArray[np.complex128]:
