@@ -36,7 +36,7 @@ from typing import Any
 
 import yaml
 
-from sagin import cli, plugins
+from sagin import cli
 from sagin.config import Config, ConfigError, TrainConfig, from_dict, to_dict
 from sagin.provenance import provenance
 from sagin.variants import VARIANTS, get_variant
@@ -190,10 +190,9 @@ def _resumed_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        plugins.load_plugins()  # extensions named by SAGIN_PLUGINS / entry points (--algo)
-    except plugins.PluginError as exc:
-        return cli.refuse(exc, "error")
+    # extensions named by SAGIN_PLUGINS / entry points (--algo)
+    if (refused := cli.load_plugins()) is not None:
+        return refused
     args = parse_args(argv)
     try:
         _check_device(args.device)

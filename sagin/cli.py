@@ -10,6 +10,10 @@ refuses bad input (one line on stderr naming the key or flag, exit code 2, no tr
     except ConfigError as exc:
         return cli.refuse(exc)
 
+Every command line first loads the plugins (:func:`load_plugins`: ``SAGIN_PLUGINS`` and the
+``sagin.plugins`` entry points), so that a plugin's algorithm, variant, arm or channel model is
+known to all of them alike, and a plugin that fails to load stops each of them the same way.
+
 A default of ``None`` means "not given": :func:`given_config_flags` tells which of them a user
 passed, whatever the value (``train.py --resume`` refuses them, the run brings its own).
 """
@@ -22,6 +26,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from sagin import plugins
 from sagin.atomic import write_text_atomic
 from sagin.config import PROFILES, Config, load_config
 
@@ -32,6 +37,7 @@ __all__ = [
     "add_config_arguments",
     "config_from_args",
     "given_config_flags",
+    "load_plugins",
     "overrides_of",
     "profile_of",
     "refuse",
@@ -113,6 +119,19 @@ def config_from_args(
         getattr(args, "config", None),
         [*overrides_of(args), *extra],
     )
+
+
+def load_plugins() -> int | None:
+    """Load the plugins every command line honours (:func:`sagin.plugins.load_plugins`).
+
+    :return: None when they loaded; :data:`EXIT_USAGE` after one line on stderr naming the
+        plugin that failed and where it was named (call it first in ``main`` and return that).
+    """
+    try:
+        plugins.load_plugins()
+    except plugins.PluginError as exc:
+        return refuse(exc, "error")
+    return None
 
 
 def refuse(error: BaseException | str, prefix: str = "invalid configuration") -> int:

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from policies.factory import load_variant_model
-from sagin import cli, plugins
+from sagin import cli
 from sagin.config import Config, ConfigError, apply_overrides, from_dict, to_dict
 from sagin.env.missions import (
     DEV_SEED,
@@ -39,10 +39,9 @@ __all__ = ["main"]
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        plugins.load_plugins()  # extensions named by SAGIN_PLUGINS / entry points
-    except plugins.PluginError as exc:
-        return cli.refuse(exc, "error")
+    # extensions named by SAGIN_PLUGINS / entry points
+    if (refused := cli.load_plugins()) is not None:
+        return refused
     ap = argparse.ArgumentParser(
         prog="python -m sagin.evaluate",
         description=__doc__.splitlines()[0],

@@ -84,3 +84,50 @@ def test_the_tutorial_runs_and_draws_its_figures(tmp_path):
     assert "MAPPO-RBHR-CKM: SEE" in proc.stdout and "Greedy-CKM: SEE" in proc.stdout
     for name in ("scenario.png", "trajectories.png"):
         assert (tmp_path / name).stat().st_size > 10_000
+
+
+def _cheap(tmp_path: Path) -> list[str]:
+    """A quick-profile world small enough to build its map and fly a mission in seconds."""
+    return ["--profile", "quick", "--set", "scenario.uav.count=2",
+            "--set", "scenario.channel.num_realizations=2", "--set", "ckm.spacing_m=50",
+            "--set", "ckm.map_spacing_m=10",
+            "--set", f"ckm.cache_dir={tmp_path / 'ckm'}"]  # fmt: skip
+
+
+def _commands(tmp_path: Path) -> dict[str, list[str]]:
+    """Each command line with arguments it would run with (the plugin is loaded first)."""
+    cheap = _cheap(tmp_path)
+    one = ["--episodes", "1", "--out", str(tmp_path / "out")]
+    return {
+        "train.py": [str(ROOT / "train.py"), "--algo", "mappo-rbhr-csi", *TINY, "--episodes",
+                     "1", "--logdir", str(tmp_path / "logs"), "--no-progress"],
+        "sagin.evaluate": ["-m", "sagin.evaluate", str(tmp_path), "--no-plots"],
+        "sagin.plots": ["-m", "sagin.plots", str(tmp_path)],
+        "sagin.experiments": ["-m", "sagin.experiments", "list"],
+        "sagin.baselines.bound": ["-m", "sagin.baselines.bound", *cheap, *one],
+        "sagin.ckm": ["-m", "sagin.ckm", "build", *cheap],
+        "sagin.baselines.ao": ["-m", "sagin.baselines.ao", "ao-joint-csi", *cheap, *one,
+                               "--no-plots", "--set", "ao.restarts=1", "--set", "ao.iterations=1"],
+        "sagin.baselines.greedy": ["-m", "sagin.baselines.greedy", *cheap, *one],
+    }  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "command",
+    ["train.py", "sagin.evaluate", "sagin.plots", "sagin.experiments", "sagin.baselines.bound",
+     "sagin.ckm", "sagin.baselines.ao", "sagin.baselines.greedy"],
+)  # fmt: skip
+def test_every_command_line_refuses_a_plugin_that_fails_to_load(tmp_path, command):
+    proc = _run(_commands(tmp_path)[command], tmp_path, plugin="examples.no_such_plugin")
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "examples.no_such_plugin" in proc.stderr and "SAGIN_PLUGINS" in proc.stderr
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("command", ["sagin.ckm", "sagin.baselines.ao", "sagin.baselines.greedy"])
+def test_a_plugin_channel_model_runs_in_the_baselines_and_the_map_builder(tmp_path, command):
+    """The documented examples.rayleigh_channel is a channel model for every command, not
+    only for train.py."""
+    argv = [*_commands(tmp_path)[command], "--set", "scenario.channel.model=rayleigh"]
+    proc = _run(argv, tmp_path, plugin="examples.rayleigh_channel")
+    assert proc.returncode == 0, proc.stderr

@@ -59,7 +59,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from sagin import cli, plugins
+from sagin import cli
 from sagin.ckm.csi import PerfectCSI
 from sagin.config import ConfigError, load_config
 from sagin.env.missions import Policy
@@ -573,10 +573,9 @@ def _along(arg: str, profile: str | None, overrides: list[str]) -> tuple[SwarmEn
 
 def main(argv: list[str] | None = None) -> int:
     """Bound the link and MA decisions along the missions a reference policy flies."""
-    try:
-        plugins.load_plugins()  # a run of a plugin's variant can be given to --along
-    except plugins.PluginError as exc:
-        return cli.refuse(exc, "error")
+    # a run of a plugin's variant can be given to --along
+    if (refused := cli.load_plugins()) is not None:
+        return refused
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from sagin.env.missions import DEV_SEED
     from sagin.stats import mean_ci95

@@ -96,6 +96,8 @@ class GreedyPolicy:
 
 def main(argv: list[str] | None = None) -> int:
     """Fly evaluation missions with Greedy-CKM and write the evaluation outputs."""
+    if (refused := cli.load_plugins()) is not None:  # e.g. a plugin's channel model
+        return refused
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from sagin.env.missions import DEV_SEED, run_missions, write_results
 

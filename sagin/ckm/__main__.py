@@ -20,6 +20,8 @@ __all__ = ["main"]
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m sagin.ckm {build,report}``: build/cache a map, or the accuracy report."""
+    if (refused := cli.load_plugins()) is not None:  # e.g. a plugin's channel model
+        return refused
     ap = argparse.ArgumentParser(
         prog="python -m sagin.ckm", description=__doc__.splitlines()[0].replace("``", "")
     )

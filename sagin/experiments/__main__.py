@@ -25,7 +25,7 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from sagin import cli, plugins  # noqa: E402
+from sagin import cli  # noqa: E402
 from sagin.env.missions import MISSION_BLOCKS  # noqa: E402
 from sagin.experiments.registry import (  # noqa: E402
     EXPERIMENTS,
@@ -107,10 +107,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        plugins.load_plugins()  # extensions named by SAGIN_PLUGINS / entry points (--only)
-    except plugins.PluginError as exc:
-        return cli.refuse(exc, "error")
+    # extensions named by SAGIN_PLUGINS / entry points (--only)
+    if (refused := cli.load_plugins()) is not None:
+        return refused
     args = parse_args(argv)
     if args.name == "list":
         for e in EXPERIMENTS.values():

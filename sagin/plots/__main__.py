@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 from policies.factory import load_variant_model
-from sagin import cli, plugins
+from sagin import cli
 from sagin.env.missions import DEV_SEED, model_policy, resolve_run, run_missions
 from sagin.env.swarm import SwarmEnv
 from sagin.experiments.aggregate import aggregate
@@ -63,10 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=DEV_SEED, help="mission of a run's figures")
     ap.add_argument("--out", default=None, help="figures of a run (default: RUN/figures)")
     args = ap.parse_args(argv)
-    try:
-        plugins.load_plugins()
-    except plugins.PluginError as exc:
-        return cli.refuse(exc, "error")
+    if (refused := cli.load_plugins()) is not None:
+        return refused
     root = Path(args.path)
     if not root.is_dir():
         return cli.refuse(f"{root} is not a folder", "error")

@@ -29,6 +29,9 @@ def main(argv: list[str] | None = None) -> int:
     """Fly evaluation missions with one AO variant and write the evaluation outputs."""
     import os
 
+    if (refused := cli.load_plugins()) is not None:  # e.g. a plugin's channel model
+        return refused
+
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     ap = argparse.ArgumentParser(
         prog="python -m sagin.baselines.ao",
