@@ -37,12 +37,27 @@ from typing import Any
 import yaml
 
 from sagin import cli
-from sagin.config import Config, ConfigError, TrainConfig, from_dict, to_dict
+from sagin.config import (
+    Config,
+    ConfigError,
+    TrainConfig,
+    differing_keys,
+    from_dict,
+    load_config_file,
+    to_dict,
+)
+from sagin.env.missions import RunFolderError, read_run_meta
 from sagin.provenance import provenance
 from sagin.variants import VARIANTS, get_variant
 
 DEFAULT_ALGO = "mappo-rbhr-ckm"
 """The variant ``train.py`` trains when ``--algo`` is not given: the paper's proposal."""
+TRAINED_CONFIG = Path("checkpoints") / "config.yaml"
+"""The resolved configuration the run's checkpoints are trained with, written beside them when
+training starts: ``--resume`` refuses a ``config.yaml`` that differs from it (a checkpoint
+continued under another configuration is not a continuation)."""
+RESUME_MAY_CHANGE = ("train.episodes",)
+"""The keys a resume may change: ``--episodes`` extends the budget."""
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -153,7 +168,7 @@ def _new_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
         "created": run_dir.name.rsplit("__", 1)[1],
         "provenance": provenance(),
     }
-    _write_atomic(run_dir / "config.yaml", yaml.safe_dump(to_dict(cfg), sort_keys=False))
+    _write_config(run_dir, cfg)
     _write_atomic(run_dir / "run.json", json.dumps(meta, indent=2))
     return run_dir, cfg, meta
 
@@ -161,13 +176,52 @@ def _new_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
 _write_atomic = cli.write_text_atomic
 
 
+def _write_config(run_dir: Path, cfg: Config) -> None:
+    """``config.yaml`` and its copy beside the checkpoints (:data:`TRAINED_CONFIG`)."""
+    text = yaml.safe_dump(to_dict(cfg), sort_keys=False)
+    _write_atomic(run_dir / "config.yaml", text)
+    _write_atomic(run_dir / TRAINED_CONFIG, text)
+
+
+def _check_trained_config(run_dir: Path, cfg: Config) -> None:
+    """Refuse to resume under a ``config.yaml`` that is not the configuration the run's
+    checkpoint was trained with (:data:`TRAINED_CONFIG`), naming the first key that differs.
+
+    A run from before this check has no copy: its ``config.yaml`` is taken as the one, with a
+    note (the resume then writes the copy).
+    """
+    trained_file = run_dir / TRAINED_CONFIG
+    if not trained_file.is_file():
+        print(
+            f"note: no {trained_file} (a run from before resumes were checked): taking "
+            f"{run_dir / 'config.yaml'} as the configuration its checkpoint was trained with"
+        )
+        return
+    trained = load_config_file(trained_file)
+    changed = [
+        d for d in differing_keys(to_dict(trained), to_dict(cfg)) if d[0] not in RESUME_MAY_CHANGE
+    ]
+    if changed:
+        key, was, now = changed[0]
+        more = f" (and {len(changed) - 1} more keys)" if len(changed) > 1 else ""
+        raise ConfigError(
+            f"{run_dir / 'config.yaml'}: {key} is {now!r}, but the run's checkpoint was trained "
+            f"with {was!r} ({trained_file}){more}; --resume continues a run under its own "
+            f"configuration only: put {key} back to {was!r}, or train a new run with the "
+            f"change (--set {key}=...)"
+        )
+
+
 def _resumed_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
     given = [*cli.given_config_flags(args), *(["--algo"] if args.algo is not None else [])]
     if given:
         raise ConfigError(f"--resume takes the run's own configuration: drop {'/'.join(given)}")
     run_dir = Path(args.resume)
-    meta = json.loads((run_dir / "run.json").read_text())
-    cfg = from_dict(Config, yaml.safe_load((run_dir / "config.yaml").read_text()))
+    if not run_dir.is_dir():
+        raise ConfigError(f"--resume {run_dir}: no such run folder")
+    meta = read_run_meta(run_dir)
+    cfg = load_config_file(run_dir / "config.yaml")
+    _check_trained_config(run_dir, cfg)
     if args.episodes is not None:
         cfg = from_dict(
             Config, {**to_dict(cfg), "train": {**to_dict(cfg.train), "episodes": args.episodes}}
@@ -184,7 +238,7 @@ def _resumed_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]
         "provenance": provenance(),
     }
     meta.setdefault("resumes", []).append(resume)
-    _write_atomic(run_dir / "config.yaml", yaml.safe_dump(to_dict(cfg), sort_keys=False))
+    _write_config(run_dir, cfg)
     _write_atomic(run_dir / "run.json", json.dumps(meta, indent=2))
     return run_dir, cfg, meta
 
@@ -198,8 +252,9 @@ def main(argv: list[str] | None = None) -> int:
         _check_device(args.device)
         run_dir, cfg, meta = _resumed_run(args) if args.resume else _new_run(args)
     except (ConfigError, FileNotFoundError, FileExistsError) as exc:
-        print(f"invalid configuration: {exc}", file=sys.stderr)
-        return 2
+        return cli.refuse(exc)
+    except RunFolderError as exc:
+        return cli.refuse(exc, "error")
     # Heavy imports after argument checks, so `--help` and config errors are instant.
     import torch
     from stable_baselines3.common.callbacks import CallbackList

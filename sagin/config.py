@@ -50,8 +50,10 @@ __all__ = [
     "TrainConfig",
     "UAVConfig",
     "apply_overrides",
+    "differing_keys",
     "from_dict",
     "load_config",
+    "load_config_file",
     "to_dict",
 ]
 
@@ -970,6 +972,18 @@ def to_dict(obj: Any) -> Any:
     return obj
 
 
+def differing_keys(a: Any, b: Any, prefix: str = "") -> list[tuple[str, Any, Any]]:
+    """``(dotted key, value in a, value in b)`` wherever two nested mappings (:func:`to_dict`
+    of two configurations) differ, in sorted key order; a key one of them lacks is None there.
+    """
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for key in sorted(set(a) | set(b)):
+            out += differing_keys(a.get(key), b.get(key), f"{prefix}.{key}" if prefix else key)
+        return out
+    return [] if a == b else [(prefix, a, b)]
+
+
 def _deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
     out = dict(base)
     for k, v in extra.items():
@@ -1063,6 +1077,29 @@ def _read_yaml(text: str, source: str) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: top level must be a mapping")
     return data
+
+
+def load_config_file(path: str | Path) -> Config:
+    """A resolved configuration saved as YAML (a run's ``config.yaml``), with no profile under
+    it: keys added to the project since it was written take their defaults.
+
+    :raises ConfigError: naming the file and what is wrong with it (missing, not UTF-8, not
+        YAML, not a mapping, or the key that is invalid).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text ({exc.reason})") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    data = _read_yaml(text, str(path))
+    try:
+        return from_dict(Config, data)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
 
 
 def profile_dict(name: str) -> dict[str, Any]:

@@ -379,3 +379,44 @@ def test_ctrl_c_stops_training_with_a_resume_line_and_no_traceback(tmp_path):
     assert "Traceback" not in err and "python train.py --resume" in err
     (latest,) = (tmp_path / "logs").glob("*/checkpoints/latest.zip")
     assert str(latest.parents[1]) in err
+
+
+def _tiny_run(tmp_path: Path, episodes: int = 2) -> Path:
+    """A finished tiny training run (MAPPO-RBHR-CSI on 2 UAVs) under ``tmp_path/logs``."""
+    proc = _run([str(ROOT / "train.py"), "--algo", "mappo-rbhr-csi", *TINY, "--episodes",
+                 str(episodes), "--eval-every", str(episodes), "--eval-episodes", "1",
+                 "--logdir", str(tmp_path / "logs"), "--no-progress"], tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    (run,) = (tmp_path / "logs").iterdir()
+    return run
+
+
+def test_resume_refuses_a_config_that_is_not_the_checkpoints(tmp_path):
+    """An edited config.yaml (2 -> 3 UAVs) is refused by name and changes nothing; the run's
+    own configuration resumes, and a run from before the check (no checkpoints/config.yaml)
+    resumes on its config.yaml with a note."""
+    run = _tiny_run(tmp_path)
+    cfg_file = run / "config.yaml"
+    cfg = yaml.safe_load(cfg_file.read_text())
+    assert yaml.safe_load((run / "checkpoints" / "config.yaml").read_text()) == cfg
+    cfg["scenario"]["uav"]["count"] = 3
+    cfg_file.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    before = {p: p.read_bytes() for p in (cfg_file, run / "run.json")}
+    resume = [str(ROOT / "train.py"), "--resume", str(run), "--no-progress", "--eval-every", "1",
+              "--eval-episodes", "1"]  # fmt: skip
+    proc = _run([*resume, "--episodes", "3"], tmp_path)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert "scenario.uav.count is 3" in proc.stderr and "trained with 2" in proc.stderr
+    assert str(cfg_file) in proc.stderr
+    assert {p: p.read_bytes() for p in before} == before  # nothing written
+    # The run's own configuration (train.episodes aside) resumes; an old run without the copy
+    # too, with a note, and the resume writes the copy.
+    cfg["scenario"]["uav"]["count"] = 2
+    cfg_file.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    (run / "checkpoints" / "config.yaml").unlink()
+    proc = _run([*resume, "--episodes", "3"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "note: no" in proc.stdout and "at 160 of 240" in proc.stdout
+    trained = yaml.safe_load((run / "checkpoints" / "config.yaml").read_text())
+    assert trained["train"]["episodes"] == 3 and trained["scenario"]["uav"]["count"] == 2

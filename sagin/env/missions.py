@@ -51,8 +51,10 @@ __all__ = [
     "EvalResult",
     "Policy",
     "RunFiles",
+    "RunFolderError",
     "model_policy",
     "random_policy",
+    "read_run_meta",
     "resolve_run",
     "run_missions",
     "training_seeds",
@@ -186,6 +188,34 @@ class RunFiles(NamedTuple):
     model_path: Path | None
     config: Config
     variant: str
+
+
+class RunFolderError(ValueError):
+    """A run folder, or one of its files, that is missing or does not load; the message names
+    the path and what to do (a command prints it as its one line)."""
+
+
+def read_run_meta(run_dir: str | Path) -> dict[str, Any]:
+    """A run's ``run.json`` (the algorithm, seed and provenance ``train.py`` recorded).
+
+    :raises RunFolderError: no such file, not JSON, or not an object with the run's ``algo``.
+    """
+    path = Path(run_dir) / "run.json"
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise RunFolderError(f"{path}: no such file (not a run folder of train.py)") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        problem = f"not JSON ({exc})"
+    except OSError as exc:
+        problem = f"cannot be read ({exc.strerror or exc})"
+    else:
+        if isinstance(meta, dict) and isinstance(meta.get("algo"), str):
+            return meta
+        problem = "no object with the run's algo"
+    raise RunFolderError(
+        f"{path}: {problem}; restore the file (train.py writes it when the run starts)"
+    )
 
 
 def resolve_run(path: str | Path) -> RunFiles:

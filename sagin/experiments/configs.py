@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, cast
 
+from sagin.config import differing_keys
 from sagin.experiments.registry import BASELINE_KINDS, RunSpec
 
 __all__ = [
@@ -28,15 +29,12 @@ def read_config(run_dir: Path) -> dict[str, Any]:
 
     :raises ValueError: the file does not load (naming it).
     """
-    import yaml
+    from sagin.config import ConfigError, load_config_file, to_dict
 
-    from sagin.config import Config, ConfigError, from_dict, to_dict
-
-    path = run_dir / "config.yaml"
     try:
-        return cast(dict[str, Any], to_dict(from_dict(Config, yaml.safe_load(path.read_text()))))
-    except (OSError, ConfigError, yaml.YAMLError) as exc:
-        raise ValueError(f"{path}: does not load ({exc})") from None
+        return cast(dict[str, Any], to_dict(load_config_file(run_dir / "config.yaml")))
+    except ConfigError as exc:  # it names the file
+        raise ValueError(f"does not load: {exc}") from None
 
 
 def config_differences(
@@ -54,7 +52,7 @@ def config_differences(
         ignored.append("maddpg.")
     return [
         (key, x, y)
-        for key, x, y in _differences(a, b, "")
+        for key, x, y in differing_keys(a, b)
         if not any(key == i or (i.endswith(".") and key.startswith(i)) for i in ignored)
     ]
 
@@ -64,15 +62,6 @@ def uses_maddpg(variant: str) -> bool:
     from sagin.variants import VARIANTS
 
     return variant not in VARIANTS or VARIANTS[variant].algorithm == "maddpg"
-
-
-def _differences(a: Any, b: Any, prefix: str) -> list[tuple[str, Any, Any]]:
-    if isinstance(a, dict) and isinstance(b, dict):
-        out = []
-        for key in sorted(set(a) | set(b)):
-            out += _differences(a.get(key), b.get(key), f"{prefix}.{key}" if prefix else key)
-        return out
-    return [] if a == b else [(prefix, a, b)]
 
 
 def resolved_config(spec: RunSpec) -> dict[str, Any]:
