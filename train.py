@@ -255,6 +255,11 @@ def main(argv: list[str] | None = None) -> int:
         return cli.refuse(exc)
     except RunFolderError as exc:
         return cli.refuse(exc, "error")
+    return _train(args, run_dir, cfg, meta)
+
+
+def _train(args: argparse.Namespace, run_dir: Path, cfg: Config, meta: dict[str, Any]) -> int:
+    """Train the run in ``run_dir`` (new or resumed), select its best model, save both."""
     # Heavy imports after argument checks, so `--help` and config errors are instant.
     import torch
     from stable_baselines3.common.callbacks import CallbackList
@@ -262,6 +267,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from policies.callbacks import (
         AtomicCheckpointCallback,
+        CheckpointFileError,
         LatestCheckpointCallback,
         MissionProgressCallback,
         SEEEvalCallback,
@@ -269,7 +275,13 @@ def main(argv: list[str] | None = None) -> int:
         restore_rng_state,
         save_atomic,
     )
-    from policies.factory import algorithm_class, load_model, make_model
+    from policies.factory import (
+        MODEL_LOAD_ERRORS,
+        ModelFileError,
+        algorithm_class,
+        load_model,
+        make_model,
+    )
     from sagin.ckm.map import CKMError, load_or_build
     from sagin.env.missions import model_policy, run_missions, training_seeds, validation_seeds
     from sagin.env.swarm import SwarmEnv
@@ -311,25 +323,39 @@ def main(argv: list[str] | None = None) -> int:
             model = load_model(
                 variant.algorithm, latest, vec, cfg, device=args.device, tensorboard_log=tb
             )
-        except ValueError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
+        except ModelFileError as exc:
+            return cli.refuse(
+                f"{exc}; the run cannot continue from it: restore it (or copy a checkpoints/"
+                "model_*_steps.zip over it, continuing from there), or train a new run",
+                "error",
+            )
         print(f"resuming {run_dir} at {model.num_timesteps} of {total} agent-steps")
         # Continue the seed's mission sequence (SB3's load reseeded the VecEnv with the model
         # seed, which replayed the missions from the first) and the global generators.
         done_missions = model.num_timesteps // (n_slots * u)
         if done_missions < tr.episodes:
             vec.seed(training_seeds(int(meta["seed"]), tr.episodes)[done_missions])
-        if not restore_rng_state(run_dir / "checkpoints" / "latest_rng.npz", model.num_timesteps):
+        try:
+            restored = restore_rng_state(latest.with_name("latest_rng.npz"), model.num_timesteps)
+        except CheckpointFileError as exc:
+            return cli.refuse(exc, "error")
+        if not restored:
             print("note: no generator state saved with latest.zip: the continuation samples "
                   "differently from an uninterrupted run")  # fmt: skip
         if isinstance(model, OffPolicyAlgorithm):
             if latest_buffer.is_file():
-                model.load_replay_buffer(latest_buffer)
+                stamp = latest_buffer.with_suffix(".json")
+                try:
+                    model.load_replay_buffer(latest_buffer)
+                    at = json.loads(stamp.read_text())["num_timesteps"] if stamp.is_file() else None
+                except (*MODEL_LOAD_ERRORS, TypeError) as exc:
+                    return cli.refuse(
+                        f"{latest_buffer} or {stamp.name}: not a replay buffer ({exc}); delete "
+                        "both to resume with an empty buffer",
+                        "error",
+                    )
                 assert model.replay_buffer is not None
                 print(f"replay buffer restored: {model.replay_buffer.size()} slots")
-                stamp = latest_buffer.with_suffix(".json")
-                at = json.loads(stamp.read_text())["num_timesteps"] if stamp.is_file() else None
                 if at != model.num_timesteps:
                     # The buffer is saved every --checkpoint-every missions, the model every
                     # mission: the transitions between the two are not in the buffer.
@@ -400,6 +426,8 @@ def main(argv: list[str] | None = None) -> int:
                 reset_num_timesteps=not args.resume,
                 progress_bar=False,  # MissionProgressCallback counts missions, not agent-steps
             )
+        except CheckpointFileError as exc:  # a file saved with latest.zip (resumes only)
+            return cli.refuse(exc, "error")
         except KeyboardInterrupt:  # Ctrl-C (or SIGINT): the last update is on disk
             print(
                 f"\ninterrupted: {latest} holds the model after the last "

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,7 @@ from sagin.atomic import TMP_INFIX, save_atomic
 __all__ = [
     "TMP_INFIX",
     "AtomicCheckpointCallback",
+    "CheckpointFileError",
     "LatestCheckpointCallback",
     "SEEEvalCallback",
     "SwarmMetricsCallback",
@@ -24,6 +26,11 @@ __all__ = [
     "save_atomic",
     "save_rng_state",
 ]
+
+
+class CheckpointFileError(ValueError):
+    """A file saved beside ``latest.zip`` (generator states, pending log values) that does
+    not load; the message names it and what to do."""
 
 
 def _continue_schedule(callback: BaseCallback) -> None:
@@ -58,25 +65,34 @@ def save_rng_state(path: str | Path, num_timesteps: int) -> Path:
 
 def restore_rng_state(path: str | Path, num_timesteps: int) -> bool:
     """Restore the states :func:`save_rng_state` wrote if they belong to ``num_timesteps``;
-    False (nothing restored) if the file is missing or from another moment."""
+    False (nothing restored) if the file is missing or from another moment.
+
+    :raises CheckpointFileError: the file is there but does not load (truncated, foreign).
+    """
     import torch
 
     path = Path(path)
     if not path.is_file():
         return False
-    with np.load(path, allow_pickle=False) as z:
-        if int(z["num_timesteps"]) != num_timesteps:
-            return False
-        torch.set_rng_state(torch.from_numpy(z["torch"].copy()))
-        np.random.set_state(
-            (
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if int(z["num_timesteps"]) != num_timesteps:
+                return False
+            state = (
+                z["torch"].copy(),
                 str(z["numpy_kind"]),
                 z["numpy_keys"].copy(),
                 int(z["numpy_pos"]),
                 int(z["numpy_has_gauss"]),
                 float(z["numpy_gauss"]),
             )
-        )
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise CheckpointFileError(
+            f"{path}: not a generator state ({exc}); delete it to resume without it (the "
+            "continuation then samples differently from an uninterrupted run)"
+        ) from None
+    torch.set_rng_state(torch.from_numpy(state[0]))
+    np.random.set_state(state[1:])
     return True
 
 
@@ -353,10 +369,17 @@ class LatestCheckpointCallback(BaseCallback):
         path = self.log_path
         if self.model.num_timesteps == 0 or not path.is_file():
             return
-        record = json.loads(path.read_text())
-        if record["num_timesteps"] != self.model.num_timesteps:
+        try:
+            record = json.loads(path.read_text())
+            at, pending = record["num_timesteps"], dict(record["pending"])
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise CheckpointFileError(
+                f"{path}: not the pending log values ({exc}); delete it to resume without them "
+                "(TensorBoard then lacks the last update's train/* points)"
+            ) from None
+        if at != self.model.num_timesteps:
             return
-        for k, (v, exclude, *count) in record["pending"].items():
+        for k, (v, exclude, *count) in pending.items():
             self.logger.record(k, v, exclude=tuple(exclude) or None)
             if count and count[0]:  # a running mean of record_mean continues where it was
                 self.logger.name_to_count[k] = count[0]

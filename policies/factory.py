@@ -29,6 +29,7 @@ if TYPE_CHECKING:
 __all__ = [
     "AlgorithmSpec",
     "BuildOptions",
+    "ModelFileError",
     "algorithm_class",
     "algorithm_spec",
     "load_model",
@@ -203,18 +204,29 @@ register_algorithm("ippo", IPPO, _make_ppo(IPPO))
 register_algorithm("maddpg", MADDPG, _make_maddpg)
 
 
+class ModelFileError(ValueError):
+    """A model file that does not load: missing, truncated, foreign, for other spaces, or with
+    entries this project would have to unpickle. The message names the file."""
+
+
+MODEL_LOAD_ERRORS = (ValueError, KeyError, OSError, EOFError, RuntimeError, zipfile.BadZipFile)
+"""What SB3's and torch's loading raise for a file that is not (or no longer) a model: a
+truncated zip is ``BadZipFile``/``ValueError``, a zip without SB3's entries ``KeyError``, a
+truncated tensor archive ``RuntimeError`` or ``EOFError``."""
+
+
 def serialized_entries(path: str | Path) -> list[str]:
     """The entries of an SB3 model file's ``data`` that SB3 would unpickle (cloudpickle).
 
-    :raises ValueError: not a zip with SB3's ``data`` entry (truncated, foreign).
+    :raises ModelFileError: not a zip with SB3's ``data`` entry (truncated, foreign).
     """
     try:
         with zipfile.ZipFile(path) as archive:
             data = json.loads(archive.read("data").decode())
     except (zipfile.BadZipFile, KeyError, OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: not an SB3 model file ({exc})") from None
+        raise ModelFileError(f"{path}: not an SB3 model file ({exc})") from None
     if not isinstance(data, dict):
-        raise ValueError(f"{path}: not an SB3 model file (its data is no mapping)")
+        raise ModelFileError(f"{path}: not an SB3 model file (its data is no mapping)")
     return [k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v]
 
 
@@ -239,20 +251,24 @@ def load_model(
     the file's plain JSON values (numbers, strings) and its tensors (README, "Trust").
     ``num_bs`` and ``steps_per_mission`` as :func:`make_model`.
 
-    :raises ValueError: not a model file, or an entry the project would have to unpickle.
+    :raises ModelFileError: not a model file (or not one of this environment's spaces), or an
+        entry the project would have to unpickle.
     """
     names = serialized_entries(path)
     fresh = make_model(algorithm, env, config, num_bs, steps_per_mission, device=device)
     unknown = [k for k in names if not hasattr(fresh, k)]
     if unknown:
-        raise ValueError(
+        raise ModelFileError(
             f"{path}: holds serialized entries this project does not build ({', '.join(unknown)});"
             " refusing to unpickle them"
         )
     custom = {k: getattr(fresh, k) for k in names}
-    return algorithm_class(algorithm).load(
-        path, env=env, device=device, custom_objects=custom, **load_kwargs
-    )
+    try:
+        return algorithm_class(algorithm).load(
+            path, env=env, device=device, custom_objects=custom, **load_kwargs
+        )
+    except MODEL_LOAD_ERRORS as exc:
+        raise ModelFileError(f"{path}: not a loadable model ({exc})") from None
 
 
 def load_variant_model(
@@ -260,7 +276,10 @@ def load_variant_model(
 ) -> BaseAlgorithm:
     """:func:`load_model` of a run's model file from the run's variant and configuration
     (``config.yaml``), on a fresh training VecEnv of that variant (for evaluation: the
-    caller steps its own environment)."""
+    caller steps its own environment).
+
+    :raises ModelFileError: as :func:`load_model`.
+    """
     from sagin.env.vec import SwarmVecEnv
     from sagin.variants import get_variant
 

@@ -13,17 +13,18 @@ reports the swarm SEE (P1) mean and 95 % confidence interval (Student t over mis
 from __future__ import annotations
 
 import argparse
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from policies.factory import load_variant_model
+from policies.factory import ModelFileError, load_variant_model
 from sagin import cli
 from sagin.config import Config, ConfigError, apply_overrides, from_dict, to_dict
 from sagin.env.missions import (
+    ANOTHER_MODEL,
     DEV_SEED,
     EvalResult,
+    RunFolderError,
     model_policy,
     random_policy,
     resolve_run,
@@ -79,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.overrides:
             config = from_dict(Config, apply_overrides(to_dict(run.config), args.overrides))
             run = run._replace(config=config)
-    except (FileNotFoundError, ConfigError) as exc:
+    except (RunFolderError, ConfigError) as exc:
         return cli.refuse(exc, "error")
     variant = get_variant(run.variant)
     model = None
@@ -89,10 +90,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             # Nothing in the file is unpickled (policies.factory.load_model).
             model = load_variant_model(run.variant, run.model_path, run.config, device="cpu")
-        except (ValueError, KeyError, OSError, EOFError, zipfile.BadZipFile) as exc:
-            # SB3 reports a truncated or foreign file as ValueError (not a zip) or KeyError
-            # (a zip without SB3's entries).
-            return cli.refuse(f"{run.model_path}: not a loadable model ({exc})", "error")
+        except ModelFileError as exc:
+            return cli.refuse(f"{exc}; {ANOTHER_MODEL}", "error")
         print(f"model: {run.model_path}")
     env = SwarmEnv(run.config, variant.env_options(run.config, true_metrics=True))
     seeds = list(range(args.seed, args.seed + args.episodes))

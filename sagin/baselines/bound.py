@@ -549,24 +549,24 @@ def _along(arg: str, profile: str | None, overrides: list[str]) -> tuple[SwarmEn
         cfg = load_config(profile or "quick", None, overrides)
         env = SwarmEnv(cfg, GREEDY_OPTIONS)
         return env, GreedyPolicy(env)
-    from sagin.env.missions import model_policy, resolve_run
+    from sagin.env.missions import ANOTHER_MODEL, RunFolderError, model_policy, resolve_run
     from sagin.variants import get_variant
 
     if profile is not None or overrides:
         raise ConfigError("--profile/--set: a run given to --along brings its own config.yaml")
     try:
         run = resolve_run(arg)
-    except FileNotFoundError as exc:
+    except RunFolderError as exc:
         raise ConfigError(f"--along: {exc}") from None
     if run.model_path is None:
         raise ConfigError(f"--along: {run.run_dir} holds no model")
-    from policies.factory import load_variant_model
+    from policies.factory import ModelFileError, load_variant_model
 
     variant = get_variant(run.variant)
     try:
         model = load_variant_model(run.variant, run.model_path, run.config)
-    except ValueError as exc:
-        raise ConfigError(f"--along: {exc}") from None
+    except ModelFileError as exc:
+        raise ConfigError(f"--along: {exc}; {ANOTHER_MODEL}") from None
     env = SwarmEnv(run.config, variant.env_options(run.config, true_metrics=True))
     return env, model_policy(model)
 

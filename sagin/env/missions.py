@@ -32,15 +32,15 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
-from sagin.config import Config, ConfigError, from_dict
+from sagin.config import Config, ConfigError, load_config_file
 from sagin.env.actions import random_masked_actions
 from sagin.env.swarm import SwarmEnv
 from sagin.stats import mean_ci95
 
 __all__ = [
+    "ANOTHER_MODEL",
     "DEV_SEED",
     "MISSION_BLOCKS",
     "TEST_BLOCK",
@@ -190,6 +190,13 @@ class RunFiles(NamedTuple):
     variant: str
 
 
+ANOTHER_MODEL = (
+    "pass another of the run's model files instead (RUN/final_model.zip, RUN/checkpoints/*.zip) "
+    "or restore this one"
+)
+"""What a command that evaluates a run's model tells a user whose model file does not load."""
+
+
 class RunFolderError(ValueError):
     """A run folder, or one of its files, that is missing or does not load; the message names
     the path and what to do (a command prints it as its one line)."""
@@ -219,7 +226,11 @@ def read_run_meta(run_dir: str | Path) -> dict[str, Any]:
 
 
 def resolve_run(path: str | Path) -> RunFiles:
-    """Find the config, variant and model of a run folder or of a model ``.zip`` in it."""
+    """Find the config, variant and model of a run folder or of a model ``.zip`` in it.
+
+    :raises RunFolderError: neither a run folder nor a model, or its ``config.yaml`` or
+        ``run.json`` missing or not loading (naming the file).
+    """
     p = Path(path)
     if p.is_dir():
         run_dir = p
@@ -239,14 +250,17 @@ def resolve_run(path: str | Path) -> RunFiles:
         model = p
         run_dir = p.parent.parent if p.parent.name == "checkpoints" else p.parent
     else:
-        raise FileNotFoundError(f"{p}: neither a run folder nor a model .zip")
+        raise RunFolderError(f"{p}: neither a run folder nor a model .zip")
     cfg_file, meta_file = run_dir / "config.yaml", run_dir / "run.json"
     if not cfg_file.is_file() or not meta_file.is_file():
-        raise FileNotFoundError(
-            f"{run_dir}: no config.yaml/run.json (not a run folder of train.py)"
-        )
-    config = from_dict(Config, yaml.safe_load(cfg_file.read_text()))
-    variant = json.loads(meta_file.read_text())["algo"]
+        raise RunFolderError(f"{run_dir}: no config.yaml/run.json (not a run folder of train.py)")
+    variant = read_run_meta(run_dir)["algo"]
+    try:
+        config = load_config_file(cfg_file)
+    except ConfigError as exc:  # it names the file
+        raise RunFolderError(
+            f"{exc}; restore it: it is the configuration the run was trained with"
+        ) from None
     return RunFiles(run_dir, model, config, variant)
 
 

@@ -16,16 +16,23 @@ as ``python -m sagin.experiments NAME --aggregate-only`` does. A run folder hold
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
-from policies.factory import load_variant_model
+from policies.factory import ModelFileError, load_variant_model
 from sagin import cli
-from sagin.env.missions import DEV_SEED, model_policy, resolve_run, run_missions
+from sagin.env.missions import (
+    ANOTHER_MODEL,
+    DEV_SEED,
+    RunFolderError,
+    model_policy,
+    resolve_run,
+    run_missions,
+)
 from sagin.env.swarm import SwarmEnv
 from sagin.experiments.aggregate import aggregate
 from sagin.experiments.registry import RunSpec, get_experiment
+from sagin.experiments.runner import read_spec
 from sagin.plots import render
 from sagin.variants import get_variant
 
@@ -40,9 +47,7 @@ def experiment_specs(root: Path) -> list[RunSpec]:
     """
     specs = []
     for done in sorted(root.glob("*/done.json")):
-        d = json.loads(done.read_text())["spec"]
-        d["overrides"], d["train_args"] = tuple(d["overrides"]), tuple(d.get("train_args", ()))
-        specs.append(RunSpec(**d))
+        specs.append(read_spec(done.parent))  # ValueError naming a done.json that is not one
     if not specs:
         raise ValueError(f"{root}: no finished run (no */done.json)")
     names = {s.experiment for s in specs}
@@ -79,12 +84,15 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         run = resolve_run(root)
-    except FileNotFoundError as exc:
+    except RunFolderError as exc:
         return cli.refuse(exc, "error")
     if run.model_path is None:
         return cli.refuse(f"{root} holds no model", "error")
     variant = get_variant(run.variant)
-    model = load_variant_model(run.variant, run.model_path, run.config, device="cpu")
+    try:
+        model = load_variant_model(run.variant, run.model_path, run.config, device="cpu")
+    except ModelFileError as exc:
+        return cli.refuse(f"{exc}; {ANOTHER_MODEL}", "error")
     env = SwarmEnv(run.config, variant.env_options(run.config, true_metrics=True))
     res = run_missions(env, model_policy(model), [args.seed])
     figures = render.render_episode(env, Path(args.out) if args.out else root / "figures")
