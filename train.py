@@ -26,6 +26,7 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
+import errno
 import json
 import shutil
 import sys
@@ -37,6 +38,7 @@ from typing import Any
 import yaml
 
 from sagin import cli
+from sagin.atomic import WriteError
 from sagin.config import (
     Config,
     ConfigError,
@@ -255,7 +257,33 @@ def main(argv: list[str] | None = None) -> int:
         return cli.refuse(exc)
     except RunFolderError as exc:
         return cli.refuse(exc, "error")
-    return _train(args, run_dir, cfg, meta)
+    except WriteError as exc:
+        return _write_failed(exc, Path(args.resume) if args.resume else None)
+    try:
+        return _train(args, run_dir, cfg, meta)
+    except OSError as exc:
+        if isinstance(exc, WriteError) or exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            return _write_failed(exc, run_dir)
+        raise
+
+
+def _write_failed(exc: OSError, run_dir: Path | None) -> int:
+    """One line for a file that could not be written (a full disk): which file, why, and how
+    to go on. Every file a later step reads is written atomically (:mod:`sagin.atomic`), so
+    those written before are intact and the last checkpoint resumes."""
+    what = exc.filename or (f"a file under {run_dir}" if run_dir else "a file")
+    resumable = run_dir is not None and (run_dir / "checkpoints" / "latest.zip").is_file()
+    then = (
+        f"free space, then continue with: python train.py --resume {run_dir}"
+        if resumable
+        else "free space, then run the command again"
+    )
+    print(
+        f"error: cannot write {what}: {exc.strerror or exc}; the files written before it are "
+        f"intact: {then}",
+        file=sys.stderr,
+    )
+    return 1
 
 
 def _train(args: argparse.Namespace, run_dir: Path, cfg: Config, meta: dict[str, Any]) -> int:

@@ -50,3 +50,20 @@ def test_unique_temporary_names_per_writer(tmp_path):
         )
     assert len(set(seen)) == 2 and all(n.startswith(f"map.{os.getpid()}-") for n in seen)
     assert all(n.endswith(".tmp.npz") for n in seen)
+
+
+def test_a_full_disk_raises_a_write_error_naming_the_target(tmp_path):
+    import errno
+
+    from sagin.atomic import WriteError
+
+    target = write_text_atomic(tmp_path / "latest.zip", "old")
+
+    def full(p: Path) -> None:
+        p.write_text("ha")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    with pytest.raises(WriteError) as info:
+        save_atomic(target, full)
+    assert info.value.errno == errno.ENOSPC and info.value.filename == str(target)
+    assert target.read_text() == "old"

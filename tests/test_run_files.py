@@ -1,8 +1,9 @@
-"""A run folder's files gone bad: every command line that reads them says in one line which
-file and what to do (exit 2), never a traceback."""
+"""A run folder's files gone bad, and a full disk: every command line that reads or writes them
+says in one line which file and what to do (exit 2, or 1 for the disk), never a traceback."""
 
 from __future__ import annotations
 
+import errno
 import shutil
 import subprocess
 import sys
@@ -86,3 +87,39 @@ def test_a_bad_run_file_is_one_line_naming_it(trained, tmp_path, command, tamper
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert "Traceback" not in err and len(err.splitlines()) == 1, err
     assert (model if named == "MODEL" else named) in err and str(run) in err, err
+
+
+def test_a_full_disk_while_checkpointing_names_the_file_and_how_to_resume(
+    tmp_path, monkeypatch, capsys
+):
+    """The disk fills while SB3 writes the second latest.zip: one line naming it and the
+    resume command (exit 1), the first latest.zip intact, and the resume it names works."""
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
+    import train
+
+    real_save = BaseAlgorithm.save
+    saved: list[str] = []
+
+    def save(self, path, *args, **kwargs):  # type: ignore[no-untyped-def]
+        name = Path(path).name
+        if name.startswith("latest") and "latest" in saved:
+            with open(path, "wb") as fh:
+                fh.write(b"PK")  # a few bytes, then the disk is full
+            raise OSError(errno.ENOSPC, "No space left on device")
+        saved.append(name.split(".")[0])
+        return real_save(self, path, *args, **kwargs)
+
+    monkeypatch.setattr(BaseAlgorithm, "save", save)
+    assert train.main(_train_argv(tmp_path / "logs", episodes=3)) == 1
+    err = capsys.readouterr().err.strip()
+    (run,) = (tmp_path / "logs").iterdir()
+    latest = run / "checkpoints" / "latest.zip"
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    assert f"cannot write {latest}: No space left on device" in err
+    assert f"python train.py --resume {run}" in err
+    assert not list(run.rglob("*.tmp*"))  # no partial file left
+    monkeypatch.undo()
+    assert train.main(["--resume", str(run), "--no-progress", "--eval-every", "1",
+                       "--eval-episodes", "1"]) == 0  # fmt: skip
+    assert (run / "final_model.zip").is_file()
