@@ -82,3 +82,25 @@ def test_refusing_masked_actions_is_an_option():
             return
         strict.step(allowed.reshape(-1))
     pytest.fail("no sub-action was ever masked out")
+
+
+@pytest.mark.parametrize(
+    ("make_bad", "message"),
+    [
+        (lambda a: a + 0.5, "no NaN or fractions"),
+        (lambda a: a.astype(bool), "must be integers, got dtype bool"),
+        (lambda a: a.astype(str), "must be integers, got dtype <U"),
+        (lambda a: a[:-1], "must have shape"),
+    ],
+    ids=["fraction", "bool", "string", "short"],
+)
+def test_malformed_actions_through_the_gymnasium_id_are_refused(make_bad, message):
+    """Through ``sagin/Swarm-v0`` as through SwarmEnv: the action is checked before any cast
+    (a fraction was truncated, a bool or a string taken as an index)."""
+    env = gymnasium.make(ENV_ID, overrides=SMALL)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    good = env.action_space.sample()
+    with pytest.raises(InvalidActionError, match=message):
+        env.step(make_bad(good))
+    env.step(good.astype(np.float64))  # integral floats are integers, as SwarmEnv takes them

@@ -42,6 +42,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from sagin.config import Config, load_config
+from sagin.env.actions import InvalidActionError
 from sagin.env.swarm import EnvOptions, SwarmEnv
 
 __all__ = ["ENV_ID", "SwarmGymEnv", "register_envs"]
@@ -103,9 +104,16 @@ class SwarmGymEnv(gymnasium.Env[dict[str, NDArray[np.float32]], NDArray[np.int64
     def step(
         self, action: NDArray[np.int64]
     ) -> tuple[dict[str, NDArray[np.float32]], float, bool, bool, dict[str, Any]]:
-        obs, rewards, terminated, truncated, info = self.swarm.step(
-            np.asarray(action, dtype=np.int64).reshape(self._shape)
-        )
+        # No cast here: SwarmEnv's check refuses fractions, bools and strings before casting
+        # (an int64 cast would truncate 2.5 to 2 and take True as 1).
+        try:
+            a = np.asarray(action)
+        except (TypeError, ValueError) as exc:
+            raise InvalidActionError(f"actions are not an array: {exc}") from None
+        size = self._shape[0] * self._shape[1]
+        if a.shape != (size,):
+            raise InvalidActionError(f"actions must have shape ({size},), got {a.shape}")
+        obs, rewards, terminated, truncated, info = self.swarm.step(a.reshape(self._shape))
         return self._flat(obs), float(np.mean(rewards)), terminated, truncated, info
 
     def action_masks(self) -> NDArray[np.bool_]:
