@@ -11,7 +11,8 @@ configuration), ``run.json``, TensorBoard events in ``tb/`` (``tensorboard --log
 ``checkpoints/`` (SB3 CheckpointCallback every ``--checkpoint-every`` missions, and
 ``latest.zip`` for ``--resume``: at every PPO update; for MADDPG every ``--checkpoint-every``
 missions and at the end, together with its replay buffer (``latest_replay_buffer.npz``), so
-that a resumed run is bit-identical to an uninterrupted one), ``best_model.zip`` (best
+that a resumed run is bit-identical to an uninterrupted one; ``config.yaml``, the
+configuration the checkpoints are trained with, which ``--resume`` checks), ``best_model.zip`` (best
 evaluation SEE on the true channel) and ``final_model.zip``. Evaluate with
 ``python -m sagin.evaluate RUN``.
 """
