@@ -11,7 +11,8 @@ configuration), ``run.json``, TensorBoard events in ``tb/`` (``tensorboard --log
 ``checkpoints/`` (SB3 CheckpointCallback every ``--checkpoint-every`` missions, and
 ``latest.zip`` for ``--resume``: at every PPO update; for MADDPG every ``--checkpoint-every``
 missions and at the end, together with its replay buffer (``latest_replay_buffer.npz``), so
-that a resumed run is bit-identical to an uninterrupted one), ``best_model.zip`` (best
+that a resumed run is bit-identical to an uninterrupted one; ``config.yaml``, the
+configuration the checkpoints are trained with, which ``--resume`` checks), ``best_model.zip`` (best
 evaluation SEE on the true channel) and ``final_model.zip``. Evaluate with
 ``python -m sagin.evaluate RUN``.
 """
@@ -26,6 +27,7 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
+import errno
 import json
 import shutil
 import sys
@@ -36,13 +38,29 @@ from typing import Any
 
 import yaml
 
-from sagin import cli, plugins
-from sagin.config import Config, ConfigError, TrainConfig, from_dict, to_dict
+from sagin import cli
+from sagin.atomic import WriteError
+from sagin.config import (
+    Config,
+    ConfigError,
+    TrainConfig,
+    differing_keys,
+    from_dict,
+    load_config_file,
+    to_dict,
+)
+from sagin.env.missions import RunFolderError, read_run_meta
 from sagin.provenance import provenance
 from sagin.variants import VARIANTS, get_variant
 
 DEFAULT_ALGO = "mappo-rbhr-ckm"
 """The variant ``train.py`` trains when ``--algo`` is not given: the paper's proposal."""
+TRAINED_CONFIG = Path("checkpoints") / "config.yaml"
+"""The resolved configuration the run's checkpoints are trained with, written beside them when
+training starts: ``--resume`` refuses a ``config.yaml`` that differs from it (a checkpoint
+continued under another configuration is not a continuation)."""
+RESUME_MAY_CHANGE = ("train.episodes",)
+"""The keys a resume may change: ``--episodes`` extends the budget."""
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -153,7 +171,7 @@ def _new_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
         "created": run_dir.name.rsplit("__", 1)[1],
         "provenance": provenance(),
     }
-    _write_atomic(run_dir / "config.yaml", yaml.safe_dump(to_dict(cfg), sort_keys=False))
+    _write_config(run_dir, cfg)
     _write_atomic(run_dir / "run.json", json.dumps(meta, indent=2))
     return run_dir, cfg, meta
 
@@ -161,13 +179,52 @@ def _new_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
 _write_atomic = cli.write_text_atomic
 
 
+def _write_config(run_dir: Path, cfg: Config) -> None:
+    """``config.yaml`` and its copy beside the checkpoints (:data:`TRAINED_CONFIG`)."""
+    text = yaml.safe_dump(to_dict(cfg), sort_keys=False)
+    _write_atomic(run_dir / "config.yaml", text)
+    _write_atomic(run_dir / TRAINED_CONFIG, text)
+
+
+def _check_trained_config(run_dir: Path, cfg: Config) -> None:
+    """Refuse to resume under a ``config.yaml`` that is not the configuration the run's
+    checkpoint was trained with (:data:`TRAINED_CONFIG`), naming the first key that differs.
+
+    A run from before this check has no copy: its ``config.yaml`` is taken as the one, with a
+    note (the resume then writes the copy).
+    """
+    trained_file = run_dir / TRAINED_CONFIG
+    if not trained_file.is_file():
+        print(
+            f"note: no {trained_file} (a run from before resumes were checked): taking "
+            f"{run_dir / 'config.yaml'} as the configuration its checkpoint was trained with"
+        )
+        return
+    trained = load_config_file(trained_file)
+    changed = [
+        d for d in differing_keys(to_dict(trained), to_dict(cfg)) if d[0] not in RESUME_MAY_CHANGE
+    ]
+    if changed:
+        key, was, now = changed[0]
+        more = f" (and {len(changed) - 1} more keys)" if len(changed) > 1 else ""
+        raise ConfigError(
+            f"{run_dir / 'config.yaml'}: {key} is {now!r}, but the run's checkpoint was trained "
+            f"with {was!r} ({trained_file}){more}; --resume continues a run under its own "
+            f"configuration only: put {key} back to {was!r}, or train a new run with the "
+            f"change (--set {key}=...)"
+        )
+
+
 def _resumed_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]]:
     given = [*cli.given_config_flags(args), *(["--algo"] if args.algo is not None else [])]
     if given:
         raise ConfigError(f"--resume takes the run's own configuration: drop {'/'.join(given)}")
     run_dir = Path(args.resume)
-    meta = json.loads((run_dir / "run.json").read_text())
-    cfg = from_dict(Config, yaml.safe_load((run_dir / "config.yaml").read_text()))
+    if not run_dir.is_dir():
+        raise ConfigError(f"--resume {run_dir}: no such run folder")
+    meta = read_run_meta(run_dir)
+    cfg = load_config_file(run_dir / "config.yaml")
+    _check_trained_config(run_dir, cfg)
     if args.episodes is not None:
         cfg = from_dict(
             Config, {**to_dict(cfg), "train": {**to_dict(cfg.train), "episodes": args.episodes}}
@@ -184,23 +241,54 @@ def _resumed_run(args: argparse.Namespace) -> tuple[Path, Config, dict[str, Any]
         "provenance": provenance(),
     }
     meta.setdefault("resumes", []).append(resume)
-    _write_atomic(run_dir / "config.yaml", yaml.safe_dump(to_dict(cfg), sort_keys=False))
+    _write_config(run_dir, cfg)
     _write_atomic(run_dir / "run.json", json.dumps(meta, indent=2))
     return run_dir, cfg, meta
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        plugins.load_plugins()  # extensions named by SAGIN_PLUGINS / entry points (--algo)
-    except plugins.PluginError as exc:
-        return cli.refuse(exc, "error")
+    # extensions named by SAGIN_PLUGINS / entry points (--algo)
+    if (refused := cli.load_plugins()) is not None:
+        return refused
     args = parse_args(argv)
     try:
         _check_device(args.device)
         run_dir, cfg, meta = _resumed_run(args) if args.resume else _new_run(args)
     except (ConfigError, FileNotFoundError, FileExistsError) as exc:
-        print(f"invalid configuration: {exc}", file=sys.stderr)
-        return 2
+        return cli.refuse(exc)
+    except RunFolderError as exc:
+        return cli.refuse(exc, "error")
+    except WriteError as exc:
+        return _write_failed(exc, Path(args.resume) if args.resume else None)
+    try:
+        return _train(args, run_dir, cfg, meta)
+    except OSError as exc:
+        if isinstance(exc, WriteError) or exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            return _write_failed(exc, run_dir)
+        raise
+
+
+def _write_failed(exc: OSError, run_dir: Path | None) -> int:
+    """One line for a file that could not be written (a full disk): which file, why, and how
+    to go on. Every file a later step reads is written atomically (:mod:`sagin.atomic`), so
+    those written before are intact and the last checkpoint resumes."""
+    what = exc.filename or (f"a file under {run_dir}" if run_dir else "a file")
+    resumable = run_dir is not None and (run_dir / "checkpoints" / "latest.zip").is_file()
+    then = (
+        f"free space, then continue with: python train.py --resume {run_dir}"
+        if resumable
+        else "free space, then run the command again"
+    )
+    print(
+        f"error: cannot write {what}: {exc.strerror or exc}; the files written before it are "
+        f"intact: {then}",
+        file=sys.stderr,
+    )
+    return 1
+
+
+def _train(args: argparse.Namespace, run_dir: Path, cfg: Config, meta: dict[str, Any]) -> int:
+    """Train the run in ``run_dir`` (new or resumed), select its best model, save both."""
     # Heavy imports after argument checks, so `--help` and config errors are instant.
     import torch
     from stable_baselines3.common.callbacks import CallbackList
@@ -208,6 +296,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from policies.callbacks import (
         AtomicCheckpointCallback,
+        CheckpointFileError,
         LatestCheckpointCallback,
         MissionProgressCallback,
         SEEEvalCallback,
@@ -215,7 +304,13 @@ def main(argv: list[str] | None = None) -> int:
         restore_rng_state,
         save_atomic,
     )
-    from policies.factory import algorithm_class, load_model, make_model
+    from policies.factory import (
+        MODEL_LOAD_ERRORS,
+        ModelFileError,
+        algorithm_class,
+        load_model,
+        make_model,
+    )
     from sagin.ckm.map import CKMError, load_or_build
     from sagin.env.missions import model_policy, run_missions, training_seeds, validation_seeds
     from sagin.env.swarm import SwarmEnv
@@ -257,25 +352,39 @@ def main(argv: list[str] | None = None) -> int:
             model = load_model(
                 variant.algorithm, latest, vec, cfg, device=args.device, tensorboard_log=tb
             )
-        except ValueError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
+        except ModelFileError as exc:
+            return cli.refuse(
+                f"{exc}; the run cannot continue from it: restore it (or copy a checkpoints/"
+                "model_*_steps.zip over it, continuing from there), or train a new run",
+                "error",
+            )
         print(f"resuming {run_dir} at {model.num_timesteps} of {total} agent-steps")
         # Continue the seed's mission sequence (SB3's load reseeded the VecEnv with the model
         # seed, which replayed the missions from the first) and the global generators.
         done_missions = model.num_timesteps // (n_slots * u)
         if done_missions < tr.episodes:
             vec.seed(training_seeds(int(meta["seed"]), tr.episodes)[done_missions])
-        if not restore_rng_state(run_dir / "checkpoints" / "latest_rng.npz", model.num_timesteps):
+        try:
+            restored = restore_rng_state(latest.with_name("latest_rng.npz"), model.num_timesteps)
+        except CheckpointFileError as exc:
+            return cli.refuse(exc, "error")
+        if not restored:
             print("note: no generator state saved with latest.zip: the continuation samples "
                   "differently from an uninterrupted run")  # fmt: skip
         if isinstance(model, OffPolicyAlgorithm):
             if latest_buffer.is_file():
-                model.load_replay_buffer(latest_buffer)
+                stamp = latest_buffer.with_suffix(".json")
+                try:
+                    model.load_replay_buffer(latest_buffer)
+                    at = json.loads(stamp.read_text())["num_timesteps"] if stamp.is_file() else None
+                except (*MODEL_LOAD_ERRORS, TypeError) as exc:
+                    return cli.refuse(
+                        f"{latest_buffer} or {stamp.name}: not a replay buffer ({exc}); delete "
+                        "both to resume with an empty buffer",
+                        "error",
+                    )
                 assert model.replay_buffer is not None
                 print(f"replay buffer restored: {model.replay_buffer.size()} slots")
-                stamp = latest_buffer.with_suffix(".json")
-                at = json.loads(stamp.read_text())["num_timesteps"] if stamp.is_file() else None
                 if at != model.num_timesteps:
                     # The buffer is saved every --checkpoint-every missions, the model every
                     # mission: the transitions between the two are not in the buffer.
@@ -346,6 +455,8 @@ def main(argv: list[str] | None = None) -> int:
                 reset_num_timesteps=not args.resume,
                 progress_bar=False,  # MissionProgressCallback counts missions, not agent-steps
             )
+        except CheckpointFileError as exc:  # a file saved with latest.zip (resumes only)
+            return cli.refuse(exc, "error")
         except KeyboardInterrupt:  # Ctrl-C (or SIGINT): the last update is on disk
             print(
                 f"\ninterrupted: {latest} holds the model after the last "
