@@ -9,28 +9,10 @@ import dataclasses
 import numpy as np
 import pytest
 
+from examples.heuristic_baseline import goal_and_gain_heuristic
 from sagin.config import load_config
 from sagin.env.missions import DEV_SEED, random_policy, run_missions
 from sagin.env.swarm import EnvOptions, SwarmEnv
-
-
-def goal_and_gain_heuristic(env: SwarmEnv):
-    """Fly towards the goal; take the visible BS of the best nominal-array gain; keep the array
-    at its nominal place. A complete baseline on the public planning API."""
-    k, b = (int(n) for n in env.layout.nvec[:2])
-
-    def act(obs, masks):
-        h_mask, l_mask = masks[:, :k], masks[:, k : k + b]
-        toward_goal = (env.scenario.goals_m - env.positions) @ env.directions.T  # (U, K)
-        heading = np.argmax(np.where(h_mask, toward_goal, -np.inf), axis=1)
-        nxt = env.proposed_positions(heading)
-        ok = l_mask & env.visible_links(nxt, env.slot + 1)
-        gain = np.where(ok, env.candidate_gains[:, :, env.nominal_shift], -np.inf)
-        link = np.where(ok.any(axis=1), np.argmax(gain, axis=1), np.argmax(l_mask, axis=1))
-        shift = np.full_like(heading, env.nominal_shift)
-        return np.stack([heading, link, shift], axis=1)
-
-    return act
 
 
 @pytest.fixture(scope="module")
