@@ -1,7 +1,11 @@
 """The documentation's own code: the extending examples it shows (examples/custom_reward.py,
-examples/heuristic_baseline.py)."""
+examples/heuristic_baseline.py) and the griffe extension that renders the API reference's reST
+docstrings (docs/hooks/rst_docstrings.py)."""
 
 from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,7 +16,18 @@ from sagin.env.actions import random_masked_actions
 from sagin.env.swarm import EnvOptions
 from sagin.env.vec import SwarmVecEnv
 
+ROOT = Path(__file__).resolve().parents[1]
 TINY = ["scenario.uav.count=3", "scenario.channel.num_realizations=2"]
+
+
+def _rst():
+    spec = importlib.util.spec_from_file_location(
+        "rst_docstrings", ROOT / "docs" / "hooks" / "rst_docstrings.py"
+    )
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def test_the_reward_wrapper_rewards_each_uav_its_secrecy_rate():
@@ -38,3 +53,54 @@ def test_mappo_trains_on_the_custom_reward():
 def test_the_heuristic_baseline_example_beats_random():
     scores = heuristic_baseline.main(["--episodes", "2", "--set", "scenario.uav.count=3"])
     assert scores["goal-and-gain"] > scores["random masked"] > 0
+
+
+def test_rst_simple_tables_become_markdown_tables_with_continuation_lines():
+    text = """Intro.
+
+=========  ==========================
+name       meaning
+=========  ==========================
+``a``      first line
+           continued, :class:`~x.y.Z`
+b          two | bars
+=========  ==========================
+After."""
+    out = _rst().convert_tables(text)
+    assert out.split("\n") == [
+        "Intro.",
+        "",
+        "| name | meaning |",
+        "| --- | --- |",
+        "| ``a`` | first line continued, :class:`~x.y.Z` |",
+        r"| b | two \| bars |",
+        "",
+        "After.",
+    ]
+
+
+def test_rst_headerless_tables_get_an_empty_header():
+    out = _rst().convert_tables("====  ====\nx     y\n====  ====")
+    assert out.split("\n") == ["|  |  |", "| --- | --- |", "| x | y |"]
+
+
+@pytest.mark.parametrize(
+    ("role", "identifier", "title"),
+    [
+        (":class:`~sagin.env.swarm.SwarmEnv`", "sagin.env.swarm.SwarmEnv", "SwarmEnv"),
+        (":func:`sagin.phy.link.serve_users`", "sagin.phy.link.serve_users",
+         "sagin.phy.link.serve_users"),
+        (":mod:`.map`", "pkg.map", "map"),
+        (":func:`linalg.psd_solve\n    <sagin.phy.linalg.psd_solve>`", "sagin.phy.linalg.psd_solve",
+         "linalg.psd_solve"),
+    ],
+)  # fmt: skip
+def test_sphinx_roles_become_optional_cross_references(role, identifier, title):
+    def resolve(name: str) -> str:
+        return "pkg" + name if name.startswith(".") else name
+
+    out = _rst().convert_roles(f"see {role}.", resolve)
+    assert out == (
+        f'see <autoref identifier="{identifier}" optional><code>{title}</code></autoref>.'
+    )
+    assert _rst().convert_roles(role) == f"`{title}`"
