@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-benchmarl lint train bench clean
+.PHONY: install test test-benchmarl lint docs docs-build train bench clean
 
 $(STAMP): pyproject.toml constraints-cpu.txt
 	python3 -m venv $(VENV)
@@ -18,9 +18,20 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(PY) -m mypy
 
-test: lint
+test: lint docs-build
 	$(PY) -m pytest
 	$(MAKE) test-benchmarl
+
+# The documentation site (mkdocs.yml): `docs` serves it on http://127.0.0.1:8000 and rebuilds it
+# on every edit; `docs-build` builds it into site/ with warnings as errors (broken links and
+# anchors, pages outside the nav, docstrings that do not render), which `make test` runs.
+# NO_MKDOCS_2_WARNING: mkdocs-material prints a notice about its successor on every build.
+DOCS_ENV := NO_MKDOCS_2_WARNING=1
+docs: $(STAMP)
+	$(DOCS_ENV) $(PY) -m mkdocs serve
+
+docs-build: $(STAMP)
+	$(DOCS_ENV) $(PY) -m mkdocs build --strict
 
 # BenchMARL needs torchrl < 0.12 and [dev] has torchrl 0.15, so its test (and TorchRL's, on
 # that older torchrl) runs in a second environment of its own.
@@ -44,4 +55,4 @@ bench: $(STAMP)
 	$(PY) benchmarks/report.py
 
 clean:
-	rm -rf $(VENV) $(VENV_BM) .pytest_cache .ruff_cache .mypy_cache
+	rm -rf $(VENV) $(VENV_BM) .pytest_cache .ruff_cache .mypy_cache site
