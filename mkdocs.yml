@@ -32,10 +32,19 @@ theme:
 
 nav:
   - Home: index.md
+  - Quickstart: quickstart.md
+  - Guide:
+      - The environment: environment.md
+      - Training: training.md
+      - Experiments: experiments.md
+      - Extending: extending.md
+      - Loading files safely: trust.md
   - Reference documents:
+      - The headline in detail: headline.md
       - Model (every decision): MODEL.md
       - Results: RESULTS.md
       - Performance: PERFORMANCE.md
+      - Status: status.md
   - API reference:
       - reference/index.md
       - Configuration: reference/config.md
