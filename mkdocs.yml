@@ -55,6 +55,7 @@ nav:
       - Experiments (sagin.experiments): reference/experiments.md
       - Learning (policies): reference/policies.md
       - Variants, plugins, evaluation: reference/misc.md
+  - Changelog: changelog.md
 
 validation:
   omitted_files: warn
