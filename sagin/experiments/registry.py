@@ -374,6 +374,13 @@ def _budgets(*variants: str) -> Callable[[str], tuple[Arm, ...]]:
 
 
 _PROPOSED = "mappo-rbhr-ckm"
+_MADDPG_PER_EPISODE = Arm(
+    "maddpg-csi-per-episode",
+    "maddpg-csi",
+    "learned",
+    ("maddpg.train_freq=1", "maddpg.train_freq_unit=mission"),
+)
+"""MADDPG-CSI at the paper's cost: one gradient step per episode."""
 EXPERIMENTS: dict[str, Experiment] = {
     e.name: e
     for e in (
@@ -386,12 +393,7 @@ EXPERIMENTS: dict[str, Experiment] = {
                 # MADDPG at the paper's cost (one update per episode, the default since
                 # 2026-12-23) beside DDPG's per slot; both schedules are named, so a run's
                 # label says which it is whatever the default.
-                Arm(
-                    "maddpg-csi-per-episode",
-                    "maddpg-csi",
-                    "learned",
-                    ("maddpg.train_freq=1", "maddpg.train_freq_unit=mission"),
-                ),
+                _MADDPG_PER_EPISODE,
                 Arm(
                     "maddpg-csi-per-slot",
                     "maddpg-csi",
@@ -503,12 +505,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             "The proposed method against the strongest AO, on the sealed test block",
             _fixed(
                 *_learned(_PROPOSED, "mappo-rbhr-csi", "ippo-csi"),
-                Arm(
-                    "maddpg-csi-per-episode",
-                    "maddpg-csi",
-                    "learned",
-                    ("maddpg.train_freq=1", "maddpg.train_freq_unit=mission"),
-                ),
+                _MADDPG_PER_EPISODE,
                 _budget_arm("ao-joint-csi", *STRONGEST_AO),
                 _budget_arm("ao-fpa-csi", *STRONGEST_AO),
                 *_ao("ao-joint-csi"),
