@@ -110,7 +110,9 @@ def write_stability(rows: list[dict[str, Any]], out: Path) -> list[Path]:
         f"Training SEE as a {WINDOW}-mission moving mean; a *collapse* is a stretch of more "
         f"than {MIN_MISSIONS} missions more than {100 * DROP:.0f} % below the running peak. "
         "Gap: the final model's SEE below the selected model's on the same evaluation missions "
-        "(n/a where only the selected model was evaluated).",
+        "(n/a where only the selected model was evaluated). The training SEE is the sampled "
+        "policy's, and for CKM arms the map's estimate of it: a true-channel drop of a CKM arm "
+        "shows in its validation curve (`training.csv`'s `eval_see_bpj`), not here.",
         "",
         "| arm | runs | collapsed | max drop [%] (worst run) | final gap [%] (mean) |",
         "|---|---|---|---|---|",
