@@ -347,8 +347,6 @@ def _execute(
             (run_dir, EVALUATION),
             (run_dir / "final_model.zip", FINAL_EVALUATION),
         ):
-            if model != run_dir and not model.is_file():
-                continue  # e.g. an IPPO/MAPPO run resumed from an older layout
             _call(
                 evaluate.main,
                 [
