@@ -11,6 +11,7 @@ scenario:
     num_realizations: 16
 train:
   episodes: 3000
+  episodes_per_update: 2      # 1600 samples per update: at one mission every update stopped at the KL target
   learning_rate: 1.0e-3
   learning_rate_final: 0.0
   num_seeds: 3
