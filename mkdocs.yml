@@ -10,6 +10,10 @@ strict: true
 # The griffe extension of the API reference (below), not a page.
 exclude_docs: |
   hooks/
+# Links from a page to committed data outside docs/ (../results/...) name the repository path
+# on the site instead of linking nowhere.
+hooks:
+  - docs/hooks/repo_links.py
 
 theme:
   name: material

@@ -1,4 +1,4 @@
-"""Full training and environment throughput against U and N_ff (issue 19's scaling table).
+"""Full training and environment throughput against U and N_ff (the scaling table).
 
 For each swarm size U (at the paper's N_ff) and each number of fast-fading realizations N_ff
 (at the paper's U = 20), measures in one run, on the paper profile otherwise:

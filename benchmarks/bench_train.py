@@ -3,7 +3,7 @@
 Measures, in one run: agent-steps per second of ``MAPPO.learn`` on the real ``SwarmVecEnv``
 (environment, rollouts and updates, Algorithm 1's one mission per update, Table III), and of
 sb3-contrib ``MaskablePPO.learn`` on ``ZeroCostVecEnv`` (same spaces and masks, free steps, the
-paper's network sizes; from ``bench_env.py``). Prints their ratio (target >= 2.0, issue 19;
+paper's network sizes; from ``bench_env.py``). Prints their ratio (target >= 2.0;
 0.8 before it) and the
 paper profile's expected wall time (10 000 missions) estimated from the measured fraction.
 ``--algo maddpg-csi`` times MADDPG the same way, per mission (``N / train_freq`` updates),
@@ -47,7 +47,7 @@ from sagin.phy.scenario import build_scenario
 from sagin.variants import get_variant
 
 TARGET = 2.0
-"""Issue 19: full training at twice MaskablePPO's throughput on the zero-cost env."""
+"""The 2x target: full training at twice MaskablePPO's throughput on the zero-cost env."""
 
 
 def main() -> None:

@@ -125,7 +125,7 @@ class PerBSLinkHead(nn.Module):
     BS's own features (``SwarmEnv.link_feature_columns``: its gains, whether it is the current
     link, its load), the BS's identity and a projection of the latent. A rule such as "the
     stronger, less loaded BS" is then one function of a BS's features, not one per BS and
-    position, which is what has to carry over to layouts not seen in training (issue 13).
+    position, which is what has to carry over to layouts not seen in training.
 
     :param latent_dim: width of the actor's latent. :param action_dims: the MultiDiscrete
         sizes. :param link_index: which head is the link head. :param columns: (B, F) columns.

@@ -122,7 +122,7 @@ class LocalGlobalExtractor(BaseFeaturesExtractor):
     """``obs["local"]`` followed by ``obs["global"]``: an actor that sees the whole swarm.
 
     Not decentralized execution: a diagnostic (``train.actor_input: global``) that measures how
-    much of a gap is the actor's missing information rather than its learning (issue 13).
+    much of a gap is the actor's missing information rather than its learning.
     """
 
     def __init__(self, observation_space: spaces.Dict) -> None:

@@ -3,7 +3,7 @@
 The warm-started arm ``mappo-rbhr-ckm-bc`` clones the CKM-only look-ahead greedy
 (:class:`sagin.baselines.greedy.GreedyPolicy`) into the shared actor before PPO fine-tuning.
 The teacher reads the map and the ephemerides only, so the arm keeps the zero-online-CSI
-property of MAPPO-RBHR-CKM. It is reported apart from the from-scratch result (issue 13).
+property of MAPPO-RBHR-CKM. It is reported apart from the from-scratch result.
 
 Two losses, one pass over the teacher's missions per epoch:
 

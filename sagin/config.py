@@ -477,7 +477,7 @@ class MissionConfig:
     unseen situations and not only unseen fading."""
     eve: Literal["fixed", "random"] = "fixed"
     """Eavesdropper position: ``fixed`` (``eve.position_m``) or ``random``: drawn per mission
-    from its seed, uniform over the area at the height of ``eve.position_m`` (issue 13; paper
+    from its seed, uniform over the area at the height of ``eve.position_m`` (paper
     silent: one known Eve)."""
     collision_check: Literal["instant", "segment"] = "instant"
     """Where ``d_min`` holds (eq. mobility_collision): ``instant``, at the slot instants (the
@@ -1144,7 +1144,7 @@ def _machine_memory_bytes() -> int | None:
 
 def check_memory(cfg: Config, available: int | None = None) -> None:
     """Refuse a configuration whose estimated memory exceeds 90 % of the machine's, naming the
-    key of the largest term and the sizes (issue 14: it used to die with MemoryError at the
+    key of the largest term and the sizes (it used to die with MemoryError at the
     first step)."""
     have = _machine_memory_bytes() if available is None else available
     if have is None:

@@ -1,4 +1,4 @@
-"""The swarm in BenchMARL: a custom task and BenchMARL's MAPPO (issue 16).
+"""The swarm in BenchMARL: a custom task and BenchMARL's MAPPO.
 
 ``examples/benchmarl_mappo.py`` on 3 UAVs, 2 fast-fading realizations and one mission per
 iteration. The env keeps ``invalid_action="raise"``, so a run that completes has sampled

@@ -838,7 +838,7 @@ def test_force_rebuilds_a_corrupt_cache_and_concurrent_builders_both_finish(
     ],
 )
 def test_the_cache_key_holds_exactly_what_the_map_depends_on(scenario, override, changes):
-    """A map is reused across what it does not depend on (issue 16: --set uav.count rebuilt
+    """A map is reused across what it does not depend on (--set uav.count once rebuilt
     it) and rebuilt for anything it does."""
     other = build_scenario(load_config("paper", overrides=[override]).scenario)
     assert (map_key(other) != map_key(scenario)) == changes

@@ -104,3 +104,32 @@ def test_sphinx_roles_become_optional_cross_references(role, identifier, title):
         f'see <autoref identifier="{identifier}" optional><code>{title}</code></autoref>.'
     )
     assert _rst().convert_roles(role) == f"`{title}`"
+
+
+def _repo_links():
+    spec = importlib.util.spec_from_file_location(
+        "repo_links", ROOT / "docs" / "hooks" / "repo_links.py"
+    )
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_links_out_of_docs_become_repository_paths_on_the_site():
+    rewrite = _repo_links().rewrite_outside_links
+    text = (
+        "data in [`results/ao-budget/swarm20/`](../results/ao-budget/swarm20/), "
+        "see [the model](MODEL.md#energy), [a figure](../results/x/a.png) and "
+        "[SB3](https://stable-baselines3.readthedocs.io) ![img](img/a.png)"
+    )
+    out = rewrite(text, "RESULTS.md")
+    assert "`results/ao-budget/swarm20/` (in the repository)" in out
+    assert "[the model](MODEL.md#energy)" in out  # inside docs: MkDocs checks it
+    assert "a figure (`results/x/a.png` in the repository)" in out
+    assert "[SB3](https://stable-baselines3.readthedocs.io)" in out
+    assert "![img](img/a.png)" in out
+    # a page one folder down climbs two levels to leave docs/
+    out = rewrite("[t](../../README.md)", "reference/env.md")
+    assert out == "t (`README.md` in the repository)"
+    assert rewrite("[t](../MODEL.md)", "reference/env.md") == "[t](../MODEL.md)"

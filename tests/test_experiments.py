@@ -691,7 +691,7 @@ def test_training_csv_keeps_the_rows_of_a_run_resumed_on_another_machine(tmp_pat
 
 def test_a_terminated_driver_ends_its_workers(tmp_path):
     """SIGTERM to a driver (kill, a scheduler's stop) ends its running workers as Ctrl-C does:
-    no run keeps training unowned after its driver is gone (issue 14, item 5)."""
+    no run keeps training unowned after its driver is gone."""
     import os
     import signal
     import subprocess

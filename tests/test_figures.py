@@ -1,4 +1,4 @@
-"""The experiment figures: paper names, units and legends, PNG and PDF (issue 17)."""
+"""The experiment figures: paper names, units and legends, PNG and PDF."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The package's layers (issue 15): every import points down or sideways, never up, and the
+"""The package's layers: every import points down or sideways, never up, and the
 import graph has no cycle. Read from the source with ``ast`` (every import counts: top level,
 inside functions, under ``TYPE_CHECKING``), so a lazy import cannot hide a cycle.
 

@@ -1,4 +1,4 @@
-"""Scenarios beyond the paper's: several GBSs, ABSs and Eves (issue 16, ``scenario.extra_*``).
+"""Scenarios beyond the paper's: several GBSs, ABSs and Eves (``scenario.extra_*``).
 
 The paper's scenario (one of each) is the default and stays bit for bit as it was: its BS
 indices, scatterers, fast-fading draws and CKM key do not move. With extra stations every

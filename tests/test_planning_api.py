@@ -1,4 +1,4 @@
-"""The planning API of :class:`SwarmEnv` (issue 15 item 4): what an optimizer or a heuristic
+"""The planning API of :class:`SwarmEnv`: what an optimizer or a heuristic
 reads besides the observation. A new baseline is written against it in a few lines, with no
 private member of the environment."""
 

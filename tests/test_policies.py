@@ -217,7 +217,7 @@ def test_grouped_critic_equals_the_per_sample_critic_values_and_gradients(model)
 
 
 def test_grouped_critic_update_matches_the_per_sample_update_to_1e_5():
-    """Issue 19's check: one PPO update with and without the grouped critic, from the same
+    """The grouped critic's check: one PPO update with and without the grouped critic, from the same
     parameters and rollout, ends at parameters equal to 1e-5."""
     params = {}
     for grouped in (True, False):

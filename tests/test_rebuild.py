@@ -1,5 +1,5 @@
 """``python -m sagin.experiments rebuild``: the committed tables come back from the committed
-runs (issue 18's acceptance), the command is read back from the runs' specs, and a folder
+runs, the command is read back from the runs' specs, and a folder
 that no single command made is refused by name."""
 
 from __future__ import annotations

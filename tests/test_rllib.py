@@ -1,4 +1,4 @@
-"""The swarm in RLlib: PPO through ``ParallelPettingZooEnv`` with action masking (issue 16).
+"""The swarm in RLlib: PPO through ``ParallelPettingZooEnv`` with action masking.
 
 ``examples/rllib_ppo.py`` on 3 UAVs, 2 fast-fading realizations and one mission per
 iteration. The env keeps ``invalid_action="raise"``, so a run that completes has sampled

@@ -1,5 +1,5 @@
-"""``scenario.mission.collision_check: segment``: d_min between the slot instants (issue 14
-item 13).
+"""``scenario.mission.collision_check: segment``: d_min between the slot instants
+too.
 
 The paper keeps ``d_min`` at the slot instants only (eq. mobility_collision); UAVs then pass
 through each other mid-slot (measured below). The segment check keeps every UAV able to fall back to

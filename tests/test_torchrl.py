@@ -1,4 +1,4 @@
-"""The swarm in TorchRL: its PettingZoo wrapper, its spec checker and a rollout (issue 16)."""
+"""The swarm in TorchRL: its PettingZoo wrapper, its spec checker and a rollout."""
 
 from __future__ import annotations
 

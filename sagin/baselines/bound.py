@@ -2,7 +2,7 @@
 
     python -m sagin.baselines.bound --profile quick --episodes 10 --along greedy-ckm
 
-A reference point for every method ("what is possible", issue 13): a policy flies its
+A reference point for every method ("what is possible"): a policy flies its
 missions; at every slot of them the bound replaces that policy's link and MA decisions by the
 best ones for the positions it flew, on the true channel:
 
@@ -14,7 +14,7 @@ best ones for the positions it flew, on the true channel:
   entries;
 - **MA: per UAV and BS**, the rigid-body shift of largest static beamforming gain toward
   that BS (the shift is searched jointly with the link only through this choice, the
-  "where tractable" of the issue; interference is suppressed by the precoder, so a UAV's
+  "where tractable" part; interference is suppressed by the precoder, so a UAV's
   shift matters mostly to itself).
 
 The energy of a slot is fixed by the positions, so the slot's best swarm SEE is the best sum

@@ -2,7 +2,7 @@
 
     python -m sagin.baselines.greedy --profile quick --episodes 10 --out logs/greedy-ckm
 
-A reference point for the learned methods ("what a heuristic gets", issue 13): every slot each
+A reference point for the learned methods ("what a heuristic gets"): every slot each
 UAV, on its own, scores every allowed (heading, link, rigid-body shift) by the single-user
 rate it would get at the position the heading leads to, with the BS's power split over the
 users it served in the last slot plus itself,

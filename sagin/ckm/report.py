@@ -1,4 +1,4 @@
-"""CKM accuracy report: ``python -m sagin.ckm report`` (issue: CKM, Accuracy report).
+"""CKM accuracy report: ``python -m sagin.ckm report``.
 
 Builds maps at several measurement densities and measures, on held-out random locations:
 

@@ -1,4 +1,4 @@
-# The paper's swarm at a budget that fits 2 cores (issue 18): 20 UAVs and the paper's
+# The paper's swarm at a budget that fits 2 cores: 20 UAVs and the paper's
 # capacities 8/8/8/8 (its load ratio: 20 UAVs over 32 slots, 8 on the GBS), with 16 fast-fading
 # realizations instead of 100 and 3000 training missions instead of 10 000 (about 20 min per
 # run, two at a time on 2 cores). Everything not listed takes the paper's value (Tables I-III),

@@ -78,7 +78,7 @@ MISSION_BLOCKS = {"dev": DEV_SEED, "test": TEST_SEED}
 """First mission seed of each evaluation block, by the name ``--missions`` takes."""
 TRAIN_SEED = 1_000_000
 """First mission seed of training seed 0; training seed ``s`` flies missions
-``TRAIN_SEED + s * TRAIN_SEED_STRIDE + k``: a block of its own per seed (issue 13)."""
+``TRAIN_SEED + s * TRAIN_SEED_STRIDE + k``: a block of its own per seed."""
 TRAIN_SEED_STRIDE = 1_000_000
 """Missions reserved for each training seed (more than any run trains on)."""
 

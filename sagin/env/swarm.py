@@ -152,23 +152,23 @@ class EnvOptions:
     """Individual term of the reward: ``hybrid`` is the paper's ``r_ind`` (a UAV's own SEE);
     ``difference`` subtracts the SEE its power share costs the UAVs served with it
     (:func:`power_share_externality`), so that the individual term credits a UAV with its
-    contribution to the swarm's SEE (MODEL.md, issue 13: measured, not the default)."""
+    contribution to the swarm's SEE (MODEL.md: measured, not the default)."""
     lookahead: bool = False
     """Add the look-ahead features to the local observation: the CSI source's candidate gains
     of every (link, shift) at the position each heading leads to (:meth:`SwarmEnv.lookahead_gains`,
     ``K_dir B N_sh`` values). The reward is scored at the next position, which the default
-    observation (gains at the current position) does not show (MODEL.md, issue 13)."""
+    observation (gains at the current position) does not show (MODEL.md)."""
     eve_feature: bool = False
     """Add the eavesdropper-aware feature to the local observation: each UAV's single-user
     secrecy margin on the GBS link, :meth:`SwarmEnv.eve_margins` (one value at the current
     position, plus one per heading's next position with ``lookahead``); from the CSI source's
-    paths and the known Eve channel, no acquisition (MODEL.md, issue 13)."""
+    paths and the known Eve channel, no acquisition (MODEL.md)."""
     rank_feature: bool = False
     """Add the swarm-rank feature to the local observation: for every BS, where the UAV's best
     candidate gain on it ranks among the swarm's (:meth:`SwarmEnv.gain_ranks`, 0 the weakest,
     1 the strongest; ``B`` values). From the same map features every UAV already has, so no
     acquisition; what a UAV needs to know whether it is the one that should yield a shared BS
-    (MODEL.md, issue 13)."""
+    (MODEL.md)."""
     reward_position: Literal["next", "current"] = "next"
     """Where the reward scores a slot's link and MA: at the position the UAV flies to
     (``next``, the objective every method is measured on) or at the position the observation

@@ -1,5 +1,5 @@
 """Every committed experiment folder's tables and figures rebuilt from its run data, with one
-command (issue 18: "the committed results rebuild RESULTS.md's tables on a fresh clone").
+command: the committed results rebuild RESULTS.md's tables on a fresh clone.
 
     python -m sagin.experiments rebuild            # every folder under results/, in place
     python -m sagin.experiments rebuild --check    # in a temporary copy; differences exit 1
