@@ -36,3 +36,52 @@ def test_a_curve_shorter_than_the_window_is_refused():
     with pytest.raises(ValueError, match="shorter than 150"):
         training_drops(np.ones(WINDOW - 1))
     assert DROP == 0.05
+
+
+def test_a_validation_evaluation_below_the_best_before_it_is_a_dip():
+    from sagin.experiments.stability import validation_drops
+
+    at = np.arange(300, 3001, 300)
+    rising = np.linspace(60_000.0, 72_000.0, at.size)
+    v = validation_drops(at, rising)
+    assert not v.dipped and v.max_drop == 0.0 and v.first_dip_mission is None
+    # a 4 % fall is under the threshold; an 11.5 % one (68.4 k -> 60.5 k) is a dip
+    shallow = rising.copy()
+    shallow[5] = rising[4] * 0.96
+    assert not validation_drops(at, shallow).dipped
+    deep = rising.copy()
+    deep[3] = 68_400.0
+    deep[4] = 60_500.0
+    v = validation_drops(at, deep)
+    assert v.dipped and v.dips >= 1 and v.first_dip_mission == 1500
+    assert v.max_drop == pytest.approx(1 - 60_500 / max(68_400.0, rising[:4].max()), rel=1e-9)
+    with pytest.raises(ValueError, match="one mission per evaluation"):
+        validation_drops(at[:3], rising)
+
+
+def test_stability_rows_read_the_validation_curve_of_training_csv(tmp_path):
+    from types import SimpleNamespace
+
+    from sagin.experiments.stability import stability_rows, write_stability
+
+    n = 3000
+    train = np.full(n, 70_000.0)
+    val = np.full(n, np.nan)
+    val[299::300] = 70_000.0
+    val[1199] = 60_000.0  # one evaluation 14 % below the peak
+    spec = SimpleNamespace(kind="learned", label="mappo-rbhr-ckm", seed=0)
+    rec = SimpleNamespace(
+        spec=spec,
+        training={"episode": np.arange(1.0, n + 1), "train_see_bpj": train, "eval_see_bpj": val},
+        see_bpj=np.array([72_000.0]),
+        see_final_bpj=np.array([71_280.0]),
+    )
+    (row,) = stability_rows([rec])
+    assert not row["collapsed"]  # the training curve is flat: a CKM arm's map estimate
+    assert row["val_dips"] == 1 and row["val_first_dip_mission"] == 1200
+    assert row["val_max_drop_pct"] == pytest.approx(100 / 7, rel=1e-6)
+    assert row["final_vs_selected_gap_pct"] == pytest.approx(1.0)
+    _, md = write_stability([row], tmp_path)
+    text = md.read_text()
+    assert "| 1 of 1 | 14.3 | 1.00 | 1.00 |" in text
+    assert "14.3 (1200)" in text

@@ -6,6 +6,13 @@ missions (a drop that lasts, not the noise of one fading draw). The final-vs-bes
 the two models a learned run reports on the same evaluation missions: the selected
 ``best_model.zip`` and ``final_model.zip``.
 
+The training SEE is the sampled policy's, and for CKM arms the map's estimate of it. The
+deterministic policy's SEE on the true channel is the validation curve (``training.csv``'s
+``eval_see_bpj``, every E/10 missions): a *validation dip* is an evaluation more than
+:data:`DROP` below the best one before it (:func:`validation_drops`). The evaluations are
+E/10 = 300 missions apart at 3000 missions, more than :data:`MIN_MISSIONS`, so one such
+evaluation is a drop that the curve cannot show to be shorter.
+
     stability.csv / stability.md   one row per learned run, then one per arm
 """
 
@@ -23,8 +30,8 @@ from sagin.experiments.records import RunRecord, write_csv
 from sagin.names import display_name
 from sagin.stats import moving_average
 
-__all__ = ["DROP", "MIN_MISSIONS", "WINDOW", "Drops", "stability_rows", "training_drops",
-           "write_stability"]  # fmt: skip
+__all__ = ["DROP", "MIN_MISSIONS", "WINDOW", "Drops", "ValidationDrops", "stability_rows",
+           "training_drops", "validation_drops", "write_stability"]  # fmt: skip
 
 WINDOW = 150
 """Missions of the moving mean the drops are measured on."""
@@ -68,6 +75,43 @@ def training_drops(see_bpj: NDArray[np.float64], window: int = WINDOW) -> Drops:
     return Drops(float(drawdown.max()), longest, float(mean[-1] / peak[-1]))
 
 
+class ValidationDrops(NamedTuple):
+    """Falls of one validation curve (the deterministic policy on the validation missions)
+    below its running peak."""
+
+    max_drop: float
+    """Largest relative fall of an evaluation below the best evaluation before it."""
+    dips: int
+    """Evaluations more than :data:`DROP` below the best one before them."""
+    first_dip_mission: int | None
+    """The mission of the first such evaluation (None: no dip)."""
+
+    @property
+    def dipped(self) -> bool:
+        """At least one evaluation more than :data:`DROP` below the running peak."""
+        return self.dips > 0
+
+
+def validation_drops(missions: NDArray[np.int64], see_bpj: NDArray[np.float64]) -> ValidationDrops:
+    """Falls of a validation curve below its running peak.
+
+    :param missions: (K,) the training mission of each evaluation, increasing.
+    :param see_bpj: (K,) the validation SEE of each evaluation [bit/J], K >= 1.
+    :raises ValueError: no evaluation, or the two arrays differ in length.
+    """
+    see = np.asarray(see_bpj, np.float64)
+    at = np.asarray(missions, np.int64)
+    if see.size == 0 or see.shape != at.shape:
+        raise ValueError(
+            f"a validation curve needs one mission per evaluation, got {at.shape} and {see.shape}"
+        )
+    peak = np.maximum.accumulate(see)
+    drop = 1.0 - see / peak
+    below = np.flatnonzero(drop > DROP)
+    first = int(at[below[0]]) if below.size else None
+    return ValidationDrops(float(drop.max()), int(below.size), first)
+
+
 def stability_rows(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
     """One row per learned run with a training curve: its :class:`Drops` and, where both
     models were evaluated, the final model's gap below the selected one [%]."""
@@ -79,6 +123,7 @@ def stability_rows(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
         if see is None or see.size < WINDOW:
             continue
         d = training_drops(see)
+        v = _validation(r.training)
         gap = math.nan
         if r.see_bpj is not None and r.see_final_bpj is not None:
             gap = 100.0 * (1.0 - float(r.see_final_bpj.mean()) / float(r.see_bpj.mean()))
@@ -92,9 +137,26 @@ def stability_rows(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
                 "collapsed": d.collapsed,
                 "final_over_peak": d.final_over_peak,
                 "final_vs_selected_gap_pct": gap,
+                "val_max_drop_pct": math.nan if v is None else 100.0 * v.max_drop,
+                "val_dips": -1 if v is None else v.dips,
+                "val_first_dip_mission": -1
+                if v is None or v.first_dip_mission is None
+                else v.first_dip_mission,
             }
         )
     return rows
+
+
+def _validation(training: dict[str, NDArray[Any]]) -> ValidationDrops | None:
+    """The validation curve of a run's ``training.csv`` columns (None: it has none)."""
+    see = training.get("eval_see_bpj")
+    episodes = training.get("episode")
+    if see is None or episodes is None:
+        return None
+    done = np.isfinite(see)
+    if not done.any():
+        return None
+    return validation_drops(episodes[done].astype(np.int64), see[done])
 
 
 def write_stability(rows: list[dict[str, Any]], out: Path) -> list[Path]:
@@ -112,24 +174,34 @@ def write_stability(rows: list[dict[str, Any]], out: Path) -> list[Path]:
         "Gap: the final model's SEE below the selected model's on the same evaluation missions "
         "(n/a where only the selected model was evaluated). The training SEE is the sampled "
         "policy's, and for CKM arms the map's estimate of it: a true-channel drop of a CKM arm "
-        "shows in its validation curve (`training.csv`'s `eval_see_bpj`), not here.",
+        "shows in its validation curve (`training.csv`'s `eval_see_bpj`: the deterministic "
+        f"policy on the validation missions). A *validation dip* is an evaluation more than "
+        f"{100 * DROP:.0f} % below the best evaluation before it; evaluations are E/10 "
+        "missions apart.",
         "",
-        "| arm | runs | collapsed | max drop [%] (worst run) | final gap [%] (mean) |",
-        "|---|---|---|---|---|",
+        "| arm | runs | collapsed | max drop [%] (worst run) | validation dips (runs) | "
+        "max validation drop [%] (worst run) | final gap [%] (mean) | final gap [%] (worst) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for label in dict.fromkeys(r["label"] for r in rows):
         mine = [r for r in rows if r["label"] == label]
         gaps = [r["final_vs_selected_gap_pct"] for r in mine]
-        gap = "n/a" if any(math.isnan(g) for g in gaps) else f"{np.mean(gaps):.2f}"
+        no_gap = any(math.isnan(g) for g in gaps)
+        gap = "n/a" if no_gap else f"{np.mean(gaps):.2f}"
+        worst_gap = "n/a" if no_gap else f"{max(gaps):.2f}"
+        vals = [r for r in mine if r["val_dips"] >= 0]
+        dips = f"{sum(r['val_dips'] > 0 for r in vals)} of {len(vals)}" if vals else "n/a"
+        vdrop = f"{max(r['val_max_drop_pct'] for r in vals):.1f}" if vals else "n/a"
         lines.append(
             f"| {display_name(label)} | {len(mine)} | {sum(r['collapsed'] for r in mine)} | "
-            f"{max(r['max_drawdown_pct'] for r in mine):.1f} | {gap} |"
+            f"{max(r['max_drawdown_pct'] for r in mine):.1f} | {dips} | {vdrop} | {gap} | "
+            f"{worst_gap} |"
         )
     lines += [
         "",
         "| arm | seed | missions | max drop [%] | longest drop [missions] | collapsed | "
-        "final / peak | final gap [%] |",
-        "|---|---|---|---|---|---|---|---|",
+        "final / peak | validation drop [%] (first dip at mission) | final gap [%] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         gap = r["final_vs_selected_gap_pct"]
@@ -137,8 +209,15 @@ def write_stability(rows: list[dict[str, Any]], out: Path) -> list[Path]:
             f"| {display_name(r['label'])} | {r['seed']} | {r['missions']} | "
             f"{r['max_drawdown_pct']:.1f} | {r['longest_drop_missions']} | "
             f"{'yes' if r['collapsed'] else 'no'} | {r['final_over_peak']:.3f} | "
-            f"{'n/a' if math.isnan(gap) else f'{gap:.2f}'} |"
+            f"{_val_cell(r)} | {'n/a' if math.isnan(gap) else f'{gap:.2f}'} |"
         )
     md = out / "stability.md"
     md.write_text("\n".join(lines) + "\n")
     return [csv_path, md]
+
+
+def _val_cell(row: dict[str, Any]) -> str:
+    if row["val_dips"] < 0:
+        return "n/a"
+    at = row["val_first_dip_mission"]
+    return f"{row['val_max_drop_pct']:.1f}" + ("" if at < 0 else f" ({at})")
