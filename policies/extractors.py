@@ -62,9 +62,14 @@ def swarm_dims(env: VecEnv) -> SwarmDims:
 
     ``U`` is ``num_envs``: a ``SwarmVecEnv`` holds one swarm, whose ``U`` UAVs are its
     sub-environments. ``B`` is the size of the action's link head (:data:`LINK_HEAD`).
+    A VecEnv that states its layout as a ``critic_dims`` attribute (a :class:`SwarmDims`, as
+    :class:`~policies.wrappers.ParallelEnvVec` does) gives that one instead.
 
     :raises ValueError: the action space is no MultiDiscrete with a link head.
     """
+    stated = getattr(env, "critic_dims", None)
+    if isinstance(stated, SwarmDims):
+        return stated
     action_space = env.action_space
     if not isinstance(action_space, spaces.MultiDiscrete) or len(action_space.nvec) <= LINK_HEAD:
         raise ValueError(

@@ -27,18 +27,26 @@ exposes the value loss. Its departures, each marked ``# MAPPO:`` in the code:
    advantage of the team reward with the agents' mean value as its baseline: no second critic.
    The heading head keeps the UAV's own hybrid advantage. A link choice shares a BS's power
    and interference with the UAVs it joins, which the individual term does not charge;
-   a heading mostly changes the UAV's own channel, which the team term dilutes by ``1/U``.
+   a heading mostly changes the UAV's own channel, which the team term dilutes by ``1/U``;
+7. samples of an inactive sub-environment are left out of the update: a row of the buffer
+   whose action mask allows nothing at all (:func:`active_samples`) is an agent that had
+   left the episode or not yet joined it (:class:`~policies.wrappers.ParallelEnvVec` keeps
+   the VecEnv's width that way). Such rows are dropped from every minibatch before the
+   policy sees them, and from the value-normalization statistics and the explained
+   variance, so they contribute no loss and no gradient. A buffer without such rows (the
+   swarm's, always) takes the default update unchanged.
 
 ``IPPO`` is MAPPO with a decentralized critic on the local observation.
 """
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from numpy.typing import NDArray
 from sb3_contrib import MaskablePPO
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv
@@ -47,7 +55,17 @@ from stable_baselines3.common.utils import explained_variance
 from policies.actor_critic import MAPPOPolicy
 from policies.extractors import CentralCriticExtractor, LocalExtractor, with_swarm_dims
 
-__all__ = ["IPPO", "MAPPO", "clipped_value_loss", "td_residuals", "team_advantages"]
+__all__ = [
+    "IPPO",
+    "MAPPO",
+    "active_samples",
+    "clipped_value_loss",
+    "select_samples",
+    "td_residuals",
+    "team_advantages",
+]
+
+SamplesT = TypeVar("SamplesT", bound=tuple[Any, ...])
 
 
 def td_residuals(
@@ -90,6 +108,40 @@ def clipped_value_loss(
     return th.max(unclipped, (clipped - targets) ** 2).mean()
 
 
+def active_samples(action_masks: np.ndarray) -> NDArray[np.bool_] | None:
+    """Which samples of a rollout buffer's ``action_masks`` (..., sum(nvec)) were taken by an
+    acting agent: bool (...), False where the mask allows no action at all (departure 7);
+    ``None`` when every sample is active.
+
+    An acting agent always has an allowed action, so an all-False row can only be an inactive
+    sub-environment's (an agent that left the episode or has not joined it yet).
+    """
+    active = np.asarray(np.asarray(action_masks).any(axis=-1), dtype=bool)
+    return None if active.all() else active
+
+
+def select_samples(samples: SamplesT, keep: th.Tensor) -> SamplesT:
+    """The minibatch ``samples`` (a buffer's NamedTuple) restricted to the rows ``keep``
+    (n,) bool, for departure 7.
+
+    Tensors are indexed on their first axis, dicts of tensors (observations) per key; a
+    tensor whose first axis is ``k * n`` (the per-head credit of departures 5 and 6, packed
+    ``k`` entries per sample and flattened) keeps the ``k`` entries of each kept row.
+    """
+    n = keep.shape[0]
+
+    def pick(x: Any) -> Any:
+        if isinstance(x, dict):
+            return {key: pick(v) for key, v in x.items()}
+        if not isinstance(x, th.Tensor):
+            return x
+        if x.shape[0] == n:
+            return x[keep]
+        return x.view(n, -1)[keep].flatten()
+
+    return type(samples)(*(pick(field) for field in samples))
+
+
 class MAPPO(MaskablePPO):
     """Multi-agent PPO with centralized training and decentralized execution.
 
@@ -99,6 +151,10 @@ class MAPPO(MaskablePPO):
     ``SwarmVecEnv``) the centralized critic's layout defaults to the env's
     (:func:`~policies.extractors.swarm_dims`), so ``MAPPO("MultiInputPolicy", env)`` works;
     ``policy_kwargs=dict(critic_extractor_kwargs=dict(num_agents=U, num_bs=B))`` overrides it.
+
+    On any PettingZoo ``ParallelEnv`` through :class:`~policies.wrappers.ParallelEnvVec`,
+    the critic's layout is the wrapper's ``critic_dims``, and the samples of agents that
+    left the episode or have not joined it are left out of the update (departure 7).
 
     :param myopic_heads: per-head credit (departure 5; ``train.myopic_heads``).
     :param team_heads: per-head team credit (departure 6; ``train.team_heads``).
@@ -179,6 +235,16 @@ class MAPPO(MaskablePPO):
     def train(self) -> None:
         """Update policy using the currently gathered rollout buffer."""
         self.policy.set_training_mode(True)
+        # MAPPO (7): the samples of inactive sub-environments, found before the buffer's
+        # first get() flattens its arrays to (n_envs * n_steps, ...).
+        active = active_samples(self.rollout_buffer.action_masks)
+        if active is not None and not active.any():
+            return  # no agent acted in this rollout: nothing to learn from
+        if active is not None and self.team_heads:
+            raise ValueError(
+                "team_heads averages the advantages of every sub-environment, and this rollout "
+                "has inactive ones (agents that left or had not joined): use team_heads=False"
+            )
         heads = self._pack_head_credit() if self.myopic_heads or self.team_heads else 0
         self._update_learning_rate(self.policy.optimizer)
         clip_range = self.clip_range(self._current_progress_remaining)  # type: ignore[operator]
@@ -189,7 +255,10 @@ class MAPPO(MaskablePPO):
         # MAPPO (2): value targets in normalized units; statistics updated once per rollout.
         normalizer = getattr(self.policy, "value_normalizer", None)
         if normalizer is not None:
-            normalizer.update(th.as_tensor(self.rollout_buffer.returns, device=self.device))
+            returns = self.rollout_buffer.returns
+            if active is not None:
+                returns = returns[active]  # MAPPO (7): active samples only
+            normalizer.update(th.as_tensor(returns, device=self.device))
             stats = normalizer.stats()  # fixed for this update: computed once
 
         def norm(x: th.Tensor) -> th.Tensor:
@@ -202,6 +271,12 @@ class MAPPO(MaskablePPO):
         for epoch in range(self.n_epochs):
             approx_kl_divs = []
             for rollout_data in self.rollout_buffer.get(self.batch_size):
+                if active is not None:
+                    # MAPPO (7): inactive samples never reach the loss.
+                    keep = rollout_data.action_masks.any(dim=1)
+                    if not bool(keep.any()):
+                        continue  # no step of the optimizer on a minibatch without a sample
+                    rollout_data = select_samples(rollout_data, keep)
                 actions = rollout_data.actions
                 if isinstance(self.action_space, spaces.Discrete):
                     actions = rollout_data.actions.long().flatten()
@@ -276,9 +351,13 @@ class MAPPO(MaskablePPO):
             if not continue_training:
                 break
 
-        explained_var = explained_variance(
-            self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten()
-        )
+        values_flat = self.rollout_buffer.values.flatten()
+        returns_flat = self.rollout_buffer.returns.flatten()
+        if active is not None:
+            # MAPPO (7): the buffer is flattened as swap_and_flatten does, env-major.
+            flat_active = active.swapaxes(0, 1).reshape(-1)
+            values_flat, returns_flat = values_flat[flat_active], returns_flat[flat_active]
+        explained_var = explained_variance(values_flat, returns_flat)
         self.logger.record("train/entropy_loss", np.mean(entropy_losses))
         self.logger.record("train/policy_gradient_loss", np.mean(pg_losses))
         self.logger.record("train/value_loss", np.mean(value_losses))
