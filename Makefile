@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-benchmarl lint docs docs-build train bench clean
+.PHONY: install test test-benchmarl lint docs docs-build train bench bench-mpe clean
 
 $(STAMP): pyproject.toml constraints-cpu.txt
 	python3 -m venv $(VENV)
@@ -41,12 +41,19 @@ STAMP_BM := $(VENV_BM)/.installed
 $(STAMP_BM): pyproject.toml constraints-cpu.txt
 	python3 -m venv $(VENV_BM)
 	$(VENV_BM)/bin/python -m pip install --quiet --upgrade pip
-	$(VENV_BM)/bin/python -m pip install --quiet -c constraints-cpu.txt -e ".[benchmarl]" \
+	$(VENV_BM)/bin/python -m pip install --quiet -c constraints-cpu.txt -e ".[benchmarl,mpe]" \
 		pytest pytest-timeout hypothesis
 	touch $(STAMP_BM)
 
 test-benchmarl: $(STAMP_BM)
 	$(VENV_BM)/bin/python -m pytest -q tests/test_benchmarl.py tests/test_torchrl.py
+
+# MPE simple_spread side by side (benchmarks/mpe_spread.py, docs/pettingzoo.md): our MAPPO,
+# SuperSuit + SB3 PPO (the [mpe-bench] extra) and BenchMARL's MAPPO (its own environment);
+# 3 seeds each, written to results/mpe/.
+bench-mpe: $(STAMP) $(STAMP_BM)
+	$(PY) -m pip install --quiet -c constraints-cpu.txt -e ".[mpe-bench]"
+	$(PY) benchmarks/mpe_spread.py
 
 train: $(STAMP)
 	$(PY) train.py

@@ -38,6 +38,7 @@ nav:
       - Training: training.md
       - Experiments: experiments.md
       - Extending: extending.md
+      - Any PettingZoo env: pettingzoo.md
       - Loading files safely: trust.md
   - Reference documents:
       - The headline in detail: headline.md

@@ -165,11 +165,12 @@ def mean_ci95(x: Sequence[float]) -> tuple[float, float]:
 
 def summarize(rows: list[dict[str, Any]], run: SpreadRun, notes: list[str]) -> str:
     """The markdown table of ``rows``: per arm, mean return +- 95 % CI and mean wall time."""
+    settings = {k: v for k, v in asdict(run).items() if k not in ("seed", "algo")}
     lines = [
         "# MPE simple_spread_v3 (N = 3, discrete, 25 cycles)",
         "",
-        f"Written by `benchmarks/mpe_spread.py`; settings: `{json.dumps(asdict(run))}` (the seed "
-        "varies). Return: an agent's 25-step episode return, mean over agents and over the "
+        f"Written by `benchmarks/mpe_spread.py`; settings: `{json.dumps(settings)}`. "
+        "Return: an agent's 25-step episode return, mean over agents and over the "
         "episodes of the last tenth of the frames; mean over seeds with a Student-t 95 % CI.",
         "",
         "| arm | seeds | frames | mean return | 95 % CI | wall time [s] |",

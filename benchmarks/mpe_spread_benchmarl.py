@@ -91,7 +91,7 @@ class SpreadTaskClass(TaskClass):
 class SpreadTask(Task):
     """The task enum (``SpreadTask.SIMPLE_SPREAD.get_task(config={"num_agents": 3})``)."""
 
-    SIMPLE_SPREAD = None
+    SIMPLE_SPREAD: Any = None  # an enum member (typed: BenchMARL ships no types)
 
     @staticmethod
     def associated_class() -> type[TaskClass]:

@@ -4,6 +4,8 @@ on SB3's OffPolicyAlgorithm.
 * :class:`~policies.mappo.MAPPO` / :class:`~policies.mappo.IPPO` — the on-policy algorithms;
 * :class:`~policies.actor_critic.MAPPOPolicy` — masked shared actor, centralized critic;
 * :mod:`policies.extractors` — local and permutation-invariant global feature extractors;
+* :class:`~policies.wrappers.ParallelEnvVec` — any homogeneous PettingZoo ``ParallelEnv`` as a
+  parameter-sharing VecEnv that MAPPO and IPPO train (masks, agents that leave or join);
 * :class:`~policies.maddpg.MADDPG` — MADDPG-CSI, with :class:`~policies.maddpg_policy.MADDPGPolicy`
   (shared masked Gumbel-softmax actor, centralized Q-critics, targets) and
   :class:`~policies.buffers.SwarmReplayBuffer` (whole swarm slots with their masks).
@@ -15,6 +17,7 @@ from policies.extractors import CentralCriticExtractor, LocalExtractor
 from policies.maddpg import MADDPG
 from policies.maddpg_policy import MADDPGPolicy
 from policies.mappo import IPPO, MAPPO
+from policies.wrappers import ParallelEnvVec
 
 __all__ = [
     "IPPO",
@@ -24,6 +27,7 @@ __all__ = [
     "LocalExtractor",
     "MADDPGPolicy",
     "MAPPOPolicy",
+    "ParallelEnvVec",
     "SwarmReplayBuffer",
     "ValueNormalizer",
 ]

@@ -428,3 +428,13 @@ def test_mpe_simple_spread_trains_a_few_updates():
     assert len(model.ep_info_buffer) == 3 * 6 and model.ep_info_buffer[0]["l"] == 25
     assert all(np.isfinite(e["r"]) for e in model.ep_info_buffer)
     assert np.isfinite(model.logger.name_to_value["train/value_loss"])
+
+
+def test_the_mpe_example_trains_at_its_tiny_budget(capsys):
+    pytest.importorskip("mpe2.simple_spread_v3")
+    from examples import train_mpe
+
+    threads = str(th.get_num_threads())  # leave the session's setting as it is
+    result = train_mpe.main(["--tiny", "--torch-threads", threads])
+    assert result["frames"] >= 400 and np.isfinite(result["mean_return"])
+    assert "simple_spread_v3 mappo: mean return" in capsys.readouterr().out
