@@ -85,3 +85,28 @@ def test_stability_rows_read_the_validation_curve_of_training_csv(tmp_path):
     text = md.read_text()
     assert "| 1 of 1 | 14.3 | 1.00 | 1.00 |" in text
     assert "14.3 (1200)" in text
+
+
+def test_each_seed_is_divided_by_the_reference_arms_mean_and_the_lines_say_so():
+    from types import SimpleNamespace
+
+    from sagin.experiments.aggregate import _seed_ratio_lines, seed_ratios
+
+    first = np.array([[110.0, 130.0], [90.0, 100.0]])
+    ref = np.array([[100.0, 100.0], [100.0, 100.0], [100.0, 100.0]])
+    np.testing.assert_allclose(seed_ratios(first, ref), [1.2, 0.95])
+    with pytest.raises(ValueError, match="same missions"):
+        seed_ratios(first, ref[:, :1])
+
+    def rec(label, seed, see):
+        return SimpleNamespace(spec=SimpleNamespace(label=label, seed=seed), see_bpj=see)
+
+    specs = [SimpleNamespace(label="mappo-rbhr-ckm"), SimpleNamespace(label="ao-joint-csi")]
+    records = [rec("mappo-rbhr-ckm", s, first[i]) for i, s in enumerate((3, 7))]
+    records += [rec("ao-joint-csi", s, ref[s]) for s in range(3)]
+    exp = SimpleNamespace(reference="ao-joint-csi")
+    (blank, line) = _seed_ratio_lines(exp, specs, records)
+    assert blank == ""
+    assert "s3: 1.200, s7: 0.950 (lowest 0.950, 1 of 2 at 1.0 or above)" in line
+    assert "over its 3 seeds" in line
+    assert _seed_ratio_lines(SimpleNamespace(reference=None), specs, records) == []

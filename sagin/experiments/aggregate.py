@@ -61,6 +61,7 @@ __all__ = [
     "missions_text",
     "robust_rows",
     "score_matrices",
+    "seed_ratios",
     "summarize",
     "write_robust",
 ]
@@ -325,6 +326,7 @@ def write_robust(
             f"[{_fmt(r['iqm_low_bpj'])}, {_fmt(r['iqm_high_bpj'])}] | {_fmt(r['mean_bpj'])} | "
             f"[{_fmt(r['mean_low_bpj'])}, {_fmt(r['mean_high_bpj'])}] | {poi} |"
         )
+    lines += _seed_ratio_lines(experiment, specs, records)
     md = out / f"{name}.md"
     md.write_text("\n".join(lines) + "\n")
     if name != "robust":
@@ -332,6 +334,44 @@ def write_robust(
     js = out / "marl_eval.json"
     js.write_text(json.dumps(marl_eval_json(experiment, specs, records, profile), indent=1))
     return [*written, md, js]
+
+
+def seed_ratios(first: NDArray[np.float64], reference: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Each seed of ``first`` over the reference: the seed's mean SEE over the evaluation
+    missions divided by the reference's mean over its seeds and the same missions.
+
+    :param first: (S, K) per-mission SEE of the first arm's seeds.
+    :param reference: (S', K) the reference arm's, on the same K missions.
+    :raises ValueError: the two flew different numbers of missions.
+    """
+    if first.shape[1] != reference.shape[1]:
+        raise ValueError(
+            f"seed ratios need the same missions: {first.shape[1]} and {reference.shape[1]}"
+        )
+    return np.asarray(first.mean(axis=1) / reference.mean(), np.float64)
+
+
+def _seed_ratio_lines(
+    experiment: Experiment, specs: Sequence[RunSpec], records: Sequence[RunRecord]
+) -> list[str]:
+    """The per-seed ratios of the first arm over the experiment's reference, as Markdown."""
+    scores = score_matrices(specs, records)
+    ref = experiment.reference
+    if not scores or ref is None or ref not in scores:
+        return []
+    first = next(iter(scores))
+    if first == ref or scores[first].shape[1] != scores[ref].shape[1]:
+        return []
+    seeds = [r.spec.seed for r in records if r.spec.label == first and r.see_bpj is not None]
+    ratios = seed_ratios(scores[first], scores[ref])
+    cells = ", ".join(f"s{s}: {x:.3f}" for s, x in zip(seeds, ratios, strict=True))
+    return [
+        "",
+        f"Per seed, {display_name(first)}'s mean over the missions / {display_name(ref)}'s "
+        f"mean over its {scores[ref].shape[0]} seeds and the same missions: {cells} "
+        f"(lowest {ratios.min():.3f}, {int((ratios >= 1.0).sum())} of {ratios.size} at 1.0 or "
+        "above).",
+    ]
 
 
 CURVE_METRICS = ("eval_see_bpj", "train_see_bpj", "episode_return", "value_loss")
