@@ -110,3 +110,33 @@ def test_each_seed_is_divided_by_the_reference_arms_mean_and_the_lines_say_so():
     assert "s3: 1.200, s7: 0.950 (lowest 0.950, 1 of 2 at 1.0 or above)" in line
     assert "over its 3 seeds" in line
     assert _seed_ratio_lines(SimpleNamespace(reference=None), specs, records) == []
+
+
+def test_a_curve_logged_once_per_two_missions_is_measured_in_missions():
+    # SB3 logs once per rollout: with two missions per update every second mission is a point
+    full = _curve(1000, 0.15)
+    every = training_drops(full)
+    half = training_drops(full[1::2], WINDOW, missions_per_point=2)
+    assert half.collapsed
+    assert abs(half.longest_missions - every.longest_missions) <= 2 * 4
+    assert half.max_drawdown == pytest.approx(every.max_drawdown, abs=0.01)
+    with pytest.raises(ValueError, match="missions_per_point"):
+        training_drops(full, WINDOW, missions_per_point=0)
+
+
+def test_stability_rows_count_missions_from_the_episode_column():
+    from types import SimpleNamespace
+
+    from sagin.experiments.stability import stability_rows
+
+    see = _curve(600, 0.15)[1::2]  # 1500 points, one per two missions
+    spec = SimpleNamespace(kind="learned", label="mappo-rbhr-ckm", seed=0)
+    rec = SimpleNamespace(
+        spec=spec,
+        training={"episode": np.arange(2.0, 3001.0, 2.0), "train_see_bpj": see},
+        see_bpj=None,
+        see_final_bpj=None,
+    )
+    (row,) = stability_rows([rec])
+    assert row["missions"] == 3000 and row["collapsed"]
+    assert abs(row["longest_drop_missions"] - 600) < WINDOW

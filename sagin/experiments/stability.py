@@ -57,21 +57,34 @@ class Drops(NamedTuple):
         return self.longest_missions > MIN_MISSIONS
 
 
-def training_drops(see_bpj: NDArray[np.float64], window: int = WINDOW) -> Drops:
-    """Drops of a training SEE curve (one value per mission, in order).
+def training_drops(
+    see_bpj: NDArray[np.float64], window: int = WINDOW, missions_per_point: int = 1
+) -> Drops:
+    """Drops of a training SEE curve (one value per logged point, in order).
 
-    :param see_bpj: (E,) training SEE of each mission [bit/J], E >= ``window``.
-    :raises ValueError: fewer missions than the window.
+    :param see_bpj: (P,) training SEE of each logged point [bit/J]; ``P * missions_per_point
+        >= window``.
+    :param window: the moving mean's width in missions.
+    :param missions_per_point: missions between two points: 1 where every mission is logged;
+        ``train.episodes_per_update`` where one mission per update is (SB3 logs once per
+        rollout, so a rollout of k missions leaves one value), and the lengths are counted in
+        missions all the same.
+    :raises ValueError: fewer missions than the window, or a stride below 1.
     """
     see = np.asarray(see_bpj, np.float64)
-    if see.size < window:
-        raise ValueError(f"a training curve of {see.size} missions is shorter than {window}")
-    mean = moving_average(see, window)[window - 1 :]  # full windows only
+    if missions_per_point < 1:
+        raise ValueError(f"missions_per_point must be >= 1, got {missions_per_point}")
+    if see.size * missions_per_point < window:
+        raise ValueError(
+            f"a training curve of {see.size * missions_per_point} missions is shorter than {window}"
+        )
+    points = max(1, round(window / missions_per_point))
+    mean = moving_average(see, points)[points - 1 :]  # full windows only
     peak = np.maximum.accumulate(mean)
     drawdown = 1.0 - mean / peak
     below = np.concatenate([[False], drawdown > DROP, [False]])
     edges = np.flatnonzero(np.diff(below.astype(np.int8)))
-    longest = int(np.max(edges[1::2] - edges[::2])) if edges.size else 0
+    longest = int(np.max(edges[1::2] - edges[::2])) * missions_per_point if edges.size else 0
     return Drops(float(drawdown.max()), longest, float(mean[-1] / peak[-1]))
 
 
@@ -120,9 +133,15 @@ def stability_rows(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
         if r.spec.kind != "learned" or r.training is None:
             continue
         see = r.training.get("train_see_bpj")
-        if see is None or see.size < WINDOW:
+        episodes = r.training.get("episode")
+        if see is None or episodes is None:
             continue
-        d = training_drops(see)
+        logged = np.isfinite(see)
+        see, episodes = see[logged], episodes[logged]
+        stride = int(np.median(np.diff(episodes))) if episodes.size > 1 else 1
+        if see.size * max(stride, 1) < WINDOW:
+            continue
+        d = training_drops(see, WINDOW, max(stride, 1))
         v = _validation(r.training)
         gap = math.nan
         if r.see_bpj is not None and r.see_final_bpj is not None:
@@ -131,7 +150,7 @@ def stability_rows(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
             {
                 "label": r.spec.label,
                 "seed": r.spec.seed,
-                "missions": int(see.size),
+                "missions": int(episodes[-1]),
                 "max_drawdown_pct": 100.0 * d.max_drawdown,
                 "longest_drop_missions": d.longest_missions,
                 "collapsed": d.collapsed,
