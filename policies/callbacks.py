@@ -182,7 +182,12 @@ class MissionProgressCallback(BaseCallback):
 
 
 class SwarmMetricsCallback(BaseCallback):
-    """Logs the swarm's metrics (from the SwarmVecEnv infos) once per finished mission.
+    """Logs the swarm's metrics (from the SwarmVecEnv infos) for every finished mission.
+
+    SB3 writes the logger once per rollout, so with ``train.episodes_per_update = k`` each
+    written point is the mean over the rollout's k missions (``logger.record_mean``; with one
+    mission per update, that mission's value exactly), none of them dropped; the mission seed
+    is the last one's.
 
     Scalars under ``swarm/``: SEE of the swarm (P1) and the per-UAV mean [bit/J], mean
     secrecy rate [bit/s/Hz], energy [J], episode return (mean over UAVs), the share of UAV-slots
@@ -207,7 +212,7 @@ class SwarmMetricsCallback(BaseCallback):
             self._shares.setdefault(name, []).append(share)
         ep = first.get("episode")
         if ep is not None and "see_swarm_bpj" in ep:
-            log = self.logger.record
+            log = self.logger.record_mean  # k missions per rollout: their mean, none lost
             log("swarm/see_bpj", ep["see_swarm_bpj"])
             log(
                 "swarm/see_per_uav_mean_bpj",
@@ -215,7 +220,7 @@ class SwarmMetricsCallback(BaseCallback):
             )
             log("swarm/episode_return", float(np.mean([i["episode"]["r"] for i in infos])))
             if ep.get("seed") is not None:
-                log("swarm/mission_seed", ep["seed"])
+                self.logger.record("swarm/mission_seed", ep["seed"])  # the last mission's
             log("swarm/energy_j", ep.get("energy_j_total", float("nan")))
             if self._rates:
                 log("swarm/secrecy_rate_bps_hz", float(np.mean(self._rates)))
