@@ -22,6 +22,8 @@ Outputs in ``<experiment>/results/``:
 ``training.png``         Fig. fig3: episode return, SEE, critic loss (``training`` only)
 ``complexity.*``         Table online_complexity (``complexity`` only, see ``tables.py``)
 ``overhead.*``           Table csi_overhead2 (``overhead`` only)
+``static_gain.*``,       the channel study: static MA gain per point, with-MA over without-MA
+``channel.*``            per point, figure (``sweep-channel`` only, :mod:`.channel`)
 =======================  ===================================================================
 """
 
@@ -38,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sagin.env.missions import MISSION_BLOCKS
-from sagin.experiments import stability, tables
+from sagin.experiments import channel, stability, tables
 from sagin.experiments.records import RunRecord, load_runs, mixed_configurations, write_csv
 from sagin.experiments.registry import BASELINE_KINDS, Experiment, RunSpec
 from sagin.names import display_name, figure_name
@@ -451,6 +453,8 @@ def aggregate(
     if experiment.output == "budget":
         files, budget = tables.write_budget(experiment, rows, records, profile, out)
         written += files
+    if experiment.output == "channel":
+        written += channel.write_channel(specs, records, profile, out, figures)
     bands = curves(records)
     written.append(
         write_csv(

@@ -15,6 +15,8 @@ sweep-ff        Fig. fig5b       MAPPO-RBHR-CKM at four numbers of fast-fading r
 sweep-shifts    Fig. fig5c       MAPPO-RBHR-CKM at N_sh = 1, 4, 9, 16, 25 rigid-body shifts
 ao-budget       (not a figure)   AO-Joint-CSI and AO-FPA-CSI as restarts R x iterations I_ao
                                  grow, with each budget's per-slot time
+sweep-channel   (not a figure)   AO-Joint/FPA-CSI and MAPPO-RBHR-CSI with/without MA over paths
+                                 L, Rician K and MA region D, with the static MA gain (issue 33)
 headline        Fig. fig4        MAPPO-RBHR-CKM and the CSI learners against AO-Joint-CSI at its
                                  strongest measured budget, its default and its smallest
 training        Fig. fig3        MAPPO-RBHR-CKM: return, SEE and critic loss per episode
@@ -30,6 +32,7 @@ the experiment adds (:data:`PROFILES`).
 
 from __future__ import annotations
 
+import fnmatch
 import heapq
 import re
 from collections.abc import Callable, Sequence
@@ -37,6 +40,7 @@ from dataclasses import dataclass, field
 from typing import Literal, NamedTuple
 
 from sagin.env.missions import DEV_SEED, MISSION_BLOCKS
+from sagin.experiments import channel_points
 
 __all__ = [
     "AO_BUDGETS",
@@ -248,9 +252,10 @@ class Experiment:
     title: str
     arms: Callable[[str], tuple[Arm, ...]]
     """The arms for a configuration profile (sweep values can depend on it)."""
-    output: Literal["curves", "sweep", "training", "complexity", "overhead", "budget"]
+    output: Literal["curves", "sweep", "training", "complexity", "overhead", "budget", "channel"]
     """What the aggregation draws: SEE curves and final-SEE bars, the training panels of
-    Fig. fig3, one of the two tables, or an optimizer's SEE against its per-slot time."""
+    Fig. fig3, one of the two tables, an optimizer's SEE against its per-slot time, or the
+    channel study's MA gains against the channel (:mod:`sagin.experiments.channel`)."""
     reference: str | None = None
     """The label relative gains are computed against."""
     one_seed: bool = False
@@ -280,7 +285,8 @@ class Experiment:
         """The runs of the experiment at ``profile`` on seeds ``0 .. seeds-1``.
 
         :param seeds: number of seeds (default: the configuration's ``train.num_seeds``).
-        :param only: restrict to these labels (empty: all).
+        :param only: restrict to these labels or shell patterns of labels (``ao-*``; empty:
+            all).
         :param missions: the final evaluations' block, ``dev`` or ``test`` (the sealed one).
         :raises ValueError: an unknown arm or mission block.
         """
@@ -295,11 +301,11 @@ class Experiment:
             seeds = load_config(prof.config_profile).train.num_seeds
         n_seeds = 1 if self.one_seed else seeds
         arms = self.all_arms(prof.config_profile)
-        unknown = set(only) - {a.label for a in arms}
+        labels = [a.label for a in arms]
+        unknown = {o for o in only if o not in labels and not fnmatch.filter(labels, o)}
         if unknown:
-            raise ValueError(
-                f"{self.name}: no arm {sorted(unknown)} (arms: {[a.label for a in arms]})"
-            )
+            raise ValueError(f"{self.name}: no arm {sorted(unknown)} (arms: {labels})")
+        picked = {lab for o in only for lab in ([o] if o in labels else fnmatch.filter(labels, o))}
         base = (*prof.overrides, *self.run_overrides, *extra_overrides)
         return [
             RunSpec(
@@ -315,7 +321,7 @@ class Experiment:
                 missions,
             )
             for arm in arms
-            if not only or arm.label in only
+            if not only or arm.label in picked
             for seed in range(n_seeds)
         ]
 
@@ -366,6 +372,14 @@ def _budget_arm(variant: str, r: int, i: int, objective: str = "slot") -> Arm:
     if objective != "slot":
         sets += (f"ao.objective={objective}",)
     return Arm(budget_label(variant, r, i, objective), variant, "ao", sets)
+
+
+def _channel_arms(profile: str) -> tuple[Arm, ...]:
+    """The arms of ``sweep-channel`` (:func:`sagin.experiments.channel_points.arm_specs`)."""
+    return tuple(
+        Arm(label, variant, "ao" if kind == "ao" else "learned", sets)
+        for label, variant, kind, sets in channel_points.arm_specs(profile)
+    )
 
 
 def _budgets(*variants: str) -> Callable[[str], tuple[Arm, ...]]:
@@ -497,6 +511,17 @@ EXPERIMENTS: dict[str, Experiment] = {
             reference=budget_label("ao-joint-csi", 2, 3),
             paper_notes={
                 budget_label("ao-joint-csi", 120, 10): "R n_dir = 660 as Table csi_overhead2",
+            },
+        ),
+        Experiment(
+            "sweep-channel",
+            "Channel study",
+            "The MA's gain against the channel's richness: paths L, Rician K, region D",
+            _channel_arms,
+            "channel",
+            reference=None,
+            paper_notes={
+                "ao-joint-csi:L3:K10:D4": "the default channel (MODEL.md)",
             },
         ),
         Experiment(

@@ -21,7 +21,14 @@ from sagin.experiments.registry import Experiment, RunSpec
 from sagin.names import display_name, figure_name
 from sagin.stats import mean_ci95
 
-__all__ = ["COMPLEXITY_FORMULAS", "OVERHEAD_FORMULAS", "budget_rows", "write_budget", "write_table"]
+__all__ = [
+    "COMPLEXITY_FORMULAS",
+    "OVERHEAD_FORMULAS",
+    "budget_rows",
+    "per_mission_see",
+    "write_budget",
+    "write_table",
+]
 
 COMPLEXITY_FORMULAS = {
     "mappo-rbhr-ckm": "O(U C_actor^shift)",
@@ -186,7 +193,7 @@ def write_table(
     return [csv_path, md_path]
 
 
-def _per_mission(records: Sequence[RunRecord], label: str) -> NDArray[np.float64] | None:
+def per_mission_see(records: Sequence[RunRecord], label: str) -> NDArray[np.float64] | None:
     """(K,) SEE of each evaluation mission averaged over the arm's seeds (None if not run)."""
     runs = [r.see_bpj for r in records if r.spec.label == label and r.see_bpj is not None]
     if not runs:
@@ -202,7 +209,7 @@ def budget_rows(
     rows), with its restarts, iterations, the per-slot decision time and CSI acquisitions per
     mission averaged over its seeds' ``counters.json``, and its gain over ``reference`` paired
     on the shared missions (mean and Student-t 95 % CI over missions of ``x_k / ref_k - 1``)."""
-    ref = _per_mission(records, reference) if reference else None
+    ref = per_mission_see(records, reference) if reference else None
     out = []
     for row in summary:
         recs = [r for r in records if r.spec.label == row["label"] and r.counters]
@@ -214,7 +221,7 @@ def budget_rows(
         def mean(key: str, counters: list[dict[str, Any]] = counters) -> float:
             return float(sum(c[key] for c in counters) / len(counters)) if counters else math.nan
 
-        mine = _per_mission(records, row["label"])
+        mine = per_mission_see(records, row["label"])
         gain, gain_ci = math.nan, math.nan
         if mine is not None and ref is not None:
             k = min(len(mine), len(ref))

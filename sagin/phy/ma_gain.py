@@ -106,9 +106,7 @@ def ergodic_shift_gains(
     static = np.sqrt(paths.power) * np.exp(-2j * np.pi / wavelength_m * paths.phase_length_m)
     x = (static * f)[..., None] * np.conj(np.swapaxes(r_t, -1, -2))  # (R, P, L, q)
     # a_r(R_s, u_{r,l}): (P, S, L, M); only the horizontal arrival components act (Sec. II-B1)
-    a_r = arrays.ma_steering_vector(
-        paths.rx_directions[:, None], cand[None, :, None], wavelength_m
-    )
+    a_r = arrays.ma_steering_vector(paths.rx_directions[:, None], cand[None, :, None], wavelength_m)
     e = np.einsum("pslm,rplq->rpsmq", a_r, x)  # (R, P, S, M, q)
     return linalg.largest_singular_values_squared(e).mean(axis=0)
 

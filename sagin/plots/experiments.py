@@ -24,7 +24,13 @@ from sagin.names import display_name, sweep_value
 from sagin.plots import style
 from sagin.stats import Band
 
-__all__ = ["budget_figure", "curves_figure", "final_figure", "training_figure"]
+__all__ = [
+    "budget_figure",
+    "channel_figure",
+    "curves_figure",
+    "final_figure",
+    "training_figure",
+]
 
 SEE_LABEL = "SEE [bit/J]"
 
@@ -214,6 +220,83 @@ def budget_figure(rows: list[dict[str, Any]], path: Path, title: str) -> Path:
         style.si_ticks(ax.yaxis)
         ax.legend(loc="best")
         ax.set_title(f"{title}\n(mean, 95 % CI over seeds)")
+        out = style.save(fig, path)
+        plt.close(fig)
+    return out
+
+
+def channel_figure(
+    static_rows: list[dict[str, Any]], pair_rows: list[dict[str, Any]], path: Path
+) -> Path:
+    """The channel-richness study against the number of paths L: (a) the best rigid-body
+    shift's gain over the zero shift [dB], median with the interquartile range over positions
+    and both A2G BSs, for the static channel (K does not enter) and ergodically for the static
+    channel's shift at each K; (b) where runs exist, each with-MA method's SEE over its
+    without-MA twin [%] (mean, 95 % CI over missions). Solid: the largest region D, dashed
+    the others."""
+    pooled = [r for r in static_rows if r["bs"] == "all"]
+    if not pooled:
+        raise ValueError("no static-gain rows (bs 'all') to plot")
+    regions = sorted({r["region_wavelengths"] for r in pooled}, reverse=True)
+    k_values = sorted({r["rician_k_db"] for r in pooled})
+    have_pairs = any(r["missions"] for r in pair_rows)
+    dash = {d: "-" if i == 0 else "--" for i, d in enumerate(regions)}
+
+    def series(rows: list[dict[str, Any]], **match: Any) -> list[dict[str, Any]]:
+        return sorted((r for r in rows if all(r[k] == v for k, v in match.items())),
+                      key=lambda r: r["num_paths"])  # fmt: skip
+
+    with style.context():
+        fig, axes = plt.subplots(
+            1, 2 if have_pairs else 1, figsize=style.DOUBLE_COLUMN if have_pairs else
+            style.SINGLE_COLUMN, squeeze=False)  # fmt: skip
+        ax = axes[0, 0]
+        curves: list[tuple[str, dict[str, Any]]] = []
+        for d in regions:
+            curves.append((f"static channel, D = {d:g}λ", {"gain": "static",
+                           "region_wavelengths": d, "rician_k_db": k_values[-1]}))  # fmt: skip
+            for k in k_values:
+                curves.append((f"ergodic, K = {k:g} dB, D = {d:g}λ", {"gain": "ergodic_map",
+                               "region_wavelengths": d, "rician_k_db": k}))  # fmt: skip
+        for i, (label, match) in enumerate(curves):
+            pts = series(pooled, **match)
+            if not pts:
+                continue
+            x = np.array([r["num_paths"] for r in pts], float) + 0.08 * (i % 3 - 1)
+            med = np.array([r["median_db"] for r in pts])
+            err = [med - [r["q25_db"] for r in pts], np.array([r["q75_db"] for r in pts]) - med]
+            ax.errorbar(x, med, yerr=err, fmt="o", ls=dash[match["region_wavelengths"]],
+                        capsize=2, color=style.color(i % 3), label=label)  # fmt: skip
+        ax.set_xticks(sorted({r["num_paths"] for r in pooled}))
+        ax.set_xlabel("paths L")
+        ax.set_ylabel("best shift over zero shift [dB]")
+        ax.set_ylim(bottom=0.0)
+        ax.legend(loc="upper left")
+        ax.set_title("(a) static MA gain (median, IQR over positions)")
+        if have_pairs:
+            ax = axes[0, 1]
+            pairs = list(dict.fromkeys((r["with_ma"], r["without_ma"]) for r in pair_rows))
+            j = 0
+            for with_ma, without in pairs:
+                for d in regions:
+                    for k in k_values:
+                        pts = [r for r in series(pair_rows, with_ma=with_ma,
+                               region_wavelengths=d, rician_k_db=k) if r["missions"]]  # fmt: skip
+                        if not pts:
+                            continue
+                        ax.errorbar([r["num_paths"] for r in pts],
+                                    [r["paired_gain_pct"] for r in pts],
+                                    yerr=[r["paired_gain_ci95_pct"] for r in pts], fmt="s",
+                                    ls=dash[d], capsize=2, color=style.color(3 + j % 5),
+                                    label=f"{display_name(with_ma)} / {display_name(without)}, "
+                                    f"K = {k:g} dB, D = {d:g}λ")  # fmt: skip
+                        j += 1
+            ax.axhline(0.0, color="0.4", lw=0.6)
+            ax.set_xticks(sorted({r["num_paths"] for r in pooled}))
+            ax.set_xlabel("paths L")
+            ax.set_ylabel("SEE with MA over without [%]")
+            ax.legend(loc="best")
+            ax.set_title("(b) with MA over without (mean, 95 % CI over missions)")
         out = style.save(fig, path)
         plt.close(fig)
     return out
