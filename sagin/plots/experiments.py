@@ -253,7 +253,7 @@ def channel_figure(
         ax = axes[0, 0]
         curves: list[tuple[str, dict[str, Any]]] = []
         for d in regions:
-            curves.append((f"static channel, D = {d:g}λ", {"gain": "static",
+            curves.append((f"static (any K), D = {d:g}λ", {"gain": "static",
                            "region_wavelengths": d, "rician_k_db": k_values[-1]}))  # fmt: skip
             for k in k_values:
                 curves.append((f"ergodic, K = {k:g} dB, D = {d:g}λ", {"gain": "ergodic_map",
@@ -262,17 +262,21 @@ def channel_figure(
             pts = series(pooled, **match)
             if not pts:
                 continue
-            x = np.array([r["num_paths"] for r in pts], float) + 0.08 * (i % 3 - 1)
+            # side by side at each L, so that the IQR bars do not hide each other
+            x = np.array([r["num_paths"] for r in pts], float) + 0.1 * (i - (len(curves) - 1) / 2)
             med = np.array([r["median_db"] for r in pts])
             err = [med - [r["q25_db"] for r in pts], np.array([r["q75_db"] for r in pts]) - med]
-            ax.errorbar(x, med, yerr=err, fmt="o", ls=dash[match["region_wavelengths"]],
-                        capsize=2, color=style.color(i % 3), label=label)  # fmt: skip
+            per_d = 1 + len(k_values)
+            ax.errorbar(x, med, yerr=err, fmt="o" if i < per_d else "^",
+                        ls=dash[match["region_wavelengths"]], capsize=2,
+                        color=style.color(i % per_d), label=label)  # fmt: skip
         ax.set_xticks(sorted({r["num_paths"] for r in pooled}))
         ax.set_xlabel("paths L")
         ax.set_ylabel("best shift over zero shift [dB]")
-        ax.set_ylim(bottom=0.0)
-        ax.legend(loc="upper left")
-        ax.set_title("(a) static MA gain (median, IQR over positions)")
+        top = max(r["q75_db"] for r in pooled)
+        ax.set_ylim(0.0, 1.8 * top if top > 0 else 1.0)  # room for the legend above the bars
+        ax.legend(loc="upper left", ncol=2, fontsize=6)
+        ax.set_title("(a) best-shift gain, median and IQR")
         if have_pairs:
             ax = axes[0, 1]
             pairs = list(dict.fromkeys((r["with_ma"], r["without_ma"]) for r in pair_rows))
@@ -295,8 +299,8 @@ def channel_figure(
             ax.set_xticks(sorted({r["num_paths"] for r in pooled}))
             ax.set_xlabel("paths L")
             ax.set_ylabel("SEE with MA over without [%]")
-            ax.legend(loc="best")
-            ax.set_title("(b) with MA over without (mean, 95 % CI over missions)")
+            ax.legend(loc="best", fontsize=6)
+            ax.set_title("(b) SEE with MA over without, 95 % CI")
         out = style.save(fig, path)
         plt.close(fig)
     return out
