@@ -313,7 +313,9 @@ def write_channel(
             f"{r['seeds_with']} / {r['seeds_without']} | {r['missions']} | "
             + (
                 f"{r['see_with_bpj']:,.0f} | {r['see_without_bpj']:,.0f} | "
-                f"{r['paired_gain_pct']:+.2f} ± {r['paired_gain_ci95_pct']:.2f} |"
+                # + 0.0 after rounding: no "-0.00" for a gain of -1e-16 (identical runs)
+                f"{round(r['paired_gain_pct'], 2) + 0.0:+.2f} ± "
+                f"{r['paired_gain_ci95_pct']:.2f} |"
                 if have
                 else "n/a | n/a | not run |"
             )
