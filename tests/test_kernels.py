@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sagin.config import LinkConfig
-from sagin.phy import channel, kernels, link
+from sagin.phy import arrays, channel, kernels, link
 
 pytestmark = pytest.mark.skipif(not kernels.ENABLED, reason="numba kernel disabled")
 
@@ -148,16 +148,109 @@ def test_only_the_ill_conditioned_realization_goes_back_to_numpy(monkeypatch, rn
 
 
 def test_kernel_declines_what_it_does_not_cover(rng):
-    """More than 3 effective paths, or an Eve channel not one row per realization: refused by
-    serve_applies (so serve_users takes NumPy), and serve_paths raises rather than guess."""
-    ch = _low_rank(rng, 2, 3, 4, 4, 16)
-    assert not kernels.serve_applies(ch.rx, ch.gains, ch.tx)
-    with pytest.raises(ValueError, match="min"):
-        kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, 0.0, "mmse")
+    """An Eve channel not one row per realization: refused by serve_applies (so serve_users
+    takes NumPy), and serve_paths raises rather than guess. More than 3 effective paths are
+    covered (below)."""
     ch = _low_rank(rng, 2, 3, 3, 4, 16)
     g = _cn(rng, 16)
     assert kernels.serve_applies(ch.rx, ch.gains, ch.tx)
     assert not kernels.serve_applies(ch.rx, ch.gains, ch.tx, g)
+    with pytest.raises(ValueError, match="Eve's channel"):
+        kernels.serve_paths(ch.rx, ch.gains, ch.tx, 40.0, 2e-14, 0.0, "mmse", g, 3e-14)
+    ch = _low_rank(rng, 2, 3, 10, 4, 16)
+    assert kernels.serve_applies(ch.rx, ch.gains, ch.tx)
+
+
+@pytest.mark.parametrize(
+    ("paths", "m"),
+    [(4, 4), (6, 4), (10, 4), (16, 4), (6, 2), (5, 6), (7, 7)],
+)
+@pytest.mark.parametrize("combining", ["mmse", "svd"])
+def test_kernel_covers_more_than_three_paths(monkeypatch, rng, paths, m, combining):
+    """q = min(K, L) > 3 (the channel study's L = 6, 10): v0 from the smaller Gram, E E^H
+    (M x M) where M < q, in closed form for M <= 3 and by Jacobi rotations beyond, or E^H E
+    by Jacobi rotations where M >= q; the kernel answers every realization and equals the
+    NumPy path form, with and without Eve."""
+    r, n, k = 4, 6, 16
+    ch = _low_rank(rng, r, n, paths, m, k)
+    cfg = LinkConfig(combining=combining)
+    alpha = link.rzf_regularization(n, 2e-14, 40.0)
+    for eve in (None, _cn(rng, r, k) * 1e-5):
+        kw = {} if eve is None else {"g_eve": eve, "eve_noise_w": 3e-14}
+        *_, solved = kernels.serve_paths(
+            ch.rx, ch.gains, ch.tx, 40.0, 2e-14, alpha, combining, eve, 3e-14
+        )
+        assert solved.all()
+        _assert_same(
+            link.serve_users(ch, 40.0, 2e-14, cfg, **kw),
+            _numpy_serve(monkeypatch, ch, 40.0, 2e-14, cfg, **kw),
+        )
+
+
+def test_jacobi_hands_a_degenerate_top_eigenvalue_back_to_numpy(monkeypatch):
+    """Four orthogonal paths of equal strength on four antennas: E E^H = c I, no top
+    eigenvector to pick, so the Jacobi branch hands every realization back (as the closed form
+    does at three paths) and NumPy answers."""
+    m, k, n, r = 4, 16, 2, 3
+    rx = np.zeros((n, 4, m), complex)
+    rx[:, [0, 1, 2, 3], [0, 1, 2, 3]] = 1.0
+    tx = np.zeros((n, 4, k), complex)
+    tx[:, [0, 1, 2, 3], [0, 5, 9, 12]] = 1.0
+    gains = np.full((r, n, 4), 1e-5 + 0j)
+    alpha = link.rzf_regularization(n, 2e-14, 40.0)
+    assert not kernels.serve_paths(rx, gains, tx, 40.0, 2e-14, alpha, "mmse")[2].any()
+    ch = channel.LowRankChannels(rx, gains, tx)
+    got = link.serve_users(ch, 40.0, 2e-14, LinkConfig())
+    assert np.all(np.isfinite(got.sinr)) and np.all(got.sinr > 0)
+    _assert_same(got, _numpy_serve(monkeypatch, ch, 40.0, 2e-14, LinkConfig()))
+
+
+BEFORE_JACOBI = "af5957a"
+"""A commit whose kernels.py has the closed form only (min(K, L) <= 3)."""
+
+
+@pytest.mark.slow
+def test_kernel_at_three_paths_or_fewer_is_bit_identical_to_the_closed_form_only_kernel(
+    tmp_path, rng, scenario
+):
+    """Adding the Jacobi branch changed nothing at q <= 3: the kernel of ``BEFORE_JACOBI``
+    (read from git history, compiled beside this one) gives the same bits on the same inputs,
+    SINRs, Eve's SINRs and the static gains of the scenario (L = 3)."""
+    import importlib.util
+    import shutil
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    git = shutil.which("git")
+    old = None if git is None else subprocess.run(
+        [git, "show", f"{BEFORE_JACOBI}:sagin/phy/kernels.py"], cwd=root, capture_output=True,
+        text=True,
+    )  # fmt: skip
+    if old is None or old.returncode != 0:
+        pytest.skip(f"git history without {BEFORE_JACOBI} (a shallow clone)")
+    path = tmp_path / "kernels_before_jacobi.py"
+    path.write_text(old.stdout)
+    spec = importlib.util.spec_from_file_location("kernels_before_jacobi", path)
+    assert spec is not None and spec.loader is not None
+    before = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(before)
+    shapes = [(8, 6, 3, 4, 16), (4, 5, 2, 4, 16), (3, 3, 3, 2, 3), (3, 4, 1, 4, 16)]
+    for r, n, paths, m, k in shapes:
+        ch = _low_rank(rng, r, n, paths, m, k)
+        eve = _cn(rng, r, k) * 1e-5
+        for combining in ("mmse", "svd"):
+            args = (ch.rx, ch.gains, ch.tx, 40.0, 2e-14, 1e-15, combining, eve, 3e-14)
+            now, then = kernels.serve_paths(*args), before.serve_paths(*args)
+            for a, b in zip(now, then, strict=True):
+                np.testing.assert_array_equal(a, b)
+    paths, cand, elements, lam = _candidate_inputs(scenario, rng)
+    a_t = arrays.steering_vector(paths.tx_directions, elements, lam)
+    r_t = np.linalg.qr(np.swapaxes(a_t, -1, -2), mode="r")
+    static = np.sqrt(paths.power) * np.exp(-2j * np.pi / lam * paths.phase_length_m)
+    x = static[:, :, None] * np.conj(np.swapaxes(r_t, -1, -2))
+    np.testing.assert_array_equal(
+        kernels.static_gains(paths.rx_directions, cand, lam, x),
+        before.static_gains(paths.rx_directions, cand, lam, x),
+    )
 
 
 def test_serve_users_still_requires_eve_noise(rng):
@@ -269,6 +362,25 @@ def test_static_gains_on_other_array_sizes(monkeypatch, scenario, rng, k, m):
     """q = min(K, L) < 3 and fewer MA elements than paths: kernel = NumPy = SVD."""
     paths, cand, elements, lam = _candidate_inputs(scenario, rng)
     elements, cand = elements[:k], np.ascontiguousarray(cand[:, :, :m])
+    _assert_static_gains_exact(monkeypatch, paths, cand, elements, lam)
+
+
+@pytest.mark.parametrize(("num_paths", "m"), [(6, 4), (10, 4), (10, 2), (5, 6)])
+def test_static_gains_with_more_than_three_paths(monkeypatch, rng, num_paths, m):
+    """q > 3 effective paths (the smaller Gram, closed form or Jacobi): kernel = NumPy = SVD."""
+    n, lam = 5, 0.0638
+    paths = channel.A2GPaths(
+        rng.uniform(0.1, 1.0, (n, num_paths)) * 1e-9,
+        rng.uniform(50.0, 400.0, (n, num_paths)),
+        arrays.unit(rng.standard_normal((n, num_paths, 3))),
+        arrays.unit(rng.standard_normal((n, num_paths, 3))),
+    )
+    elements = rng.uniform(-0.1, 0.1, (16, 3))
+    cand = rng.uniform(-0.25, 0.25, (n, 9, m, 2))
+    a_t = arrays.steering_vector(paths.tx_directions, elements, lam)
+    x = np.conj(np.swapaxes(np.linalg.qr(np.swapaxes(a_t, -1, -2), mode="r"), -1, -2))
+    assert kernels.static_gains_apply(paths.rx_directions, cand, x)
+    assert not np.isnan(kernels.static_gains(paths.rx_directions, cand, lam, x)).any()
     _assert_static_gains_exact(monkeypatch, paths, cand, elements, lam)
 
 

@@ -11,7 +11,10 @@ every intermediate in a few registers-sized buffers:
 1. ``E = A_r diag(g) R_t^H`` (``A_t = Q_t R_t``, :meth:`LowRankChannels.compressed`), the top
    eigenvector ``y`` of its (q x q, q <= 3) Gram in closed form (the trigonometric solution of
    the characteristic cubic, Smith 1961, and a cross product, residual-checked), and the
-   dominant left singular vector ``v0 = E y / ||E y||`` (the SVD step);
+   dominant left singular vector ``v0 = E y / ||E y||`` (the SVD step). With more than 3
+   effective paths the smaller of the two Grams, ``E E^H`` (M x M, whose top eigenvector is
+   ``v0``) where M < q: in closed form up to 3 x 3, by cyclic Jacobi rotations beyond (Golub
+   and Van Loan, Sec. 8.5; residual- and gap-checked);
 2. the effective channel ``h_u = v0^H H_u`` (eq. received signal after combining);
 3. RZF/MMSE precoders ``W = Heff^H (Heff Heff^H + alpha I)^-1`` with unit-norm columns, by a
    Cholesky factorization of the (Hermitian positive definite) regularized Gram;
@@ -61,6 +64,14 @@ switch it)."""
 RESIDUAL_TOLERANCE = 1e-10
 """Relative residual ``||G v - lambda v|| / lambda_1`` of a closed-form eigenvector above which
 the realization is handed back (near-degenerate top eigenvalues)."""
+
+JACOBI_SWEEPS = 30
+"""Most cyclic sweeps of the Jacobi eigensolver (q > 3); it converges quadratically, in 4-8
+sweeps for the Grams here. A Gram not diagonal to rounding after them is handed back."""
+JACOBI_GAP = 1e-6
+"""Relative gap ``(lambda_1 - lambda_2) / lambda_1`` below which the Jacobi solver's top
+eigenvector is handed back: its direction is then not determined by the channel (the closed
+form declines the same near-double top eigenvalue)."""
 
 
 def _jit(fn):  # type: ignore[no-untyped-def]
@@ -187,6 +198,116 @@ def _top_eigenvector(g, out):  # type: ignore[no-untyped-def]
 
 
 @_jit
+def _jacobi_eigen(g, a, v):  # type: ignore[no-untyped-def]
+    """Eigendecomposition of the (q, q) Hermitian ``g`` by cyclic Jacobi rotations (Golub and
+    Van Loan, Algorithm 8.5.3, each complex pair first made real by a diagonal phase): on
+    return the diagonal of ``a`` holds the eigenvalues, the columns of ``v`` the unit
+    eigenvectors; False where ``g`` is zero or the sweeps do not converge. ``g`` is not
+    changed; ``a`` and ``v`` are (q, q) work buffers."""
+    q = g.shape[0]
+    scale = 0.0
+    for i in range(q):
+        for j in range(q):
+            a[i, j] = g[i, j]
+            v[i, j] = 0j
+            scale += g[i, j].real ** 2 + g[i, j].imag ** 2
+        v[i, i] = 1.0 + 0j
+        a[i, i] = a[i, i].real + 0j
+    if not scale > 0.0:
+        return False
+    for _sweep in range(JACOBI_SWEEPS):
+        off = 0.0
+        for i in range(q):
+            for j in range(i + 1, q):
+                off += a[i, j].real ** 2 + a[i, j].imag ** 2
+        if off <= 1e-32 * scale:  # diagonal to rounding
+            return True
+        for p in range(q - 1):
+            for r in range(p + 1, q):
+                apr = a[p, r]
+                mag = math.sqrt(apr.real**2 + apr.imag**2)
+                if not mag > 0.0:
+                    continue
+                e = apr / mag  # D = diag(1, conj(e)) makes the pair real: (D^H A D)_pr = mag
+                tau = (a[r, r].real - a[p, p].real) / (2.0 * mag)
+                if abs(tau) > 1e150:
+                    t = 0.5 / tau
+                else:
+                    t = (1.0 if tau >= 0.0 else -1.0) / (abs(tau) + math.sqrt(1.0 + tau * tau))
+                c = 1.0 / math.sqrt(1.0 + t * t)
+                s = t * c
+                # U = D J on (p, r): U_pp = c, U_pr = s, U_rp = -s conj(e), U_rr = c conj(e)
+                u_pp, u_pr = c + 0j, s + 0j
+                u_rp, u_rr = -s * e.conjugate(), c * e.conjugate()
+                for k in range(q):  # A <- A U
+                    akp, akr = a[k, p], a[k, r]
+                    a[k, p] = akp * u_pp + akr * u_rp
+                    a[k, r] = akp * u_pr + akr * u_rr
+                for k in range(q):  # A <- U^H A
+                    apk, ark = a[p, k], a[r, k]
+                    a[p, k] = u_pp.conjugate() * apk + u_rp.conjugate() * ark
+                    a[r, k] = u_pr.conjugate() * apk + u_rr.conjugate() * ark
+                a[p, r] = 0j
+                a[r, p] = 0j
+                a[p, p] = a[p, p].real + 0j
+                a[r, r] = a[r, r].real + 0j
+                for k in range(q):  # V <- V U
+                    vkp, vkr = v[k, p], v[k, r]
+                    v[k, p] = vkp * u_pp + vkr * u_rp
+                    v[k, r] = vkp * u_pr + vkr * u_rr
+    return False
+
+
+@_jit
+def _largest_eigenvalue_jacobi(g, a, v):  # type: ignore[no-untyped-def]
+    """:func:`_largest_eigenvalue` for q > 3 (:func:`_jacobi_eigen`); NaN where it does not
+    converge."""
+    if not _jacobi_eigen(g, a, v):
+        return math.nan
+    top = a[0, 0].real
+    for i in range(1, g.shape[0]):
+        top = max(top, a[i, i].real)
+    return top
+
+
+@_jit
+def _top_eigenvector_jacobi(g, out, a, v):  # type: ignore[no-untyped-def]
+    """:func:`_top_eigenvector` for q > 3: the unit top eigenvector of ``g`` into ``out`` by
+    :func:`_jacobi_eigen`; False where it does not converge, the top eigenvalue is within
+    :data:`JACOBI_GAP` of the next, or the residual exceeds :data:`RESIDUAL_TOLERANCE`."""
+    q = g.shape[0]
+    if not _jacobi_eigen(g, a, v):
+        return False
+    top = 0
+    for i in range(1, q):
+        if a[i, i].real > a[top, top].real:
+            top = i
+    lam = a[top, top].real
+    second = -math.inf
+    for i in range(q):
+        if i != top:
+            second = max(second, a[i, i].real)
+    if not lam > 0.0 or lam - second <= JACOBI_GAP * lam:
+        return False
+    for i in range(q):
+        out[i] = v[i, top]
+    res = 0.0
+    lam_v = 0j
+    for i in range(q):  # v^H G v
+        acc = 0j
+        for j in range(q):
+            acc += g[i, j] * out[j]
+        lam_v += out[i].conjugate() * acc
+    for i in range(q):  # ||G v - (v^H G v) v||
+        acc = 0j
+        for j in range(q):
+            acc += g[i, j] * out[j]
+        d = acc - lam_v * out[i]
+        res += d.real**2 + d.imag**2
+    return math.sqrt(res) <= RESIDUAL_TOLERANCE * abs(lam_v)
+
+
+@_jit
 def _column_gram(e, out):  # type: ignore[no-untyped-def]
     """``out = E^H E`` of the (M, q) ``e`` (the Gram whose top eigenpair gives sigma_max)."""
     m_rx, q = e.shape
@@ -195,6 +316,19 @@ def _column_gram(e, out):  # type: ignore[no-untyped-def]
             acc = 0j
             for m in range(m_rx):
                 acc += e[m, i].conjugate() * e[m, j]
+            out[i, j] = acc
+
+
+@_jit
+def _row_gram(e, out):  # type: ignore[no-untyped-def]
+    """``out = E E^H`` of the (M, q) ``e``: the smaller Gram where M < q (same top eigenvalue
+    as ``E^H E``, and its top eigenvector is E's dominant left singular vector)."""
+    m_rx, q = e.shape
+    for i in range(m_rx):
+        for j in range(m_rx):
+            acc = 0j
+            for k in range(q):
+                acc += e[i, k] * e[j, k].conjugate()
             out[i, j] = acc
 
 
@@ -222,13 +356,16 @@ def _cholesky(a, n):  # type: ignore[no-untyped-def]
 
 
 @_step
-def _dominant_left_singular_vector(rx, gains, r_tx, r, u, e, gram_e, y, v0):  # type: ignore[no-untyped-def]
+def _dominant_left_singular_vector(rx, gains, r_tx, r, u, e, gram_e, y, v0, gram_m, wa, wv):  # type: ignore[no-untyped-def]
     """``v0`` of one UAV's ``H = A_r diag(g) A_t^H``
     (:func:`sagin.phy.link.dominant_left_singular_vectors`).
 
-    ``E = A_r diag(g) R_t^H`` (M x q), the top eigenvector ``y`` of ``E^H E`` in closed form,
-    ``v0 = E y`` into ``v0`` *unnormalized*; returns ``1 / ||E y||``, or NaN where the closed
-    form is ill-conditioned or the channel is zero (q = 1 has no eigenproblem to catch it).
+    ``E = A_r diag(g) R_t^H`` (M x q), the top eigenvector ``y`` of ``E^H E`` in closed form
+    (q <= 3), ``v0 = E y`` into ``v0`` *unnormalized*; returns ``1 / ||E y||``, or NaN where
+    the eigenproblem is ill-conditioned or the channel is zero (q = 1 has no eigenproblem to
+    catch it). With more than 3 effective paths the smaller Gram: for M < q the top
+    eigenvector of ``E E^H`` (M x M, in ``gram_m``) is ``v0`` itself (returns 1), else that of
+    ``E^H E``; closed form up to 3 x 3, Jacobi rotations (work buffers ``wa``, ``wv``) beyond.
     """
     n_paths, m_rx, q = gains.shape[2], rx.shape[2], r_tx.shape[1]
     for m in range(m_rx):
@@ -237,8 +374,18 @@ def _dominant_left_singular_vector(rx, gains, r_tx, r, u, e, gram_e, y, v0):  # 
             for p in range(n_paths):
                 acc += rx[u, p, m] * gains[r, u, p] * r_tx[u, j, p].conjugate()
             e[m, j] = acc
+    if q > 3 and m_rx < q:  # more paths than antennas: the (M, M) Gram E E^H gives v0
+        _row_gram(e, gram_m)
+        if m_rx <= 3:
+            ok = _top_eigenvector(gram_m, v0)
+        else:
+            ok = _top_eigenvector_jacobi(gram_m, v0, wa, wv)
+        return 1.0 if ok else math.nan  # v0 is a unit vector already
     _column_gram(e, gram_e)
-    if not _top_eigenvector(gram_e, y):
+    if q <= 3:
+        if not _top_eigenvector(gram_e, y):
+            return math.nan
+    elif not _top_eigenvector_jacobi(gram_e, y, wa, wv):
         return math.nan
     nrm = 0.0
     for m in range(m_rx):
@@ -393,6 +540,10 @@ def _serve(  # type: ignore[no-untyped-def]
     e = np.empty((m_rx, q), np.complex128)
     gram_e = np.empty((q, q), np.complex128)
     y = np.empty(q, np.complex128)
+    d = min(m_rx, q)  # the smaller Gram's size (used for q > 3 only)
+    gram_m = np.empty((m_rx, m_rx), np.complex128)
+    wa = np.empty((d, d), np.complex128)  # Jacobi work buffers
+    wv = np.empty((d, d), np.complex128)
     v0 = np.empty(m_rx, np.complex128)
     c = np.empty(n_paths, np.complex128)
     h_eff = np.empty((n, k_tx), np.complex128)
@@ -409,7 +560,9 @@ def _serve(  # type: ignore[no-untyped-def]
         solved[r] = False
         ok = True
         for u in range(n):  # 1-2. v0 and the effective channel of every UAV
-            inv_norm = _dominant_left_singular_vector(rx, gains, r_tx, r, u, e, gram_e, y, v0)
+            inv_norm = _dominant_left_singular_vector(
+                rx, gains, r_tx, r, u, e, gram_e, y, v0, gram_m, wa, wv
+            )
             if math.isnan(inv_norm):
                 ok = False
                 break
@@ -440,6 +593,10 @@ def _static_gains(rx_dirs, ma, k0, x, out):  # type: ignore[no-untyped-def]
     e = np.empty((m_rx, q), np.complex128)
     g = np.empty((q, q), np.complex128)
     a = np.empty((n_paths, m_rx), np.complex128)
+    d = min(m_rx, q)  # the smaller Gram's size (used for q > 3 only)
+    g_m = np.empty((m_rx, m_rx), np.complex128)
+    wa = np.empty((d, d), np.complex128)  # Jacobi work buffers
+    wv = np.empty((d, d), np.complex128)
     for u in range(n):
         for s in range(n_cand):
             for p in range(n_paths):  # a_r(R, u_r,l): the MA steering vector of each path
@@ -452,8 +609,18 @@ def _static_gains(rx_dirs, ma, k0, x, out):  # type: ignore[no-untyped-def]
                     for p in range(n_paths):
                         acc += a[p, m] * x[u, p, j]
                     e[m, j] = acc
-            _column_gram(e, g)
-            out[u, s] = _largest_eigenvalue(g)
+            if q <= 3:
+                _column_gram(e, g)
+                out[u, s] = _largest_eigenvalue(g)
+            elif m_rx < q:  # more paths than antennas: the (M, M) Gram E E^H
+                _row_gram(e, g_m)
+                if m_rx <= 3:
+                    out[u, s] = _largest_eigenvalue(g_m)
+                else:
+                    out[u, s] = _largest_eigenvalue_jacobi(g_m, wa, wv)
+            else:
+                _column_gram(e, g)
+                out[u, s] = _largest_eigenvalue_jacobi(g, wa, wv)
 
 
 def static_gains_apply(
@@ -462,10 +629,10 @@ def static_gains_apply(
     x: NDArray[np.complex128],
 ) -> bool:
     """Whether :func:`static_gains` covers these shapes: one (n, L, 3) direction set and
-    (n, S, M, 2) candidates per UAV, and ``q <= 3`` effective paths (the closed form)."""
+    (n, S, M, 2) candidates per UAV (any number of effective paths ``q``: the closed form for
+    q <= 3, Jacobi rotations beyond)."""
     return (
         x.ndim == 3
-        and x.shape[-1] <= 3
         and ma_positions_m.ndim == 4
         and x.shape[0] == ma_positions_m.shape[0]
         and rx_directions.shape == (x.shape[0], x.shape[1], 3)
@@ -490,7 +657,7 @@ def static_gains(
     """
     if not static_gains_apply(rx_directions, ma_positions_m, x):
         raise ValueError(
-            f"static_gains covers (n, L, 3) directions, (n, S, M, 2) candidates and (n, L, q <= 3) "
+            f"static_gains covers (n, L, 3) directions, (n, S, M, 2) candidates and (n, L, q) "
             f"paths; got {rx_directions.shape}, {ma_positions_m.shape}, {x.shape}"
         )
     n, n_cand = ma_positions_m.shape[:2]
@@ -512,8 +679,9 @@ def serve_applies(
     g_eve: ArrayLike | None = None,
 ) -> bool:
     """Whether :func:`serve_paths` covers these channels: the path form with one factor set
-    per UAV, gains (R, n, L) not broadcast, ``min(K, L) <= 3`` (the closed-form eigenproblem)
-    and Eve's channel (R, K) where she listens."""
+    per UAV, gains (R, n, L) not broadcast (any number of paths: the closed-form eigenproblem
+    for ``min(K, L) <= 3``, Jacobi rotations beyond) and Eve's channel (R, K) where she
+    listens."""
     if np.ndim(gains) != 3 or np.ndim(rx) != 3 or np.ndim(tx) != 3:
         return False
     n_r, n, n_paths = gains.shape
@@ -521,7 +689,6 @@ def serve_applies(
     return (
         rx.shape[:2] == (n, n_paths)
         and tx.shape[:2] == (n, n_paths)
-        and min(k_tx, n_paths) <= 3
         and n >= 1
         and (g_eve is None or np.shape(g_eve) == (n_r, k_tx))
     )
@@ -551,8 +718,8 @@ def serve_paths(
     """
     if not serve_applies(rx, gains, tx, g_eve):
         raise ValueError(
-            "serve_paths covers the path form (n, L, M), (R, n, L), (n, L, K) with "
-            f"min(K, L) <= 3 and Eve's channel (R, K); got {np.shape(rx)}, {np.shape(gains)}, "
+            "serve_paths covers the path form (n, L, M), (R, n, L), (n, L, K) and Eve's "
+            f"channel (R, K); got {np.shape(rx)}, {np.shape(gains)}, "
             f"{np.shape(tx)}, {None if g_eve is None else np.shape(g_eve)}"
         )
     n_r, n, _ = gains.shape
