@@ -3,6 +3,7 @@
     python -m sagin.experiments compare --profile quick --seeds 3          # Fig. fig4
     python -m sagin.experiments ablation --profile quick --workers 2       # Fig. fig6
     python -m sagin.experiments complexity --profile paper                 # Table online_complexity
+    python -m sagin.experiments sweep-channel --profile swarm20 --only 'ao-*'  # issue 33, AO arms
     python -m sagin.experiments compare --profile paper --estimate 20      # cost from 20 missions
     python -m sagin.experiments compare --backend ray --address auto       # on a Ray cluster
     python -m sagin.experiments compare --dry-run                          # list runs and status

@@ -249,7 +249,7 @@ def channel_figure(
     with style.context():
         fig, axes = plt.subplots(
             1, 2 if have_pairs else 1, figsize=style.DOUBLE_COLUMN if have_pairs else
-            style.SINGLE_COLUMN, squeeze=False)  # fmt: skip
+            style.SINGLE_COLUMN, squeeze=False, layout="constrained")  # fmt: skip
         ax = axes[0, 0]
         curves: list[tuple[str, dict[str, Any]]] = []
         for d in regions:
