@@ -24,7 +24,13 @@ from sagin.names import display_name, sweep_value
 from sagin.plots import style
 from sagin.stats import Band
 
-__all__ = ["budget_figure", "curves_figure", "final_figure", "training_figure"]
+__all__ = [
+    "budget_figure",
+    "channel_figure",
+    "curves_figure",
+    "final_figure",
+    "training_figure",
+]
 
 SEE_LABEL = "SEE [bit/J]"
 
@@ -214,6 +220,87 @@ def budget_figure(rows: list[dict[str, Any]], path: Path, title: str) -> Path:
         style.si_ticks(ax.yaxis)
         ax.legend(loc="best")
         ax.set_title(f"{title}\n(mean, 95 % CI over seeds)")
+        out = style.save(fig, path)
+        plt.close(fig)
+    return out
+
+
+def channel_figure(
+    static_rows: list[dict[str, Any]], pair_rows: list[dict[str, Any]], path: Path
+) -> Path:
+    """The channel-richness study against the number of paths L: (a) the best rigid-body
+    shift's gain over the zero shift [dB], median with the interquartile range over positions
+    and both A2G BSs, for the static channel (K does not enter) and ergodically for the static
+    channel's shift at each K; (b) where runs exist, each with-MA method's SEE over its
+    without-MA twin [%] (mean, 95 % CI over missions). Solid: the largest region D, dashed
+    the others."""
+    pooled = [r for r in static_rows if r["bs"] == "all"]
+    if not pooled:
+        raise ValueError("no static-gain rows (bs 'all') to plot")
+    regions = sorted({r["region_wavelengths"] for r in pooled}, reverse=True)
+    k_values = sorted({r["rician_k_db"] for r in pooled})
+    have_pairs = any(r["missions"] for r in pair_rows)
+    dash = {d: "-" if i == 0 else "--" for i, d in enumerate(regions)}
+
+    def series(rows: list[dict[str, Any]], **match: Any) -> list[dict[str, Any]]:
+        return sorted((r for r in rows if all(r[k] == v for k, v in match.items())),
+                      key=lambda r: r["num_paths"])  # fmt: skip
+
+    with style.context():
+        fig, axes = plt.subplots(
+            1, 2 if have_pairs else 1, figsize=style.DOUBLE_COLUMN if have_pairs else
+            style.SINGLE_COLUMN, squeeze=False, layout="constrained")  # fmt: skip
+        ax = axes[0, 0]
+        curves: list[tuple[str, dict[str, Any]]] = []
+        for d in regions:
+            curves.append((f"static (any K), D = {d:g}λ", {"gain": "static",
+                           "region_wavelengths": d, "rician_k_db": k_values[-1]}))  # fmt: skip
+            for k in k_values:
+                curves.append((f"ergodic, K = {k:g} dB, D = {d:g}λ", {"gain": "ergodic_map",
+                               "region_wavelengths": d, "rician_k_db": k}))  # fmt: skip
+        for i, (label, match) in enumerate(curves):
+            pts = series(pooled, **match)
+            if not pts:
+                continue
+            # side by side at each L, so that the IQR bars do not hide each other
+            x = np.array([r["num_paths"] for r in pts], float) + 0.1 * (i - (len(curves) - 1) / 2)
+            med = np.array([r["median_db"] for r in pts])
+            err = [med - [r["q25_db"] for r in pts], np.array([r["q75_db"] for r in pts]) - med]
+            per_d = 1 + len(k_values)
+            ax.errorbar(x, med, yerr=err, fmt="o" if i < per_d else "^",
+                        ls=dash[match["region_wavelengths"]], capsize=2,
+                        color=style.color(i % per_d), label=label)  # fmt: skip
+        ax.set_xticks(sorted({r["num_paths"] for r in pooled}))
+        ax.set_xlabel("paths L")
+        ax.set_ylabel("best shift over zero shift [dB]")
+        top = max(r["q75_db"] for r in pooled)
+        ax.set_ylim(0.0, 1.8 * top if top > 0 else 1.0)  # room for the legend above the bars
+        ax.legend(loc="upper left", ncol=2, fontsize=6)
+        ax.set_title("(a) best-shift gain, median and IQR")
+        if have_pairs:
+            ax = axes[0, 1]
+            pairs = list(dict.fromkeys((r["with_ma"], r["without_ma"]) for r in pair_rows))
+            j = 0
+            for with_ma, without in pairs:
+                for d in regions:
+                    for k in k_values:
+                        pts = [r for r in series(pair_rows, with_ma=with_ma,
+                               region_wavelengths=d, rician_k_db=k) if r["missions"]]  # fmt: skip
+                        if not pts:
+                            continue
+                        ax.errorbar([r["num_paths"] for r in pts],
+                                    [r["paired_gain_pct"] for r in pts],
+                                    yerr=[r["paired_gain_ci95_pct"] for r in pts], fmt="s",
+                                    ls=dash[d], capsize=2, color=style.color(3 + j % 5),
+                                    label=f"{display_name(with_ma)} / {display_name(without)}, "
+                                    f"K = {k:g} dB, D = {d:g}λ")  # fmt: skip
+                        j += 1
+            ax.axhline(0.0, color="0.4", lw=0.6)
+            ax.set_xticks(sorted({r["num_paths"] for r in pooled}))
+            ax.set_xlabel("paths L")
+            ax.set_ylabel("SEE with MA over without [%]")
+            ax.legend(loc="best", fontsize=6)
+            ax.set_title("(b) SEE with MA over without, 95 % CI")
         out = style.save(fig, path)
         plt.close(fig)
     return out
