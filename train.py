@@ -297,6 +297,7 @@ def _train(args: argparse.Namespace, run_dir: Path, cfg: Config, meta: dict[str,
     from policies.callbacks import (
         AtomicCheckpointCallback,
         CheckpointFileError,
+        DeferredInterrupt,
         LatestCheckpointCallback,
         MissionProgressCallback,
         SEEEvalCallback,
@@ -423,6 +424,7 @@ def _train(args: argparse.Namespace, run_dir: Path, cfg: Config, meta: dict[str,
     model.verbose = args.verbose  # SB3 sets up its logger (stdout tables at 1) in learn()
     callbacks = CallbackList(
         [
+            DeferredInterrupt(),  # Ctrl-C at the next step, never inside a native call
             *progress,
             SwarmMetricsCallback(),
             AtomicCheckpointCallback(

@@ -19,6 +19,7 @@ __all__ = [
     "TMP_INFIX",
     "AtomicCheckpointCallback",
     "CheckpointFileError",
+    "DeferredInterrupt",
     "LatestCheckpointCallback",
     "SEEEvalCallback",
     "SwarmMetricsCallback",
@@ -398,3 +399,50 @@ class LatestCheckpointCallback(BaseCallback):
 
     def _on_step(self) -> bool:
         return True
+
+
+class DeferredInterrupt(BaseCallback):
+    """Ctrl-C (SIGINT) takes effect at the next environment step, in Python code.
+
+    A KeyboardInterrupt raised wherever the signal lands can hit native code, e.g. numba
+    compiling a kernel through an llvmlite callback, which then crashes (SIGSEGV) instead of
+    unwinding. While training, the first SIGINT only sets a flag; this callback raises
+    KeyboardInterrupt at the next step, where the caller's handler runs (``train.py`` prints
+    the resume line). A second SIGINT interrupts at once, as before.
+    """
+
+    def __init__(self, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.requested = False
+        self._previous: Any = None
+
+    def _on_training_start(self) -> None:
+        import signal
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            return  # signal handlers can only be set from the main thread
+
+        def request(signum: int, frame: Any) -> None:
+            del signum, frame
+            if self.requested:  # a second Ctrl-C: now
+                raise KeyboardInterrupt
+            self.requested = True
+
+        self._previous = signal.signal(signal.SIGINT, request)
+
+    def _on_step(self) -> bool:
+        if self.requested:
+            self._restore()
+            raise KeyboardInterrupt
+        return True
+
+    def _on_training_end(self) -> None:
+        self._restore()
+
+    def _restore(self) -> None:
+        import signal
+
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None

@@ -41,3 +41,31 @@ def test_one_mission_per_rollout_logs_its_value_exactly():
     cb._on_step()
     assert logger.name_to_value["swarm/see_bpj"] == 71_234.567
     assert logger.name_to_value["swarm/secrecy_rate_bps_hz"] == 3.0
+
+
+def test_ctrl_c_is_deferred_to_the_next_step_and_a_second_one_is_immediate():
+    import os
+    import signal
+
+    from policies.callbacks import DeferredInterrupt
+
+    cb = DeferredInterrupt()
+    before = signal.getsignal(signal.SIGINT)
+    cb._on_training_start()
+    try:
+        os.kill(os.getpid(), signal.SIGINT)  # lands anywhere: only a flag
+        assert cb.requested
+        with pytest.raises(KeyboardInterrupt):
+            cb._on_step()  # the next step raises, in Python code
+        assert signal.getsignal(signal.SIGINT) is before  # and the old handler is back
+    finally:
+        cb._restore()
+    cb = DeferredInterrupt()
+    cb._on_training_start()
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)  # a second Ctrl-C interrupts at once
+    finally:
+        cb._restore()
+    assert signal.getsignal(signal.SIGINT) is before
