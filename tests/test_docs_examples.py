@@ -20,14 +20,17 @@ ROOT = Path(__file__).resolve().parents[1]
 TINY = ["scenario.uav.count=3", "scenario.channel.num_realizations=2"]
 
 
-def _rst():
-    spec = importlib.util.spec_from_file_location(
-        "rst_docstrings", ROOT / "docs" / "hooks" / "rst_docstrings.py"
-    )
+def _hook(name: str):
+    """A module of docs/hooks/ (not a package: loaded from its file, as MkDocs does)."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "docs" / "hooks" / f"{name}.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def _rst():
+    return _hook("rst_docstrings")
 
 
 def test_the_reward_wrapper_rewards_each_uav_its_secrecy_rate():
@@ -106,18 +109,8 @@ def test_sphinx_roles_become_optional_cross_references(role, identifier, title):
     assert _rst().convert_roles(role) == f"`{title}`"
 
 
-def _repo_links():
-    spec = importlib.util.spec_from_file_location(
-        "repo_links", ROOT / "docs" / "hooks" / "repo_links.py"
-    )
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_links_out_of_docs_become_repository_paths_on_the_site():
-    rewrite = _repo_links().rewrite_outside_links
+    rewrite = _hook("repo_links").rewrite_outside_links
     text = (
         "data in [`results/ao-budget/swarm20/`](../results/ao-budget/swarm20/), "
         "see [the model](MODEL.md#energy), [a figure](../results/x/a.png) and "
