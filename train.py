@@ -302,6 +302,7 @@ def _train(args: argparse.Namespace, run_dir: Path, cfg: Config, meta: dict[str,
         MissionProgressCallback,
         SEEEvalCallback,
         SwarmMetricsCallback,
+        WeightAveragingCallback,
         restore_rng_state,
         save_atomic,
     )
@@ -422,6 +423,21 @@ def _train(args: argparse.Namespace, run_dir: Path, cfg: Config, meta: dict[str,
     ckpt_every = args.checkpoint_every or max(1, tr.episodes // 10)
     progress = [] if args.no_progress else [MissionProgressCallback(tr.episodes, n_slots * u)]
     model.verbose = args.verbose  # SB3 sets up its logger (stdout tables at 1) in learn()
+    averaging: list[WeightAveragingCallback] = []
+    if tr.average_from is not None:
+        if off_policy:
+            print(
+                f"note: train.average_from={tr.average_from} applies to the PPO arms; "
+                f"{meta['algo']}'s final model is its last iterate"
+            )
+        else:
+            averaging.append(
+                WeightAveragingCallback(
+                    start_timesteps=round(tr.average_from * tr.episodes) * n_slots * u,
+                    every_calls=tr.average_every * steps_per_mission,
+                    path=run_dir / "checkpoints" / "latest_average.pt",
+                )
+            )
     callbacks = CallbackList(
         [
             DeferredInterrupt(),  # Ctrl-C at the next step, never inside a native call
@@ -438,6 +454,7 @@ def _train(args: argparse.Namespace, run_dir: Path, cfg: Config, meta: dict[str,
                 replay_buffer_path=latest_buffer if off_policy else None,
                 replay_buffer_interval_steps=ckpt_every * n_slots * u,
             ),
+            *averaging,
             selection := SEEEvalCallback(
                 evaluate, every * steps_per_mission, run_dir / "best_model.zip"
             ),
@@ -467,6 +484,18 @@ def _train(args: argparse.Namespace, run_dir: Path, cfg: Config, meta: dict[str,
                 file=sys.stderr,
             )
             return 130
+    if averaging:
+        # final_model.zip is the weight average; the last update's policy is kept beside it.
+        save_atomic(run_dir / "last_iterate_model.zip", model.save)
+        averaged, start = averaging[0].apply(), averaging[0].start_timesteps // (n_slots * u)
+        print(
+            f"final model: the mean of {averaging[0].n_averaged} policies sampled every "
+            f"{tr.average_every} missions past mission {start}"
+            if averaged
+            else "note: no policy was sampled past train.average_from (the run ended first): "
+            "the final model is the last iterate",
+            "(last iterate: last_iterate_model.zip)",
+        )
     save_atomic(run_dir / "final_model.zip", model.save)
     mean, ci = evaluate(model)
     # The final model is a model-selection candidate like every periodic evaluation.

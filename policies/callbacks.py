@@ -23,6 +23,7 @@ __all__ = [
     "LatestCheckpointCallback",
     "SEEEvalCallback",
     "SwarmMetricsCallback",
+    "WeightAveragingCallback",
     "restore_rng_state",
     "save_atomic",
     "save_rng_state",
@@ -398,6 +399,98 @@ class LatestCheckpointCallback(BaseCallback):
         self._save(final=True)
 
     def _on_step(self) -> bool:
+        return True
+
+
+class WeightAveragingCallback(BaseCallback):
+    """Equal-weight average of the policy's parameters over the late part of training
+    (stochastic weight averaging, Izmailov et al. 2018, with ``torch.optim.swa_utils``).
+
+    Every ``every_calls`` calls past ``start_timesteps`` the policy's current parameters join
+    the running mean; :meth:`apply` loads the mean into the policy (``train.py`` does so before
+    it saves ``final_model.zip``, and keeps the last iterate as ``last_iterate_model.zip``).
+    The samples fall on the steps of :class:`AtomicCheckpointCallback` with the same
+    frequency, so the average equals the mean of those checkpoints' policies. The mean is
+    saved to ``path`` at every sample, so that ``train.py --resume`` continues it exactly.
+
+    :param start_timesteps: agent-steps (``model.num_timesteps``) after which samples count.
+    :param every_calls: calls of the callback between samples (one call is one swarm slot).
+    :param path: the running mean's file (``.pt``: ``{"num_timesteps", "n_averaged",
+        "state"}``).
+    """
+
+    def __init__(
+        self, start_timesteps: int, every_calls: int, path: str | Path, verbose: int = 0
+    ) -> None:
+        super().__init__(verbose)
+        if every_calls < 1:
+            raise ValueError(f"every_calls: must be >= 1, got {every_calls}")
+        self.start_timesteps = int(start_timesteps)
+        self.every_calls = int(every_calls)
+        self.path = Path(path)
+        self.averaged: Any = None
+        """The ``torch.optim.swa_utils.AveragedModel`` of the policy (None before the first
+        sample)."""
+
+    def _init_callback(self) -> None:
+        _continue_schedule(self)
+        if self.model.num_timesteps == 0 or not self.path.is_file():
+            return
+        import torch
+
+        try:
+            record = torch.load(self.path, map_location="cpu", weights_only=True)
+            at, state = int(record["num_timesteps"]), record["state"]
+            averaged = self._averaged_model()
+            averaged.load_state_dict(state)
+        except Exception as exc:  # unreadable, tampered or another policy's: one message
+            self.averaged = None
+            raise CheckpointFileError(
+                f"{self.path}: not a weight average ({exc}); delete it to resume with the "
+                "average restarted (final_model.zip then averages fewer checkpoints)"
+            ) from None
+        if at > self.model.num_timesteps:
+            raise CheckpointFileError(
+                f"{self.path}: the average reaches agent-step {at}, past the model's "
+                f"{self.model.num_timesteps}; delete it to restart the average"
+            )
+
+    def _averaged_model(self) -> Any:
+        if self.averaged is None:
+            from torch.optim.swa_utils import AveragedModel
+
+            self.averaged = AveragedModel(self.model.policy)
+        return self.averaged
+
+    @property
+    def n_averaged(self) -> int:
+        """Samples in the mean so far."""
+        return 0 if self.averaged is None else int(self.averaged.n_averaged.item())
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.every_calls or self.num_timesteps <= self.start_timesteps:
+            return True
+        averaged = self._averaged_model()
+        averaged.update_parameters(self.model.policy)
+        record = {"num_timesteps": int(self.num_timesteps), "state": averaged.state_dict()}
+        import torch
+
+        save_atomic(self.path, lambda p: torch.save(record, p))
+        self.logger.record("train/weights_averaged", self.n_averaged)
+        return True
+
+    def apply(self) -> bool:
+        """Load the mean into the model's policy; False (nothing changed) without samples."""
+        if self.averaged is None or self.n_averaged == 0:
+            return False
+        import torch
+
+        # Parameters only: the buffers (the critic's running return statistics) stay the
+        # current ones, as AveragedModel(use_buffers=False) leaves them unaveraged.
+        mean = dict(self.averaged.module.named_parameters())
+        with torch.no_grad():
+            for name, param in self.model.policy.named_parameters():
+                param.copy_(mean[name])
         return True
 
 

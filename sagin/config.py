@@ -704,11 +704,26 @@ class TrainConfig:
     """Warm-started arms: passes of behaviour cloning over the teacher's missions."""
     bc_learning_rate: float = 1e-3
     """Warm-started arms: Adam learning rate of behaviour cloning."""
+    average_from: float | None = None
+    """Weight averaging (``policies.callbacks.WeightAveragingCallback``): the fraction of the
+    training missions after which the policy's parameters are averaged with equal weights,
+    every ``average_every`` missions; ``final_model.zip`` is then the average and
+    ``last_iterate_model.zip`` the last update's policy. None: the final model is the last
+    iterate (the paper). Not in the paper; MODEL.md."""
+    average_every: int = 30
+    """Weight averaging: missions between two samples of the average."""
     num_seeds: int = 10
     """Independent seeds for the experiments."""
 
     def __post_init__(self) -> None:
         _require(all(w >= 1 for w in self.actor_hidden), "train.actor_hidden", "widths >= 1")
+        if self.average_from is not None:
+            _require(
+                0 <= self.average_from < 1,
+                "train.average_from",
+                f"must be in [0, 1) (a fraction of the training missions), got {self.average_from}",
+            )
+        _require(self.average_every >= 1, "train.average_every", "must be >= 1 (missions)")
         _require(all(w >= 1 for w in self.critic_hidden), "train.critic_hidden", "widths >= 1")
         _positive("train.learning_rate", self.learning_rate)
         if self.learning_rate_final is not None:

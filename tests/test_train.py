@@ -254,6 +254,8 @@ KILL_ALGOS = {
     # The replay buffer saved with every checkpoint (--checkpoint-every 1), as exactness needs.
     "maddpg": ["--algo", "maddpg-csi", "--checkpoint-every", "1", "--set", "maddpg.batch_size=16",
                "--set", "maddpg.learning_starts=40"],
+    # Weight averaging: the running mean is saved with the samples and continues on resume.
+    "mappo-averaged": ["--set", "train.average_from=0.0", "--set", "train.average_every=1"],
     # DDPG's schedule: updates inside a mission, between two checkpoints.
     "maddpg-per-slot": ["--algo", "maddpg-csi", "--checkpoint-every", "1",
                         "--set", "maddpg.batch_size=16", "--set", "maddpg.learning_starts=40",
@@ -420,3 +422,60 @@ def test_resume_refuses_a_config_that_is_not_the_checkpoints(tmp_path):
     assert "note: no" in proc.stdout and "at 160 of 240" in proc.stdout
     trained = yaml.safe_load((run / "checkpoints" / "config.yaml").read_text())
     assert trained["train"]["episodes"] == 3 and trained["scenario"]["uav"]["count"] == 2
+
+
+def test_weight_averaging_makes_the_final_model_the_mean_of_the_late_checkpoints(tmp_path):
+    import zipfile
+
+    import torch
+
+    from policies import MAPPO
+
+    proc = _run([str(ROOT / "train.py"), *TINY, "--episodes", "4", "--eval-every", "4",
+                 "--eval-episodes", "1", "--checkpoint-every", "1", "--set",
+                 "train.average_from=0.5", "--set", "train.average_every=1", "--logdir",
+                 str(tmp_path / "runs"), "--no-progress"], tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "the mean of 2 policies" in proc.stdout, proc.stdout
+    (run,) = (tmp_path / "runs").iterdir()
+    final = MAPPO.load(run / "final_model.zip", device="cpu").policy
+    last = MAPPO.load(run / "last_iterate_model.zip", device="cpu").policy
+    # Independently: the mean, in float64, of the policies saved after missions 3 and 4
+    # (the samples past mission 0.5 * 4 = 2 fall on the checkpoints' steps).
+    ckpts = [run / "checkpoints" / f"model_{m * 40 * 2}_steps.zip" for m in (3, 4)]
+    states = [torch.load(zipfile.ZipFile(p).open("policy.pth"), weights_only=True) for p in ckpts]
+    names = dict(final.named_parameters())
+    assert names
+    for name, param in names.items():
+        want = sum(s[name].double() for s in states) / len(states)
+        torch.testing.assert_close(param.detach().double(), want, rtol=1e-6, atol=1e-7)
+    # The buffers (the critic's running return statistics) are the last iterate's.
+    for (name, a), (_, b) in zip(final.named_buffers(), last.named_buffers(), strict=True):
+        assert torch.equal(a, b), name
+    assert any(
+        not torch.equal(p, q) for p, q in zip(final.parameters(), last.parameters(), strict=True)
+    ), "the average is the last iterate"
+
+
+@pytest.mark.parametrize("value", ["1.0", "-0.1"])
+def test_train_refuses_a_weight_averaging_start_outside_the_run(tmp_path, value):
+    proc = _run([str(ROOT / "train.py"), *TINY, "--set", f"train.average_from={value}",
+                 "--logdir", str(tmp_path)], tmp_path)  # fmt: skip
+    assert proc.returncode == 2 and "train.average_from" in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr and not any(tmp_path.iterdir())
+
+
+def test_resume_refuses_a_tampered_weight_average(tmp_path):
+    proc = _run([str(ROOT / "train.py"), *TINY, "--episodes", "2", "--eval-every", "2",
+                 "--eval-episodes", "1", "--set", "train.average_from=0.0", "--set",
+                 "train.average_every=1", "--logdir", str(tmp_path / "runs"), "--no-progress"],
+                tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    (run,) = (tmp_path / "runs").iterdir()
+    average = run / "checkpoints" / "latest_average.pt"
+    assert average.is_file()
+    average.write_bytes(b"not a torch file")
+    proc = _run([str(ROOT / "train.py"), "--resume", str(run), "--episodes", "3",
+                 "--no-progress"], tmp_path)  # fmt: skip
+    assert proc.returncode == 2 and "latest_average.pt" in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr

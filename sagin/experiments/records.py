@@ -59,6 +59,8 @@ KEPT = (
     "evaluation/bound.json",
     "evaluation-final/evaluation.csv",
     "evaluation-final/evaluation.md",
+    "evaluation-last/evaluation.csv",
+    "evaluation-last/evaluation.md",
 )
 """Files of a run folder that are exported (those that exist)."""
 MAX_MODEL_BYTES = 1_000_000

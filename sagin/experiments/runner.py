@@ -19,6 +19,8 @@ What a finished run folder holds:
 ``evaluation/evaluation.csv``      one row per evaluation mission on the true channel (learned
                                    runs: the selected model, ``best_model.zip``)
 ``evaluation-final/evaluation.csv``  learned runs: the same missions flown by ``final_model.zip``
+``evaluation-last/evaluation.csv``   runs with weight averaging: the same missions flown by
+                                   ``last_iterate_model.zip``
 ``counters.json``                  CSI acquisitions per mission; multiplications and measured
                                    inference time per slot (learned: counted from the loaded
                                    networks; AO: from its own loops)
@@ -76,6 +78,9 @@ DONE = "done.json"
 EVALUATION = "evaluation"
 """Folder of a run's final evaluation (learned runs: of the selected model)."""
 FINAL_EVALUATION = "evaluation-final"
+LAST_ITERATE_EVALUATION = "evaluation-last"
+"""With weight averaging: ``last_iterate_model.zip`` (the last update's policy) on the same
+missions as the other two."""
 """Folder of a learned run's final model's evaluation, on the same missions."""
 OFF_POLICY_CHECKPOINTS = 30
 """Checkpoints of an off-policy (MADDPG) training run by an experiment: its model, generators
@@ -342,11 +347,13 @@ def _execute(
         from sagin import evaluate
 
         # The selected model (best_model.zip, picked on the validation missions) and the final
-        # one, scored on the same missions: a reader sees what the selection adds.
-        for model, folder in (
-            (run_dir, EVALUATION),
-            (run_dir / "final_model.zip", FINAL_EVALUATION),
-        ):
+        # one, scored on the same missions: a reader sees what the selection adds. With weight
+        # averaging (train.average_from) the final model is the average, and the last update's
+        # policy is scored too.
+        models = [(run_dir, EVALUATION), (run_dir / "final_model.zip", FINAL_EVALUATION)]
+        if (run_dir / "last_iterate_model.zip").is_file():
+            models.append((run_dir / "last_iterate_model.zip", LAST_ITERATE_EVALUATION))
+        for model, folder in models:
             _call(
                 evaluate.main,
                 [
