@@ -163,6 +163,7 @@ def _make_ppo(cls: type[MAPPO]) -> Builder:
             verbose=0,
             myopic_heads=train.myopic_heads,
             team_heads=train.team_heads,
+            ent_coef_final=train.ent_coef_final,
         )
 
     return build

@@ -158,6 +158,9 @@ class MAPPO(MaskablePPO):
 
     :param myopic_heads: per-head credit (departure 5; ``train.myopic_heads``).
     :param team_heads: per-head team credit (departure 6; ``train.team_heads``).
+    :param ent_coef_final: the entropy weight at the end of training, annealed linearly from
+        ``ent_coef`` with the progress (as SB3's learning-rate schedules); None keeps
+        ``ent_coef`` (``train.ent_coef_final``; not in the paper, MODEL.md).
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MultiInputPolicy": MAPPOPolicy}
@@ -170,9 +173,13 @@ class MAPPO(MaskablePPO):
         *args: Any,
         myopic_heads: bool = False,
         team_heads: bool = False,
+        ent_coef_final: float | None = None,
         policy_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
+        if ent_coef_final is not None and not ent_coef_final >= 0:
+            raise ValueError(f"ent_coef_final: must be >= 0, got {ent_coef_final}")
+        self.ent_coef_final = ent_coef_final
         if myopic_heads and team_heads:
             raise ValueError("myopic_heads and team_heads: one credit per head, choose one")
         self.myopic_heads = myopic_heads
@@ -232,6 +239,15 @@ class MAPPO(MaskablePPO):
         )
         return heads
 
+    def current_ent_coef(self) -> float:
+        """The entropy weight of the next update: ``ent_coef``, or with ``ent_coef_final``
+        linear in the progress (``ent_coef`` at the start, ``ent_coef_final`` at the end)."""
+        start = float(self.ent_coef)
+        if self.ent_coef_final is None:
+            return start
+        remaining = self._current_progress_remaining
+        return self.ent_coef_final + remaining * (start - self.ent_coef_final)
+
     def train(self) -> None:
         """Update policy using the currently gathered rollout buffer."""
         self.policy.set_training_mode(True)
@@ -248,6 +264,7 @@ class MAPPO(MaskablePPO):
         heads = self._pack_head_credit() if self.myopic_heads or self.team_heads else 0
         self._update_learning_rate(self.policy.optimizer)
         clip_range = self.clip_range(self._current_progress_remaining)  # type: ignore[operator]
+        ent_coef = self.current_ent_coef()
         clip_range_vf = None
         if self.clip_range_vf is not None:
             clip_range_vf = self.clip_range_vf(self._current_progress_remaining)  # type: ignore[operator]
@@ -331,7 +348,7 @@ class MAPPO(MaskablePPO):
 
                 entropy_loss = -th.mean(-log_prob) if entropy is None else -th.mean(entropy)
                 entropy_losses.append(entropy_loss.item())
-                loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+                loss = policy_loss + ent_coef * entropy_loss + self.vf_coef * value_loss
 
                 with th.no_grad():
                     log_ratio = log_prob - old_log_prob
@@ -359,6 +376,8 @@ class MAPPO(MaskablePPO):
             values_flat, returns_flat = values_flat[flat_active], returns_flat[flat_active]
         explained_var = explained_variance(values_flat, returns_flat)
         self.logger.record("train/entropy_loss", np.mean(entropy_losses))
+        if self.ent_coef_final is not None:
+            self.logger.record("train/ent_coef", ent_coef)
         self.logger.record("train/policy_gradient_loss", np.mean(pg_losses))
         self.logger.record("train/value_loss", np.mean(value_losses))
         self.logger.record("train/approx_kl", np.mean(approx_kl_divs))

@@ -650,6 +650,10 @@ class TrainConfig:
     """Mini-batch size."""
     ent_coef: float = 0.01
     """Entropy weight c_2."""
+    ent_coef_final: float | None = None
+    """Entropy weight at the end of training, annealed linearly from ``ent_coef`` over the run
+    (``MAPPO(ent_coef_final=...)``); None keeps it constant (Table III). Not in the paper;
+    MODEL.md."""
     vf_coef: float = 0.5
     """Value-loss weight c_1."""
     target_kl: float = 0.015
@@ -736,6 +740,8 @@ class TrainConfig:
         _require(self.n_epochs >= 1, "train.n_epochs", "must be >= 1")
         _require(self.batch_size >= 2, "train.batch_size", "must be >= 2")
         _non_negative("train.ent_coef", self.ent_coef)
+        if self.ent_coef_final is not None:
+            _non_negative("train.ent_coef_final", self.ent_coef_final)
         _non_negative("train.vf_coef", self.vf_coef)
         _positive("train.target_kl", self.target_kl)
         _require(self.episodes >= 1, "train.episodes", "must be >= 1")

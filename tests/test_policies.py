@@ -786,3 +786,28 @@ def test_actor_input_global_is_a_diagnostic_actor_that_sees_the_swarm():
     cfg_local, local_vec = _vec()
     local = make_model("mappo", local_vec, cfg_local, seed=0, device="cpu")
     assert type(local.policy.pi_features_extractor) is LocalExtractor  # the default
+
+
+def test_entropy_weight_anneals_linearly_to_its_final_value(tmp_path, vec):
+    model = _model(vec, ent_coef_final=0.0)
+    seen = []
+    real_train = model.train
+
+    def train():
+        seen.append((model._current_progress_remaining, model.current_ent_coef()))
+        real_train()
+
+    model.train = train  # type: ignore[method-assign]
+    model.learn(3 * 40 * vec.num_envs)
+    assert len(seen) == 3
+    for remaining, coef in seen:  # 0.01 at the start, 0 at the end, linear between
+        assert coef == pytest.approx(0.01 * remaining, abs=1e-12)
+    # SB3's progress after each collection: 2/3, 1/3, 0 of the budget left.
+    assert [c for _, c in seen] == pytest.approx([0.01 * 2 / 3, 0.01 / 3, 0.0], abs=1e-12)
+    assert model.logger.name_to_value["train/ent_coef"] == pytest.approx(seen[-1][1])
+    # A constant weight without it, and the schedule travels with the saved model.
+    assert _model(vec).current_ent_coef() == 0.01
+    model.save(tmp_path / "m.zip")
+    assert MAPPO.load(tmp_path / "m.zip", device="cpu").ent_coef_final == 0.0
+    with pytest.raises(ValueError, match="ent_coef_final"):
+        _model(vec, ent_coef_final=-1.0)
