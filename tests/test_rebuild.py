@@ -151,3 +151,26 @@ def test_a_finished_run_without_its_evaluation_is_refused_by_name(tmp_path, caps
     err = capsys.readouterr().err
     assert err.startswith(f"error: {missing}: missing from a finished run")
     assert table.read_bytes() == before  # no table with a wrong seed count is written
+
+
+RESULTS_BUDGET_BYTES = 50_000_000
+"""The size of ``results/`` in git that docs/experiments.md states."""
+
+
+def _git(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True)
+
+
+@pytest.mark.skipif(not (REPO / ".git").exists(), reason="not a git checkout")
+def test_the_committed_results_stay_within_their_budget_and_derived_files_stay_out():
+    files = _git("ls-files", "-z", "results").stdout.split("\0")
+    files = [f for f in files if f and (REPO / f).is_file()]
+    assert files
+    size = sum((REPO / f).stat().st_size for f in files)
+    assert size < RESULTS_BUDGET_BYTES, f"results/ holds {size / 1e6:.1f} MB in git"
+    # An experiment folder's outputs (results/<experiment>/<name>/results/).
+    outputs = [f for f in files if "/results/" in f.removeprefix("results/")]
+    assert outputs and not [f for f in outputs if f.endswith(("/curves.csv", ".pdf"))]
+    # What a rebuild derives is ignored, so that a rebuild in place leaves git clean.
+    derived = ["results/compare/quick/results/curves.csv", "results/compare/quick/results/x.pdf"]
+    assert _git("check-ignore", *derived).stdout.split() == derived

@@ -33,6 +33,7 @@ from sagin.experiments.runner import DONE, read_spec
 
 __all__ = [
     "COMPARED_SUFFIXES",
+    "NOT_COMMITTED",
     "Invocation",
     "RebuildError",
     "RebuildOutcome",
@@ -45,6 +46,9 @@ __all__ = [
 COMPARED_SUFFIXES = (".csv", ".md", ".json")
 """Outputs ``--check`` compares byte for byte (figures are not: their pixels depend on the
 plotting libraries' versions)."""
+NOT_COMMITTED = ("curves.csv",)
+"""Outputs derived from the committed ``training.csv`` files and left out of git (``.gitignore``,
+with the PDF figures): an in-place rebuild writes them, ``--check`` does not compare them."""
 
 
 class RebuildError(ValueError):
@@ -172,7 +176,7 @@ def _outputs(folder: Path) -> dict[str, bytes]:
     return {
         p.name: p.read_bytes()
         for p in sorted(out.iterdir())
-        if p.is_file() and p.suffix in COMPARED_SUFFIXES
+        if p.is_file() and p.suffix in COMPARED_SUFFIXES and p.name not in NOT_COMMITTED
     }
 
 
