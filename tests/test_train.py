@@ -479,3 +479,14 @@ def test_resume_refuses_a_tampered_weight_average(tmp_path):
                  "--no-progress"], tmp_path)  # fmt: skip
     assert proc.returncode == 2 and "latest_average.pt" in proc.stderr, proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_weight_averaging_is_a_ppo_option_and_maddpg_says_it_keeps_its_last_iterate(tmp_path):
+    proc = _run([str(ROOT / "train.py"), *TINY, "--algo", "maddpg-csi", "--episodes", "1",
+                 "--eval-every", "1", "--eval-episodes", "1", "--set", "train.average_from=0.5",
+                 "--set", "maddpg.learning_starts=40", "--set", "maddpg.batch_size=16",
+                 "--logdir", str(tmp_path / "runs"), "--no-progress"], tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "train.average_from=0.5 applies to the PPO arms" in proc.stdout, proc.stdout
+    (run,) = (tmp_path / "runs").iterdir()
+    assert (run / "final_model.zip").is_file() and not (run / "last_iterate_model.zip").exists()
