@@ -250,12 +250,12 @@ def test_evaluate_refuses_bad_flags_and_a_truncated_model(tmp_path):
 
 
 KILL_ALGOS = {
-    "mappo": [],
+    # With weight averaging, which leaves the training itself unchanged: the running mean is
+    # saved with the samples and continues on resume, and the last iterate is compared too.
+    "mappo": ["--set", "train.average_from=0.0", "--set", "train.average_every=1"],
     # The replay buffer saved with every checkpoint (--checkpoint-every 1), as exactness needs.
     "maddpg": ["--algo", "maddpg-csi", "--checkpoint-every", "1", "--set", "maddpg.batch_size=16",
                "--set", "maddpg.learning_starts=40"],
-    # Weight averaging: the running mean is saved with the samples and continues on resume.
-    "mappo-averaged": ["--set", "train.average_from=0.0", "--set", "train.average_every=1"],
     # DDPG's schedule: updates inside a mission, between two checkpoints.
     "maddpg-per-slot": ["--algo", "maddpg-csi", "--checkpoint-every", "1",
                         "--set", "maddpg.batch_size=16", "--set", "maddpg.learning_starts=40",
@@ -309,7 +309,10 @@ def test_a_killed_and_resumed_run_ends_bit_identical_to_an_uninterrupted_one(tmp
                  "--eval-every", "1", "--eval-episodes", "1"], tmp_path)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert "samples differently" not in proc.stdout, proc.stdout
-    for name in ("final_model.zip", "best_model.zip"):
+    names = ["final_model.zip", "best_model.zip"]
+    if algo == "mappo":
+        names.append("last_iterate_model.zip")
+    for name in names:
         a = cls.load(whole / name, device="cpu").policy.state_dict()
         b = cls.load(part / name, device="cpu").policy.state_dict()
         for key in a:
@@ -456,6 +459,15 @@ def test_weight_averaging_makes_the_final_model_the_mean_of_the_late_checkpoints
         not torch.equal(p, q) for p, q in zip(final.parameters(), last.parameters(), strict=True)
     ), "the average is the last iterate"
 
+    # A tampered running mean is refused by name when the run is resumed.
+    average = run / "checkpoints" / "latest_average.pt"
+    assert average.is_file()
+    average.write_bytes(b"not a torch file")
+    proc = _run([str(ROOT / "train.py"), "--resume", str(run), "--episodes", "5",
+                 "--no-progress"], tmp_path)  # fmt: skip
+    assert proc.returncode == 2 and "latest_average.pt" in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr
+
 
 @pytest.mark.parametrize("value", ["1.0", "-0.1"])
 def test_train_refuses_a_weight_averaging_start_outside_the_run(tmp_path, value):
@@ -463,22 +475,6 @@ def test_train_refuses_a_weight_averaging_start_outside_the_run(tmp_path, value)
                  "--logdir", str(tmp_path)], tmp_path)  # fmt: skip
     assert proc.returncode == 2 and "train.average_from" in proc.stderr, proc.stderr
     assert "Traceback" not in proc.stderr and not any(tmp_path.iterdir())
-
-
-def test_resume_refuses_a_tampered_weight_average(tmp_path):
-    proc = _run([str(ROOT / "train.py"), *TINY, "--episodes", "2", "--eval-every", "2",
-                 "--eval-episodes", "1", "--set", "train.average_from=0.0", "--set",
-                 "train.average_every=1", "--logdir", str(tmp_path / "runs"), "--no-progress"],
-                tmp_path)  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    (run,) = (tmp_path / "runs").iterdir()
-    average = run / "checkpoints" / "latest_average.pt"
-    assert average.is_file()
-    average.write_bytes(b"not a torch file")
-    proc = _run([str(ROOT / "train.py"), "--resume", str(run), "--episodes", "3",
-                 "--no-progress"], tmp_path)  # fmt: skip
-    assert proc.returncode == 2 and "latest_average.pt" in proc.stderr, proc.stderr
-    assert "Traceback" not in proc.stderr
 
 
 def test_weight_averaging_is_a_ppo_option_and_maddpg_says_it_keeps_its_last_iterate(tmp_path):
