@@ -415,8 +415,8 @@ class WeightAveragingCallback(BaseCallback):
 
     :param start_timesteps: agent-steps (``model.num_timesteps``) after which samples count.
     :param every_calls: calls of the callback between samples (one call is one swarm slot).
-    :param path: the running mean's file (``.pt``: ``{"num_timesteps", "n_averaged",
-        "state"}``).
+    :param path: the running mean's file (``.pt``: ``{"num_timesteps", "state"}``, the
+        ``AveragedModel``'s state dict, its sample count ``n_averaged`` included).
     """
 
     def __init__(

@@ -78,10 +78,10 @@ DONE = "done.json"
 EVALUATION = "evaluation"
 """Folder of a run's final evaluation (learned runs: of the selected model)."""
 FINAL_EVALUATION = "evaluation-final"
+"""Folder of a learned run's final model's evaluation, on the same missions."""
 LAST_ITERATE_EVALUATION = "evaluation-last"
 """With weight averaging: ``last_iterate_model.zip`` (the last update's policy) on the same
 missions as the other two."""
-"""Folder of a learned run's final model's evaluation, on the same missions."""
 OFF_POLICY_CHECKPOINTS = 30
 """Checkpoints of an off-policy (MADDPG) training run by an experiment: its model, generators
 and replay buffer together (a buffer of 10^5 agent transitions, saved whole each time); an
