@@ -38,6 +38,8 @@ from sagin.experiments.registry import BASELINE_KINDS, STRONGEST_AO, Arm, Experi
 from sagin.experiments.runner import read_evaluation, write_json_atomic
 from sagin.stats import band, moving_average
 
+# A coarse channel knowledge map (121 samples, a 25 m map): each subprocess builds its own
+# map in its temporary folder, and the default 1681-sample map costs about a minute per test.
 TINY = (
     "scenario.uav.count=2",
     "scenario.channel.num_realizations=2",
@@ -45,6 +47,8 @@ TINY = (
     "train.n_epochs=2",
     "train.episodes=2",
     "train.episodes_per_update=1",
+    "ckm.spacing_m=50",
+    "ckm.map_spacing_m=25",
 )
 TRAIN_ARGS = ("--eval-every", "1", "--eval-episodes", "1")
 PNG = b"\x89PNG\r\n\x1a\n"

@@ -13,9 +13,12 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+# A coarse channel knowledge map (121 samples, a 25 m map): each subprocess builds its own
+# map in its temporary folder, and the default 1681-sample map costs about a minute per test.
 TINY = ["--profile", "quick", "--set", "scenario.uav.count=2",
         "--set", "scenario.channel.num_realizations=2", "--set", "train.batch_size=40",
-        "--set", "train.n_epochs=2", "--set", "train.episodes_per_update=1"]  # fmt: skip
+        "--set", "train.n_epochs=2", "--set", "train.episodes_per_update=1",
+        "--set", "ckm.spacing_m=50", "--set", "ckm.map_spacing_m=25"]  # fmt: skip
 
 
 def _train_argv(logdir: Path, episodes: int = 2) -> list[str]:

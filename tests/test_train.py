@@ -12,6 +12,8 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+# A coarse channel knowledge map (121 samples, a 25 m map): each subprocess builds its own
+# map in its temporary folder, and the default 1681-sample map costs about a minute per test.
 TINY = [
     "--profile",
     "quick",
@@ -25,6 +27,10 @@ TINY = [
     "train.n_epochs=2",
     "--set",
     "train.episodes_per_update=1",
+    "--set",
+    "ckm.spacing_m=50",
+    "--set",
+    "ckm.map_spacing_m=25",
 ]
 
 
