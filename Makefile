@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-benchmarl lint docs docs-build train bench bench-mpe clean
+.PHONY: install test test-slow test-all test-benchmarl lint docs docs-build train bench bench-mpe clean
 
 $(STAMP): pyproject.toml constraints-cpu.txt
 	python3 -m venv $(VENV)
@@ -18,9 +18,17 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(PY) -m mypy
 
+# `test` is the everyday suite (under 10 minutes on 2 cores beside a training run);
+# `test-slow` holds the cases marked slow (kill-and-resume bit identity, Ray, the tutorial, every
+# committed table rebuilt byte for byte, RLlib); CI runs both (`test-all`, .ci/run).
 test: lint docs-build
-	$(PY) -m pytest
+	$(PY) -m pytest -m "not slow"
 	$(MAKE) test-benchmarl
+
+test-slow: $(STAMP)
+	$(PY) -m pytest -m slow
+
+test-all: test test-slow
 
 # The documentation site (mkdocs.yml): `docs` serves it on http://127.0.0.1:8000 and rebuilds it
 # on every edit; `docs-build` builds it into site/ with warnings as errors (broken links and
