@@ -20,13 +20,14 @@ lint: $(STAMP)
 
 # `test` is the everyday suite (under 10 minutes on 2 cores beside a training run);
 # `test-slow` holds the cases marked slow (kill-and-resume bit identity, Ray, the tutorial, every
-# committed table rebuilt byte for byte, RLlib); CI runs both (`test-all`, .ci/run).
+# committed table rebuilt byte for byte, RLlib) and the BenchMARL/TorchRL tests in their own
+# environment (about 2 minutes to create); CI runs both (`test-all`, .ci/run).
 test: lint docs-build
 	$(PY) -m pytest -m "not slow"
-	$(MAKE) test-benchmarl
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -m slow
+	$(MAKE) test-benchmarl
 
 test-all: test test-slow
 
