@@ -13,7 +13,10 @@ fails, or whose process dies, comes back as ``ok=False``; the other runs go on.
     started (``num_cpus`` CPUs); with ``address`` (``"auto"``, ``"ray://host:10001"``) the runs
     go to an existing cluster. The run folders are written by the workers: on a cluster the
     experiment folder must be on a filesystem every node shares, and the project installed on
-    every node.
+    every node. A run whose worker process or node is lost is rescheduled by Ray
+    (``max_retries`` times) and continues from its staged checkpoints
+    (:func:`~sagin.experiments.runner.execute_run`), so losing a node neither loses nor
+    duplicates a run; an exception raised by a run itself is not retried.
 """
 
 from __future__ import annotations
@@ -138,9 +141,16 @@ class RayBackend:
     :param address: an existing cluster (``"auto"``, ``"ray://..."``), or None to start a
         local Ray instance with ``num_cpus`` CPUs (default: all).
     :param num_cpus: CPUs of a locally started instance (ignored with ``address``).
+    :param max_retries: how many times Ray reschedules a run whose worker process or node
+        died (a system failure; Ray's own default is 3). The rescheduled run continues its
+        staged training from the last checkpoint.
     """
 
-    def __init__(self, address: str | None = None, num_cpus: int | None = None) -> None:
+    def __init__(
+        self, address: str | None = None, num_cpus: int | None = None, max_retries: int = 3
+    ) -> None:
+        if max_retries < 0:
+            raise ValueError(f"max_retries must be >= 0, got {max_retries}")
         try:
             import ray
         except ImportError:
@@ -150,6 +160,7 @@ class RayBackend:
         self._ray = ray
         self.address = address
         self.num_cpus = num_cpus
+        self.max_retries = max_retries
 
     def run(
         self,
@@ -170,7 +181,7 @@ class RayBackend:
                 kwargs["num_cpus"] = self.num_cpus
             ray.init(address=self.address, **kwargs)
         try:
-            task = ray.remote(num_cpus=1, max_retries=0)(execute)
+            task = ray.remote(num_cpus=1, max_retries=self.max_retries)(execute)
             cwd = os.getcwd()
             refs = {task.remote(spec, str(Path(root).resolve()), cwd): spec for spec in specs}
             pending = list(refs)
@@ -179,7 +190,7 @@ class RayBackend:
                 ready, pending = ray.wait(pending, num_returns=1)
                 try:
                     res = ray.get(ready[0])
-                except Exception as exc:  # a task whose worker died (RayTaskError, ...)
+                except Exception as exc:  # retries spent, or the run raised (RayTaskError)
                     res = _failed(refs[ready[0]], exc)
                 results.append(res)
                 on_done(res)
