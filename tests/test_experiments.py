@@ -739,6 +739,32 @@ def test_a_terminated_driver_ends_its_workers(tmp_path):
         pytest.fail("the worker outlived its terminated driver")
 
 
+def test_a_terminated_experiment_command_says_so_in_one_line(tmp_path):
+    """SIGTERM (or Ctrl-C) to ``python -m sagin.experiments``: exit 130 with one line that says
+    what is kept and how to continue, no traceback."""
+    import signal
+    import subprocess
+    import time
+
+    root = tmp_path / "exp"
+    cmd = [sys.executable, "-m", "sagin.experiments", "compare", "--profile", "quick",
+           "--only", "mappo-rbhr-csi", "--seeds", "1", "--workers", "1", "--no-progress",
+           "--root", str(root), *[a for kv in TINY for a in ("--set", kv)],
+           "--set", "train.episodes=50"]  # fmt: skip
+    driver = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True)  # fmt: skip
+    staged = root / ".staging" / "mappo-rbhr-csi__s0"
+    deadline = time.monotonic() + 120
+    while not staged.is_dir() and driver.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert driver.poll() is None, driver.communicate()
+    driver.send_signal(signal.SIGTERM)
+    _, err = driver.communicate(timeout=60)
+    assert driver.returncode == 130, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert err.startswith("interrupted:") and str(root) in err
+
+
 _KILLABLE = """
 import json, sys
 from sagin.experiments.registry import RunSpec

@@ -212,6 +212,13 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, ConfigError, BackendError, MixedRunError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (a scheduler's stop) with the local backend
+        print(
+            f"interrupted: the finished runs in {root} are kept; the same command continues the "
+            "others (a learned run from its last checkpoint)",
+            file=sys.stderr,
+        )
+        return 130
     print(f"{len(report.results)} runs in {report.wall_s:.0f} s; results in {root / 'results'}/")
     for path in report.outputs:
         print(f"  {path}")
