@@ -478,6 +478,13 @@ def test_ray_backend_on_a_local_instance(tmp_path):
     assert "8.20e+01" in (tmp_path / "results" / "overhead.md").read_text()
 
 
+def test_ray_backend_refuses_a_negative_retry_count():
+    from sagin.experiments import RayBackend
+
+    with pytest.raises(ValueError, match="max_retries must be >= 0"):
+        RayBackend(max_retries=-1)
+
+
 def test_cli_lists_and_dry_runs(tmp_path, capsys):
     assert cli(["list"]) == 0
     assert "Fig. fig4" in capsys.readouterr().out
