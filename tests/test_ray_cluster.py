@@ -1,8 +1,8 @@
 """The Ray backend on a real two-node cluster that loses its worker node mid-run.
 
 Both nodes run on this machine (``ray start --head`` and ``ray start --address`` with a temp
-dir of its own), one CPU each, so the experiment's two runs land one per node. When both runs
-have written their first checkpoint, every process of the worker node is killed (SIGKILL: the
+dir of its own), one CPU each, so the experiment's two runs land one per node. When the worker
+node's run has written its first checkpoint, every process of that node is killed (SIGKILL: the
 raylet, its workers and the training they run), as a lost machine would be. Ray reschedules the
 lost run on the head node, where it continues its staged training from the checkpoint; the
 experiment finishes with both runs once each, bit-identical to an uninterrupted run.
@@ -124,18 +124,29 @@ def test_an_experiment_survives_losing_a_node_of_a_two_node_cluster(tmp_path):
     root = tmp_path / "exp"
     killed: list[int] = []
 
+    victim: list[str] = []
+
     def lose_the_worker_node() -> None:
-        staging = [root / ".staging" / s.run_name for s in specs]
+        """Once the run that the worker node executes has checkpointed its first mission (the
+        run's lock file holds its owner's pid), kill every process of that node."""
         deadline = time.monotonic() + 600
-        while time.monotonic() < deadline and not all(_checkpointed(d) for d in staging):
+        while time.monotonic() < deadline and not victim:
+            node = _node_processes(worker_dir)
+            for spec in specs:
+                try:
+                    owner = int((root / ".staging" / f"{spec.run_name}.lock").read_text())
+                except (OSError, ValueError):
+                    continue  # not started yet, or being written
+                if owner in node and _checkpointed(root / ".staging" / spec.run_name):
+                    for pid in node:
+                        try:
+                            os.kill(pid, signal.SIGKILL)
+                        except ProcessLookupError:
+                            pass
+                    killed.extend(node)
+                    victim.append(spec.run_name)
+                    break
             time.sleep(0.05)
-        victims = _node_processes(worker_dir)
-        for pid in victims:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        killed.extend(victims)
 
     try:
         subprocess.run(
@@ -167,8 +178,8 @@ def test_an_experiment_survives_losing_a_node_of_a_two_node_cluster(tmp_path):
     assert killed, "the worker node was never lost"
     assert not report.failed, report.failed
 
-    # Nothing lost, nothing duplicated: each run finished once, and exactly one (the worker
-    # node's) continued its staged training after the loss.
+    # Nothing lost, nothing duplicated: each run finished once, and only the worker node's
+    # continued its staged training after the loss.
     assert sorted(p.name for p in root.iterdir() if not p.name.startswith(".")) == sorted(
         [s.run_name for s in specs] + ["results"]
     )
@@ -180,7 +191,7 @@ def test_an_experiment_survives_losing_a_node_of_a_two_node_cluster(tmp_path):
         if done["resumed"]:
             resumed.append(spec.run_name)
             assert "continuing the interrupted training" in (run / "log.txt").read_text()
-    assert len(resumed) == 1, resumed
+    assert resumed == victim, (resumed, victim)
 
     # The continued run ends as an uninterrupted one: the same models, training curve and
     # evaluation.
