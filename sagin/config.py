@@ -483,7 +483,7 @@ class MissionConfig:
     """Where ``d_min`` holds (eq. mobility_collision): ``instant``, at the slot instants (the
     paper's check), or ``segment``, at every time, on the straight segments flown between
     them (the masks and the resolver keep every UAV able to fall back to its goal path,
-    :func:`sagin.env.actions.resolve_segment_collisions`; MODEL.md)."""
+    :func:`sagin.env.resolver.resolve_segment_collisions`; MODEL.md)."""
 
     @property
     def duration_s(self) -> float:
@@ -623,7 +623,12 @@ class ScenarioConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """MAPPO-RBHR hyperparameters (Table III)."""
+    """MAPPO-RBHR hyperparameters (Table III).
+
+    Six of its fields are the environment's reward and observation options (``reward_beta``,
+    ``credit``, ``lookahead``, ``eve_feature``, ``rank_feature``, ``reward_position``): this is
+    their one definition, which :class:`sagin.env.options.EnvOptions` takes by name.
+    """
 
     actor_hidden: tuple[int, ...] = (128, 128)
     """Actor hidden layer widths."""
@@ -659,7 +664,8 @@ class TrainConfig:
     target_kl: float = 0.015
     """KL early-stop threshold kappa."""
     reward_beta: float = 0.5
-    """Hybrid-reward weight beta (individual vs team)."""
+    """Hybrid-reward weight beta (individual vs team); 1.0 is the individual-only reward (RB
+    ablation). An environment option (:class:`sagin.env.options.EnvOptions`)."""
     value_normalization: bool = True
     """Critic predicts normalized values (running mean/std of the returns, as the reference
     MAPPO implementation's ValueNorm); paper silent (MODEL.md)."""
@@ -667,13 +673,20 @@ class TrainConfig:
     """Training episodes E."""
     episodes_per_update: int = 1
     """Episodes collected per PPO update (Algorithm 1: one)."""
-    credit: Literal["hybrid", "difference"] = "hybrid"
-    """Individual term of the reward (``EnvOptions.credit``): the paper's own SEE (``hybrid``)
-    or the difference reward that subtracts the power share a UAV takes from the UAVs served
-    with it (``difference``; not in the paper, MODEL.md)."""
+    credit: str = "hybrid"
+    """The reward function, by its name in :data:`sagin.env.reward.REWARDS` (checked when the
+    environment is built; a plugin registers others with :func:`sagin.env.reward.register_reward`):
+    ``hybrid`` mixes each UAV's own SEE (the paper's ``r_ind``) with the swarm's mean;
+    ``difference`` first subtracts the SEE its power share costs the UAVs served with it
+    (:func:`sagin.env.reward.power_share_externality`), so that the individual term credits a
+    UAV with its contribution to the swarm's SEE (not in the paper; MODEL.md: measured, not
+    the default). An environment option."""
     lookahead: bool = False
-    """Observation option: the candidate gains at the position each heading leads to in the
-    local observation (``EnvOptions.lookahead``; paper: gains at the current position)."""
+    """Observation option: the CSI source's candidate gains of every (link, shift) at the
+    position each heading leads to in the local observation
+    (:meth:`sagin.env.swarm.SwarmEnv.lookahead_gains`, ``K_dir B N_sh`` values). The reward is
+    scored at the next position, which the default observation (gains at the current position,
+    the paper's) does not show (MODEL.md). An environment option."""
     myopic_heads: bool = False
     """Per-head credit (``MAPPO(myopic_heads=True)``): the link and MA heads learn from the
     one-step TD residual, the heading head from GAE(lambda); not in the paper, MODEL.md."""
@@ -683,11 +696,16 @@ class TrainConfig:
     team reward), the heading head from the UAV's own hybrid advantage; not in the paper,
     MODEL.md."""
     eve_feature: bool = False
-    """Observation option: each UAV's single-user secrecy margin on the GBS link from the
-    known Eve channel (``EnvOptions.eve_feature``; not in the paper, MODEL.md)."""
+    """Observation option: each UAV's single-user secrecy margin on the GBS link,
+    :meth:`sagin.env.swarm.SwarmEnv.eve_margins` (one value at the current position, plus one
+    per heading's next position with ``lookahead``); from the CSI source's paths and the known
+    Eve channel, no acquisition (not in the paper, MODEL.md). An environment option."""
     rank_feature: bool = False
-    """Observation option: each UAV's rank among the swarm's UAVs by its best gain on every BS
-    (``EnvOptions.rank_feature``; not in the paper, MODEL.md)."""
+    """Observation option: for every BS, where the UAV's best candidate gain on it ranks among
+    the swarm's (:meth:`sagin.env.swarm.SwarmEnv.gain_ranks`, 0 the weakest, 1 the strongest;
+    ``B`` values). From the map features every UAV already has, so no acquisition; what a UAV
+    needs to know whether it is the one that should yield a shared BS (not in the paper,
+    MODEL.md). An environment option."""
     actor_input: Literal["local", "global"] = "local"
     """What the actor reads: its local observation (decentralized execution, the paper) or
     the local observation and the critic's global state (``global``: a diagnostic of how much
@@ -698,9 +716,11 @@ class TrainConfig:
     observation columns (``per_bs``, :class:`policies.actor_critic.PerBSLinkHead`; not in the
     paper, MODEL.md)."""
     reward_position: Literal["next", "current"] = "next"
-    """Where the training reward scores a slot's link and MA (``EnvOptions.reward_position``):
-    the position the UAV flies to (``next``, the project's objective) or the position the
-    observation describes (``current``, the paper's r_{u,n} at q_u[n]); MODEL.md."""
+    """Where the training reward scores a slot's link and MA: the position the UAV flies to
+    (``next``, the objective every method is measured on) or the position the observation
+    describes (``current``, the paper's r_{u,n} at q_u[n]); MODEL.md. Only the reward changes:
+    ``info`` metrics stay at the next position, so both train for the same measured objective.
+    An environment option."""
     bc_missions: int = 50
     """Warm-started arms (``mappo-rbhr-ckm-bc``): teacher missions behaviour-cloned before PPO,
     the first of the seed's training missions (not in the paper; MODEL.md)."""

@@ -16,7 +16,9 @@ mappo-rbhr-csi-nolink  MAPPO      every UAV requests the GBS (capacity enforced)
 maddpg-csi             MADDPG     perfect CSI, per-antenna ("full") MA actor, hybrid reward
 =====================  =========  =====================================================
 
-``beta`` is taken from ``train.reward_beta`` except where the variant fixes it (RB).
+``beta`` is taken from ``train.reward_beta`` except where the variant fixes it (RB); the
+other configuration options (:data:`sagin.env.options.CONFIG_OPTIONS`) from ``train.*`` except
+where the variant turns a feature on itself (the look-ahead of ``mappo-rbhr-ckm-bc``).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import dataclasses
 from typing import NamedTuple
 
 from sagin.config import Config, ConfigError
-from sagin.env.swarm import EnvOptions
+from sagin.env.options import CONFIG_OPTIONS, EnvOptions
 
 __all__ = ["VARIANTS", "Variant", "get_variant", "register_variant"]
 
@@ -45,26 +47,29 @@ class Variant(NamedTuple):
     (:mod:`policies.imitation`); None trains from scratch."""
 
     def env_options(self, config: Config, **overrides: object) -> EnvOptions:
-        """The environment options for ``config`` (beta from the config unless fixed)."""
-        beta = self.fixed_beta if self.fixed_beta is not None else config.train.reward_beta
-        return dataclasses.replace(
-            self.options,
-            reward_beta=beta,
-            credit=config.train.credit,
-            lookahead=self.options.lookahead or config.train.lookahead,
-            eve_feature=self.options.eve_feature or config.train.eve_feature,
-            rank_feature=self.options.rank_feature or self._rank_feature(config),
-            reward_position=config.train.reward_position,
-            **overrides,  # type: ignore[arg-type]
-        )
+        """The environment options for ``config``: the variant's own, and each of the
+        configuration's options (:data:`~sagin.env.options.CONFIG_OPTIONS`) from ``config``
+        unless the variant fixes it, then ``overrides``."""
+        chosen = {name: self._config_option(config, name) for name in CONFIG_OPTIONS}
+        return dataclasses.replace(self.options, **chosen, **overrides)  # type: ignore[arg-type]
 
-    def _rank_feature(self, config: Config) -> bool:
-        """``train.rank_feature``, or for MADDPG ``maddpg.rank_feature`` where it is set."""
-        if self.algorithm == "maddpg" and config.maddpg.rank_feature is not None:
-            return config.maddpg.rank_feature
-        return config.train.rank_feature
+    def _config_option(self, config: Config, name: str) -> object:
+        """The value of option ``name`` for ``config``: ``fixed_beta`` for ``reward_beta``
+        where set; else the variant's own value where it differs from the default (a
+        boolean feature the variant turns on); else ``train.<name>`` (for MADDPG's
+        ``rank_feature``, ``maddpg.rank_feature`` where it is set)."""
+        if name == "reward_beta":
+            return self.fixed_beta if self.fixed_beta is not None else config.train.reward_beta
+        own = getattr(self.options, name)
+        if own != getattr(_DEFAULTS, name):
+            return own
+        if name == "rank_feature" and self.algorithm == "maddpg":
+            if config.maddpg.rank_feature is not None:
+                return config.maddpg.rank_feature
+        return getattr(config.train, name)
 
 
+_DEFAULTS = EnvOptions()
 _CSI = EnvOptions(csi="perfect")
 VARIANTS: dict[str, Variant] = {
     v.name: v

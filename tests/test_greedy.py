@@ -149,7 +149,7 @@ def test_training_seeds_are_disjoint_blocks_apart_from_validation_and_test():
 
 
 def test_power_share_externality_is_the_others_gain_without_the_uav():
-    from sagin.env.swarm import power_share_externality
+    from sagin.env.reward import power_share_externality
 
     snr = np.array([[100.0, 1.0], [100.0, 1.0], [50.0, 1.0], [1.0, 7.0], [3.0, 3.0]])
     links = np.array([0, 0, 0, 1, -1])

@@ -65,6 +65,9 @@ class CSISource(ABC):
 
     name: ClassVar[str]
     counts_acquisitions: ClassVar[bool]
+    is_true_channel: ClassVar[bool]
+    """Whether this source reads the physical channel itself: then what it tells the agents
+    is what scores them, and one fast-fading draw of the true stream serves both."""
 
     def __init__(self, world: Scenario | MissionWorld) -> None:
         self.world = world if isinstance(world, MissionWorld) else MissionWorld(world)
@@ -236,6 +239,7 @@ class PerfectCSI(CSISource):
 
     name = "csi"
     counts_acquisitions = True
+    is_true_channel = True
 
     def a2g_paths(self, bs: int, uav_positions_m: ArrayLike) -> A2GPaths:
         return channel.a2g_paths(self.scenario, bs, uav_positions_m)
@@ -249,6 +253,7 @@ class CKMCSI(CSISource):
 
     name = "ckm"
     counts_acquisitions = False
+    is_true_channel = False
 
     def __init__(self, world: Scenario | MissionWorld, ckm: ChannelKnowledgeMap) -> None:
         super().__init__(world)

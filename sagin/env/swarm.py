@@ -36,8 +36,7 @@ reward options, per-mission layouts (``mission.layout: random``) and the plannin
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
-from typing import Any, ClassVar, Literal, NamedTuple, TypedDict
+from typing import Any, ClassVar, NamedTuple, TypedDict
 
 import numpy as np
 from gymnasium import spaces
@@ -47,49 +46,19 @@ from sagin.ckm.csi import CKMCSI, CSISource, MissionWorld, PerfectCSI
 from sagin.ckm.map import ChannelKnowledgeMap, load_or_build
 from sagin.config import Config, ConfigError
 from sagin.env import actions as act
+from sagin.env.options import EnvOptions
+from sagin.env.reward import SlotOutcome, check_rewards, get_reward
 from sagin.phy import channel
 from sagin.phy.energy import propulsion_power_w
 from sagin.phy.link import (
+    SlotRates,
     dominant_left_singular_vectors,
     effective_channels,
     visible_links,
 )
 from sagin.phy.scenario import GBS, Scenario, build_scenario, random_start_goal_layout
 
-__all__ = ["EnvOptions", "SlotPlan", "SwarmEnv", "power_share_externality"]
-
-
-def power_share_externality(
-    snr: NDArray[np.float64],
-    links: NDArray[np.int64],
-    num_bs: int,
-    weights: NDArray[np.float64] | None = None,
-) -> NDArray[np.float64]:
-    """(U,) rate the UAVs served with each UAV would gain without it [bit/s/Hz].
-
-    A BS splits its power equally over its ``n`` served UAVs (:func:`sagin.phy.link.serve_users`);
-    with one UAV fewer each of the others gets ``P_b / (n - 1)``. In the single-user model of
-    that split (interference suppressed by the RZF precoder) UAV ``v`` gains
-    ``d_v = log2(1 + s_v / (n - 1)) - log2(1 + s_v / n)``, ``s_v`` its single-user SNR; the
-    externality of ``u`` is the sum of ``d_v`` over the others on its BS, 0 when alone or
-    unserved. The difference reward subtracts it from ``u``'s own rate (Wolpert and Tumer's
-    difference rewards, with this model as the counterfactual).
-
-    :param snr: (U, B) single-user SNR of each UAV's executed MA configuration on each BS.
-    :param links: (U,) serving BS, -1 for unserved.
-    :param weights: (U,) optional weight of each UAV's gain ``d_v`` in the sum (e.g. ``B / P_v``
-        for SEE instead of rate).
-    """
-    u = len(links)
-    served = links >= 0
-    b = np.where(served, links, 0)
-    n = np.bincount(links[served], minlength=num_bs)[b]  # (U,) users on the UAV's BS
-    s = snr[np.arange(u), b]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        d = np.where(n >= 2, np.log2(1 + s / np.maximum(n - 1, 1)) - np.log2(1 + s / n), 0.0)
-    d = np.where(served, d, 0.0) * (1.0 if weights is None else weights)
-    per_bs = np.bincount(b[served], weights=d[served], minlength=num_bs)
-    return np.where(served, per_bs[b] - d, 0.0)
+__all__ = ["EnvOptions", "SlotPlan", "SwarmEnv"]
 
 
 class SlotPlan(NamedTuple):
@@ -122,64 +91,6 @@ class _EpisodeTotals(TypedDict):
     """(U,) propulsion energy of each UAV [J]."""
     overrides: NDArray[np.int64]
     """(len(Overrides._fields),) int64 :class:`~sagin.env.actions.Overrides` counts, summed."""
-
-
-@dataclass(frozen=True)
-class EnvOptions:
-    """What varies between the paper's method, its ablations and baselines."""
-
-    csi: Literal["ckm", "perfect"] = "ckm"
-    """Source of observations and rewards: the CKM (+ ephemerides) or the true channel."""
-    ma_mode: Literal["shift", "antenna"] = "shift"
-    """Rigid-body shifts (RB) or per-antenna grid positions (HR ablation, "full" actors)."""
-    trajectory: Literal["learned", "straight"] = "learned"
-    """``straight`` (NoTra): every UAV flies towards its goal at the constant speed."""
-    ma: Literal["learned", "fixed"] = "learned"
-    """``fixed`` (NoMA): the MA array stays at its nominal position."""
-    link: Literal["learned", "gbs"] = "learned"
-    """``gbs`` (NoLink): every UAV requests the GBS; capacity holds, the overflow is unserved."""
-    reward_beta: float = 0.5
-    """Hybrid-reward weight beta; 1.0 is the individual-only reward (RB ablation)."""
-    num_neighbors: int = 4
-    """Neighbours in the local observation (nearest first, zero-padded)."""
-    true_metrics: bool = True
-    """Compute ``info`` metrics on the true channel every step (costs a second link-layer
-    evaluation under the CKM; training may switch it off, evaluation must not)."""
-    invalid_action: Literal["raise", "resolve"] = "raise"
-    """A masked-out sub-action raises :class:`~sagin.env.actions.InvalidActionError`, or is
-    replaced by the allowed one nearest to it (counted in ``info``)."""
-    credit: Literal["hybrid", "difference"] = "hybrid"
-    """Individual term of the reward: ``hybrid`` is the paper's ``r_ind`` (a UAV's own SEE);
-    ``difference`` subtracts the SEE its power share costs the UAVs served with it
-    (:func:`power_share_externality`), so that the individual term credits a UAV with its
-    contribution to the swarm's SEE (MODEL.md: measured, not the default)."""
-    lookahead: bool = False
-    """Add the look-ahead features to the local observation: the CSI source's candidate gains
-    of every (link, shift) at the position each heading leads to (:meth:`SwarmEnv.lookahead_gains`,
-    ``K_dir B N_sh`` values). The reward is scored at the next position, which the default
-    observation (gains at the current position) does not show (MODEL.md)."""
-    eve_feature: bool = False
-    """Add the eavesdropper-aware feature to the local observation: each UAV's single-user
-    secrecy margin on the GBS link, :meth:`SwarmEnv.eve_margins` (one value at the current
-    position, plus one per heading's next position with ``lookahead``); from the CSI source's
-    paths and the known Eve channel, no acquisition (MODEL.md)."""
-    rank_feature: bool = False
-    """Add the swarm-rank feature to the local observation: for every BS, where the UAV's best
-    candidate gain on it ranks among the swarm's (:meth:`SwarmEnv.gain_ranks`, 0 the weakest,
-    1 the strongest; ``B`` values). From the same map features every UAV already has, so no
-    acquisition; what a UAV needs to know whether it is the one that should yield a shared BS
-    (MODEL.md)."""
-    reward_position: Literal["next", "current"] = "next"
-    """Where the reward scores a slot's link and MA: at the position the UAV flies to
-    (``next``, the objective every method is measured on) or at the position the observation
-    describes (``current``, the paper's r_{u,n} at q_u[n]). Only the reward changes: ``info``
-    metrics stay at the next position, so both train for the same measured objective."""
-
-    def __post_init__(self) -> None:
-        if not 0.0 <= self.reward_beta <= 1.0:
-            raise ConfigError(f"env.reward_beta: must be in [0, 1], got {self.reward_beta}")
-        if self.num_neighbors < 0:
-            raise ConfigError(f"env.num_neighbors: must be >= 0, got {self.num_neighbors}")
 
 
 class SwarmEnv:
@@ -220,7 +131,9 @@ class SwarmEnv:
             self.ckm = ckm
             self.csi = PerfectCSI(self.world)
         # The true channel that scores every slot (a source never asked to acquire: no counts).
-        self._truth = self.csi if isinstance(self.csi, PerfectCSI) else PerfectCSI(self.world)
+        self._truth = self.csi if self.csi.is_true_channel else PerfectCSI(self.world)
+        self._reward = get_reward(opt.credit)
+        """The reward function named by ``options.credit`` (:data:`sagin.env.reward.REWARDS`)."""
         self.num_agents = sc.num_uavs
         self.num_slots = s_cfg.mission.num_slots
         self.step_m = s_cfg.uav.speed_mps * s_cfg.mission.slot_s
@@ -421,49 +334,22 @@ class SwarmEnv:
         feats_next = plan.features
         assert feats_next is not None
 
-        # Rates: reward from the CSI source, metrics on the true channel.
-        # The true fading stream feeds nothing else, so it is drawn only where it is used.
-        # The reward scores the decision at the next position, or (reward_position: current)
-        # at the position the observation describes, with the same fading draw.
-        at, at_slot = (
-            (nxt, n_next) if opt.reward_position == "next" else (self.positions, self.slot)
-        )
-        if isinstance(self.csi, PerfectCSI):
-            fading = channel.draw_fast_fading(self._rng, sc)
-            true_rates = self.csi.slot_rates(nxt, links, ma_pos, n_next, fading)
-            reward_rates = (
-                true_rates
-                if opt.reward_position == "next"
-                else self.csi.slot_rates(at, links, ma_pos, at_slot, fading)
-            )
-        else:
-            fading_csi = channel.draw_fast_fading(self._rng_csi, sc)
-            reward_rates = self.csi.slot_rates(at, links, ma_pos, at_slot, fading_csi)
-            if opt.true_metrics:
-                fading = channel.draw_fast_fading(self._rng, sc)
-                true_rates = self._truth.slot_rates(nxt, links, ma_pos, n_next, fading)
-            else:
-                true_rates = reward_rates
+        reward_rates, true_rates = self._slot_rates(plan)
         speed = flown / sc.config.mission.slot_s
         power = propulsion_power_w(speed, sc.config.uav.propulsion)
         bw, dt = sc.config.uav.bandwidth_hz, sc.config.mission.slot_s
-        r_reward = reward_rates.ergodic_rate()
         r_true = true_rates.ergodic_rate()
-        ind = bw * r_reward / power / self.see_ref_bpj
-        if opt.credit == "difference":
-            snr = plan.config_gains * self._snr_scale  # (U, B) single-user SNRs
-            # The SEE the others would gain, in the same units as ind.
-            ind = ind - power_share_externality(snr, links, sc.num_bs, bw / power) / (
-                self.see_ref_bpj
-            )
-        beta = opt.reward_beta
-        rewards = beta * ind + (1.0 - beta) * ind.mean()
-        if not np.all(np.isfinite(rewards)):
-            bad = int(np.flatnonzero(~np.isfinite(rewards))[0])
-            raise FloatingPointError(
-                f"slot {n_next}: UAV {bad} got a non-finite reward ({rewards[bad]!r}); the "
-                "configuration's physical values leave the model's numeric range"
-            )
+        outcome = SlotOutcome(
+            reward_rates.ergodic_rate(),
+            power,
+            links,
+            plan.config_gains,
+            self._snr_scale,
+            bw,
+            self.see_ref_bpj,
+        )
+        rewards = self._reward(outcome, opt)
+        check_rewards(rewards, self.num_agents, n_next)
 
         # Commit the new state.
         self.positions, self.links, self.slot = nxt, links, n_next
@@ -488,6 +374,39 @@ class SwarmEnv:
         if truncated:
             info["episode"] = self._episode_info()
         return self._obs(), rewards, False, truncated, info
+
+    def _slot_rates(self, plan: SlotPlan) -> tuple[SlotRates, SlotRates]:
+        """``(reward's, true)`` link-layer rates of the executed ``plan``.
+
+        The reward comes from the CSI source, the metrics from the true channel. The reward
+        scores the decision at the next position, or (``reward_position: current``) at the
+        position the observation describes, with the same fading draw. A source that is the
+        true channel (:attr:`~sagin.ckm.csi.CSISource.is_true_channel`) draws the true fading
+        stream once for both; any other draws its own stream, and the true stream feeds
+        nothing else, so it is drawn only where it is used (``true_metrics``).
+        """
+        sc, opt = self.scenario, self.options
+        nxt, links, ma_pos, n_next = (
+            plan.positions_m,
+            plan.links,
+            plan.ma_positions_m,
+            self.slot + 1,
+        )
+        at, at_slot = (
+            (nxt, n_next) if opt.reward_position == "next" else (self.positions, self.slot)
+        )
+        if self.csi.is_true_channel:
+            fading = channel.draw_fast_fading(self._rng, sc)
+            true_rates = self.csi.slot_rates(nxt, links, ma_pos, n_next, fading)
+            if opt.reward_position == "next":
+                return true_rates, true_rates
+            return self.csi.slot_rates(at, links, ma_pos, at_slot, fading), true_rates
+        fading_csi = channel.draw_fast_fading(self._rng_csi, sc)
+        reward_rates = self.csi.slot_rates(at, links, ma_pos, at_slot, fading_csi)
+        if not opt.true_metrics:
+            return reward_rates, reward_rates
+        fading = channel.draw_fast_fading(self._rng, sc)
+        return reward_rates, self._truth.slot_rates(nxt, links, ma_pos, n_next, fading)
 
     # ------------------------------------------------------------------ for optimizers
     # The planning API: what an optimizer or a heuristic may read besides the observation
