@@ -31,7 +31,7 @@ import pytest
 from hypothesis import HealthCheck, settings
 
 from sagin.config import load_config
-from sagin.env.actions import closest_approach_m
+from sagin.env.resolver import closest_approach_m
 from sagin.env.swarm import EnvOptions, SwarmEnv
 from sagin.phy.energy import propulsion_power_w
 from sagin.phy.link import satellite_elevations_deg

@@ -398,7 +398,7 @@ _xy = st.tuples(st.floats(-50, 50, allow_nan=False), st.floats(-50, 50, allow_na
 @settings(max_examples=200, deadline=None)
 @given(_xy, _xy, _xy, _xy)
 def test_closest_approach_is_the_minimum_over_the_slot(a0, a1, b0, b1):
-    from sagin.env.actions import closest_approach_m
+    from sagin.env.resolver import closest_approach_m
 
     t = np.linspace(0.0, 1.0, 2001)[:, None]
     sampled = np.min(np.linalg.norm((a0 + t * (a1 - a0)) - (b0 + t * (b1 - b0)), axis=1))

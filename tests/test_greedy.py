@@ -54,10 +54,10 @@ def test_lookahead_gains_are_the_candidate_gains_where_each_heading_leads(ckm_en
     for h in (0, 3):
         np.testing.assert_array_equal(pos[:, h], env.proposed_positions(np.full(u, h)))
         at = np.clip(pos[:, h], env.area_lo, env.area_hi)  # masked headings: read at the edge
-        direct = env.csi.candidate_gains(at, env.slot + 1, env._probe_configs, agents=[])
+        direct = env.csi.candidate_gains(at, env.slot + 1, env.dynamics.probe_configs, agents=[])
         np.testing.assert_allclose(g[:, h], direct, rtol=1e-12)
     # Each heading moves v * delta_D where not forced to the goal direction.
-    free = ~env._heading_fallback
+    free = ~env._slot_masks.heading_fallback
     step = np.linalg.norm(pos - env.positions[:, None], axis=-1)
     np.testing.assert_allclose(step[free], env.step_m)
 
@@ -73,10 +73,12 @@ def test_lookahead_observation_holds_the_features_and_perfect_csi_counts_them(cf
     o0, _ = plain.reset(seed=4)
     o1, _ = look.reset(seed=4)
     assert all(look.observation_space.contains({k: v[i] for k, v in o1.items()}) for i in range(5))
-    d_state = plain._state_dim()
+    d_state = plain.observer.state_dim
     np.testing.assert_array_equal(o1["local"][:, :d_state], o0["local"][:, :d_state])
     np.testing.assert_array_equal(o1["local"][:, d_state + extra :], o0["local"][:, d_state:])
-    feats = look._gain_features(look.lookahead_gains(acquire=False)).reshape(look.num_agents, -1)
+    feats = look.observer.gain_features(look.lookahead_gains(acquire=False)).reshape(
+        look.num_agents, -1
+    )
     np.testing.assert_allclose(o1["local"][:, d_state : d_state + extra], feats, rtol=1e-6)
     # Perfect CSI: K_dir probes per UAV and slot on top of the slot's own acquisition.
     assert look.csi.total_acquisitions - plain.csi.total_acquisitions == k * look.num_agents

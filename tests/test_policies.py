@@ -678,14 +678,14 @@ def test_link_feature_columns_are_each_bs_own_entries(lookahead, rank, extra):
     nk = env.layout.num_headings
     assert cols.shape == (nb, 1 + ns + (nk * ns if lookahead else 0) + rank + 1)
     assert len(np.unique(cols)) == cols.size  # no column read twice
-    gains = env._gain_features(env.candidate_gains)  # (U, B, S)
+    gains = env.observer.gain_features(env.candidate_gains)  # (U, B, S)
     load = env.load / env.scenario.capacity
     for b in range(nb):
         np.testing.assert_array_equal(obs[:, cols[b, 0]], (env.links == b).astype(np.float32))
         np.testing.assert_allclose(obs[:, cols[b, 1 : 1 + ns]], gains[:, b], rtol=1e-6)
         np.testing.assert_allclose(obs[:, cols[b, -1]], load[b], rtol=1e-6)
         if lookahead:
-            ahead = env._gain_features(env._lookahead)[:, :, b].reshape(vec.num_envs, -1)
+            ahead = env.observer.gain_features(env._lookahead)[:, :, b].reshape(vec.num_envs, -1)
             end = -2 if rank else -1
             np.testing.assert_allclose(obs[:, cols[b, 1 + ns : end]], ahead, rtol=1e-6)
         if rank:

@@ -18,7 +18,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from sagin.config import ConfigError, load_config
-from sagin.env.actions import (
+from sagin.env.resolver import (
     InfeasibleStepError,
     closest_approach_m,
     fallback_paths_m,

@@ -1,11 +1,19 @@
-"""The swarm environment (Sec. IV-B): simulator, actions/masks/resolver, adapters.
+"""The swarm environment (Sec. IV-B): the simulator and its adapters.
+
+:class:`SwarmEnv` (:mod:`sagin.env.swarm`) composes the dynamics (:mod:`sagin.env.dynamics`:
+the masks of :mod:`sagin.env.actions`, kinematics and the joint resolver of
+:mod:`sagin.env.resolver`), the reward (:mod:`sagin.env.reward`, named functions) and the
+observation (:mod:`sagin.env.observation`) under its :class:`EnvOptions`
+(:mod:`sagin.env.options`); :mod:`sagin.env.parallel`, :mod:`sagin.env.vec` and
+:mod:`sagin.env.single` adapt it to PettingZoo, SB3 and Gymnasium.
 
 Importing it registers the single-agent Gymnasium view (:mod:`sagin.env.single`),
 ``gymnasium.make("sagin/Swarm-v0")``; in one call: ``gymnasium.make("sagin.env:sagin/Swarm-v0")``.
 """
 
+from sagin.env.options import EnvOptions
 from sagin.env.single import ENV_ID, SwarmGymEnv, register_envs
-from sagin.env.swarm import EnvOptions, SwarmEnv
+from sagin.env.swarm import SwarmEnv
 
 register_envs()
 

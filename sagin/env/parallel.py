@@ -43,7 +43,7 @@ current mask. sb3-contrib's flattened form, ``(sum(nvec),)`` bool, is
 :meth:`SwarmParallelEnv.action_masks`.
 
 Arguments: ``config`` (:class:`~sagin.config.Config`), ``options``
-(:class:`~sagin.env.swarm.EnvOptions`: CSI source, ablations, reward weight), ``scenario`` and
+(:class:`~sagin.env.options.EnvOptions`: CSI source, ablations, reward weight), ``scenario`` and
 ``ckm`` (prebuilt, to share between environments), ``render_mode`` (only ``None``: the
 environment does not render), ``mask_format`` (``"tuple"``: the per-dimension masks above;
 ``"flat"``: one ``MultiBinary(sum(nvec))`` int8 mask per agent, sb3-contrib's and TorchRL's
@@ -71,7 +71,8 @@ from pettingzoo import ParallelEnv
 from sagin.ckm.map import ChannelKnowledgeMap
 from sagin.config import Config
 from sagin.env.actions import InvalidActionError, random_masked_actions
-from sagin.env.swarm import EnvOptions, SwarmEnv
+from sagin.env.options import EnvOptions
+from sagin.env.swarm import SwarmEnv
 from sagin.phy.scenario import Scenario
 
 __all__ = ["PER_UAV_INFO_KEYS", "SwarmParallelEnv", "parallel_env", "split_info"]

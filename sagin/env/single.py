@@ -25,7 +25,7 @@ nearest to the one asked, counted in ``info["overrides"]["invalid"]``); pass
 
 Keyword arguments of ``gymnasium.make``: ``profile`` (default ``quick``), ``overrides``
 (``--set`` style ``KEY=VALUE`` strings), or ``config`` (a :class:`~sagin.config.Config`), and
-any :class:`~sagin.env.swarm.EnvOptions` field (``csi`` defaults to ``perfect`` here, so that
+any :class:`~sagin.env.options.EnvOptions` field (``csi`` defaults to ``perfect`` here, so that
 nothing needs a channel knowledge map to be built first).
 
 Version history: v0 (this), first release.
@@ -43,7 +43,8 @@ from numpy.typing import NDArray
 
 from sagin.config import Config, load_config
 from sagin.env.actions import InvalidActionError
-from sagin.env.swarm import EnvOptions, SwarmEnv
+from sagin.env.options import EnvOptions
+from sagin.env.swarm import SwarmEnv
 
 __all__ = ["ENV_ID", "SwarmGymEnv", "register_envs"]
 

@@ -49,8 +49,9 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvS
 
 from sagin.ckm.map import ChannelKnowledgeMap
 from sagin.config import Config
+from sagin.env.options import EnvOptions
 from sagin.env.parallel import split_info
-from sagin.env.swarm import EnvOptions, SwarmEnv
+from sagin.env.swarm import SwarmEnv
 from sagin.phy.scenario import Scenario
 
 __all__ = ["PER_AGENT_METHODS", "SwarmVecEnv"]
