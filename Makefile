@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow test-all test-benchmarl lint docs docs-build train bench bench-mpe clean
+.PHONY: install test test-slow test-all test-install test-benchmarl lint docs docs-build train bench bench-mpe clean
 
 $(STAMP): pyproject.toml constraints-cpu.txt
 	python3 -m venv $(VENV)
@@ -29,7 +29,29 @@ test-slow: $(STAMP)
 	$(PY) -m pytest -m slow
 	$(MAKE) test-benchmarl
 
-test-all: test test-slow
+test-all: test test-slow test-install
+
+# The package as a user gets it: built and installed NOT editable into a fresh environment, and
+# run from a folder outside the checkout, so a module or data file the package needs but does not
+# ship fails here (the editable install of .venv would find it in the checkout). A 4-mission
+# training, its evaluation, and an experiment's plan; the channel map comes from the checkout's
+# cache (logs/ckm, built by the suite) so that this checks the install, not the Kriging.
+VENV_INSTALL ?= .venv-install
+test-install:
+	rm -rf $(VENV_INSTALL)
+	python3 -m venv $(VENV_INSTALL)
+	$(VENV_INSTALL)/bin/python -m pip install --quiet --upgrade pip
+	$(VENV_INSTALL)/bin/python -m pip install --quiet -c constraints-cpu.txt .
+	@set -e; bin=$(CURDIR)/$(VENV_INSTALL)/bin; out=$$(mktemp -d); cd $$out; \
+	  ckm="--set ckm.cache_dir=$(CURDIR)/logs/ckm"; \
+	  $$bin/sagin-train --profile quick --episodes 4 --eval-every 4 --eval-episodes 1 \
+	    --logdir runs --no-progress $$ckm; \
+	  run=$$(ls -d runs/*/); \
+	  $$bin/sagin-eval $$run --episodes 1 --no-plots --out eval $$ckm; \
+	  test -s eval/evaluation.csv; \
+	  $$bin/sagin-experiments compare --profile quick --seeds 2 --dry-run --root plan; \
+	  $$bin/python -c "import sagin; assert 'site-packages' in sagin.__file__, sagin.__file__"; \
+	  echo "test-install: the installed package trained, evaluated and planned in $$out"
 
 # The documentation site (mkdocs.yml): `docs` serves it on http://127.0.0.1:8000 and rebuilds it
 # on every edit; `docs-build` builds it into site/ with warnings as errors (broken links and
@@ -71,4 +93,4 @@ bench: $(STAMP)
 	$(PY) benchmarks/report.py
 
 clean:
-	rm -rf $(VENV) $(VENV_BM) .pytest_cache .ruff_cache .mypy_cache site
+	rm -rf $(VENV) $(VENV_BM) $(VENV_INSTALL) .pytest_cache .ruff_cache .mypy_cache site

@@ -3,6 +3,8 @@ checker and driven by single-agent tools."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import warnings
 
 import gymnasium
@@ -20,6 +22,20 @@ SMALL = ["scenario.uav.count=3", "scenario.channel.num_realizations=2"]
 @pytest.fixture
 def env() -> SwarmGymEnv:
     return gymnasium.make(ENV_ID, overrides=SMALL).unwrapped  # type: ignore[return-value]
+
+
+def test_import_sagin_registers_the_id_without_importing_the_simulator():
+    """``import sagin`` registers the id (a string entry point) and imports nothing heavy;
+    ``gymnasium.make`` imports the environment when it is called."""
+    code = (
+        "import sys, gymnasium, sagin\n"
+        "spec = gymnasium.spec(sagin.ENV_ID)\n"
+        "heavy = sorted(m for m in ('sagin.env', 'sagin.phy', 'torch', 'scipy', 'policies')"
+        " if m in sys.modules)\n"
+        "print(spec.entry_point, heavy)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["sagin.env.single:SwarmGymEnv", "[]"]
 
 
 def test_registered_and_passes_sb3_check_env_without_warnings(env):

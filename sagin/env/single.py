@@ -2,8 +2,8 @@
 
 ==================== ===================================================================
 make                 ``gymnasium.make("sagin/Swarm-v0", profile="quick")`` after
-                     ``import sagin.env`` (which registers it), or in one call
-                     ``gymnasium.make("sagin.env:sagin/Swarm-v0")``
+                     ``import sagin`` (which registers it), or in one call
+                     ``gymnasium.make("sagin:sagin/Swarm-v0")``
 agent                one: the swarm's joint decision (a centralized controller)
 action               MultiDiscrete ``tile(nvec, U)``, int64, shape ``(U * len(nvec),)``:
                      UAV ``u``'s heading, BS and MA indices at ``u * len(nvec) + (0, 1, 2)``
@@ -41,14 +41,12 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from sagin import ENV_ID
 from sagin.config import Config, load_config
 from sagin.env.actions import InvalidActionError
 from sagin.env.swarm import EnvOptions, SwarmEnv
 
-__all__ = ["ENV_ID", "SwarmGymEnv", "register_envs"]
-
-ENV_ID = "sagin/Swarm-v0"
-"""Gymnasium id of :class:`SwarmGymEnv`."""
+__all__ = ["ENV_ID", "SwarmGymEnv"]
 
 
 class SwarmGymEnv(gymnasium.Env[dict[str, NDArray[np.float32]], NDArray[np.int64]]):
@@ -123,8 +121,3 @@ class SwarmGymEnv(gymnasium.Env[dict[str, NDArray[np.float32]], NDArray[np.int64
     def close(self) -> None:
         self.swarm.close()
 
-
-def register_envs() -> None:
-    """Register :data:`ENV_ID` with Gymnasium (idempotent)."""
-    if ENV_ID not in gymnasium.registry:
-        gymnasium.register(ENV_ID, entry_point="sagin.env.single:SwarmGymEnv")
