@@ -1,6 +1,6 @@
 """The link layer's linear algebra: the compiled kernel's closed-form small Hermitian
-eigenproblems (sagin.phy.kernels) against LAPACK, and the NumPy reference (sagin.phy.linalg)
-against independent formulations (SVD, explicit solves)."""
+eigenproblems (sagin.phy.kernels.hermitian) against LAPACK, and the NumPy reference
+(sagin.phy.linalg) against independent formulations (SVD, explicit solves)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sagin.phy import kernels, linalg
+from sagin.phy import linalg
+from sagin.phy.kernels import hermitian
 
 HYP = settings(derandomize=True, deadline=None, max_examples=80)
 
@@ -36,7 +37,7 @@ def _closed_form(g: np.ndarray) -> tuple[float, np.ndarray | None]:
     (d <= 3); the vector is None where the kernel hands the problem back."""
     g = np.ascontiguousarray(g, np.complex128)
     v = np.empty(g.shape[0], np.complex128)
-    return kernels._largest_eigenvalue(g), (v if kernels._top_eigenvector(g, v) else None)
+    return hermitian.largest_eigenvalue(g), (v if hermitian.top_eigenvector(g, v) else None)
 
 
 @pytest.mark.parametrize("d", [1, 2, 3])
