@@ -7,9 +7,9 @@ One file and one registration; then any command runs on it without editing the p
     SAGIN_PLUGINS=examples.rayleigh_channel python -m sagin.ckm build --profile quick \\
         --set scenario.channel.model=rayleigh
 
-A model answers two questions (:class:`sagin.phy.channel.ChannelModel`): the ``L`` paths from
-an A2G BS to receivers at given positions (powers, phase lengths, departure and arrival
-directions) and the per-path fast fading. Everything else (MA and BS steering vectors, the
+A model answers two questions (:class:`sagin.phy.channel_models.ChannelModel`): the ``L``
+paths from an A2G BS to receivers at given positions (powers, phase lengths, departure and
+arrival directions) and the per-path fast fading. Everything else (MA and BS steering vectors, the
 link layer, Eve's channel, the channel knowledge map, which is rebuilt for a new model) follows.
 """
 
@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from sagin.phy.channel import A2GPaths, PaperChannel, register_channel_model
+from sagin.phy.channel_models import A2GPaths, PaperChannel, register_channel_model
 from sagin.phy.scenario import Scenario
 
 

@@ -30,7 +30,10 @@ from typing import Any, ClassVar, Literal, TypeVar, Union, get_args, get_origin
 
 import yaml
 
+from sagin.registry import Registry
+
 __all__ = [
+    "CHANNEL_MODELS",
     "AOConfig",
     "AerialBSConfig",
     "AreaConfig",
@@ -382,10 +385,12 @@ class MAConfig:
         )
 
 
-CHANNEL_MODEL_NAMES: set[str] = {"paper"}
-"""Names ``scenario.channel.model`` may take: those of :data:`sagin.phy.channel.CHANNEL_MODELS`
-(:func:`sagin.phy.channel.register_channel_model` adds to both), so a configuration naming an
-unknown model is refused when it is loaded."""
+CHANNEL_MODELS: Registry[object] = Registry("channel model", builtin=("paper",))
+"""The channel models ``scenario.channel.model`` may name, and their objects: the one table of
+them. A configuration naming an unknown model is refused when it is loaded; the objects (each a
+:class:`sagin.phy.channel_models.ChannelModel`, a type this lowest layer cannot name) are
+registered by :mod:`sagin.phy.channel_models` (the paper's, built in) and by plugins
+(:func:`sagin.phy.channel_models.register_channel_model`)."""
 
 
 @dataclass(frozen=True)
@@ -411,16 +416,11 @@ class ChannelConfig:
     noise_psd_dbm_hz: float = -174.0
     """Thermal noise power spectral density [dBm/Hz]."""
     model: str = "paper"
-    """The A2G propagation model (:data:`sagin.phy.channel.CHANNEL_MODELS`): ``paper`` is
-    Sec. II-B's; a plugin registers others (``examples/rayleigh_channel.py``)."""
+    """The A2G propagation model (:data:`CHANNEL_MODELS`): ``paper`` is Sec. II-B's; a plugin
+    registers others (``examples/rayleigh_channel.py``)."""
 
     def _validate(self, key: str) -> None:
-        _require(
-            self.model in CHANNEL_MODEL_NAMES,
-            f"{key}.model",
-            f"unknown channel model {self.model!r}; registered: "
-            f"{', '.join(sorted(CHANNEL_MODEL_NAMES))} (a plugin registers others)",
-        )
+        _require(self.model in CHANNEL_MODELS, f"{key}.model", CHANNEL_MODELS.unknown(self.model))
         _positive(f"{key}.los_a", self.los_a)
         _positive(f"{key}.los_b", self.los_b)
         _within(f"{key}.eta_los_db", self.eta_los_db, 0.0, 60.0, "dB")

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sagin.config import ChannelConfig
-from sagin.phy import arrays, channel
+from sagin.phy import arrays, channel, fading, multipath, pathloss
 from sagin.phy.scenario import ABS, GBS, LEO0
 from sagin.phy.units import SPEED_OF_LIGHT_MPS
 
@@ -47,7 +47,7 @@ def _a2g_pl_db(d_m: float, theta_deg: float, f_hz: float, ch: ChannelConfig) -> 
     ],
 )
 def test_free_space_path_loss_published_values(d_m, f_hz, expected_db):
-    got = channel.free_space_path_loss_db(d_m, SPEED_OF_LIGHT_MPS / f_hz)
+    got = pathloss.free_space_path_loss_db(d_m, SPEED_OF_LIGHT_MPS / f_hz)
     np.testing.assert_allclose(got, expected_db, atol=0.01)
 
 
@@ -55,9 +55,12 @@ def test_free_space_path_loss_scaling():
     """+6.02 dB per doubling of distance or of frequency (inverse-square law)."""
     lam = 0.05
     d = np.array([10.0, 20.0, 40.0])
-    np.testing.assert_allclose(np.diff(channel.free_space_path_loss_db(d, lam)), 20 * math.log10(2))
     np.testing.assert_allclose(
-        channel.free_space_path_loss_db(10.0, lam / 2) - channel.free_space_path_loss_db(10.0, lam),
+        np.diff(pathloss.free_space_path_loss_db(d, lam)), 20 * math.log10(2)
+    )
+    np.testing.assert_allclose(
+        pathloss.free_space_path_loss_db(10.0, lam / 2)
+        - pathloss.free_space_path_loss_db(10.0, lam),
         20 * math.log10(2),
     )
 
@@ -68,7 +71,7 @@ def test_free_space_path_loss_scaling():
 )
 def test_los_probability_shape(a, b):
     theta = np.linspace(0.0, 90.0, 901)
-    p = channel.los_probability(theta, a, b)
+    p = pathloss.los_probability(theta, a, b)
     assert np.all(np.isfinite(p))
     assert np.all((p >= 0) & (p <= 1))
     # Strictly increasing; in double precision P_LoS may round to exactly 1 near 90 deg for
@@ -78,22 +81,22 @@ def test_los_probability_shape(a, b):
     below_one = p[1:] < 1 - 1e-12
     assert below_one[:450].all()  # 0..45 deg is never saturated
     assert np.all(dp[below_one] > 0), "P_LoS must increase strictly with elevation"
-    np.testing.assert_allclose(channel.los_probability(a, a, b), 1 / (1 + a), rtol=1e-14)
+    np.testing.assert_allclose(pathloss.los_probability(a, a, b), 1 / (1 + a), rtol=1e-14)
     np.testing.assert_allclose(
-        channel.los_probability(90.0, a, b), 1 / (1 + a * math.exp(-b * (90 - a))), rtol=1e-14
+        pathloss.los_probability(90.0, a, b), 1 / (1 + a * math.exp(-b * (90 - a))), rtol=1e-14
     )
 
 
 def test_los_probability_urban_published_numbers():
     """Urban (a, b) = (9.61, 0.16): P_LoS(90 deg) = 0.999975, P_LoS(45 deg) = 0.9677 and the
     50 % point at theta = a + ln(a) / b = 23.75 deg."""
-    np.testing.assert_allclose(channel.los_probability(90.0, 9.61, 0.16), 0.999975, atol=1e-6)
-    np.testing.assert_allclose(channel.los_probability(45.0, 9.61, 0.16), 0.9677, atol=1e-4)
+    np.testing.assert_allclose(pathloss.los_probability(90.0, 9.61, 0.16), 0.999975, atol=1e-6)
+    np.testing.assert_allclose(pathloss.los_probability(45.0, 9.61, 0.16), 0.9677, atol=1e-4)
     np.testing.assert_allclose(
-        channel.los_probability(9.61 + math.log(9.61) / 0.16, 9.61, 0.16), 0.5, atol=1e-12
+        pathloss.los_probability(9.61 + math.log(9.61) / 0.16, 9.61, 0.16), 0.5, atol=1e-12
     )
     # The urban curve does not saturate in double precision: strict increase all the way.
-    p = channel.los_probability(np.linspace(0.0, 90.0, 9001), 9.61, 0.16)
+    p = pathloss.los_probability(np.linspace(0.0, 90.0, 9001), 9.61, 0.16)
     assert np.all(np.diff(p) > 0)
 
 
@@ -108,11 +111,11 @@ def test_los_probability_urban_published_numbers():
     ],
 )
 def test_elevation_angle(rx, tx, expected):
-    theta = channel.elevation_angle_deg(np.array(rx), np.array(tx))
+    theta = pathloss.elevation_angle_deg(np.array(rx), np.array(tx))
     np.testing.assert_allclose(theta, expected, atol=1e-12)
     if expected == 90.0:
         assert float(theta) == 90.0  # exactly, so P_LoS is the 90-deg value, not NaN
-        assert np.isfinite(channel.los_probability(theta, URBAN.los_a, URBAN.los_b))
+        assert np.isfinite(pathloss.los_probability(theta, URBAN.los_a, URBAN.los_b))
 
 
 @given(
@@ -123,20 +126,20 @@ def test_elevation_angle(rx, tx, expected):
 @HYP
 def test_a2g_path_loss_formula_and_bounds(d, theta, f):
     lam = SPEED_OF_LIGHT_MPS / f
-    pl = float(channel.a2g_path_loss_db(d, theta, lam, URBAN))
+    pl = float(pathloss.a2g_path_loss_db(d, theta, lam, URBAN))
     np.testing.assert_allclose(pl, _a2g_pl_db(d, theta, f, URBAN), atol=1e-9)
-    fspl = float(channel.free_space_path_loss_db(d, lam))
+    fspl = float(pathloss.free_space_path_loss_db(d, lam))
     assert fspl + URBAN.eta_los_db - 1e-9 <= pl <= fspl + URBAN.eta_nlos_db + 1e-9
 
 
 def test_a2s_path_loss_and_large_scale_gain():
     lam = SPEED_OF_LIGHT_MPS / 2.185e9
     np.testing.assert_allclose(
-        channel.a2s_path_loss_db(550e3, lam, 1.0), _fspl_friis_db(550e3, 2.185e9) + 1.0, atol=0.01
+        pathloss.a2s_path_loss_db(550e3, lam, 1.0), _fspl_friis_db(550e3, 2.185e9) + 1.0, atol=0.01
     )
     pl = np.array([0.0, 3.0, 10.0, 100.0, 154.05])
-    np.testing.assert_allclose(channel.large_scale_gain(pl), 10 ** (-pl / 10), rtol=1e-14)
-    np.testing.assert_allclose(channel.large_scale_gain(3.0), 0.5012, atol=1e-4)
+    np.testing.assert_allclose(pathloss.large_scale_gain(pl), 10 ** (-pl / 10), rtol=1e-14)
+    np.testing.assert_allclose(pathloss.large_scale_gain(3.0), 0.5012, atol=1e-4)
 
 
 # --------------------------------------------------------------------------------------
@@ -148,12 +151,12 @@ def test_a2s_path_loss_and_large_scale_gain():
 def test_path_power_fractions_sum_to_one(num_paths):
     ch = dataclasses.replace(URBAN, num_paths=num_paths)
     theta = np.linspace(0, 90, 19).reshape(19, 1)
-    p = channel.path_power_fractions(theta, ch)
+    p = multipath.path_power_fractions(theta, ch)
     assert p.shape == (19, 1, num_paths)
     np.testing.assert_allclose(p.sum(-1), 1.0, rtol=1e-14)
     assert np.all(p >= 0)
     if num_paths > 1:
-        np.testing.assert_allclose(p[..., 0], channel.los_probability(theta, ch.los_a, ch.los_b))
+        np.testing.assert_allclose(p[..., 0], pathloss.los_probability(theta, ch.los_a, ch.los_b))
         np.testing.assert_allclose(p[..., 1:], p[..., 1:2] * np.ones(num_paths - 1))
 
 
@@ -161,7 +164,7 @@ def test_path_power_fractions_sum_to_one(num_paths):
 def test_rician_fading_moments(k_db):
     """E|f|^2 = 1 and E f = sqrt(K/(K+1)); tolerance = 5 standard errors of 200k samples."""
     n = 200_000
-    f = channel.rician_fading(np.random.default_rng(7), (n,), k_db)
+    f = fading.rician_fading(np.random.default_rng(7), (n,), k_db)
     assert f.dtype == np.complex128
     k = 10 ** (k_db / 10)
     power = np.abs(f) ** 2
@@ -317,7 +320,7 @@ def test_a2s_channel_closed_form_for_overhead_satellite():
 def test_scenario_channel_shapes_and_dtypes(scenario, rng):
     n, r = 3, 5
     xy = np.array([[30.0, 40.0], [250.0, 250.0], [480.0, 20.0]])
-    f = channel.rician_fading(rng, (r, n, 3), 10.0)
+    f = fading.rician_fading(rng, (r, n, 3), 10.0)
     for bs in (GBS, ABS):
         h = channel.a2g_channels(scenario, bs, xy, _nominal_ma(scenario, n), f)
         assert h.shape == (r, n, 4, 16) and h.dtype == np.complex128
@@ -363,13 +366,15 @@ xy_points = st.one_of(
 def test_a2g_channels_finite_everywhere(scenario, points, shift, seed):
     xy = np.array(points, dtype=float)
     n = len(points)
-    f = channel.rician_fading(np.random.default_rng(seed), (2, n, 3), 10.0)
+    f = fading.rician_fading(np.random.default_rng(seed), (2, n, 3), 10.0)
     for bs in (GBS, ABS):
         h = channel.a2g_channels(scenario, bs, xy, _nominal_ma(scenario, n, shift), f)
         assert np.all(np.isfinite(h))
         # Frobenius power bounded by beta * (sum_l sqrt(p_l)|f_l|)^2 * M K (triangle inequality)
         rx = scenario.uav_positions_3d(xy)
-        geo = channel.a2g_path_geometry(rx, scenario.a2g_positions_m[bs], scenario.scatterers_m[bs])
+        geo = multipath.a2g_path_geometry(
+            rx, scenario.a2g_positions_m[bs], scenario.scatterers_m[bs]
+        )
         lam = float(scenario.wavelength_m[bs])
         beta = np.array(
             [
@@ -377,7 +382,7 @@ def test_a2g_channels_finite_everywhere(scenario, points, shift, seed):
                 for d, t in zip(geo.distance_m, geo.elevation_deg, strict=True)
             ]
         )
-        p_l = channel.path_power_fractions(geo.elevation_deg, scenario.config.channel)
+        p_l = multipath.path_power_fractions(geo.elevation_deg, scenario.config.channel)
         amp = np.sum(np.sqrt(p_l) * np.abs(f), -1)
         bound = beta * amp**2 * 4 * 16
         assert np.all(np.sum(np.abs(h) ** 2, axis=(-1, -2)) <= bound * (1 + 1e-9))
@@ -402,7 +407,7 @@ eve_points = st.one_of(
 @HYP
 def test_eve_channel_finite_everywhere(scenario, pos, seed):
     sc = dataclasses.replace(scenario, eve_positions_m=np.array([pos]))
-    f = channel.rician_fading(np.random.default_rng(seed), (3, 3), 10.0)
+    f = fading.rician_fading(np.random.default_rng(seed), (3, 3), 10.0)
     g = channel.eve_channel(sc, f)
     assert g.shape == (3, 16)
     assert np.all(np.isfinite(g))

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sagin.config import LinkConfig
-from sagin.phy import arrays, channel, kernels, link
+from sagin.phy import arrays, channel, channel_models, kernels, link, lowrank
 
 pytestmark = pytest.mark.skipif(not kernels.ENABLED, reason="numba kernel disabled")
 
@@ -24,7 +24,7 @@ def _cn(rng, *shape):
 def _low_rank(rng, r, n, paths, m, k, scale=3e-5):
     rx = np.exp(2j * np.pi * rng.uniform(size=(n, paths, m)))
     tx = np.exp(2j * np.pi * rng.uniform(size=(n, paths, k)))
-    return channel.LowRankChannels(rx, _cn(rng, r, n, paths) * scale, tx)
+    return lowrank.LowRankChannels(rx, _cn(rng, r, n, paths) * scale, tx)
 
 
 def _numpy_serve(monkeypatch, *args, **kwargs):
@@ -122,7 +122,7 @@ def test_kernel_hands_degenerate_channels_back_to_numpy(monkeypatch, rng):
     gains = np.full((r, n, 3), 1e-5 + 0j)
     alpha = link.rzf_regularization(n, 2e-14, 40.0)
     assert not kernels.serve_paths(rx, gains, tx, 40.0, 2e-14, alpha, "mmse")[2].any()
-    ch = channel.LowRankChannels(rx, gains, tx)
+    ch = lowrank.LowRankChannels(rx, gains, tx)
     got = link.serve_users(ch, 40.0, 2e-14, LinkConfig())
     assert np.all(np.isfinite(got.sinr)) and np.all(got.sinr > 0)
     _assert_same(got, _numpy_serve(monkeypatch, ch, 40.0, 2e-14, LinkConfig()))
@@ -141,7 +141,7 @@ def test_only_the_ill_conditioned_realization_goes_back_to_numpy(monkeypatch, rn
     alpha = link.rzf_regularization(n, 2e-14, 40.0)
     sinr, _, solved = kernels.serve_paths(rx, gains, tx, 40.0, 2e-14, alpha, "mmse")
     np.testing.assert_array_equal(solved, [True, False, True])
-    ch = channel.LowRankChannels(rx, gains, tx)
+    ch = lowrank.LowRankChannels(rx, gains, tx)
     got = link.serve_users(ch, 40.0, 2e-14, LinkConfig())
     np.testing.assert_array_equal(got.sinr[[0, 2]], sinr[[0, 2]])  # the kernel's own values
     _assert_same(got, _numpy_serve(monkeypatch, ch, 40.0, 2e-14, LinkConfig()))
@@ -199,7 +199,7 @@ def test_jacobi_hands_a_degenerate_top_eigenvalue_back_to_numpy(monkeypatch):
     gains = np.full((r, n, 4), 1e-5 + 0j)
     alpha = link.rzf_regularization(n, 2e-14, 40.0)
     assert not kernels.serve_paths(rx, gains, tx, 40.0, 2e-14, alpha, "mmse")[2].any()
-    ch = channel.LowRankChannels(rx, gains, tx)
+    ch = lowrank.LowRankChannels(rx, gains, tx)
     got = link.serve_users(ch, 40.0, 2e-14, LinkConfig())
     assert np.all(np.isfinite(got.sinr)) and np.all(got.sinr > 0)
     _assert_same(got, _numpy_serve(monkeypatch, ch, 40.0, 2e-14, LinkConfig()))
@@ -369,7 +369,7 @@ def test_static_gains_on_other_array_sizes(monkeypatch, scenario, rng, k, m):
 def test_static_gains_with_more_than_three_paths(monkeypatch, rng, num_paths, m):
     """q > 3 effective paths (the smaller Gram, closed form or Jacobi): kernel = NumPy = SVD."""
     n, lam = 5, 0.0638
-    paths = channel.A2GPaths(
+    paths = channel_models.A2GPaths(
         rng.uniform(0.1, 1.0, (n, num_paths)) * 1e-9,
         rng.uniform(50.0, 400.0, (n, num_paths)),
         arrays.unit(rng.standard_normal((n, num_paths, 3))),
@@ -428,8 +428,8 @@ def test_kernel_declines_broadcast_or_mismatched_factors(monkeypatch, rng):
     ch = _low_rank(rng, 2, 3, 3, 4, 16)
     cfg = LinkConfig()
     for b in (
-        channel.LowRankChannels(ch.rx, ch.gains[:, :1], ch.tx),
-        channel.LowRankChannels(ch.rx, ch.gains[:, :, :1], ch.tx),
+        lowrank.LowRankChannels(ch.rx, ch.gains[:, :1], ch.tx),
+        lowrank.LowRankChannels(ch.rx, ch.gains[:, :, :1], ch.tx),
     ):
         assert not kernels.serve_applies(b.rx, b.gains, b.tx)
         _assert_same(

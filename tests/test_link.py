@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from sagin.ckm.csi import PerfectCSI
 from sagin.config import LinkConfig, load_config
-from sagin.phy import channel, link
+from sagin.phy import channel, fading, link, lowrank
 from sagin.phy.scenario import ABS, GBS, LEO0, build_scenario
 from sagin.phy.units import SPEED_OF_LIGHT_MPS
 
@@ -258,9 +258,9 @@ def test_secrecy_rate_is_positive_part(g, ge):
 def test_serve_users_on_gbs_with_eve(scenario, rng):
     """GBS with Eve: secrecy = [rate - Eve's rate]^+ <= plain rate, in every realization."""
     xy = np.array([[280.0, 300.0], [330.0, 260.0], [100.0, 100.0]])
-    f = channel.rician_fading(rng, (8, 3, 3), 10.0)
+    f = fading.rician_fading(rng, (8, 3, 3), 10.0)
     h = channel.a2g_channels(scenario, GBS, xy, _ma(scenario, 3), f)
-    g = channel.eve_channel(scenario, channel.rician_fading(rng, (8, 3), 10.0))
+    g = channel.eve_channel(scenario, fading.rician_fading(rng, (8, 3), 10.0))
     p = float(scenario.tx_power_w[GBS])
     cfg = scenario.config.link
     plain = link.serve_users(h, p, scenario.uav_noise_w, cfg)
@@ -450,7 +450,7 @@ def _low_rank(rng, r, n, paths, m, k, scale=3e-5):
     """Random channels in path form: unit-modulus steering vectors, CN path gains."""
     rx = np.exp(2j * np.pi * rng.uniform(size=(n, paths, m)))
     tx = np.exp(2j * np.pi * rng.uniform(size=(n, paths, k)))
-    return channel.LowRankChannels(rx, _cn(rng, r, n, paths) * scale, tx)
+    return lowrank.LowRankChannels(rx, _cn(rng, r, n, paths) * scale, tx)
 
 
 @pytest.mark.parametrize(
@@ -514,7 +514,7 @@ def test_path_form_pieces(rng):
 def test_scenario_channels_path_form_equal_matrices(scenario, rng):
     """a2g_factors / a2s_factors expand to a2g_channels / a2s_channels."""
     xy = rng.uniform(0.0, 500.0, (3, 2))
-    f = channel.rician_fading(rng, (2, 3, scenario.config.channel.num_paths), 10.0)
+    f = fading.rician_fading(rng, (2, 3, scenario.config.channel.num_paths), 10.0)
     for bs in (GBS, ABS):
         np.testing.assert_allclose(
             channel.a2g_factors(scenario, bs, xy, _ma(scenario, 3), f).dense(),

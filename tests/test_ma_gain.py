@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from sagin.phy import arrays, channel, ma_gain
-from sagin.phy.channel import A2GPaths
+from sagin.phy.channel_models import A2GPaths
+from sagin.phy.fading import rician_fading
 
 LAMBDA_M = 0.0638  # the ABS wavelength that sizes the MA region [m]
 
@@ -106,7 +107,7 @@ def test_ergodic_gain_matches_the_dense_channels(rng):
     n, num_paths, r = 6, 4, 5
     paths = _random_paths(rng, n, num_paths)
     cand = ma_gain.shift_candidates_m(nominal, shifts)
-    fading = channel.rician_fading(rng, (r, n, num_paths), 0.0)
+    fading = rician_fading(rng, (r, n, num_paths), 0.0)
     got = ma_gain.ergodic_shift_gains(paths, cand, tx, LAMBDA_M, fading)
     want = np.empty((n, len(cand)))
     for s in range(len(cand)):

@@ -22,7 +22,7 @@ from sagin.ckm.map import ChannelKnowledgeMap, VariogramFit, map_key
 from sagin.config import ConfigError, load_config
 from sagin.env.actions import random_masked_actions
 from sagin.env.swarm import EnvOptions, SwarmEnv
-from sagin.phy import channel, link
+from sagin.phy import channel, fading, link
 from sagin.phy.reference import slot_secrecy_rates_loop
 from sagin.phy.scenario import build_scenario
 
@@ -88,8 +88,8 @@ def test_fast_fading_draws_of_the_paper_scenario_are_unchanged(scenario):
     rng = np.random.default_rng(5)
     u, L = scenario.num_uavs, scenario.config.channel.num_paths
     k = scenario.config.channel.rician_k_db
-    uav = channel.rician_fading(rng, (2, 3, u, L), k)
-    eve = channel.rician_fading(rng, (3, L), k)
+    uav = fading.rician_fading(rng, (2, 3, u, L), k)
+    eve = fading.rician_fading(rng, (3, L), k)
     np.testing.assert_array_equal(f.uav, uav)
     np.testing.assert_array_equal(f.eve[0, 0], eve)
     assert f.eve.shape == (1, 1, 3, L) and f.num_realizations == 3

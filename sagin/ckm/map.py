@@ -50,7 +50,8 @@ from tqdm import tqdm
 
 from sagin.atomic import save_atomic
 from sagin.config import CKMConfig, to_dict
-from sagin.phy.channel import A2GPaths, a2g_paths
+from sagin.phy.channel import a2g_paths
+from sagin.phy.channel_models import A2GPaths
 from sagin.phy.scenario import Scenario
 
 __all__ = [

@@ -1,17 +1,17 @@
-"""A2G and A2S channel models, batched (Sec. II-B).
+"""The channels of a scenario, batched (Sec. II-B): its propagation model applied to positions
+and MA configurations.
 
-Generating a channel is separate from using it (link layer: :mod:`sagin.phy.link`).
+Generating a channel is separate from using it (link layer: :mod:`sagin.phy.link`), and the
+propagation model is separate from both (:mod:`sagin.phy.channel_models`: the paths and their
+fast fading; the paper's model is built from :mod:`sagin.phy.pathloss`,
+:mod:`sagin.phy.multipath` and :mod:`sagin.phy.fading`).
 
 A2G (GBS/ABS -> UAV MA array, and GBS -> Eve; any number of each)
-    ``H = sqrt(beta(d, theta)) sum_l alpha_l a_r(R_u, u_{r,l}) a_t^H(u_{t,l})`` (eq. H^A2G).
-    Path 1 is the direct path; paths 2..L bounce once off static scatterers of the scenario,
-    so every path's direction and length is a deterministic function of the UAV position
-    (the quasi-static world the CKM maps, Sec. III-A). The complex gain of path ``l`` is
-    ``alpha_l = sqrt(p_l) exp(-j 2 pi d_l / lambda) f_l``: a power fraction ``p_l`` (the direct
-    path carries ``P_LoS(theta)``, the scattered paths share ``1 - P_LoS`` equally, so
-    ``sum_l p_l = 1`` and ``beta`` keeps the paper's average path loss), the propagation phase of
-    the path length ``d_l``, and a per-path Rician fast-fading factor ``f_l`` with
-    ``E|f_l|^2 = 1`` drawn per realization (``docs/MODEL.md``).
+    ``H = sqrt(beta(d, theta)) sum_l alpha_l a_r(R_u, u_{r,l}) a_t^H(u_{t,l})`` (eq. H^A2G),
+    from the model's ``L`` paths (:class:`~sagin.phy.channel_models.A2GPaths`) at the
+    receiver's position: the complex gain of path ``l`` is
+    ``alpha_l = sqrt(p_l) exp(-j 2 pi d_l / lambda) f_l`` with a fast-fading factor ``f_l``,
+    ``E|f_l|^2 = 1``, drawn per realization (``docs/MODEL.md``).
 
 A2S (LEO -> UAV upper ULA)
     ``H = sqrt(beta) exp(-j 2 pi d / lambda) a_u(u) a_s^H(u)`` (eq. H^A2S), a far-field single
@@ -24,263 +24,34 @@ Shapes are batch-first: ``R`` realizations, ``U`` UAVs, ``L`` paths, ``M`` recei
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple, Protocol, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sagin.config import CHANNEL_MODEL_NAMES, ChannelConfig, ConfigError
 from sagin.phy import arrays, kernels, linalg
+from sagin.phy.channel_models import A2GPaths, PaperChannel, channel_model
+from sagin.phy.fading import FastFading
+from sagin.phy.lowrank import LowRankChannels
+from sagin.phy.multipath import a2g_path_geometry, static_path_gains
+from sagin.phy.pathloss import a2g_path_loss_db, a2s_path_loss_db, large_scale_gain
 from sagin.phy.scenario import GBS, Scenario
-from sagin.phy.units import db_to_linear
 
 __all__ = [
-    "A2GPaths",
-    "FastFading",
-    "LowRankChannels",
-    "PathGeometry",
     "a2g_channel",
     "a2g_channels",
     "a2g_channels_from_paths",
     "a2g_factors",
     "a2g_factors_from_paths",
-    "a2g_path_geometry",
-    "a2g_path_loss_db",
     "a2g_paths",
     "a2s_channel",
     "a2s_channels",
     "a2s_factors",
     "a2s_gain",
-    "a2s_path_loss_db",
     "draw_fast_fading",
-    "elevation_angle_deg",
     "eve_channel",
     "eve_channels",
-    "free_space_path_loss_db",
-    "large_scale_gain",
-    "los_probability",
-    "path_power_fractions",
-    "rician_fading",
     "static_channel_gain",
-    "static_path_gains",
 ]
-
-
-# --------------------------------------------------------------------------------------
-# Large scale (Sec. II-B1)
-# --------------------------------------------------------------------------------------
-
-
-def elevation_angle_deg(rx_positions_m: ArrayLike, tx_position_m: ArrayLike) -> NDArray[np.float64]:
-    """Elevation ``theta_deg = (180/pi) arctan(|H_U - H_B| / d_h)`` of a link [deg].
-
-    ``arctan2`` keeps it finite (90 deg) when the UAV is directly above the BS. The absolute
-    height difference makes the GBS -> Eve link (Eve below the GBS) use the same model.
-
-    :param rx_positions_m: (..., 3) receiver positions [m].
-    :param tx_position_m: (..., 3) transmitter positions [m], broadcast.
-    :return: (...,) float64 in [0, 90].
-    """
-    d = np.asarray(rx_positions_m, np.float64) - np.asarray(tx_position_m, np.float64)
-    d_h = np.hypot(d[..., 0], d[..., 1])
-    return np.degrees(np.arctan2(np.abs(d[..., 2]), d_h))
-
-
-def los_probability(elevation_deg: ArrayLike, a: float, b: float) -> NDArray[np.float64]:
-    """LoS probability ``P_LoS = 1 / (1 + a exp(-b (theta_deg - a)))`` (Sec. II-B1).
-
-    :param elevation_deg: (...,) elevation [deg].
-    :return: (...,) float64 in (0, 1), increasing in elevation.
-    """
-    theta = np.asarray(elevation_deg, dtype=np.float64)
-    return 1.0 / (1.0 + a * np.exp(-b * (theta - a)))
-
-
-def free_space_path_loss_db(distance_m: ArrayLike, wavelength_m: ArrayLike) -> NDArray[np.float64]:
-    """Free-space path loss ``20 log10(4 pi d / lambda)`` [dB]."""
-    d = np.asarray(distance_m, dtype=np.float64)
-    return 20.0 * np.log10(4.0 * np.pi * d / np.asarray(wavelength_m, dtype=np.float64))
-
-
-def a2g_path_loss_db(
-    distance_m: ArrayLike, elevation_deg: ArrayLike, wavelength_m: float, ch: ChannelConfig
-) -> NDArray[np.float64]:
-    """Average A2G path loss ``PL(d, theta) = FSPL + P_LoS eta_LoS + P_NLoS eta_NLoS`` [dB]."""
-    p_los = los_probability(elevation_deg, ch.los_a, ch.los_b)
-    return (
-        free_space_path_loss_db(distance_m, wavelength_m)
-        + p_los * ch.eta_los_db
-        + (1.0 - p_los) * ch.eta_nlos_db
-    )
-
-
-def a2s_path_loss_db(
-    distance_m: ArrayLike, wavelength_m: float, eta_los_db: float
-) -> NDArray[np.float64]:
-    """A2S path loss ``PL = 20 log10(4 pi d / lambda) + eta_LoS`` [dB] (Sec. II-B2)."""
-    return free_space_path_loss_db(distance_m, wavelength_m) + eta_los_db
-
-
-def large_scale_gain(path_loss_db: ArrayLike) -> NDArray[np.float64]:
-    """Large-scale channel power gain ``beta = 10^(-PL/10)`` (linear)."""
-    return db_to_linear(-np.asarray(path_loss_db, dtype=np.float64))
-
-
-# --------------------------------------------------------------------------------------
-# Geometric multipath (Sec. II-B1)
-# --------------------------------------------------------------------------------------
-
-
-class PathGeometry(NamedTuple):
-    """Geometry of the ``L`` paths of an A2G link (batch dims ``...``)."""
-
-    distance_m: NDArray[np.float64]
-    """(...,) direct distance d [m]."""
-    elevation_deg: NDArray[np.float64]
-    """(...,) link elevation [deg]."""
-    path_length_m: NDArray[np.float64]
-    """(..., L) total length of each path [m]."""
-    tx_directions: NDArray[np.float64]
-    """(..., L, 3) departure directions u_{t,l} at the BS (unit)."""
-    rx_directions: NDArray[np.float64]
-    """(..., L, 3) arrival propagation directions u_{r,l} at the receiver (unit)."""
-
-
-def a2g_path_geometry(
-    rx_positions_m: ArrayLike, tx_position_m: ArrayLike, scatterers_m: ArrayLike
-) -> PathGeometry:
-    """Directions and lengths of the direct path and the single-bounce scattered paths.
-
-    :param rx_positions_m: (..., 3) receiver positions (UAVs or Eve) [m].
-    :param tx_position_m: (3,) BS array reference point [m].
-    :param scatterers_m: (L-1, 3) static scatterers of this BS [m].
-    """
-    rx = np.asarray(rx_positions_m, dtype=np.float64)
-    tx = np.asarray(tx_position_m, dtype=np.float64)
-    sc = np.asarray(scatterers_m, dtype=np.float64).reshape(-1, 3)
-    direct = rx - tx  # (..., 3)
-    d = np.linalg.norm(direct, axis=-1)
-    to_sc = sc - tx  # (L-1, 3) BS -> scatterer
-    d1 = np.linalg.norm(to_sc, axis=-1)  # (L-1,)
-    from_sc = rx[..., None, :] - sc  # (..., L-1, 3) scatterer -> rx
-    d2 = np.linalg.norm(from_sc, axis=-1)
-    tx_dirs = np.concatenate(
-        [
-            (direct / d[..., None])[..., None, :],
-            np.broadcast_to(to_sc / d1[:, None], from_sc.shape),
-        ],
-        axis=-2,
-    )
-    rx_dirs = np.concatenate([(direct / d[..., None])[..., None, :], from_sc / d2[..., None]], -2)
-    lengths = np.concatenate([d[..., None], d1 + d2], axis=-1)
-    return PathGeometry(d, elevation_angle_deg(rx, tx), lengths, tx_dirs, rx_dirs)
-
-
-def path_power_fractions(elevation_deg: ArrayLike, ch: ChannelConfig) -> NDArray[np.float64]:
-    """Power fractions ``p_l`` of the L paths: ``P_LoS`` on the direct path, the rest split.
-
-    :return: (..., L) float64 summing to 1 over the last axis.
-    """
-    p_los = los_probability(elevation_deg, ch.los_a, ch.los_b)
-    if ch.num_paths == 1:
-        return np.ones((*p_los.shape, 1))
-    rest = np.repeat(((1.0 - p_los) / (ch.num_paths - 1))[..., None], ch.num_paths - 1, -1)
-    return np.concatenate([p_los[..., None], rest], axis=-1)
-
-
-def static_path_gains(
-    geometry: PathGeometry, wavelength_m: float, ch: ChannelConfig
-) -> NDArray[np.complex128]:
-    """Static part of ``alpha_l``: ``sqrt(p_l) exp(-j 2 pi d_l / lambda)``; (..., L) complex."""
-    p = path_power_fractions(geometry.elevation_deg, ch)
-    return np.sqrt(p) * np.exp(-2j * np.pi / wavelength_m * geometry.path_length_m)
-
-
-def rician_fading(
-    rng: np.random.Generator, shape: tuple[int, ...], k_factor_db: float
-) -> NDArray[np.complex128]:
-    """Per-path Rician fast fading ``f = sqrt(K/(K+1)) + sqrt(1/(K+1)) g``, ``g ~ CN(0, 1)``.
-
-    :return: ``shape`` complex128 with ``E|f|^2 = 1``.
-    """
-    k = float(db_to_linear(k_factor_db))
-    re, im = rng.standard_normal(shape), rng.standard_normal(shape)  # g = (re + j im) / sqrt 2
-    out = np.empty(shape, np.complex128)
-    scale = np.sqrt(0.5 / (k + 1.0))
-    np.multiply(re, scale, out=out.real)  # written in place: no complex temporaries
-    out.real += np.sqrt(k / (k + 1.0))
-    np.multiply(im, scale, out=out.imag)
-    return out
-
-
-class LowRankChannels(NamedTuple):
-    """Channels in their path (factored) form, ``H[r, u] = sum_l g[r,u,l] a_r[u,l] a_t[u,l]^H``.
-
-    Every channel of the model is a sum of ``L`` rank-one path terms (eq. H^A2G with its
-    ``L`` paths, eq. H^A2S with one): this is that sum before it is expanded. The steering
-    vectors do not change across fast-fading realizations, only the path gains do, so the link
-    layer can work in the ``L``-dimensional path domain (:func:`sagin.phy.link.serve_users`)
-    instead of on the (M x K) matrices, with the same result to rounding.
-    """
-
-    rx: NDArray[np.complex128]
-    """(n, L, M) receive steering vectors ``a_r`` of each UAV's paths."""
-    gains: NDArray[np.complex128]
-    """(R, n, L) complex path gains (large scale, path phase and fast fading); ``R`` may be 1
-    (no fast fading, e.g. A2S)."""
-    tx: NDArray[np.complex128]
-    """(n, L, K) transmit steering vectors ``a_t`` of each UAV's paths."""
-
-    @property
-    def num_realizations(self) -> int:
-        """R (1 broadcasts over realizations)."""
-        return self.gains.shape[0]
-
-    def dense(self) -> NDArray[np.complex128]:
-        """(R, n, M, K) channel matrices."""
-        return np.einsum("rnl,nlm,nlk->rnmk", self.gains, self.rx, np.conj(self.tx))
-
-    def compressed(self) -> NDArray[np.complex128]:
-        """(R, n, M, q) matrices ``E`` with ``H = E Q^H``, ``Q`` (K x q) orthonormal, ``q <= L``.
-
-        ``E = A_r diag(g) R^H`` from the thin QR ``A_t = Q R`` of each UAV's transmit steering
-        matrix (which fading does not change). ``E`` has ``H``'s left singular vectors and
-        singular values at a fraction of the size (q = 3 instead of K = 16 for A2G, 1 for A2S).
-        """
-        r = np.linalg.qr(np.swapaxes(self.tx, -1, -2), mode="r")  # (n, q, L)
-        x = self.gains[..., :, None] * np.conj(np.swapaxes(r, -1, -2))  # (R, n, L, q)
-        # E = sum over the L paths of a_r,l x_l (a broadcast matmul would leave BLAS)
-        e = self.rx[:, 0, :, None] * x[:, :, 0, None, :]
-        for p in range(1, self.rx.shape[1]):
-            e += self.rx[:, p, :, None] * x[:, :, p, None, :]
-        return e  # (R, n, M, q)
-
-    def receive_views(self, w: ArrayLike) -> NDArray[np.complex128]:
-        """Every precoder as each UAV's receiver sees it, in an orthonormal basis of its
-        receive subspace: (R, n, q, n') with ``H_u w_k = Q_u y[:, u, :, k]``, ``q = min(M, L)``.
-
-        ``A_r = Q_u R_u`` (thin QR, static across realizations) gives
-        ``H_u w_k = Q_u R_u diag(g) (A_t^H w_k)``. Everything the MMSE receiver computes is
-        invariant under the isometry ``Q_u``, so its SINR follows from the ``q``-dimensional
-        ``y`` (3 instead of M = 4 for A2G, 1 instead of 64 for A2S).
-
-        :param w: (R, K, n') precoders.
-        """
-        n, paths, k = self.tx.shape
-        w = np.asarray(w)
-        x = (np.conj(self.tx).reshape(n * paths, k) @ w).reshape(w.shape[0], n, paths, -1)
-        x = x * self.gains[..., None]  # (R, n, L, n'): diag(g) A_t^H w
-        # (n, q, L); the cast: numpy's stubs give qr a QRResult whatever the mode
-        r = cast(NDArray[np.complex128], np.linalg.qr(np.swapaxes(self.rx, -1, -2), mode="r"))
-        y = r[:, :, 0, None] * x[:, :, None, 0, :]  # sum over the L paths: (R, n, q, n')
-        for p in range(1, paths):
-            y += r[:, :, p, None] * x[:, :, None, p, :]
-        return y
-
-    def take(self, index: ArrayLike) -> LowRankChannels:
-        """The channels of the UAVs ``index`` (along the ``n`` axis)."""
-        i = np.asarray(index)
-        return LowRankChannels(self.rx[i], self.gains[:, i], self.tx[i])
 
 
 def a2g_channel(
@@ -340,27 +111,6 @@ def _a2s_factors(
     return LowRankChannels(a_u[:, None, :], gain[None, :, None], a_s[:, None, :])
 
 
-# --------------------------------------------------------------------------------------
-# Scenario-level channels
-# --------------------------------------------------------------------------------------
-
-
-class FastFading(NamedTuple):
-    """Fast-fading factors of one slot, shared by every candidate evaluated in that slot."""
-
-    uav: NDArray[np.complex128]
-    """(A, R, U, L) Rician factors of every A2G station's links to every UAV."""
-    eve: NDArray[np.complex128]
-    """(E, G, R, L) Rician factors of the links from each eavesdropped BS
-    (:attr:`Scenario.eavesdropped <sagin.phy.scenario.Scenario.eavesdropped>`, the GBSs) to
-    each Eve."""
-
-    @property
-    def num_realizations(self) -> int:
-        """R."""
-        return self.uav.shape[1]
-
-
 def draw_fast_fading(
     rng: np.random.Generator, scenario: Scenario, num_realizations: int | None = None
 ) -> FastFading:
@@ -376,24 +126,6 @@ def draw_fast_fading(
     )
 
 
-class A2GPaths(NamedTuple):
-    """Parameters of the ``L`` paths of A2G links: all a channel needs besides the MA positions.
-
-    This is what the channel knowledge map stores (:mod:`sagin.ckm`): the channel follows
-    analytically for any MA configuration.
-    """
-
-    power: NDArray[np.float64]
-    """(..., L) path power ``beta p_l`` (linear)."""
-    phase_length_m: NDArray[np.float64]
-    """(..., L) length that sets each path's phase ``exp(-j 2 pi d_l / lambda)`` [m]; a common
-    offset across paths (e.g. excess lengths ``d_l - d_1``) changes no rate."""
-    tx_directions: NDArray[np.float64]
-    """(..., L, 3) departure directions u_{t,l} at the BS (unit)."""
-    rx_directions: NDArray[np.float64]
-    """(..., L, 3) arrival directions u_{r,l}; only the horizontal components act on the MA."""
-
-
 def a2g_paths(scenario: Scenario, bs: int, uav_positions_m: ArrayLike) -> A2GPaths:
     """True path parameters of the links from A2G BS ``bs`` to UAVs at ``uav_positions_m``.
 
@@ -402,90 +134,6 @@ def a2g_paths(scenario: Scenario, bs: int, uav_positions_m: ArrayLike) -> A2GPat
     _check_a2g(scenario, bs)
     rx = scenario.uav_positions_3d(np.asarray(uav_positions_m))
     return channel_model(scenario).a2g_paths(scenario, bs, rx)
-
-
-# --------------------------------------------------------------------------------------
-# Channel models: the propagation model behind one small interface
-# --------------------------------------------------------------------------------------
-
-
-class ChannelModel(Protocol):
-    """What the simulator asks of an A2G propagation model (``scenario.channel.model``).
-
-    Everything else follows from these two answers: the MA and BS steering vectors, the path
-    form of the channels, the link layer, the channel knowledge map (which Kriges the path
-    parameters the model gives at its measurement points) and Eve's channel (the paths at her
-    position). A model must be deterministic in the positions (a map of it must exist) and
-    keep ``L = scenario.config.channel.num_paths`` paths.
-    """
-
-    def a2g_paths(
-        self, scenario: Scenario, bs: int, rx_positions_m: NDArray[np.float64]
-    ) -> A2GPaths:
-        """The ``L`` paths from A2G BS ``bs`` to receivers at ``rx_positions_m`` (..., 3) [m]:
-        powers ``beta p_l`` (linear, their sum the large-scale gain), phase lengths [m], and
-        unit departure and arrival directions (..., L, 3)."""
-        ...
-
-    def fast_fading(
-        self, rng: np.random.Generator, shape: tuple[int, ...], scenario: Scenario
-    ) -> NDArray[np.complex128]:
-        """Per-path fast-fading factors of ``shape`` (..., L) with ``E|f|^2 = 1``."""
-        ...
-
-
-class PaperChannel:
-    """The paper's model (Sec. II-B): one direct and ``L - 1`` single-bounce paths via static
-    scatterers, the urban LoS-probability path loss (eq. pathloss_A2G) split over the paths by
-    elevation, and Rician fast fading per path (``channel.rician_k_db``)."""
-
-    def a2g_paths(
-        self, scenario: Scenario, bs: int, rx_positions_m: NDArray[np.float64]
-    ) -> A2GPaths:
-        ch = scenario.config.channel
-        wl = float(scenario.wavelength_m[bs])
-        geo = a2g_path_geometry(
-            rx_positions_m, scenario.a2g_positions_m[bs], scenario.scatterers_m[bs]
-        )
-        beta = large_scale_gain(a2g_path_loss_db(geo.distance_m, geo.elevation_deg, wl, ch))
-        power = beta[..., None] * path_power_fractions(geo.elevation_deg, ch)
-        return A2GPaths(power, geo.path_length_m, geo.tx_directions, geo.rx_directions)
-
-    def fast_fading(
-        self, rng: np.random.Generator, shape: tuple[int, ...], scenario: Scenario
-    ) -> NDArray[np.complex128]:
-        return rician_fading(rng, shape, scenario.config.channel.rician_k_db)
-
-
-CHANNEL_MODELS: dict[str, ChannelModel] = {"paper": PaperChannel()}
-"""``scenario.channel.model`` -> the model; :func:`register_channel_model` adds one."""
-
-
-def register_channel_model(name: str, model: ChannelModel) -> None:
-    """Make ``model`` available as ``scenario.channel.model: <name>`` (e.g. from a plugin,
-    :mod:`sagin.plugins`; ``examples/rayleigh_channel.py`` is one).
-
-    :raises ValueError: ``name`` is taken.
-    """
-    if name in CHANNEL_MODELS:
-        raise ValueError(f"channel model {name!r} is already registered")
-    CHANNEL_MODELS[name] = model
-    CHANNEL_MODEL_NAMES.add(name)
-
-
-def channel_model(scenario: Scenario) -> ChannelModel:
-    """The model ``scenario.channel.model`` names.
-
-    :raises ConfigError: an unknown name (naming the key and the registered models).
-    """
-    name = scenario.config.channel.model
-    try:
-        return CHANNEL_MODELS[name]
-    except KeyError:
-        raise ConfigError(
-            f"scenario.channel.model: unknown channel model {name!r}; registered: "
-            f"{', '.join(sorted(CHANNEL_MODELS))} (a plugin registers others)"
-        ) from None
 
 
 def _steering_from_paths(

@@ -26,7 +26,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from sagin.config import LinkConfig
 from sagin.phy import kernels, linalg
-from sagin.phy.channel import FastFading, LowRankChannels
+from sagin.phy.fading import FastFading
+from sagin.phy.lowrank import LowRankChannels
 from sagin.phy.scenario import Scenario
 
 __all__ = [
@@ -69,10 +70,10 @@ def dominant_left_singular_vectors(h: ArrayLike | LowRankChannels) -> NDArray[np
     The dominant eigenvector of the smaller Gram matrix (``H H^H`` or ``H^H H``), computed by
     :func:`sagin.phy.linalg.dominant_eigenvectors` (LAPACK ``eigh``). Channels in path form
     are first compressed to ``E`` (M x L, same left singular vectors;
-    :meth:`~sagin.phy.channel.LowRankChannels.compressed`), which puts the A2G problems at
+    :meth:`~sagin.phy.lowrank.LowRankChannels.compressed`), which puts the A2G problems at
     L = 3 and the A2S ones at L = 1.
 
-    :param h: (..., M, K) channels, or a :class:`~sagin.phy.channel.LowRankChannels` (R, n).
+    :param h: (..., M, K) channels, or a :class:`~sagin.phy.lowrank.LowRankChannels` (R, n).
     :return: (..., M) complex128 with ``||v0|| = 1``; ``|v0^H H|`` equals the largest
         singular value.
     """
@@ -84,7 +85,7 @@ def dominant_left_singular_vectors(h: ArrayLike | LowRankChannels) -> NDArray[np
 def effective_channels(h: ArrayLike | LowRankChannels, v: ArrayLike) -> NDArray[np.complex128]:
     """Effective (combined) channel rows ``v^H H``.
 
-    :param h: (..., M, K), or a :class:`~sagin.phy.channel.LowRankChannels` (R, n) with ``v``
+    :param h: (..., M, K), or a :class:`~sagin.phy.lowrank.LowRankChannels` (R, n) with ``v``
         (R, n, M). :param v: (..., M). :return: (..., K) complex128.
     """
     if isinstance(h, LowRankChannels):
@@ -135,7 +136,7 @@ def rzf_precoders(
 def beamformed_channels(h: ArrayLike | LowRankChannels, w: ArrayLike) -> NDArray[np.complex128]:
     """``T[u, :, k] = H_u w_k``: every served UAV's view of every precoder.
 
-    :param h: (..., n, M, K), or a :class:`~sagin.phy.channel.LowRankChannels` (R, n) with ``w``
+    :param h: (..., n, M, K), or a :class:`~sagin.phy.lowrank.LowRankChannels` (R, n) with ``w``
         (R, K, n). :param w: (..., K, n). :return: (..., n, M, n) complex128.
     """
     if isinstance(h, LowRankChannels):
@@ -303,7 +304,7 @@ def serve_users(
     kernel reports ill-conditioned, to the NumPy reference (:func:`_serve_numpy`).
 
     :param h: (R, n, M, K) channels of the served UAVs (R may be 1 and broadcasts), or the
-        same channels in path form (:class:`~sagin.phy.channel.LowRankChannels`; the same result
+        same channels in path form (:class:`~sagin.phy.lowrank.LowRankChannels`; the same result
         to rounding, and faster: ``docs/PERFORMANCE.md``).
     :param g_eve: (R, K) row channel to Eve, or (E, R, K) to each of E Eves (the secrecy rate
         is then against the strongest, non-colluding Eves; :func:`strongest_eve_sinr`), or None
@@ -555,7 +556,7 @@ def slot_secrecy_rates(
     :param links: (U,) int serving BS per UAV, ``-1`` for none.
     :param ma_positions_m: (U, M, 2) MA positions [m].
     :param slot: slot instant index (satellite positions).
-    :param fading: this slot's :class:`~sagin.phy.channel.FastFading`.
+    :param fading: this slot's :class:`~sagin.phy.fading.FastFading`.
     :param source: where the channels come from: a :class:`~sagin.ckm.csi.CSISource`
         (``PerfectCSI`` for the true channel, ``CKMCSI`` for the map's), the one route to every
         channel.

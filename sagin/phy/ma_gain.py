@@ -25,7 +25,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sagin.phy import arrays, linalg
-from sagin.phy.channel import A2GPaths, static_channel_gain
+from sagin.phy.channel import static_channel_gain
+from sagin.phy.channel_models import A2GPaths
 
 __all__ = [
     "best_shift_gain_db",

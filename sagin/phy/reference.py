@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from sagin.phy.channel import FastFading
+from sagin.phy.fading import FastFading
 from sagin.phy.scenario import Scenario
 
 __all__ = ["slot_secrecy_rates_loop"]

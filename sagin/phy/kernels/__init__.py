@@ -5,7 +5,7 @@ configuration (:func:`sagin.phy.channel.static_channel_gain`), with the MA steer
 
 :func:`serve_paths` computes what :func:`sagin.phy.link.serve_users` computes for one base
 station serving ``n`` UAVs over multipath channels in path form
-(:class:`~sagin.phy.channel.LowRankChannels`), one fast-fading realization at a time, with
+(:class:`~sagin.phy.lowrank.LowRankChannels`), one fast-fading realization at a time, with
 every intermediate in a few registers-sized buffers:
 
 1. ``E = A_r diag(g) R_t^H`` (``A_t = Q_t R_t``, :meth:`LowRankChannels.compressed`), the top

@@ -1,6 +1,6 @@
 """The compiled link kernel: what :func:`sagin.phy.link.serve_users` computes for one base
 station serving ``n`` UAVs over multipath channels in path form
-(:class:`~sagin.phy.channel.LowRankChannels`), one fast-fading realization at a time.
+(:class:`~sagin.phy.lowrank.LowRankChannels`), one fast-fading realization at a time.
 
 :func:`serve_paths` runs the steps of :func:`_serve` for every realization, each step named
 after the link-layer function it stands in for (:func:`_dominant_left_singular_vector`,
