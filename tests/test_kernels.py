@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sagin.config import LinkConfig
-from sagin.phy import arrays, channel, channel_models, kernels, link, lowrank
+from sagin.phy import arrays, beamforming, channel, channel_models, kernels, link, lowrank
 
 pytestmark = pytest.mark.skipif(not kernels.ENABLED, reason="numba kernel disabled")
 
@@ -68,7 +68,7 @@ def test_kernel_equals_numpy_path_form(monkeypatch, rng, r, n, paths, m, k, comb
     cfg = LinkConfig(combining=combining, rzf_regularization=reg)
     for eve in (None, _cn(rng, r, k) * 1e-5):
         kw = {} if eve is None else {"g_eve": eve, "eve_noise_w": 3e-14}
-        alpha = link.rzf_regularization(n, 2e-14, 40.0, reg)
+        alpha = beamforming.rzf_regularization(n, 2e-14, 40.0, reg)
         *_, solved = kernels.serve_paths(
             ch.rx, ch.gains, ch.tx, 40.0, 2e-14, alpha, combining, eve, 3e-14
         )
@@ -120,7 +120,7 @@ def test_kernel_hands_degenerate_channels_back_to_numpy(monkeypatch, rng):
     tx = np.zeros((n, 3, k), complex)
     tx[:, [0, 1, 2], [0, 5, 9]] = 1.0
     gains = np.full((r, n, 3), 1e-5 + 0j)
-    alpha = link.rzf_regularization(n, 2e-14, 40.0)
+    alpha = beamforming.rzf_regularization(n, 2e-14, 40.0)
     assert not kernels.serve_paths(rx, gains, tx, 40.0, 2e-14, alpha, "mmse")[2].any()
     ch = lowrank.LowRankChannels(rx, gains, tx)
     got = link.serve_users(ch, 40.0, 2e-14, LinkConfig())
@@ -138,7 +138,7 @@ def test_only_the_ill_conditioned_realization_goes_back_to_numpy(monkeypatch, rn
     tx[:, [0, 1, 2], [0, 5, 9]] = 1.0
     gains = _cn(rng, r, n, 3) * 1e-5
     gains[1] = 1e-5  # equal orthogonal paths: a triple top eigenvalue in realization 1
-    alpha = link.rzf_regularization(n, 2e-14, 40.0)
+    alpha = beamforming.rzf_regularization(n, 2e-14, 40.0)
     sinr, _, solved = kernels.serve_paths(rx, gains, tx, 40.0, 2e-14, alpha, "mmse")
     np.testing.assert_array_equal(solved, [True, False, True])
     ch = lowrank.LowRankChannels(rx, gains, tx)
@@ -174,7 +174,7 @@ def test_kernel_covers_more_than_three_paths(monkeypatch, rng, paths, m, combini
     r, n, k = 4, 6, 16
     ch = _low_rank(rng, r, n, paths, m, k)
     cfg = LinkConfig(combining=combining)
-    alpha = link.rzf_regularization(n, 2e-14, 40.0)
+    alpha = beamforming.rzf_regularization(n, 2e-14, 40.0)
     for eve in (None, _cn(rng, r, k) * 1e-5):
         kw = {} if eve is None else {"g_eve": eve, "eve_noise_w": 3e-14}
         *_, solved = kernels.serve_paths(
@@ -197,7 +197,7 @@ def test_jacobi_hands_a_degenerate_top_eigenvalue_back_to_numpy(monkeypatch):
     tx = np.zeros((n, 4, k), complex)
     tx[:, [0, 1, 2, 3], [0, 5, 9, 12]] = 1.0
     gains = np.full((r, n, 4), 1e-5 + 0j)
-    alpha = link.rzf_regularization(n, 2e-14, 40.0)
+    alpha = beamforming.rzf_regularization(n, 2e-14, 40.0)
     assert not kernels.serve_paths(rx, gains, tx, 40.0, 2e-14, alpha, "mmse")[2].any()
     ch = lowrank.LowRankChannels(rx, gains, tx)
     got = link.serve_users(ch, 40.0, 2e-14, LinkConfig())

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from sagin.ckm.csi import PerfectCSI
 from sagin.config import LinkConfig, load_config
-from sagin.phy import channel, fading, link, lowrank
+from sagin.phy import beamforming, channel, fading, link, lowrank, secrecy
 from sagin.phy.scenario import ABS, GBS, LEO0, build_scenario
 from sagin.phy.units import SPEED_OF_LIGHT_MPS
 
@@ -41,12 +41,12 @@ def _ma(scenario, n: int, shift: int = 4) -> np.ndarray:
 def test_dominant_left_singular_vector(rng, m, k):
     """||v0|| = 1 and ||v0^H H|| = sigma_max(H) (np.linalg.svd), on both code branches."""
     h = _cn(rng, 5, m, k)
-    v0 = link.dominant_left_singular_vectors(h)
+    v0 = beamforming.dominant_left_singular_vectors(h)
     assert v0.shape == (5, m)
     np.testing.assert_allclose(np.linalg.norm(v0, axis=-1), 1.0, rtol=1e-12)
     s_max = np.linalg.svd(h, compute_uv=False)[..., 0]
     np.testing.assert_allclose(
-        np.linalg.norm(link.effective_channels(h, v0), axis=-1), s_max, rtol=1e-10
+        np.linalg.norm(beamforming.effective_channels(h, v0), axis=-1), s_max, rtol=1e-10
     )
 
 
@@ -54,7 +54,7 @@ def test_dominant_left_singular_vector(rng, m, k):
 def test_single_user_rzf_is_mrt(rng, reg):
     """One user: W = h^H (h h^H + alpha)^-1 normalized is exactly h^H / ||h|| (MRT)."""
     h = _cn(rng, 4, 1, 16) * 1e-5  # realistic magnitudes: alpha = sigma^2/P is not negligible
-    w = link.rzf_precoders(h, 2e-14, 40.0, reg)
+    w = beamforming.rzf_precoders(h, 2e-14, 40.0, reg)
     assert w.shape == (4, 16, 1)
     expected = np.conj(np.swapaxes(h, -1, -2)) / np.linalg.norm(h, axis=-1, keepdims=True)
     np.testing.assert_allclose(w, expected, rtol=1e-12)
@@ -62,7 +62,7 @@ def test_single_user_rzf_is_mrt(rng, reg):
 
 def test_rzf_rejects_unknown_regularization(rng):
     with pytest.raises(ValueError, match="regularization"):
-        link.rzf_precoders(_cn(rng, 1, 4), 1.0, 1.0, "mrt")
+        beamforming.rzf_precoders(_cn(rng, 1, 4), 1.0, 1.0, "mrt")
 
 
 @pytest.mark.parametrize("combining", ["mmse", "svd"])
@@ -89,16 +89,16 @@ def test_zero_forcing_nulls_interference(rng, n, m, k):
     v0 is interference-free, P_u |h_u w_u|^2 / sigma^2 with |h_u w_u|^2 = 1 / [(Heff Heff^H)^-1]_uu
     (the closed form of a unit-norm ZF column)."""
     h = _cn(rng, 3, n, m, k)
-    v0 = link.dominant_left_singular_vectors(h)
-    heff = link.effective_channels(h, v0)  # (3, n, K)
-    w = link.rzf_precoders(heff, 1e-3, 1.0, "zf")
-    t = link.beamformed_channels(h, w)  # (3, n, M, n)
+    v0 = beamforming.dominant_left_singular_vectors(h)
+    heff = beamforming.effective_channels(h, v0)  # (3, n, K)
+    w = beamforming.rzf_precoders(heff, 1e-3, 1.0, "zf")
+    t = beamforming.beamformed_channels(h, w)  # (3, n, M, n)
     cross = np.abs(np.einsum("rum,rumk->ruk", np.conj(v0), t))  # |v_u^H H_u w_k|
     off = ~np.eye(n, dtype=bool)
     assert cross[:, off].max() < 1e-10 * cross.max()
     power = np.full(n, 1.0 / n)
     noise = 1e-3
-    sinr = link.received_sinr(t, v0, power, noise)
+    sinr = beamforming.received_sinr(t, v0, power, noise)
     gain = 1.0 / np.real(
         np.diagonal(np.linalg.inv(heff @ np.conj(heff.swapaxes(-1, -2))), axis1=-2, axis2=-1)
     )
@@ -112,7 +112,7 @@ def test_zero_forcing_on_dependent_rows_is_the_pseudo_inverse(rng, n, k):
     ``Heff^+``, the limit of RZF as alpha -> 0, and finite."""
     heff = _cn(rng, 2, n, k)
     heff[:, 1] = heff[:, 0] * (0.5 - 0.25j)  # two UAVs along one direction
-    w = link.rzf_precoders(heff, 1e-3, 1.0, "zf")
+    w = beamforming.rzf_precoders(heff, 1e-3, 1.0, "zf")
     pinv = np.linalg.pinv(heff)
     np.testing.assert_allclose(w, pinv / np.linalg.norm(pinv, axis=-2, keepdims=True), atol=1e-9)
 
@@ -149,7 +149,7 @@ def test_received_sinr_by_hand_two_users():
     v = np.ones((2, 1), dtype=complex)
     p = np.array([2.0, 3.0])
     noise = 0.1
-    sinr = link.received_sinr(t, v, p, noise)
+    sinr = beamforming.received_sinr(t, v, p, noise)
     g1 = 2.0 * 2.0 / (3.0 * 0.25 + noise)
     g2 = 3.0 * 4.0 / (2.0 * 0.04 + noise)
     np.testing.assert_allclose(sinr, [g1, g2], rtol=1e-14)
@@ -170,13 +170,13 @@ def test_mmse_sinr_closed_form_equals_explicit_combiner(rng, n, m, k, reg):
     h = _cn(rng, 5, n, m, k)
     p = rng.uniform(0.5, 2.0, n)
     noise = 0.3
-    v0 = link.dominant_left_singular_vectors(h)
-    w = link.rzf_precoders(link.effective_channels(h, v0), noise, p.sum(), reg)
-    t = link.beamformed_channels(h, w)
-    closed = link.mmse_sinr(t, p, noise)
-    v = link.mmse_combiners(t, p, noise)
+    v0 = beamforming.dominant_left_singular_vectors(h)
+    w = beamforming.rzf_precoders(beamforming.effective_channels(h, v0), noise, p.sum(), reg)
+    t = beamforming.beamformed_channels(h, w)
+    closed = beamforming.mmse_sinr(t, p, noise)
+    v = beamforming.mmse_combiners(t, p, noise)
     np.testing.assert_allclose(np.linalg.norm(v, axis=-1), 1.0, rtol=1e-12)
-    explicit = link.received_sinr(t, v, p, noise)
+    explicit = beamforming.received_sinr(t, v, p, noise)
     np.testing.assert_allclose(closed, explicit, rtol=1e-9)
     direct = np.empty((5, n))
     for r in range(5):
@@ -195,13 +195,13 @@ def test_mmse_combiner_maximizes_sinr(rng):
     h = _cn(rng, 2, n, m, k)
     p = np.array([1.0, 0.5, 2.0])
     noise = 0.05
-    v0 = link.dominant_left_singular_vectors(h)
-    w = link.rzf_precoders(link.effective_channels(h, v0), noise, p.sum())
-    t = link.beamformed_channels(h, w)
-    best = link.mmse_sinr(t, p, noise)
-    others = [link.received_sinr(t, v0, p, noise)]
+    v0 = beamforming.dominant_left_singular_vectors(h)
+    w = beamforming.rzf_precoders(beamforming.effective_channels(h, v0), noise, p.sum())
+    t = beamforming.beamformed_channels(h, w)
+    best = beamforming.mmse_sinr(t, p, noise)
+    others = [beamforming.received_sinr(t, v0, p, noise)]
     for _ in range(500):
-        others.append(link.received_sinr(t, _unit_rows(rng, 2, n, m), p, noise))
+        others.append(beamforming.received_sinr(t, _unit_rows(rng, 2, n, m), p, noise))
     others = np.stack(others)
     assert np.all(others <= best * (1 + 1e-10))
     assert np.all(others.max(axis=0) > 0.5 * best)  # and the bound is not vacuous
@@ -221,7 +221,7 @@ def test_eve_sinr_by_hand_two_users():
     gw2 = abs(g @ w[:, 1]) ** 2  # |(i*i - 0.5)/sqrt 2|^2 = 2.25 / 2
     assert math.isclose(gw1, 1.0) and math.isclose(gw2, 1.125)
     expected = [4.0 * 1.0 / (1.0 * 1.125 + noise), 1.0 * 1.125 / (4.0 * 1.0 + noise)]
-    np.testing.assert_allclose(link.eve_sinr(g, w, p, noise), expected, rtol=1e-14)
+    np.testing.assert_allclose(secrecy.eve_sinr(g, w, p, noise), expected, rtol=1e-14)
 
 
 @pytest.mark.parametrize("combining", ["mmse", "svd"])
@@ -249,10 +249,10 @@ def test_secrecy_zero_when_eve_sees_the_uavs_channel(rng, combining):
 )
 @HYP
 def test_secrecy_rate_is_positive_part(g, ge):
-    r = float(link.secrecy_rate(g, ge))
+    r = float(secrecy.secrecy_rate(g, ge))
     assert r >= 0.0
     np.testing.assert_allclose(r, max(math.log2(1 + g) - math.log2(1 + ge), 0.0), atol=1e-12)
-    assert float(link.achievable_rate(g)) == pytest.approx(math.log2(1 + g), rel=1e-14, abs=0)
+    assert float(secrecy.achievable_rate(g)) == pytest.approx(math.log2(1 + g), rel=1e-14, abs=0)
 
 
 def test_serve_users_on_gbs_with_eve(scenario, rng):
@@ -495,17 +495,20 @@ def test_path_form_pieces(rng):
     np.testing.assert_allclose(
         np.linalg.svd(e, compute_uv=False), np.linalg.svd(h, compute_uv=False)[..., :3], rtol=1e-10
     )
-    v0 = link.dominant_left_singular_vectors(ch)
+    v0 = beamforming.dominant_left_singular_vectors(ch)
     s_max = np.linalg.svd(h, compute_uv=False)[..., 0]
     np.testing.assert_allclose(
-        np.linalg.norm(link.effective_channels(h, v0), axis=-1), s_max, rtol=1e-10
+        np.linalg.norm(beamforming.effective_channels(h, v0), axis=-1), s_max, rtol=1e-10
     )
     np.testing.assert_allclose(
-        link.effective_channels(ch, v0), link.effective_channels(h, v0), rtol=1e-10
+        beamforming.effective_channels(ch, v0), beamforming.effective_channels(h, v0), rtol=1e-10
     )
-    w = link.rzf_precoders(link.effective_channels(h, v0), 2e-14, 40.0)
+    w = beamforming.rzf_precoders(beamforming.effective_channels(h, v0), 2e-14, 40.0)
     np.testing.assert_allclose(
-        link.beamformed_channels(ch, w), link.beamformed_channels(h, w), rtol=1e-10, atol=1e-20
+        beamforming.beamformed_channels(ch, w),
+        beamforming.beamformed_channels(h, w),
+        rtol=1e-10,
+        atol=1e-20,
     )
     sub = ch.take([2, 0])
     np.testing.assert_allclose(sub.dense(), h[:, [2, 0]])

@@ -22,7 +22,7 @@ from sagin.ckm.map import ChannelKnowledgeMap, VariogramFit, map_key
 from sagin.config import ConfigError, load_config
 from sagin.env.actions import random_masked_actions
 from sagin.env.swarm import EnvOptions, SwarmEnv
-from sagin.phy import channel, fading, link
+from sagin.phy import channel, fading, link, secrecy
 from sagin.phy.reference import slot_secrecy_rates_loop
 from sagin.phy.scenario import build_scenario
 
@@ -149,10 +149,10 @@ def test_the_strongest_eve_sets_the_secrecy_rate(multi):
     g = channel.eve_channels(multi, 1, fading.eve)  # (E, R, K)
     w = np.linalg.qr(rng.normal(size=(16, 2)) + 0j)[0][None]
     np.testing.assert_array_equal(
-        link.strongest_eve_sinr(g, w, np.ones(2), multi.eve_noises_w),
+        secrecy.strongest_eve_sinr(g, w, np.ones(2), multi.eve_noises_w),
         np.maximum(
-            link.eve_sinr(g[0], w, np.ones(2), float(multi.eve_noises_w[0])),
-            link.eve_sinr(g[1], w, np.ones(2), float(multi.eve_noises_w[1])),
+            secrecy.eve_sinr(g[0], w, np.ones(2), float(multi.eve_noises_w[0])),
+            secrecy.eve_sinr(g[1], w, np.ones(2), float(multi.eve_noises_w[1])),
         ),
     )
 

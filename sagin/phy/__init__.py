@@ -13,7 +13,9 @@ module                    contents
 :mod:`.channel_models`    the propagation model behind one interface, registered by name
 :mod:`.lowrank`           channels in path form (sums of rank-one path terms)
 :mod:`.channel`           the scenario's A2G (paths + fast fading) and A2S channels
-:mod:`.link`              combining, RZF/MMSE, SINR, Eve's SINR, secrecy rate: one entry point each
+:mod:`.link`              the link layer per BS and per slot: one entry point each
+:mod:`.beamforming`       dominant singular vectors, RZF/MMSE precoding, combining, SINR
+:mod:`.secrecy`           Eve's SINR, rates and secrecy rates
 :mod:`.linalg`            batched small Hermitian eigenproblems and solves of the link layer
 :mod:`.kernels`           the compiled (numba) fast path of the link layer (a package)
 :mod:`.reference`         plain per-UAV loops: the oracle of the tests

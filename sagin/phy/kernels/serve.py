@@ -30,7 +30,7 @@ __all__ = ["serve_applies", "serve_paths"]
 @step
 def _dominant_left_singular_vector(rx, gains, r_tx, r, u, e, gram_e, y, v0, gram_m, wa, wv):  # type: ignore[no-untyped-def]
     """``v0`` of one UAV's ``H = A_r diag(g) A_t^H``
-    (:func:`sagin.phy.link.dominant_left_singular_vectors`).
+    (:func:`sagin.phy.beamforming.dominant_left_singular_vectors`).
 
     ``E = A_r diag(g) R_t^H`` (M x q), the top eigenvector ``y`` of ``E^H E`` in closed form
     (q <= 3), ``v0 = E y`` into ``v0`` *unnormalized*; returns ``1 / ||E y||``, or NaN where
@@ -73,7 +73,7 @@ def _dominant_left_singular_vector(rx, gains, r_tx, r, u, e, gram_e, y, v0, gram
 
 @step
 def _effective_channel(v0, inv_norm, rx, gains, tx, r, u, c, h_eff):  # type: ignore[no-untyped-def]
-    """``h_u = v0^H H_u`` (:func:`sagin.phy.link.effective_channels`) into row ``u`` of
+    """``h_u = v0^H H_u`` (:func:`sagin.phy.beamforming.effective_channels`) into row ``u`` of
     ``h_eff``: the L path coefficients first, then the K elements."""
     n_paths, m_rx, k_tx = gains.shape[2], rx.shape[2], tx.shape[2]
     for p in range(n_paths):
@@ -90,9 +90,9 @@ def _effective_channel(v0, inv_norm, rx, gains, tx, r, u, c, h_eff):  # type: ig
 
 @step
 def _rzf_precoders(h_eff, alpha, gram, xw):  # type: ignore[no-untyped-def]
-    """RZF/MMSE precoders (:func:`sagin.phy.link.rzf_precoders`): the rows of ``xw`` (n, K) are
-    the conjugated unit-norm columns of ``W = Heff^H (Heff Heff^H + alpha I)^-1``, by a
-    Cholesky factorization of the regularized Gram in ``gram``; False where it is not
+    """RZF/MMSE precoders (:func:`sagin.phy.beamforming.rzf_precoders`): the rows of ``xw``
+    (n, K) are the conjugated unit-norm columns of ``W = Heff^H (Heff Heff^H + alpha I)^-1``,
+    by a Cholesky factorization of the regularized Gram in ``gram``; False where it is not
     numerically positive definite."""
     n, k_tx = h_eff.shape
     for i in range(n):
@@ -127,7 +127,7 @@ def _rzf_precoders(h_eff, alpha, gram, xw):  # type: ignore[no-untyped-def]
 
 @step
 def _mmse_sinr(u, tx, gains, r_rx, r, xw, sp, x, t, qm, z):  # type: ignore[no-untyped-def]
-    """UAV ``u``'s SINR with MMSE combining (:func:`sagin.phy.link.mmse_sinr`) in its
+    """UAV ``u``'s SINR with MMSE combining (:func:`sagin.phy.beamforming.mmse_sinr`) in its
     q-dimensional receive subspace, ``t_u^H (I + sum_{k != u} t_k t_k^H)^-1 t_u`` with
     ``t_k = sqrt(P_k / sigma^2) R_r diag(g) A_t^H w_k``; NaN where the Cholesky step fails."""
     n_paths, k_tx = tx.shape[1], tx.shape[2]
@@ -165,7 +165,7 @@ def _mmse_sinr(u, tx, gains, r_rx, r, xw, sp, x, t, qm, z):  # type: ignore[no-u
 
 @step
 def _received_sinr(u, h_eff, xw, power, noise):  # type: ignore[no-untyped-def]
-    """UAV ``u``'s SINR with its ``v0`` as combiner (:func:`sagin.phy.link.received_sinr`,
+    """UAV ``u``'s SINR with its ``v0`` as combiner (:func:`sagin.phy.beamforming.received_sinr`,
     ``combining: svd``): ``v0^H H_u w_k = h_eff,u w_k``."""
     n, k_tx = xw.shape
     desired = 0.0
@@ -184,7 +184,7 @@ def _received_sinr(u, h_eff, xw, power, noise):  # type: ignore[no-untyped-def]
 
 @step
 def _eve_sinr(g_eve, r, xw, power, eve_noise, eve_rx, esinr):  # type: ignore[no-untyped-def]
-    """Eve's SINR for every message (:func:`sagin.phy.link.eve_sinr`) into row ``r`` of
+    """Eve's SINR for every message (:func:`sagin.phy.secrecy.eve_sinr`) into row ``r`` of
     ``esinr``."""
     n, k_tx = xw.shape
     for k2 in range(n):
