@@ -20,21 +20,16 @@ import pytest
 
 import sagin.ckm.map as ckm_module
 from sagin.ckm import report as ckm_report
+from sagin.ckm.features import feature_names, path_features, paths_from_features
+from sagin.ckm.kriging import CKMError, krige_feature, measure_features, measurement_locations
 from sagin.ckm.map import (
     FORMAT_VERSION,
     ChannelKnowledgeMap,
-    CKMError,
     build_map,
     cache_path,
     ckm_hash,
-    feature_names,
-    krige_feature,
     load_or_build,
     map_key,
-    measure_features,
-    measurement_locations,
-    path_features,
-    paths_from_features,
 )
 from sagin.config import CKMConfig, load_config
 from sagin.phy import channel, link
@@ -774,7 +769,7 @@ def test_kriging_window_larger_than_the_data_uses_all_of_it():
     # (a 6 x 6 measurement grid with ckm.n_closest_points = 49 aborted the process).
     from pykrige.ok import OrdinaryKriging
 
-    from sagin.ckm.map import _krige
+    from sagin.ckm.kriging import _krige
 
     rng = np.random.default_rng(0)
     x, y = rng.uniform(0, 100, 20), rng.uniform(0, 100, 20)

@@ -15,14 +15,9 @@ import numpy as np
 import pytest
 
 from sagin.ckm.csi import CKMCSI, PerfectCSI
-from sagin.ckm.map import (
-    ChannelKnowledgeMap,
-    CKMError,
-    VariogramFit,
-    load_or_build,
-    map_key,
-    path_features,
-)
+from sagin.ckm.features import path_features
+from sagin.ckm.kriging import CKMError, VariogramFit
+from sagin.ckm.map import ChannelKnowledgeMap, load_or_build, map_key
 from sagin.config import load_config
 from sagin.phy import channel, link
 from sagin.phy.reference import slot_secrecy_rates_loop

@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 from sagin.ckm.csi import CKMCSI, PerfectCSI
-from sagin.ckm.map import ChannelKnowledgeMap, VariogramFit, map_key
+from sagin.ckm.kriging import VariogramFit
+from sagin.ckm.map import ChannelKnowledgeMap, map_key
 from sagin.config import ConfigError, load_config
 from sagin.env.actions import random_masked_actions
 from sagin.env.swarm import EnvOptions, SwarmEnv
@@ -158,7 +159,7 @@ def test_the_strongest_eve_sets_the_secrecy_rate(multi):
 
 
 def _exact_map(scenario) -> ChannelKnowledgeMap:
-    from sagin.ckm.map import path_features
+    from sagin.ckm.features import path_features
 
     g = np.linspace(0.0, 500.0, 26)
     xx, yy = np.meshgrid(g, g)

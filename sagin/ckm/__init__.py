@@ -3,8 +3,9 @@
 =================  ==========================================================================
 module             contents
 =================  ==========================================================================
-:mod:`.map`        the CKM: measurement campaign, ordinary Kriging (pykrige), the stored grid
-                   (``.npz``, no pickle) and its online query
+:mod:`.features`   the path features the map stores, and the paths they give back
+:mod:`.kriging`    the measurement campaign and ordinary Kriging (pykrige) onto the grid
+:mod:`.map`        the CKM: the stored grid (``.npz``, no pickle), its online query, its cache
 :mod:`.csi`        CSI sources: :class:`PerfectCSI` (the true channel, counted acquisitions),
                    :class:`CKMCSI` (the map and the ephemerides only, zero acquisitions)
 :mod:`.report`     the map's accuracy report (NMSE on held-out points)
@@ -13,7 +14,8 @@ module             contents
 """
 
 from sagin.ckm.csi import CKMCSI, CSISource, PerfectCSI
-from sagin.ckm.map import ChannelKnowledgeMap, CKMError, build_map, cache_path, load_or_build
+from sagin.ckm.kriging import CKMError
+from sagin.ckm.map import ChannelKnowledgeMap, build_map, cache_path, load_or_build
 
 __all__ = [
     "CKMCSI",

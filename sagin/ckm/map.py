@@ -1,27 +1,17 @@
-"""Channel knowledge map (CKM) by ordinary Kriging (Sec. III-A, eq. kriging_final).
+"""Channel knowledge map (CKM) by ordinary Kriging (Sec. III-A, eq. kriging_final): the stored
+map, its online query and its cache.
 
-Offline: a measurement campaign samples the true channel of each A2G base station (GBS, ABS) at
-``N_CKM`` locations at the flight altitude; each measurement is a real feature vector of path
-parameters (below). Each feature is interpolated by ordinary Kriging (``pykrige``, variogram
-fitted from the data and checked) onto a dense grid; the grid is the stored map.
+Offline (:mod:`sagin.ckm.kriging`): a measurement campaign samples the true channel of each A2G
+base station (GBS, ABS) at ``N_CKM`` locations at the flight altitude; each measurement is a
+real feature vector of path parameters (:mod:`sagin.ckm.features`). Each feature is
+interpolated by ordinary Kriging onto a dense grid; the grid is the stored map
+(:class:`ChannelKnowledgeMap`, built by :func:`build_map`, cached by :func:`load_or_build`).
 
 Online: a query interpolates the stored grid (cubic spline) at the UAV's location; no Kriging runs.
 The paper keys the map by (location, MA configuration); here the MA configuration enters
 analytically: the map returns the paths, and :func:`sagin.phy.channel.a2g_channels_from_paths`
 builds the channel for any MA positions (``docs/MODEL.md`` explains why: the per-shift channel
 gain varies on the scale of a wavelength, the path parameters on the scale of metres).
-
-Features per A2G BS and path ``l`` (``L`` paths):
-
-============== ===================================================== ======
-name           meaning                                               unit
-============== ===================================================== ======
-gain_db        total channel gain ``10 log10(beta sum_l p_l)``       dB
-fraction[l]    share ``p_l`` of path ``l`` in the total power        --
-excess_m[l]    excess length ``d_l - d_1`` (l >= 2; sets the phases)  m
-aod_{x,y,z}[l] departure direction at the BS                         --
-aoa_{x,y}[l]   horizontal components of the arrival direction       --
-============== ===================================================== ======
 
 File format (``.npz``, read with ``allow_pickle=False``): ``format`` (the string
 ``"sagin-ckm"``), ``version`` (int), ``scenario_hash`` and ``ckm_hash`` (str), ``grid_x_m`` (W,)
@@ -34,46 +24,35 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 import time
-import warnings
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple, cast
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import interpolate
-from tqdm import tqdm
 
 from sagin.atomic import save_atomic
+from sagin.ckm.features import feature_names, paths_from_features
+from sagin.ckm.kriging import CKMError, VariogramFit, krige_stations
 from sagin.config import CKMConfig, to_dict
-from sagin.phy.channel import a2g_paths
 from sagin.phy.channel_models import A2GPaths
 from sagin.phy.scenario import Scenario
 
 __all__ = [
     "FORMAT_VERSION",
-    "CKMError",
     "ChannelKnowledgeMap",
-    "VariogramFit",
     "build_map",
+    "cache_path",
     "ckm_hash",
-    "feature_names",
     "load_or_build",
     "map_inputs",
     "map_key",
-    "measure_features",
-    "measurement_locations",
-    "path_features",
-    "paths_from_features",
 ]
 
-HOLDOUT_NRMSE_MAX = 0.5
-"""A fit must predict held-out measurements with RMSE below this fraction of the data's
-spread: spatially white data (no structure beyond noise) scores about 1 and fails."""
 FORMAT = "sagin-ckm"
 FORMAT_VERSION = 1
 
@@ -86,10 +65,6 @@ def _cubic_basis(
     if not np.all(np.diff(b.indptr) == 4):
         raise AssertionError("a cubic B-spline basis has 4 functions at each point")
     return b.indices.reshape(-1, 4), b.data.reshape(-1, 4)
-
-
-class CKMError(ValueError):
-    """A map that cannot be built, read or used as asked; the message says why."""
 
 
 def map_inputs(scenario: Scenario) -> dict[str, Any]:
@@ -140,207 +115,6 @@ def ckm_hash(cfg: CKMConfig) -> str:
     data = {k: v for k, v in to_dict(cfg).items() if k != "cache_dir"}
     text = json.dumps(data, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-# --------------------------------------------------------------------------------------
-# Features
-# --------------------------------------------------------------------------------------
-
-
-def feature_names(num_paths: int) -> tuple[str, ...]:
-    """Names of the F features for ``L = num_paths`` (see the module table)."""
-    names = ["gain_db"]
-    names += [f"fraction[{i}]" for i in range(num_paths)]
-    names += [f"excess_m[{i}]" for i in range(1, num_paths)]
-    for c in "xyz":
-        names += [f"aod_{c}[{i}]" for i in range(num_paths)]
-    for c in "xy":
-        names += [f"aoa_{c}[{i}]" for i in range(num_paths)]
-    return tuple(names)
-
-
-def path_features(paths: A2GPaths) -> NDArray[np.float64]:
-    """Feature vectors of true (or any) path parameters; (..., F) float64."""
-    total = paths.power.sum(axis=-1, keepdims=True)
-    gain_db = 10.0 * np.log10(total)
-    fraction = paths.power / total
-    excess = paths.phase_length_m[..., 1:] - paths.phase_length_m[..., :1]
-    batch = paths.power.shape[:-1]
-    aod = np.moveaxis(paths.tx_directions, -1, -2).reshape((*batch, -1))
-    aoa = np.moveaxis(paths.rx_directions[..., :2], -1, -2).reshape((*batch, -1))
-    return np.concatenate([gain_db, fraction, excess, aod, aoa], axis=-1)
-
-
-def paths_from_features(features: ArrayLike, num_paths: int) -> A2GPaths:
-    """Inverse of :func:`path_features`, for Kriged (inexact) features.
-
-    Power fractions are projected onto the simplex (negative Kriged values set to 0, then
-    renormalized), directions renormalized, phases taken relative to path 1.
-    """
-    f = np.asarray(features, dtype=np.float64)
-    L = num_paths
-    frac = np.maximum(f[..., 1 : 1 + L], 0.0)
-    frac = frac / np.maximum(frac.sum(axis=-1, keepdims=True), 1e-300)
-    power = 10.0 ** (f[..., :1] / 10.0) * frac
-    batch = f.shape[:-1]
-    o = 1 + L
-    length = np.zeros((*batch, L))
-    length[..., 1:] = f[..., o : o + L - 1]
-    o += L - 1
-    # Components are stored component-major (x of every path, then y, then z).
-    aod = np.swapaxes(f[..., o : o + 3 * L].reshape(*batch, 3, L), -1, -2)
-    aod = aod / np.sqrt(np.sum(aod**2, axis=-1, keepdims=True))
-    o += 3 * L
-    aoa = np.zeros((*batch, L, 3))
-    aoa[..., :2] = np.swapaxes(f[..., o : o + 2 * L].reshape(*batch, 2, L), -1, -2)
-    return A2GPaths(power, length, aod, aoa)
-
-
-def measurement_locations(scenario: Scenario, cfg: CKMConfig) -> NDArray[np.float64]:
-    """(N_CKM, 2) measurement locations over the service area [m]."""
-    a = scenario.config.area
-    if cfg.layout == "grid":
-        xs = _axis(a.x_min_m, a.x_max_m, cfg.spacing_m)
-        ys = _axis(a.y_min_m, a.y_max_m, cfg.spacing_m)
-        xx, yy = np.meshgrid(xs, ys)
-        return np.stack([xx.ravel(), yy.ravel()], -1)
-    rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 0xC3A]))
-    return rng.uniform([a.x_min_m, a.y_min_m], [a.x_max_m, a.y_max_m], (cfg.num_random_points, 2))
-
-
-def _axis(lo: float, hi: float, step: float) -> NDArray[np.float64]:
-    n = max(2, math.floor((hi - lo) / step + 1e-9) + 1)
-    ax = cast(NDArray[np.float64], lo + step * np.arange(n))
-    return ax if math.isclose(ax[-1], hi) else np.append(ax, hi)
-
-
-def _noise_std(names: tuple[str, ...], cfg: CKMConfig) -> NDArray[np.float64]:
-    std = {
-        "gain_db": cfg.gain_noise_db,
-        "fraction": cfg.fraction_noise,
-        "excess_m": cfg.length_noise_m,
-    }
-    return np.array([std.get(n.split("[")[0], cfg.direction_noise) for n in names])
-
-
-def measure_features(
-    scenario: Scenario, bs: int, locations_m: ArrayLike, cfg: CKMConfig
-) -> NDArray[np.float64]:
-    """Noisy measured features (N, F) at ``locations_m`` of A2G BS ``bs`` (the campaign)."""
-    truth = path_features(a2g_paths(scenario, bs, locations_m))
-    rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 0x3EA5, bs]))
-    std = _noise_std(feature_names(scenario.config.channel.num_paths), cfg)
-    return truth + rng.standard_normal(truth.shape) * std
-
-
-# --------------------------------------------------------------------------------------
-# Kriging
-# --------------------------------------------------------------------------------------
-
-
-class VariogramFit(NamedTuple):
-    """The variogram used for one feature and its hold-out check."""
-
-    model: str
-    """pykrige model name, or ``constant`` for a feature with no spatial variation."""
-    params: tuple[float, ...]
-    """pykrige's fitted parameters."""
-    holdout_nrmse: float
-    """RMSE on 10 % held-out measurements / std of the data (must be < HOLDOUT_NRMSE_MAX)."""
-
-
-def _fit_ordinary_kriging(
-    x: NDArray[np.float64],
-    y: NDArray[np.float64],
-    z: NDArray[np.float64],
-    model: str,
-    noise_var: float,
-) -> Any:  # pykrige.ok.OrdinaryKriging (pykrige has no type information)
-    from pykrige.ok import OrdinaryKriging
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        ok = OrdinaryKriging(x, y, z, variogram_model=model, nlags=30)
-        params = [float(p) for p in ok.variogram_model_parameters]
-        if not all(math.isfinite(p) for p in params) or params[0] <= 0:
-            raise CKMError(f"degenerate {model} variogram fit {params}")
-        if model in ("gaussian", "spherical", "exponential"):
-            # A nugget at least the measurement noise variance (and a hair of the sill) keeps
-            # the Kriging system well conditioned for smooth fields.
-            nugget = max(params[2], noise_var, 1e-10 * params[0])
-            if nugget != params[2]:
-                ok = OrdinaryKriging(
-                    x,
-                    y,
-                    z,
-                    variogram_model=model,
-                    variogram_parameters={"psill": params[0], "range": params[1], "nugget": nugget},
-                )
-    return ok
-
-
-def _krige(
-    ok: Any, xq: NDArray[np.float64], yq: NDArray[np.float64], n_closest: int, style: str
-) -> NDArray[np.float64]:
-    # The moving window of the n closest measurements holds all of them when there are fewer:
-    # pykrige's C backend does not check, and writes past its buffers (heap corruption,
-    # measured with a 6 x 6 grid and 49 points) when asked for more neighbours than exist.
-    n_closest = min(n_closest, len(ok.X_ADJUSTED))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        z, _ = ok.execute(style, xq, yq, n_closest_points=n_closest, backend="C")
-    return np.asarray(z, dtype=np.float64)
-
-
-def krige_feature(
-    locations_m: NDArray[np.float64],
-    values: NDArray[np.float64],
-    grid_x_m: NDArray[np.float64],
-    grid_y_m: NDArray[np.float64],
-    cfg: CKMConfig,
-    noise_std: float,
-) -> tuple[NDArray[np.float64], VariogramFit]:
-    """Ordinary Kriging of one feature onto the grid; (H, W) prediction and its fit.
-
-    The variogram is fitted to the data; a fit that fails or is degenerate, or whose
-    predictions on 10 % held-out measurements have an RMSE of at least
-    ``HOLDOUT_NRMSE_MAX`` times the data's spread, falls back to the spherical model, and
-    :class:`CKMError` is raised if that fails too.
-    """
-    z = np.asarray(values, dtype=np.float64)
-    spread = float(np.std(z))
-    # No spatial structure above the measurement noise (e.g. the departure direction towards a
-    # fixed scatterer): the best map is the mean (documented edge rule).
-    if spread <= max(1e-12, 1e-9 * float(np.max(np.abs(z))), 1.5 * noise_std):
-        return np.full((grid_y_m.size, grid_x_m.size), float(np.mean(z))), VariogramFit(
-            "constant", (float(np.mean(z)),), 0.0
-        )
-    rng = np.random.default_rng(0)
-    hold = np.zeros(z.size, bool)
-    hold[rng.choice(z.size, max(10, z.size // 10), replace=False)] = True
-    x, y = locations_m[:, 0], locations_m[:, 1]
-    errors = []
-    for model in dict.fromkeys((cfg.variogram_model, "spherical")):
-        try:
-            ok = _fit_ordinary_kriging(x[~hold], y[~hold], z[~hold], model, noise_std**2)
-            pred = _krige(ok, x[hold], y[hold], cfg.n_closest_points, "points")
-            nrmse = float(np.sqrt(np.mean((pred - z[hold]) ** 2)) / spread)
-            if not math.isfinite(nrmse) or nrmse >= HOLDOUT_NRMSE_MAX:
-                raise CKMError(f"{model} variogram predicts held-out data with NRMSE {nrmse:.3g}")
-            ok = _fit_ordinary_kriging(x, y, z, model, noise_std**2)
-            grid = _krige(ok, grid_x_m, grid_y_m, cfg.n_closest_points, "grid")
-            if not np.all(np.isfinite(grid)):
-                raise CKMError(f"{model} Kriging produced non-finite map values")
-            params = tuple(float(p) for p in ok.variogram_model_parameters)
-            return grid, VariogramFit(model, params, nrmse)
-        except (CKMError, np.linalg.LinAlgError, ValueError) as exc:
-            errors.append(f"{model}: {exc}")
-    raise CKMError("Kriging failed for every variogram model: " + "; ".join(errors))
-
-
-# --------------------------------------------------------------------------------------
-# The stored map
-# --------------------------------------------------------------------------------------
 
 
 _StackedSplines = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None, bool]
@@ -636,43 +410,18 @@ def _check_array(path: Path, name: str, a: NDArray[Any], shape: tuple[int, ...],
 
 
 def build_map(scenario: Scenario, cfg: CKMConfig, progress: bool = True) -> ChannelKnowledgeMap:
-    """Run the measurement campaign and Krige every feature of every A2G station."""
+    """Run the measurement campaign and Krige every feature of every A2G station
+    (:func:`sagin.ckm.kriging.krige_stations`): the map of ``scenario`` and ``cfg``."""
     t0 = time.perf_counter()
-    a = scenario.config.area
-    gx = _axis(a.x_min_m, a.x_max_m, cfg.map_spacing_m)
-    gy = _axis(a.y_min_m, a.y_max_m, cfg.map_spacing_m)
-    if min(gx.size, gy.size) < 4:
-        raise CKMError(
-            f"ckm.map_spacing_m={cfg.map_spacing_m}: the map needs >= 4 nodes per axis for its "
-            f"cubic splines, got {gx.size} x {gy.size}"
-        )
-    locs = measurement_locations(scenario, cfg)
-    names = feature_names(scenario.config.channel.num_paths)
-    std = _noise_std(names, cfg)
-    a2g = scenario.num_a2g
-    feats = np.empty((a2g, len(names), gy.size, gx.size))
-    fits: list[list[VariogramFit]] = [[] for _ in range(a2g)]
-    bar = tqdm(total=a2g * len(names), desc="Kriging CKM", unit="feature", disable=not progress)
-    for b_i, bs in enumerate(range(a2g)):
-        meas = measure_features(scenario, bs, locs, cfg)
-        for f_i, name in enumerate(names):
-            try:
-                feats[b_i, f_i], fit = krige_feature(
-                    locs, meas[:, f_i], gx, gy, cfg, float(std[f_i])
-                )
-            except CKMError as exc:
-                raise CKMError(f"{scenario.names[bs]} feature {name}: {exc}") from None
-            fits[b_i].append(fit)
-            bar.update()
-    bar.close()
+    grids = krige_stations(scenario, cfg, progress)
     return ChannelKnowledgeMap(
-        gx,
-        gy,
-        feats,
+        grids.grid_x_m,
+        grids.grid_y_m,
+        grids.features,
         scenario.config.channel.num_paths,
         map_key(scenario),
         ckm_hash(cfg),
-        tuple(tuple(f) for f in fits),
+        grids.variograms,
         time.perf_counter() - t0,
     )
 

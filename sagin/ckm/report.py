@@ -24,7 +24,9 @@ from typing import NamedTuple
 import numpy as np
 
 from sagin.ckm.csi import CKMCSI, PerfectCSI
-from sagin.ckm.map import ChannelKnowledgeMap, build_map, measurement_locations, path_features
+from sagin.ckm.features import path_features
+from sagin.ckm.kriging import measurement_locations
+from sagin.ckm.map import ChannelKnowledgeMap, build_map
 from sagin.config import CKMConfig
 from sagin.phy import channel
 from sagin.phy.scenario import Scenario

@@ -12,7 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from sagin.ckm.map import ChannelKnowledgeMap, path_features
+from sagin.ckm.features import path_features
+from sagin.ckm.map import ChannelKnowledgeMap
 from sagin.phy import channel
 from sagin.phy.scenario import GBS, Scenario
 from sagin.plots import style
