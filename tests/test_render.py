@@ -12,13 +12,12 @@ from sagin.config import load_config
 from sagin.env import EnvOptions, SwarmEnv
 from sagin.env.actions import random_masked_actions
 from sagin.phy.scenario import GBS
+from sagin.plots.coverage import coverage_map, sky_tracks_deg
 from sagin.plots.render import (
-    coverage_map,
     plot_ma_positions,
     plot_scenario,
     plot_trajectories,
     render_episode,
-    sky_tracks_deg,
 )
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

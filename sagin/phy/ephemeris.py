@@ -222,21 +222,7 @@ def circular_orbit_tle(
     ValueError
         If the orbit cannot reach the site's latitude or an argument is out of range.
     """
-    if not 0.0 <= inclination_deg <= 180.0:
-        raise ValueError(f"inclination {inclination_deg} deg outside [0, 180]")
-    if not 0 <= catalog_number <= 99999:
-        raise ValueError(f"catalog number {catalog_number} does not fit 5 digits")
-    if not altitude_m > 0.0:
-        raise ValueError(f"altitude {altitude_m} m must be > 0")
-    max_lat = min(inclination_deg, 180.0 - inclination_deg)
-    if abs(site_lat_deg) > max_lat:
-        raise ValueError(
-            f"site latitude {site_lat_deg} deg is out of reach of an orbit inclined "
-            f"{inclination_deg} deg (needs |latitude| <= {max_lat} deg)"
-        )
-    t = (epoch.replace(tzinfo=UTC) if epoch.tzinfo is None else epoch).astimezone(UTC)
-    if not 1957 <= t.year <= 2056:
-        raise ValueError(f"TLE epoch year {t.year} outside the two-digit range 1957-2056")
+    t = _checked_orbit(epoch, altitude_m, inclination_deg, site_lat_deg, catalog_number)
     day = 1.0 + (t - datetime(t.year, 1, 1, tzinfo=UTC)).total_seconds() / _DAY_S
     jd, fr = julian_date(t)
     # P's right ascension and declination in TEME (ECEF rotated by -GMST).
@@ -252,19 +238,10 @@ def circular_orbit_tle(
     a_km = wgs72.radiusearthkm + altitude_m * 1e-3
     n_rev_day = math.sqrt(wgs72.mu / a_km**3) * _DAY_S / (2.0 * math.pi)
 
-    def angle(x_rad: float) -> str:
-        return f"{round(math.degrees(x_rad) % 360.0, 4) % 360.0:8.4f}"
-
     def lines(mean_anomaly: float) -> TlePair:
-        body1 = (
-            f"1 {catalog_number:05d}U 00000A   {t.year % 100:02d}{day:012.8f}"
-            "  .00000000  00000-0  00000-0 0  999"
+        return _circular_tle_lines(
+            catalog_number, t, day, inclination_deg, raan, mean_anomaly, n_rev_day
         )
-        body2 = (
-            f"2 {catalog_number:05d} {inclination_deg:8.4f} {angle(raan)} 0000000 "
-            f"{angle(0.0)} {angle(mean_anomaly)} {n_rev_day:11.8f}    0"
-        )
-        return body1 + str(tle_checksum(body1)), body2 + str(tle_checksum(body2))
 
     # Short-period terms put SGP4's satellite ~1 s off its mean position: shift the mean
     # anomaly until SGP4's argument of latitude at the epoch is u_target.
@@ -278,6 +255,59 @@ def circular_orbit_tle(
         u_sgp4 = math.atan2(np.dot(r_km, quad), np.dot(r_km, node))
         mean_anomaly += math.remainder(u_target - u_sgp4, 2.0 * math.pi)
     return lines(mean_anomaly)
+
+
+def _checked_orbit(
+    epoch: datetime,
+    altitude_m: float,
+    inclination_deg: float,
+    site_lat_deg: float,
+    catalog_number: int,
+) -> datetime:
+    """The epoch as an aware UTC datetime, or ValueError for an argument of
+    :func:`circular_orbit_tle` out of range."""
+    if not 0.0 <= inclination_deg <= 180.0:
+        raise ValueError(f"inclination {inclination_deg} deg outside [0, 180]")
+    if not 0 <= catalog_number <= 99999:
+        raise ValueError(f"catalog number {catalog_number} does not fit 5 digits")
+    if not altitude_m > 0.0:
+        raise ValueError(f"altitude {altitude_m} m must be > 0")
+    max_lat = min(inclination_deg, 180.0 - inclination_deg)
+    if abs(site_lat_deg) > max_lat:
+        raise ValueError(
+            f"site latitude {site_lat_deg} deg is out of reach of an orbit inclined "
+            f"{inclination_deg} deg (needs |latitude| <= {max_lat} deg)"
+        )
+    t = (epoch.replace(tzinfo=UTC) if epoch.tzinfo is None else epoch).astimezone(UTC)
+    if not 1957 <= t.year <= 2056:
+        raise ValueError(f"TLE epoch year {t.year} outside the two-digit range 1957-2056")
+    return t
+
+
+def _circular_tle_lines(
+    catalog_number: int,
+    t: datetime,
+    day: float,
+    inclination_deg: float,
+    raan_rad: float,
+    mean_anomaly_rad: float,
+    n_rev_day: float,
+) -> TlePair:
+    """Lines 1 and 2, with checksums, of a circular orbit (eccentricity, argument of perigee,
+    drag and BSTAR 0) at epoch ``t`` (day of year ``day``)."""
+
+    def angle(x_rad: float) -> str:
+        return f"{round(math.degrees(x_rad) % 360.0, 4) % 360.0:8.4f}"
+
+    body1 = (
+        f"1 {catalog_number:05d}U 00000A   {t.year % 100:02d}{day:012.8f}"
+        "  .00000000  00000-0  00000-0 0  999"
+    )
+    body2 = (
+        f"2 {catalog_number:05d} {inclination_deg:8.4f} {angle(raan_rad)} 0000000 "
+        f"{angle(0.0)} {angle(mean_anomaly_rad)} {n_rev_day:11.8f}    0"
+    )
+    return body1 + str(tle_checksum(body1)), body2 + str(tle_checksum(body2))
 
 
 def _check_line(line: str, number: int, where: str) -> None:

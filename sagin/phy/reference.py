@@ -85,7 +85,14 @@ def slot_secrecy_rates_loop(
     slot: int,
     fading: FastFading,
 ) -> NDArray[np.float64]:
-    """(R, U) secrecy rates [bit/s/Hz], as :func:`sagin.phy.link.slot_secrecy_rates` returns."""
+    """(R, U) secrecy rates [bit/s/Hz], as :func:`sagin.phy.link.slot_secrecy_rates` returns.
+
+    One function longer than the project's usual on purpose: the oracle spells the slot out
+    top to bottom, loop by loop (realization, BS, served UAV), in the order of the paper's
+    equations (SVD effective channels, RZF, MMSE or SVD combining, SINR, Eve, secrecy rate), so
+    that a reader checks it against the paper in one pass. Helpers would give it the structure
+    of the batched code it is meant to be independent of.
+    """
     cfg = scenario.config
     r_count = fading.num_realizations
     u_count = len(links)

@@ -17,11 +17,7 @@ and returns the path. Figures are built on :class:`matplotlib.figure.Figure` wit
 canvas, never through ``pyplot``: nothing is registered as an open figure, no display is
 needed, and the caller's global backend is left alone.
 
-The coverage map uses the true static channel (:meth:`sagin.ckm.csi.PerfectCSI.candidate_gains`
-with the nominal MA configuration, fast fading set to 1): ``SNR_b = sigma_max^2 P_b / sigma^2``
-is what one UAV alone would get from BS ``b`` at full power with the best beams, no
-interference, no eavesdropper. Satellites below the horizon give ``-inf`` dB (drawn as the
-colour map's floor).
+The coverage map and the sky tracks are computed in :mod:`sagin.plots.coverage`.
 """
 
 from __future__ import annotations
@@ -41,9 +37,9 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 from numpy.typing import ArrayLike, NDArray
 
-from sagin.ckm.csi import PerfectCSI
 from sagin.phy.scenario import Scenario
 from sagin.plots import style
+from sagin.plots.coverage import coverage_map, sky_tracks_deg
 
 if TYPE_CHECKING:
     from matplotlib.projections.polar import PolarAxes
@@ -51,15 +47,12 @@ if TYPE_CHECKING:
     from sagin.env.swarm import SwarmEnv
 
 __all__ = [
-    "CoverageMap",
     "EpisodeFigures",
-    "coverage_map",
     "link_colors",
     "plot_ma_positions",
     "plot_scenario",
     "plot_trajectories",
     "render_episode",
-    "sky_tracks_deg",
 ]
 
 _NO_LINK_COLOR = "0.6"
@@ -69,28 +62,6 @@ _A2G_COLORS = {  # by kind: the first of each is the paper's GBS and ABS
 }
 _LEO_COLORS = ("tab:purple", "tab:pink", "tab:brown", "tab:olive", "tab:cyan", "tab:green")
 _DPI = 120
-
-
-class CoverageMap(NamedTuple):
-    """Single-UAV SNR of every BS on a grid at the flight altitude."""
-
-    x_m: NDArray[np.float64]
-    """(W,) grid abscissae [m]."""
-    y_m: NDArray[np.float64]
-    """(H,) grid ordinates [m]."""
-    snr_db: NDArray[np.float64]
-    """(B, H, W) ``sigma_max^2 P_b / sigma^2`` [dB]; ``-inf`` where a satellite is below the
-    horizon."""
-
-    @property
-    def best_bs(self) -> NDArray[np.int64]:
-        """(H, W) index of the BS with the highest SNR."""
-        return np.argmax(self.snr_db, axis=0)
-
-    @property
-    def best_snr_db(self) -> NDArray[np.float64]:
-        """(H, W) highest SNR over the BSs [dB]."""
-        return np.max(self.snr_db, axis=0)
 
 
 class EpisodeFigures(NamedTuple):
@@ -116,47 +87,6 @@ def link_colors(scenario: Scenario) -> dict[int, str]:
     for b in range(first, scenario.num_bs):
         colors[b] = _LEO_COLORS[(b - first) % len(_LEO_COLORS)]
     return colors
-
-
-def coverage_map(scenario: Scenario, slot: int = 0, grid_points_per_axis: int = 101) -> CoverageMap:
-    """The single-UAV SNR of every BS on a square grid over the area (nominal MA array).
-
-    :param slot: slot instant of the satellite positions, ``0 .. N``.
-    :param grid_points_per_axis: grid points along x and along y (>= 2).
-    """
-    n_slots = scenario.sat_positions_m.shape[1]
-    if not 0 <= slot < n_slots:
-        raise ValueError(f"slot must be in 0..{n_slots - 1}, got {slot}")
-    if grid_points_per_axis < 2:
-        raise ValueError(f"grid_points_per_axis must be >= 2, got {grid_points_per_axis}")
-    a = scenario.config.area
-    x = np.linspace(a.x_min_m, a.x_max_m, grid_points_per_axis)
-    y = np.linspace(a.y_min_m, a.y_max_m, grid_points_per_axis)
-    pts = np.stack(np.meshgrid(x, y), -1).reshape(-1, 2)  # (H*W, 2), row-major in y
-    gains = PerfectCSI(scenario).candidate_gains(pts, slot, scenario.ma_nominal_m[None], agents=[])[
-        :, :, 0
-    ]  # (H*W, B)
-    snr = gains * scenario.tx_power_w[None] / scenario.uav_noise_w
-    with np.errstate(divide="ignore"):
-        snr_db = 10.0 * np.log10(snr)
-    return CoverageMap(x, y, snr_db.T.reshape(scenario.num_bs, y.size, x.size))
-
-
-def sky_tracks_deg(scenario: Scenario) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Azimuth (clockwise from north) and elevation of every satellite at every slot instant.
-
-    Seen from the centre of the area at the flight altitude.
-
-    :return: ``(azimuth_deg, elevation_deg)``, each (S, N+1) [deg].
-    """
-    a = scenario.config.area
-    obs = np.array(
-        [(a.x_min_m + a.x_max_m) / 2, (a.y_min_m + a.y_max_m) / 2, scenario.uav_altitude_m]
-    )
-    d = scenario.sat_positions_m - obs  # (S, N+1, 3) ENU
-    az = np.degrees(np.arctan2(d[..., 0], d[..., 1])) % 360.0
-    el = np.degrees(np.arctan2(d[..., 2], np.hypot(d[..., 0], d[..., 1])))
-    return az, el
 
 
 # ----------------------------------------------------------------------------- checks
@@ -340,6 +270,17 @@ def plot_scenario(
     ax_bs.legend(handles=region_handles, loc="lower right", fontsize=8, framealpha=0.85)
     ax_bs.set_title("Best BS by single-UAV SNR")
 
+    _draw_sky_tracks(ax_sky, scenario, slot, colors)
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=9)
+    return _save(fig, path)
+
+
+def _draw_sky_tracks(
+    ax_sky: PolarAxes, scenario: Scenario, slot: int, colors: Mapping[int, str]
+) -> None:
+    """The satellites' azimuth/elevation over the mission on a polar axis (zenith at the
+    centre), the ``slot`` instant and the elevation mask marked."""
+    names = scenario.names
     az, el = sky_tracks_deg(scenario)
     ax_sky.set_theta_zero_location("N")
     ax_sky.set_theta_direction(-1)
@@ -375,8 +316,6 @@ def plot_scenario(
         fontsize=10,
         pad=14,
     )
-    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=9)
-    return _save(fig, path)
 
 
 def plot_trajectories(
@@ -431,6 +370,21 @@ def plot_trajectories(
                         fontsize=7, ha="right", va="center")  # fmt: skip
             ax.annotate(str(i), pos[-1, i], xytext=(8, 0), textcoords="offset points",
                         fontsize=7, ha="left", va="center")  # fmt: skip
+    _link_legend(ax, scenario, links, colors, slot_every)
+    fig.legend(handles=handles, loc="outside upper center", ncol=len(handles), fontsize=8)
+    ax.set_title(title or f"Trajectories of {u} UAVs over {n} slots", fontsize=11)
+    return _save(fig, path)
+
+
+def _link_legend(
+    ax: Axes,
+    scenario: Scenario,
+    links: NDArray[np.int64],
+    colors: Mapping[int, str],
+    slot_every: int,
+) -> None:
+    """The legend of :func:`plot_trajectories` below its axes: each link's colour and share of
+    the UAV-slots, and the slot markers."""
     used = np.bincount(links.ravel() + 1, minlength=scenario.num_bs + 1) / links.size
     link_handles = [
         Line2D(
@@ -465,9 +419,6 @@ def plot_trajectories(
         title_fontsize=8,
         ncol=3,
     )
-    fig.legend(handles=handles, loc="outside upper center", ncol=len(handles), fontsize=8)
-    ax.set_title(title or f"Trajectories of {u} UAVs over {n} slots", fontsize=11)
-    return _save(fig, path)
 
 
 def plot_ma_positions(
