@@ -14,8 +14,8 @@ resampled independently within each column) assumes the runs of different column
 independent, as they are for tasks each trained on their own. Here every mission of a seed is
 flown by the same trained policy, so a seed's luck is shared across its row; resampling per
 column would average it away and give intervals far narrower than the seed-to-seed spread
-(measured on ``results/compare/quick-e600``: +-0.6 k against the Student-t +-5.2 k over seeds). The
-reported intervals therefore resample hierarchically: seeds (whole rows) first, then missions
+(``docs/PERFORMANCE.md`` has the figures of one experiment). The reported intervals therefore
+resample hierarchically: seeds (whole rows) first, then missions
 (the same resampled missions for every seed, so paired comparisons stay paired).
 """
 

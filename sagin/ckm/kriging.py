@@ -123,8 +123,8 @@ def _krige(
     ok: Any, xq: NDArray[np.float64], yq: NDArray[np.float64], n_closest: int, style: str
 ) -> NDArray[np.float64]:
     # The moving window of the n closest measurements holds all of them when there are fewer:
-    # pykrige's C backend does not check, and writes past its buffers (heap corruption,
-    # measured with a 6 x 6 grid and 49 points) when asked for more neighbours than exist.
+    # pykrige's C backend does not check, and writes past its buffers (heap corruption) when
+    # asked for more neighbours than exist (docs/PERFORMANCE.md, figures behind the code).
     n_closest = min(n_closest, len(ok.X_ADJUSTED))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -216,8 +216,8 @@ class ChannelKnowledgeMap:
     def query_all_features(self, positions_m: ArrayLike) -> NDArray[np.float64]:
         """:meth:`query_features` of every A2G station at once; (A, ..., F).
 
-        The same splines, evaluated through one shared B-spline basis (the same numbers to
-        rounding, about half the cost of two :meth:`query_features` calls).
+        The same splines, evaluated through one shared B-spline basis: the same numbers to
+        rounding, and one basis evaluation instead of one per station (``docs/PERFORMANCE.md``).
         """
         p = self._checked_positions(positions_m)
         t_y, t_x, coef, square = self._stacked

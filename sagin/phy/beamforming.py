@@ -138,7 +138,7 @@ def received_sinr(
     rx = g * np.asarray(power_w, dtype=np.float64)  # (..., n, n) received powers
     desired = np.diagonal(rx, axis1=-2, axis2=-1)
     # The interference summed without the desired term: (total - desired) would lose
-    # eps * SINR of it (5e-9 at 77 dB; tests/test_kernels.py, 40-digit reference).
+    # eps * SINR of it at high SNR (tests/test_kernels.py checks a 40-digit reference).
     n = rx.shape[-1]
     interference = np.einsum("...uk,uk->...u", rx, 1.0 - np.eye(n))
     return desired / (interference + noise_w)

@@ -35,8 +35,9 @@ RESIDUAL_TOLERANCE = 1e-10
 the realization is handed back (near-degenerate top eigenvalues)."""
 
 JACOBI_SWEEPS = 30
-"""Most cyclic sweeps of the Jacobi eigensolver (q > 3); it converges quadratically, in 4-8
-sweeps for the Grams here. A Gram not diagonal to rounding after them is handed back."""
+"""Most cyclic sweeps of the Jacobi eigensolver (q > 3), which converges quadratically, far
+within them for the Grams here (``docs/PERFORMANCE.md``). A Gram not diagonal to rounding
+after them is handed back."""
 JACOBI_GAP = 1e-6
 """Relative gap ``(lambda_1 - lambda_2) / lambda_1`` below which the Jacobi solver's top
 eigenvector is handed back: its direction is then not determined by the channel (the closed
