@@ -18,11 +18,12 @@ import numpy as np
 import pytest
 
 from sagin.ckm.csi import CKMCSI, PerfectCSI
-from sagin.ckm.map import ChannelKnowledgeMap, VariogramFit, map_key
+from sagin.ckm.kriging import VariogramFit
+from sagin.ckm.map import ChannelKnowledgeMap, map_key
 from sagin.config import ConfigError, load_config
 from sagin.env.actions import random_masked_actions
 from sagin.env.swarm import EnvOptions, SwarmEnv
-from sagin.phy import channel, link
+from sagin.phy import channel, fading, link, secrecy
 from sagin.phy.reference import slot_secrecy_rates_loop
 from sagin.phy.scenario import build_scenario
 
@@ -88,8 +89,8 @@ def test_fast_fading_draws_of_the_paper_scenario_are_unchanged(scenario):
     rng = np.random.default_rng(5)
     u, L = scenario.num_uavs, scenario.config.channel.num_paths
     k = scenario.config.channel.rician_k_db
-    uav = channel.rician_fading(rng, (2, 3, u, L), k)
-    eve = channel.rician_fading(rng, (3, L), k)
+    uav = fading.rician_fading(rng, (2, 3, u, L), k)
+    eve = fading.rician_fading(rng, (3, L), k)
     np.testing.assert_array_equal(f.uav, uav)
     np.testing.assert_array_equal(f.eve[0, 0], eve)
     assert f.eve.shape == (1, 1, 3, L) and f.num_realizations == 3
@@ -149,16 +150,16 @@ def test_the_strongest_eve_sets_the_secrecy_rate(multi):
     g = channel.eve_channels(multi, 1, fading.eve)  # (E, R, K)
     w = np.linalg.qr(rng.normal(size=(16, 2)) + 0j)[0][None]
     np.testing.assert_array_equal(
-        link.strongest_eve_sinr(g, w, np.ones(2), multi.eve_noises_w),
+        secrecy.strongest_eve_sinr(g, w, np.ones(2), multi.eve_noises_w),
         np.maximum(
-            link.eve_sinr(g[0], w, np.ones(2), float(multi.eve_noises_w[0])),
-            link.eve_sinr(g[1], w, np.ones(2), float(multi.eve_noises_w[1])),
+            secrecy.eve_sinr(g[0], w, np.ones(2), float(multi.eve_noises_w[0])),
+            secrecy.eve_sinr(g[1], w, np.ones(2), float(multi.eve_noises_w[1])),
         ),
     )
 
 
 def _exact_map(scenario) -> ChannelKnowledgeMap:
-    from sagin.ckm.map import path_features
+    from sagin.ckm.features import path_features
 
     g = np.linspace(0.0, 500.0, 26)
     xx, yy = np.meshgrid(g, g)

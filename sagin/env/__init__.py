@@ -7,14 +7,12 @@ observation (:mod:`sagin.env.observation`) under its :class:`EnvOptions`
 (:mod:`sagin.env.options`); :mod:`sagin.env.parallel`, :mod:`sagin.env.vec` and
 :mod:`sagin.env.single` adapt it to PettingZoo, SB3 and Gymnasium.
 
-Importing it registers the single-agent Gymnasium view (:mod:`sagin.env.single`),
-``gymnasium.make("sagin/Swarm-v0")``; in one call: ``gymnasium.make("sagin.env:sagin/Swarm-v0")``.
+``import sagin`` registers the single-agent Gymnasium view (:mod:`sagin.env.single`),
+``gymnasium.make("sagin/Swarm-v0")``; in one call: ``gymnasium.make("sagin:sagin/Swarm-v0")``.
 """
 
 from sagin.env.options import EnvOptions
-from sagin.env.single import ENV_ID, SwarmGymEnv, register_envs
+from sagin.env.single import ENV_ID, SwarmGymEnv
 from sagin.env.swarm import SwarmEnv
-
-register_envs()
 
 __all__ = ["ENV_ID", "EnvOptions", "SwarmEnv", "SwarmGymEnv"]
