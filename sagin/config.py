@@ -34,6 +34,7 @@ from sagin.registry import Registry
 
 __all__ = [
     "CHANNEL_MODELS",
+    "REWARDS",
     "AOConfig",
     "AerialBSConfig",
     "AreaConfig",
@@ -621,6 +622,14 @@ class ScenarioConfig:
 # --------------------------------------------------------------------------------------
 
 
+REWARDS: Registry[object] = Registry("reward", builtin=("hybrid", "difference"))
+"""The reward functions ``train.credit`` may name, and their objects: the one table of them. A
+configuration naming an unknown reward is refused when it is loaded; the functions (each a
+:data:`sagin.env.reward.RewardFn`, a type this lowest layer cannot name) are registered by
+:mod:`sagin.env.reward` (the built-in ones) and by plugins
+(:func:`sagin.env.reward.register_reward`)."""
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """MAPPO-RBHR hyperparameters (Table III).
@@ -674,8 +683,8 @@ class TrainConfig:
     episodes_per_update: int = 1
     """Episodes collected per PPO update (Algorithm 1: one)."""
     credit: str = "hybrid"
-    """The reward function, by its name in :data:`sagin.env.reward.REWARDS` (checked when the
-    environment is built; a plugin registers others with :func:`sagin.env.reward.register_reward`):
+    """The reward function, by its name in :data:`REWARDS` (a plugin registers others with
+    :func:`sagin.env.reward.register_reward`):
     ``hybrid`` mixes each UAV's own SEE (the paper's ``r_ind``) with the swarm's mean;
     ``difference`` first subtracts the SEE its power share costs the UAVs served with it
     (:func:`sagin.env.reward.power_share_externality`), so that the individual term credits a
@@ -775,6 +784,7 @@ class TrainConfig:
         _require(self.bc_missions >= 1, "train.bc_missions", "must be >= 1")
         _require(self.bc_epochs >= 1, "train.bc_epochs", "must be >= 1")
         _positive("train.bc_learning_rate", self.bc_learning_rate)
+        _require(self.credit in REWARDS, "train.credit", REWARDS.unknown(self.credit))
 
 
 @dataclass(frozen=True)

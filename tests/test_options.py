@@ -63,9 +63,20 @@ def test_variant_options_resolve_from_the_configuration(profile, name):
 
 
 def test_a_variant_that_names_its_own_reward_keeps_it():
+    from sagin.config import REWARDS
+    from sagin.env.reward import hybrid_reward, register_reward
     from sagin.variants import Variant
 
-    v = Variant("custom", "mappo", EnvOptions(csi="perfect", credit="mine"))
-    cfg = load_config("quick", overrides=["train.credit=difference"])
-    assert v.env_options(cfg).credit == "mine"
-    assert VARIANTS["mappo-rbhr-csi"].env_options(cfg).credit == "difference"
+    register_reward("mine", hybrid_reward)
+    try:
+        v = Variant("custom", "mappo", EnvOptions(csi="perfect", credit="mine"))
+        cfg = load_config("quick", overrides=["train.credit=difference"])
+        assert v.env_options(cfg).credit == "mine"
+        assert VARIANTS["mappo-rbhr-csi"].env_options(cfg).credit == "difference"
+    finally:
+        REWARDS.unregister("mine")
+
+
+def test_an_unknown_reward_is_refused_by_the_options():
+    with pytest.raises(ConfigError, match=r"EnvOptions: train\.credit: unknown reward 'nope'"):
+        EnvOptions(credit="nope")

@@ -9,7 +9,7 @@ import pytest
 # pytest puts tests/ on sys.path (rootdir conftest, no package).
 from envcheck import individual_rewards, make_env, random_policy
 
-from sagin.config import ConfigError
+from sagin.config import REWARDS, ConfigError, load_config
 from sagin.env import reward as rw
 from sagin.env.options import EnvOptions
 
@@ -69,6 +69,8 @@ def test_the_builtin_rewards_are_registered_by_name():
 def test_an_unknown_reward_names_the_option_and_the_choices():
     with pytest.raises(ConfigError, match=r"credit \(train\.credit\): unknown reward 'nope'.*"):
         rw.get_reward("nope")
+    with pytest.raises(ConfigError, match=r"train\.credit: unknown reward 'nope'; registered: "):
+        load_config("quick", overrides=["train.credit=nope"])
     with pytest.raises(ConfigError, match="difference, hybrid"):
         make_env(credit="nope")
 
@@ -88,7 +90,12 @@ def secrecy_rate_reward():
 
     rw.register_reward("secrecy-rate", reward)
     yield "secrecy-rate"
-    del rw.REWARDS["secrecy-rate"]
+    REWARDS.unregister("secrecy-rate")
+
+
+def test_a_registered_reward_is_a_valid_train_credit(secrecy_rate_reward):
+    cfg = load_config("quick", overrides=[f"train.credit={secrecy_rate_reward}"])
+    assert cfg.train.credit == secrecy_rate_reward
 
 
 def test_step_uses_a_registered_reward(secrecy_rate_reward):

@@ -65,7 +65,7 @@ class EnvOptions:
     """A masked-out sub-action raises :class:`~sagin.env.actions.InvalidActionError`, or is
     replaced by the allowed one nearest to it (counted in ``info``)."""
     credit: str = config_option("credit")
-    """The reward function by name (:data:`sagin.env.reward.REWARDS`):
+    """The reward function by name (:data:`sagin.config.REWARDS`):
     :attr:`sagin.config.TrainConfig.credit`."""
     lookahead: bool = config_option("lookahead")
     """The look-ahead observation features: :attr:`sagin.config.TrainConfig.lookahead`."""

@@ -3,8 +3,10 @@
 A reward function maps a :class:`SlotOutcome` (what the reward's CSI source says about the
 slot just executed) and the environment's :class:`~sagin.env.options.EnvOptions` to one
 reward per UAV. The environment looks its function up by the ``credit`` option
-(``train.credit``) in :data:`REWARDS`, so a new reward is a new registered function
-(:func:`register_reward`), never an edit of :meth:`sagin.env.swarm.SwarmEnv.step`:
+(``train.credit``) in :data:`sagin.config.REWARDS`, the one table of reward names (the
+configuration checks a name against it when it is loaded), so a new reward is a new
+registered function (:func:`register_reward`), never an edit of
+:meth:`sagin.env.swarm.SwarmEnv.step`:
 
 ============== ============================================================================
 name           reward of UAV ``u``
@@ -27,16 +29,15 @@ from another advantage than the heading head) is the learner's, not the reward's
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
-from sagin.config import ConfigError
+from sagin.config import REWARDS, ConfigError
 from sagin.env.options import EnvOptions
 
 __all__ = [
-    "REWARDS",
     "RewardFn",
     "SlotOutcome",
     "check_rewards",
@@ -131,29 +132,29 @@ def difference_reward(o: SlotOutcome, options: EnvOptions) -> NDArray[np.float64
     return hybrid(individual_see(o) - externality / o.see_ref_bpj, options.reward_beta)
 
 
-REWARDS: dict[str, RewardFn] = {"hybrid": hybrid_reward, "difference": difference_reward}
-"""The reward functions by name (the values ``credit`` / ``train.credit`` may take)."""
-
-
 def register_reward(name: str, fn: RewardFn) -> None:
-    """Add a reward function under ``name``, selectable as ``credit`` (``train.credit``).
+    """Make ``fn`` available as ``credit`` / ``train.credit: <name>`` (e.g. from a plugin,
+    :mod:`sagin.plugins`), in :data:`sagin.config.REWARDS`.
 
     :raises ValueError: the name is taken.
     """
-    if name in REWARDS:
-        raise ValueError(f"reward {name!r} is already registered")
-    REWARDS[name] = fn
+    REWARDS.register(name, fn)
 
 
 def get_reward(name: str) -> RewardFn:
-    """The reward function called ``name``; a clear error names the option and the choices."""
-    try:
-        return REWARDS[name]
-    except KeyError:
-        raise ConfigError(
-            f"credit (train.credit): unknown reward {name!r}; registered: "
-            f"{', '.join(sorted(REWARDS))} (register_reward adds others)"
-        ) from None
+    """The reward function called ``name``.
+
+    :raises ConfigError: an unknown name, naming the option and the registered rewards.
+    """
+    if name not in REWARDS:
+        raise ConfigError(f"credit (train.credit): {REWARDS.unknown(name)}")
+    # The table holds RewardFns only (register_reward); the configuration layer that owns it
+    # cannot name the type.
+    return cast(RewardFn, REWARDS.lookup(name))
+
+
+register_reward("hybrid", hybrid_reward)
+register_reward("difference", difference_reward)
 
 
 def check_rewards(rewards: NDArray[np.float64], num_agents: int, slot: int) -> None:

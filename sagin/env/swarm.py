@@ -20,7 +20,7 @@ reward               ``beta r_ind + (1 - beta) mean_v r_ind`` (eq. reward_sec an
                      reward), ``r_ind = SEE_u / SEE_ref`` with ``SEE_ref = B / P(v)``: the SEE of
                      1 bit/s/Hz at cruise power, so a reward is a power-weighted spectral
                      efficiency of O(1-20); the function named by ``credit`` in
-                     :data:`sagin.env.reward.REWARDS`
+                     :data:`sagin.config.REWARDS`
 episode              ``N`` slots; the last step lands every UAV on its goal; it ends with
                      ``truncated=True`` (a time limit), ``terminated=False``
 ==================== ===================================================================
@@ -117,7 +117,7 @@ class SwarmEnv:
         # The true channel that scores every slot (a source never asked to acquire: no counts).
         self._truth = self.csi if self.csi.is_true_channel else PerfectCSI(self.world)
         self._reward = get_reward(self.options.credit)
-        """The reward function named by ``options.credit`` (:data:`sagin.env.reward.REWARDS`)."""
+        """The reward function named by ``options.credit`` (:data:`sagin.config.REWARDS`)."""
         self.dynamics = Dynamics(self.world, self.options, self.csi)
         """Masks, kinematics and the joint resolver of the slots."""
         d = self.dynamics
