@@ -121,4 +121,3 @@ class SwarmGymEnv(gymnasium.Env[dict[str, NDArray[np.float32]], NDArray[np.int64
 
     def close(self) -> None:
         self.swarm.close()
-
