@@ -41,7 +41,8 @@ from bench_env import ZeroCostVecEnv, time_learn, time_training
 
 from policies.factory import make_model
 from sagin.ckm.map import load_or_build
-from sagin.config import PROFILES, Config, load_config
+from sagin.config import Config, load_config
+from sagin.config.loading import PROFILES
 from sagin.env.vec import SwarmVecEnv
 from sagin.phy.scenario import build_scenario
 from sagin.variants import get_variant

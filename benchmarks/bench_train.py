@@ -41,7 +41,8 @@ from bench_learner import epoch_gflop, measure_learner, report
 
 from policies.factory import make_model
 from sagin.ckm.map import load_or_build
-from sagin.config import PROFILES, load_config
+from sagin.config import load_config
+from sagin.config.loading import PROFILES
 from sagin.env.vec import SwarmVecEnv
 from sagin.phy.scenario import build_scenario
 from sagin.variants import get_variant

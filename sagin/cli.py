@@ -28,7 +28,8 @@ from pathlib import Path
 
 from sagin import plugins
 from sagin.atomic import write_text_atomic
-from sagin.config import PROFILES, Config, load_config
+from sagin.config import Config, load_config
+from sagin.config.loading import PROFILES
 
 __all__ = [
     "DEFAULT_PROFILE",

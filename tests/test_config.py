@@ -17,9 +17,9 @@ from sagin.config import (
     apply_overrides,
     from_dict,
     load_config,
-    profile_dict,
     to_dict,
 )
+from sagin.config.loading import profile_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -264,7 +264,7 @@ def test_physical_values_outside_the_model_range_are_refused(override, key):
     ],
 )
 def test_a_configuration_that_cannot_fit_in_memory_is_refused(override, key):
-    from sagin.config import check_memory
+    from sagin.config.memory import check_memory
 
     with pytest.raises(ConfigError, match=rf"{key}: this configuration needs about .* GiB"):
         load_config("quick", overrides=[override])

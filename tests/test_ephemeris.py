@@ -12,7 +12,8 @@ import pytest
 from sgp4.api import Satrec
 from sgp4.propagation import gstime
 
-from sagin.config import ScenarioConfig, load_config, parse_epoch_utc
+from sagin.config import ScenarioConfig, load_config
+from sagin.config.scenario import parse_epoch_utc
 from sagin.phy.ephemeris import (
     circular_orbit_tle,
     ecef_to_enu_m,

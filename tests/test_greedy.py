@@ -181,7 +181,7 @@ def test_difference_credit_lowers_the_reward_of_shared_links_only(cfg):
 
 
 def test_random_layouts_differ_per_mission_repeat_per_seed_and_keep_constraints():
-    from sagin.config import RANDOM_LAYOUT_GAP
+    from sagin.config.scenario import RANDOM_LAYOUT_GAP
 
     cfg_r = load_config(
         "quick", overrides=["scenario.mission.layout=random", "scenario.channel.num_realizations=2"]

@@ -38,7 +38,8 @@ from numpy.typing import ArrayLike, NDArray
 from sgp4.api import SGP4_ERRORS, Satrec, SatrecArray, jday
 from sgp4.earth_gravity import wgs72
 
-from sagin.config import ScenarioConfig, parse_epoch_utc
+from sagin.config import ScenarioConfig
+from sagin.config.scenario import parse_epoch_utc
 
 __all__ = [
     "WGS84_A_M",

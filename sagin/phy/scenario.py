@@ -24,7 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from sagin.config import RANDOM_LAYOUT_GAP, ScenarioConfig, TerrestrialBSConfig, to_dict
+from sagin.config import ScenarioConfig, TerrestrialBSConfig, to_dict
+from sagin.config.scenario import RANDOM_LAYOUT_GAP
 from sagin.phy import arrays
 from sagin.phy.ephemeris import ecef_to_enu_m, scenario_ephemeris_enu_m
 from sagin.phy.units import dbm_to_w, linear_to_db, wavelength_m
