@@ -13,7 +13,9 @@ reports the swarm SEE (P1) mean and 95 % confidence interval (Student t over mis
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -24,6 +26,7 @@ from sagin.env.missions import (
     ANOTHER_MODEL,
     DEV_SEED,
     EvalResult,
+    RunFiles,
     RunFolderError,
     model_policy,
     random_policy,
@@ -36,7 +39,99 @@ from sagin.names import display_name
 from sagin.plots import render
 from sagin.variants import get_variant
 
-__all__ = ["main"]
+__all__ = ["EvaluationError", "evaluate_run", "main"]
+
+
+class EvaluationError(ValueError):
+    """A run or model that cannot be evaluated (the message names it and why)."""
+
+
+def evaluate_run(
+    run_or_model: str | Path,
+    *,
+    episodes: int = 5,
+    seed: int = DEV_SEED,
+    out: str | Path | None = None,
+    plots: bool = True,
+    random: bool = False,
+    random_only: bool = False,
+    stochastic: bool = False,
+    overrides: Sequence[str] = (),
+) -> list[tuple[str, EvalResult]]:
+    """Fly missions ``seed .. seed + episodes - 1`` with a run's model on the true channel and
+    write ``evaluation.csv`` / ``evaluation.md`` (and the first mission's plots) to ``out``.
+
+    :param run_or_model: a run folder of ``train.py`` (its best, else final model) or a model
+        ``.zip`` inside one.
+    :param out: the output folder (default ``RUN/evaluation``).
+    :param random: also a random masked policy on the same missions; ``random_only``: only it.
+    :param stochastic: sample the actions instead of taking the mode.
+    :param overrides: ``key=value`` changes of the run's configuration.
+    :returns: ``(policy name, result)`` per policy evaluated.
+    :raises EvaluationError: not a run, no model, or a model file that does not load.
+    """
+    try:
+        run = resolve_run(run_or_model)
+        if overrides:
+            config = from_dict(Config, apply_overrides(to_dict(run.config), list(overrides)))
+            run = run._replace(config=config)
+    except (RunFolderError, ConfigError) as exc:
+        raise EvaluationError(str(exc)) from None
+    variant = get_variant(run.variant)
+    model = None if random_only else _load_model(run)
+    env = SwarmEnv(run.config, variant.env_options(run.config, true_metrics=True))
+    seeds = list(range(seed, seed + episodes))
+    rows: list[tuple[str, EvalResult]] = []
+    if model is not None:
+        rows.append((run.variant, run_missions(env, model_policy(model, not stochastic), seeds)))
+    if random or random_only:
+        rows.append(("random-masked", run_missions(env, random_policy(env.layout.nvec), seeds)))
+    folder = Path(out) if out else run.run_dir / "evaluation"
+    write_results(folder, rows)
+    for name, res in rows:
+        m, h = res.mean_ci
+        print(f"{name:>24}: SEE {m:10.1f} ± {h:.1f} bit/J over {len(res.seeds)} missions (95 % CI)")
+    if len(rows) == 2:
+        print(f"ratio {rows[0][0]} / random = {rows[0][1].mean_ci[0] / rows[1][1].mean_ci[0]:.3f}")
+    if plots:
+        _plot(env, rows, folder)
+    print(f"results in {folder}/")
+    return rows
+
+
+def _load_model(run: RunFiles) -> Any:
+    """The run's model, loaded without unpickling anything (:func:`policies.factory.load_model`)."""
+    if run.model_path is None:
+        raise EvaluationError(f"{run.run_dir} holds no model")
+    try:
+        model = load_variant_model(run.variant, run.model_path, run.config, device="cpu")
+    except ModelFileError as exc:
+        raise EvaluationError(f"{exc}; {ANOTHER_MODEL}") from None
+    print(f"model: {run.model_path}")
+    return model
+
+
+def _plot(env: SwarmEnv, rows: list[tuple[str, EvalResult]], out: Path) -> None:
+    """Each policy's first mission: the trajectories and UAV 0's array at four slots."""
+    for name, res in rows:
+        u, n = env.scenario.num_uavs, env.num_slots
+        render.plot_trajectories(
+            env.scenario,
+            res.first_history,
+            out / f"trajectories_{name}.png",
+            title=f"{display_name(name)}: mission {res.seeds[0]}, {u} UAVs, {n} slots",
+        )
+        # UAV 0 at four slots spread over the mission, against its nominal array.
+        ma = res.first_history["ma_positions_m"][:, 0]
+        picks = np.unique(np.linspace(1, len(ma) - 1, 4).round().astype(int))
+        render.plot_ma_positions(
+            env.scenario,
+            env.scenario.ma_nominal_m,
+            [ma[i] for i in picks],
+            out / f"ma_{name}.png",
+            labels=[f"slot {i}" for i in picks],
+            uav=0,
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -76,60 +171,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.seed < 0:
         return cli.refuse(f"--seed: must be >= 0 (a mission seed), got {args.seed}", "error")
     try:
-        run = resolve_run(args.run)
-        if args.overrides:
-            config = from_dict(Config, apply_overrides(to_dict(run.config), args.overrides))
-            run = run._replace(config=config)
-    except (RunFolderError, ConfigError) as exc:
+        evaluate_run(
+            args.run, episodes=args.episodes, seed=args.seed, out=args.out,
+            plots=not args.no_plots, random=args.random, random_only=args.random_only,
+            stochastic=args.stochastic, overrides=args.overrides,
+        )  # fmt: skip
+    except EvaluationError as exc:
         return cli.refuse(exc, "error")
-    variant = get_variant(run.variant)
-    model = None
-    if not args.random_only:
-        if run.model_path is None:
-            return cli.refuse(f"{run.run_dir} holds no model", "error")
-        try:
-            # Nothing in the file is unpickled (policies.factory.load_model).
-            model = load_variant_model(run.variant, run.model_path, run.config, device="cpu")
-        except ModelFileError as exc:
-            return cli.refuse(f"{exc}; {ANOTHER_MODEL}", "error")
-        print(f"model: {run.model_path}")
-    env = SwarmEnv(run.config, variant.env_options(run.config, true_metrics=True))
-    seeds = list(range(args.seed, args.seed + args.episodes))
-    rows: list[tuple[str, EvalResult]] = []
-    if model is not None:
-        rows.append(
-            (run.variant, run_missions(env, model_policy(model, not args.stochastic), seeds))
-        )
-    if args.random or args.random_only:
-        rows.append(("random-masked", run_missions(env, random_policy(env.layout.nvec), seeds)))
-    out = Path(args.out) if args.out else run.run_dir / "evaluation"
-    write_results(out, rows)
-    for name, res in rows:
-        m, h = res.mean_ci
-        print(f"{name:>24}: SEE {m:10.1f} ± {h:.1f} bit/J over {len(res.seeds)} missions (95 % CI)")
-    if len(rows) == 2:
-        print(f"ratio {rows[0][0]} / random = {rows[0][1].mean_ci[0] / rows[1][1].mean_ci[0]:.3f}")
-    if not args.no_plots:
-        for name, res in rows:
-            u, n = env.scenario.num_uavs, env.num_slots
-            render.plot_trajectories(
-                env.scenario,
-                res.first_history,
-                out / f"trajectories_{name}.png",
-                title=f"{display_name(name)}: mission {res.seeds[0]}, {u} UAVs, {n} slots",
-            )
-            # UAV 0 at four slots spread over the mission, against its nominal array.
-            ma = res.first_history["ma_positions_m"][:, 0]
-            picks = np.unique(np.linspace(1, len(ma) - 1, 4).round().astype(int))
-            render.plot_ma_positions(
-                env.scenario,
-                env.scenario.ma_nominal_m,
-                [ma[i] for i in picks],
-                out / f"ma_{name}.png",
-                labels=[f"slot {i}" for i in picks],
-                uav=0,
-            )
-    print(f"results in {out}/")
     return 0
 
 

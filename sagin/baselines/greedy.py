@@ -30,6 +30,9 @@ import argparse
 import json
 import os
 import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -39,7 +42,7 @@ from sagin import cli
 from sagin.config import Config, ConfigError, to_dict
 from sagin.env.swarm import EnvOptions, SwarmEnv
 
-__all__ = ["GREEDY_OPTIONS", "GreedyPolicy", "greedy_scores", "main"]
+__all__ = ["GREEDY_OPTIONS", "GreedyPolicy", "greedy_scores", "main", "run_greedy"]
 
 GREEDY_OPTIONS = EnvOptions(csi="ckm", true_metrics=True)
 """The environment of Greedy-CKM: observations from the map, metrics on the true channel."""
@@ -94,12 +97,54 @@ class GreedyPolicy:
         return np.stack(np.unravel_index(best, (k, b, s)), axis=1).astype(np.int64)
 
 
+def run_greedy(
+    cfg: Config,
+    out: Path,
+    *,
+    episodes: int = 5,
+    eval_seed: int | None = None,
+    profile: str = "",
+    overrides: Sequence[str] = (),
+    env: SwarmEnv | None = None,
+) -> Any:
+    """Fly missions ``eval_seed ..`` with Greedy-CKM and write its run folder ``out``
+    (``config.yaml``, ``run.json``, ``evaluation/``).
+
+    :param eval_seed: the first mission seed (default :data:`sagin.env.missions.DEV_SEED`).
+    :param profile: the profile ``cfg`` came from, with ``overrides`` (for ``run.json``).
+    :param env: Greedy-CKM's environment of ``cfg``, if already built.
+    :returns: the evaluation (:class:`sagin.env.missions.EvalResult`).
+    :raises ConfigError: a configuration Greedy-CKM cannot fly.
+    """
+    from sagin.env.missions import DEV_SEED, run_missions, write_results
+
+    env = SwarmEnv(cfg, GREEDY_OPTIONS) if env is None else env
+    policy = GreedyPolicy(env)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
+    meta = {"algo": "greedy-ckm", "profile": profile, "overrides": list(overrides)}
+    (out / "run.json").write_text(json.dumps(meta, indent=2))
+    first = DEV_SEED if eval_seed is None else eval_seed
+    seeds = list(range(first, first + episodes))
+    t0 = time.perf_counter()
+    res = run_missions(env, policy, seeds)
+    write_results(out / "evaluation", [("greedy-ckm", res)])
+    m, h = res.mean_ci
+    acq = float(np.mean([e["csi_acquisitions"] for e in res.episodes]))
+    print(
+        f"greedy-ckm: SEE {m:.1f} ± {h:.1f} bit/J over {len(seeds)} missions (95 % CI); "
+        f"{acq:.0f} CSI acquisitions per mission [{time.perf_counter() - t0:.0f} s]"
+    )
+    print(f"results in {out}/")
+    return res
+
+
 def main(argv: list[str] | None = None) -> int:
     """Fly evaluation missions with Greedy-CKM and write the evaluation outputs."""
     if (refused := cli.load_plugins()) is not None:  # e.g. a plugin's channel model
         return refused
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from sagin.env.missions import DEV_SEED, run_missions, write_results
+    from sagin.env.missions import DEV_SEED
 
     ap = argparse.ArgumentParser(
         prog="python -m sagin.baselines.greedy",
@@ -116,25 +161,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.episodes < 1:
             raise ConfigError(f"--episodes: must be >= 1, got {args.episodes}")
         env = SwarmEnv(cfg, GREEDY_OPTIONS)
-        policy = GreedyPolicy(env)
+        GreedyPolicy(env)  # refuses a configuration it cannot fly, before any folder
     except ConfigError as exc:
         return cli.refuse(exc)
     profile = cli.profile_of(args)
     out = cli.run_folder(args.out, "logs", "greedy-ckm", profile)
-    (out / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
-    meta = {"algo": "greedy-ckm", "profile": profile, "overrides": cli.overrides_of(args)}
-    (out / "run.json").write_text(json.dumps(meta, indent=2))
-    seeds = list(range(args.eval_seed, args.eval_seed + args.episodes))
-    t0 = time.perf_counter()
-    res = run_missions(env, policy, seeds)
-    write_results(out / "evaluation", [("greedy-ckm", res)])
-    m, h = res.mean_ci
-    acq = float(np.mean([e["csi_acquisitions"] for e in res.episodes]))
-    print(
-        f"greedy-ckm: SEE {m:.1f} ± {h:.1f} bit/J over {len(seeds)} missions (95 % CI); "
-        f"{acq:.0f} CSI acquisitions per mission [{time.perf_counter() - t0:.0f} s]"
-    )
-    print(f"results in {out}/")
+    run_greedy(cfg, out, episodes=args.episodes, eval_seed=args.eval_seed, profile=profile,
+               overrides=cli.overrides_of(args), env=env)  # fmt: skip
     return 0
 
 
