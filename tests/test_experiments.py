@@ -4,13 +4,11 @@ backends (in-process, local processes, Ray on a one-CPU local instance). Tiny bu
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
 import shutil
 import sys
-import types
 from pathlib import Path
 
 import numpy as np
@@ -34,8 +32,10 @@ from sagin.experiments.__main__ import main as cli
 from sagin.experiments.configs import config_drift, resolved_config
 from sagin.experiments.driver import MixedRunError
 from sagin.experiments.measure import count_multiplications
-from sagin.experiments.registry import BASELINE_KINDS, STRONGEST_AO, Arm, Experiment
-from sagin.experiments.runner import read_evaluation, write_json_atomic
+from sagin.experiments.methods import is_baseline
+from sagin.experiments.registry import STRONGEST_AO, Arm, Experiment
+from sagin.experiments.runfiles import read_evaluation
+from sagin.experiments.runner import write_json_atomic
 from sagin.stats import band, moving_average
 
 # A coarse channel knowledge map (121 samples, a 25 m map): each subprocess builds its own
@@ -107,7 +107,7 @@ def test_registry_matches_the_paper():
 
     for e in EXPERIMENTS.values():
         for arm in e.arms("quick"):
-            assert arm.kind in BASELINE_KINDS or arm.variant in VARIANTS, arm
+            assert is_baseline(arm.kind) or arm.variant in VARIANTS, arm
     # The sweeps are of the proposed method, each value a valid configuration.
     for arm in EXPERIMENTS["ao-budget"].arms("quick"):  # every budget a valid configuration
         load_config("quick", overrides=list(arm.overrides))
@@ -304,40 +304,28 @@ def test_execute_run_redoes_an_unfinished_folder(tmp_path):
 
 @pytest.fixture
 def fake_ao(monkeypatch):
-    """A stand-in for ``python -m sagin.baselines.ao`` (its ``__main__``) with its command-line
-    contract and known SEE values, so the aggregation test is fast and checks exact numbers
-    (the real module: test_ao.py)."""
-    module = types.ModuleType("sagin.baselines.ao.__main__")
+    """A stand-in for :func:`sagin.baselines.ao.run.run_ao` (what the AO method calls) writing
+    its run folder with known SEE values, so the aggregation test is fast and checks exact
+    numbers (the real one: test_ao.py)."""
+    from sagin.baselines.ao import run as ao_run
 
-    def main(argv: list[str]) -> int:
-        ap = argparse.ArgumentParser()
-        ap.add_argument("variant")
-        ap.add_argument("--profile")
-        ap.add_argument("--seed", type=int)
-        ap.add_argument("--episodes", type=int)
-        ap.add_argument("--eval-seed", type=int, default=20_000)
-        ap.add_argument("--no-plots", action="store_true")
-        ap.add_argument("--out")
-        ap.add_argument("--set", action="append", default=[])
-        a = ap.parse_args(argv)
-        out = Path(a.out)
+    def run_ao(cfg, variant, out, *, episodes, eval_seed, **_):
         (out / "evaluation").mkdir(parents=True)
-        cfg = load_config(a.profile, overrides=a.set)
         (out / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg)))
-        (out / "run.json").write_text(json.dumps({"algo": a.variant}))
+        (out / "run.json").write_text(json.dumps({"algo": variant}))
+        seed = cfg.ao.seed
         with open(out / "evaluation" / "evaluation.csv", "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(["policy", "seed", "see_bpj", "secrecy_bits", "energy_j", "arrival_error_m"])
-            for k in range(a.episodes):
-                w.writerow([a.variant, a.eval_seed + k, 90_000.0 + 100 * k + a.seed, 1.0, 1.0, 0.0])
+            for k in range(episodes):
+                w.writerow([variant, eval_seed + k, 90_000.0 + 100 * k + seed, 1.0, 1.0, 0.0])
         counters = {"acquisitions_per_mission": 1234.0, "multiplications_per_slot": 5.0e6,
                     "inference_s_per_slot": 0.01, "iterations": 3, "restarts": 2}  # fmt: skip
         (out / "counters.json").write_text(json.dumps(counters))
-        return 0
+        return None, counters
 
-    module.main = main  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "sagin.baselines.ao.__main__", module)
-    return module
+    monkeypatch.setattr(ao_run, "run_ao", run_ao)
+    return run_ao
 
 
 @pytest.mark.slow
@@ -675,7 +663,7 @@ def test_training_csv_keeps_the_rows_of_a_run_resumed_on_another_machine(tmp_pat
     the new events add their missions, the committed rows stay, the events win on overlap."""
     from torch.utils.tensorboard import SummaryWriter
 
-    from sagin.experiments.runner import read_training, write_training_csv
+    from sagin.experiments.runfiles import read_training, write_training_csv
 
     run = tmp_path / "run"
     run.mkdir()

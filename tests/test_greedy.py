@@ -446,7 +446,7 @@ def test_reward_position_current_scores_the_decision_where_the_uav_is(cfg):
 def test_bound_summary_table_reads_every_method_of_a_policy(tmp_path, capsys):
     import json
 
-    from sagin.baselines.bound import main as bound_main
+    from sagin.baselines.bound.__main__ import main as bound_main
 
     shares = {"none": 0.0, "GBS": 0.5, "ABS": 0.3, "LEO1": 0.1, "LEO2": 0.1}
     base = {

@@ -47,7 +47,10 @@ MODULES = _modules()
 
 
 def layer_of(module: str) -> int:
-    """Index in :data:`LAYERS` of the longest listed prefix of ``module``."""
+    """Index in :data:`LAYERS` of the longest listed prefix of ``module``; a command-line
+    module (``*.__main__``) is on the command lines' layer, wherever its package is."""
+    if module.endswith(".__main__"):
+        return next(i for i, names in enumerate(LAYERS) if "sagin.experiments" in names)
     best, best_len = None, -1
     for i, names in enumerate(LAYERS):
         for name in names:
@@ -131,8 +134,9 @@ def test_no_import_cycle() -> None:
 
 def test_the_checker_sees_lazy_imports_and_submodules() -> None:
     """The walk finds an import inside a function and resolves ``from pkg import module``."""
-    assert "sagin.baselines.ao.__main__" in GRAPH["sagin.experiments.runner"]  # in a function
+    assert "sagin.experiments.measure" in GRAPH["sagin.experiments.methods"]  # in a function
     assert "sagin.plots.experiments" in GRAPH["sagin.experiments.aggregate"]
     assert layer_of("sagin.phy.link") < layer_of("sagin.ckm.csi") < layer_of("sagin.env.swarm")
     assert layer_of("sagin.env.missions") < layer_of("policies.factory")
     assert layer_of("policies.factory") < layer_of("sagin.baselines.bound")
+    assert layer_of("sagin.baselines.bound.__main__") == layer_of("sagin.evaluate")

@@ -28,7 +28,8 @@ import pytest
 
 from sagin.experiments import run_experiment
 from sagin.experiments.registry import Arm, Experiment
-from sagin.experiments.runner import execute_run, is_finished, read_evaluation
+from sagin.experiments.runfiles import read_evaluation
+from sagin.experiments.runner import execute_run, is_finished
 
 pytestmark = pytest.mark.slow
 

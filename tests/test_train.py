@@ -327,7 +327,7 @@ def test_a_killed_and_resumed_run_ends_bit_identical_to_an_uninterrupted_one(tmp
         (part / "best_model.json").read_text()
     )
     # TensorBoard: the same training points, the update before the kill included.
-    from sagin.experiments.runner import read_scalars
+    from sagin.experiments.runfiles import read_scalars
 
     a, b = read_scalars(whole / "tb"), read_scalars(part / "tb")
     keys = ("train/value_loss", "train/approx_kl", "train/policy_gradient_loss")

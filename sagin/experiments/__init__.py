@@ -2,8 +2,12 @@
 CSI-overhead tables, each a list of runs mapped over a backend and then aggregated.
 
 =================  ==========================================================================
-``registry``       the experiments as arms x seeds -> :class:`RunSpec` (one run folder each)
+``registry``       the experiments as arms x seeds -> :class:`RunSpec` (one run folder each);
+                   their measured relative costs in ``costs.yaml``
+``methods``        one :class:`~sagin.experiments.methods.Method` per run kind (learned, AO,
+                   greedy, bound, probe; a plugin registers its own)
 ``runner``         :func:`execute_run`: one run into its folder; ``done.json`` marks it done
+``runfiles``       the files of a run the experiments read back (evaluations, training.csv)
 ``measure``        multiplications, inference time and CSI counters of a run
 ``backends``       :class:`LocalBackend` (processes) and :class:`RayBackend` (``sagin[ray]``)
 ``driver``         :func:`run_experiment`: skip finished runs, prepare maps, run, aggregate

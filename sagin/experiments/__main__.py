@@ -31,6 +31,8 @@ from sagin.env.missions import MISSION_BLOCKS  # noqa: E402
 from sagin.experiments.registry import (  # noqa: E402
     EXPERIMENTS,
     PROFILES,
+    Experiment,
+    RunSpec,
     expected_cost,
     get_experiment,
     projected_wall_s,
@@ -113,10 +115,7 @@ def main(argv: list[str] | None = None) -> int:
         return refused
     args = parse_args(argv)
     if args.name == "list":
-        for e in EXPERIMENTS.values():
-            labels = ", ".join(a.label for a in e.all_arms("quick"))
-            print(f"{e.name:<13} {e.paper_ref:<24} {e.title}\n{'':<13} arms: {labels}")
-        return 0
+        return _list()
     if args.name == "rebuild":
         return _rebuild(args)
     if args.check:
@@ -124,9 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from sagin.config import ConfigError
     from sagin.experiments.backends import BackendError, make_backend
-    from sagin.experiments.configs import config_drift
-    from sagin.experiments.driver import MixedRunError, available, default_root, run_experiment
-    from sagin.experiments.runner import is_finished
+    from sagin.experiments.driver import MixedRunError, default_root, run_experiment
 
     experiment = get_experiment(args.name)
     root = Path(args.root) if args.root else default_root(args.name, args.profile)
@@ -156,49 +153,10 @@ def main(argv: list[str] | None = None) -> int:
             )  # fmt: skip
             return 0
         if args.dry_run:
-            todo = 0.0
-            for s in specs:
-                why = available(s)
-                status = why or ("finished" if is_finished(root / s.run_name) else "to run")
-                if status == "finished" and config_drift(s, root / s.run_name):
-                    status = "stale"  # another configuration: the run refuses it
-                cost = expected_cost(s)
-                todo += cost if status == "to run" else 0.0
-                print(f"{s.run_name:<40} {s.kind:<8} {status:<10} cost {cost:5.2f}")
-            print(
-                f"to run: about {todo:.1f} MAPPO runs of wall time on {args.profile} (one "
-                "core each); --estimate E1 measures it from one E1-mission run per arm"
-            )
-            costs = [
-                expected_cost(s)
-                for s in specs
-                if available(s) is None and not is_finished(root / s.run_name)
-            ]
-            unit = PROFILES[args.profile].mappo_run_s
-            walls = [
-                f"{n} cores {projected_wall_s(costs, n, unit) / 3600:.1f} h"
-                for n in sorted({workers, 2, 16, 64})
-            ]
-            print(
-                f"projected wall time (one MAPPO run = {unit:.0f} s on {args.profile}, longest "
-                f"runs first): {', '.join(walls)}"
-            )
+            _dry_run(specs, root, args.profile, workers)
             return 0
-        if args.export:
-            from sagin.experiments.aggregate import aggregate
-            from sagin.experiments.records import export_runs
-
-            dest = Path(args.export) / args.name / root.name  # root.name: the profile by default
-            runs = export_runs(root, dest, specs)
-            print(f"{len(runs)} finished runs exported to {dest}/")
-            for path in aggregate(experiment, dest, specs, args.profile):
-                print(path)
-            return 0
-        if args.aggregate_only:
-            from sagin.experiments.aggregate import aggregate
-
-            for path in aggregate(experiment, root, specs, args.profile):
-                print(path)
+        if args.export or args.aggregate_only:
+            _aggregate_only(args, experiment, specs, root)
             return 0
         report = run_experiment(
             experiment,
@@ -225,6 +183,67 @@ def main(argv: list[str] | None = None) -> int:
     for res in report.failed:
         print(f"FAILED {res.run_name}: {res.error}", file=sys.stderr)
     return 1 if report.failed else 0
+
+
+def _list() -> int:
+    """``list``: the experiments and their arms."""
+    for e in EXPERIMENTS.values():
+        labels = ", ".join(a.label for a in e.all_arms("quick"))
+        print(f"{e.name:<13} {e.paper_ref:<24} {e.title}\n{'':<13} arms: {labels}")
+    return 0
+
+
+def _aggregate_only(
+    args: argparse.Namespace, experiment: Experiment, specs: list[RunSpec], root: Path
+) -> None:
+    """``--export DIR`` (copy the finished runs' small artifacts there, then aggregate them
+    there) or ``--aggregate-only`` (aggregate in place); runs nothing."""
+    from sagin.experiments.aggregate import aggregate
+
+    if args.export:
+        from sagin.experiments.records import export_runs
+
+        dest = Path(args.export) / args.name / root.name  # root.name: the profile by default
+        runs = export_runs(root, dest, specs)
+        print(f"{len(runs)} finished runs exported to {dest}/")
+        root = dest
+    for path in aggregate(experiment, root, specs, args.profile):
+        print(path)
+
+
+def _dry_run(specs: list[RunSpec], root: Path, profile: str, workers: int) -> None:
+    """``--dry-run``: each run's status and expected cost, and the projected wall time."""
+    from sagin.experiments.configs import config_drift
+    from sagin.experiments.driver import available
+    from sagin.experiments.runner import is_finished
+
+    todo = 0.0
+    for s in specs:
+        why = available(s)
+        status = why or ("finished" if is_finished(root / s.run_name) else "to run")
+        if status == "finished" and config_drift(s, root / s.run_name):
+            status = "stale"  # another configuration: the run refuses it
+        cost = expected_cost(s)
+        todo += cost if status == "to run" else 0.0
+        print(f"{s.run_name:<40} {s.kind:<8} {status:<10} cost {cost:5.2f}")
+    print(
+        f"to run: about {todo:.1f} MAPPO runs of wall time on {profile} (one "
+        "core each); --estimate E1 measures it from one E1-mission run per arm"
+    )
+    costs = [
+        expected_cost(s)
+        for s in specs
+        if available(s) is None and not is_finished(root / s.run_name)
+    ]
+    unit = PROFILES[profile].mappo_run_s
+    walls = [
+        f"{n} cores {projected_wall_s(costs, n, unit) / 3600:.1f} h"
+        for n in sorted({workers, 2, 16, 64})
+    ]
+    print(
+        f"projected wall time (one MAPPO run = {unit:.0f} s on {profile}, longest "
+        f"runs first): {', '.join(walls)}"
+    )
 
 
 def _rebuild(args: argparse.Namespace) -> int:

@@ -41,8 +41,9 @@ from numpy.typing import NDArray
 
 from sagin.env.missions import MISSION_BLOCKS
 from sagin.experiments import channel, stability, tables
+from sagin.experiments.methods import METHODS
 from sagin.experiments.records import RunRecord, load_runs, mixed_configurations, write_csv
-from sagin.experiments.registry import BASELINE_KINDS, Experiment, RunSpec
+from sagin.experiments.registry import Experiment, RunSpec
 from sagin.names import display_name, figure_name
 from sagin.plots import experiments as plots
 from sagin.stats import (
@@ -407,8 +408,68 @@ def curves(records: Sequence[RunRecord], smooth: bool = True) -> dict[tuple[str,
     return out
 
 
+def _level_kinds() -> tuple[str, ...]:
+    """The run kinds drawn as levels beside the learning curves: the baselines'."""
+    return tuple(kind for kind, method in METHODS.items() if method.baseline)
+
+
 def _title(experiment: Experiment) -> str:
     return f"{figure_name(experiment.paper_ref)}: {experiment.title}"
+
+
+def _runs_csv(records: Sequence[RunRecord], out: Path) -> Path:
+    """``runs.csv``: one row per finished run."""
+    keys = ["label", "variant", "kind", "seed", "see_mean_bpj", "see_ci95_bpj",
+            "eval_missions", "wall_s", "run_dir"]  # fmt: skip
+    rows = [
+        [
+            r.spec.label,
+            r.spec.variant,
+            r.spec.kind,
+            r.spec.seed,
+            r.done.get("see_mean_bpj", ""),
+            r.done.get("see_ci95_bpj", ""),
+            r.done.get("eval_missions", ""),
+            r.done["wall_s"],
+            r.run_dir.name,
+        ]
+        for r in records
+    ]
+    return write_csv(out / "runs.csv", keys, rows)
+
+
+def _figures(
+    experiment: Experiment,
+    bands: dict[tuple[str, str], Band],
+    rows: list[dict[str, Any]],
+    budget: list[dict[str, Any]],
+    out: Path,
+) -> list[Path]:
+    """The experiment's PNG figures: its own (training panels, budget, sweep), then the SEE
+    curves and the final-SEE bars."""
+    written = []
+    if experiment.output == "training":
+        written.append(plots.training_figure(bands, out / "training.png", _title(experiment)))
+    if experiment.output == "budget" and any(r["seeds"] for r in budget):
+        written.append(plots.budget_figure(budget, out / "budget.png", _title(experiment)))
+    if experiment.output == "sweep" and any(r["seeds"] for r in rows):
+        written.append(
+            plots.sweep_figure(rows, out / f"{experiment.name}_sweep.png", _title(experiment))
+        )
+    written.append(
+        plots.curves_figure(
+            bands, rows, out / f"{experiment.name}_curves.png", _title(experiment), _level_kinds()
+        )
+    )
+    written.append(
+        plots.final_figure(
+            rows,
+            out / f"{experiment.name}_final.png",
+            figure_name(experiment.paper_ref),
+            _level_kinds(),
+        )
+    )
+    return written
 
 
 def aggregate(
@@ -433,36 +494,7 @@ def aggregate(
         )
     out = root / "results"
     out.mkdir(parents=True, exist_ok=True)
-    written = [
-        write_csv(
-            out / "runs.csv",
-            [
-                "label",
-                "variant",
-                "kind",
-                "seed",
-                "see_mean_bpj",
-                "see_ci95_bpj",
-                "eval_missions",
-                "wall_s",
-                "run_dir",
-            ],
-            [
-                [
-                    r.spec.label,
-                    r.spec.variant,
-                    r.spec.kind,
-                    r.spec.seed,
-                    r.done.get("see_mean_bpj", ""),
-                    r.done.get("see_ci95_bpj", ""),
-                    r.done.get("eval_missions", ""),
-                    r.done["wall_s"],
-                    r.run_dir.name,
-                ]
-                for r in records
-            ],
-        )
-    ]
+    written = [_runs_csv(records, out)]
     if experiment.output in ("complexity", "overhead"):
         written += tables.write_table(experiment, records, specs, profile, out)
         return written
@@ -507,27 +539,6 @@ def aggregate(
             ],
         )
     )
-    if not figures:
-        return written
-    if experiment.output == "training":
-        written.append(plots.training_figure(bands, out / "training.png", _title(experiment)))
-    if experiment.output == "budget" and any(r["seeds"] for r in budget):
-        written.append(plots.budget_figure(budget, out / "budget.png", _title(experiment)))
-    if experiment.output == "sweep" and any(r["seeds"] for r in rows):
-        written.append(
-            plots.sweep_figure(rows, out / f"{experiment.name}_sweep.png", _title(experiment))
-        )
-    written.append(
-        plots.curves_figure(
-            bands, rows, out / f"{experiment.name}_curves.png", _title(experiment), BASELINE_KINDS
-        )
-    )
-    written.append(
-        plots.final_figure(
-            rows,
-            out / f"{experiment.name}_final.png",
-            figure_name(experiment.paper_ref),
-            BASELINE_KINDS,
-        )
-    )
+    if figures:
+        written += _figures(experiment, bands, rows, budget, out)
     return written

@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import Any, cast
 
 from sagin.config import differing_keys
-from sagin.experiments.registry import BASELINE_KINDS, RunSpec
+from sagin.experiments.methods import is_baseline
+from sagin.experiments.registry import RunSpec
 
 __all__ = [
     "config_differences",
@@ -46,9 +47,10 @@ def config_differences(
     only MADDPG reads ``maddpg.*``, and ``ao.seed`` is the run's own seed (the AO runner
     writes it)."""
     ignored: list[str] = ["ao.seed"]
-    if spec.kind in BASELINE_KINDS:
+    baseline = is_baseline(spec.kind)
+    if baseline:
         ignored.append("train.")
-    if spec.kind in BASELINE_KINDS or not uses_maddpg(spec.variant):
+    if baseline or not uses_maddpg(spec.variant):
         ignored.append("maddpg.")
     return [
         (key, x, y)

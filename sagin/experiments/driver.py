@@ -12,7 +12,8 @@ from typing import NamedTuple
 
 from sagin.experiments.backends import Backend, Execute
 from sagin.experiments.configs import config_drift
-from sagin.experiments.registry import BASELINE_KINDS, Experiment, RunSpec, expected_cost
+from sagin.experiments.methods import METHODS
+from sagin.experiments.registry import Experiment, RunSpec, expected_cost
 from sagin.experiments.runner import (
     DONE,
     LockedError,
@@ -64,7 +65,10 @@ def default_root(name: str, profile: str) -> Path:
 
 def available(spec: RunSpec) -> str | None:
     """Why ``spec`` cannot run in this checkout, or None if it can."""
-    if spec.kind in BASELINE_KINDS:
+    method = METHODS.get(spec.kind)
+    if method is None:
+        return f"run kind {spec.kind!r} has no method (sagin.experiments.methods)"
+    if method.baseline:
         return None
     from sagin.variants import VARIANTS
 
@@ -129,15 +133,11 @@ def prepare_ckms(specs: Sequence[RunSpec]) -> int:
     from sagin.ckm.map import cache_path, load_or_build
     from sagin.config import load_config
     from sagin.phy.scenario import build_scenario
-    from sagin.variants import VARIANTS
 
     seen: set[Path] = set()
     for spec in specs:
-        variant = VARIANTS.get(spec.variant) if spec.kind == "learned" else None
-        uses_ckm = spec.kind in ("greedy", "bound") or (
-            variant is not None and variant.options.csi == "ckm"
-        )
-        if not uses_ckm:
+        method = METHODS.get(spec.kind)
+        if method is None or not method.uses_ckm(spec):
             continue
         cfg = load_config(spec.profile, overrides=list(spec.overrides))
         scenario = build_scenario(cfg.scenario)

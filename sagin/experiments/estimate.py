@@ -28,8 +28,10 @@ import numpy as np
 
 from sagin.config import load_config
 from sagin.experiments.backends import Backend
-from sagin.experiments.registry import BASELINE_KINDS, PROFILES, Experiment, RunSpec
-from sagin.experiments.runner import DONE, read_done, read_scalars
+from sagin.experiments.methods import is_baseline
+from sagin.experiments.registry import PROFILES, Experiment, RunSpec
+from sagin.experiments.runfiles import read_scalars
+from sagin.experiments.runner import DONE, read_done
 
 __all__ = ["estimate_specs", "project", "run_estimate"]
 
@@ -100,7 +102,7 @@ def project(
             )
         else:
             per = sum(ph.values())
-            full = per * (k_eval if spec.kind in BASELINE_KINDS else 1)
+            full = per * (k_eval if is_baseline(spec.kind) else 1)
             rows.append(
                 {
                     "label": spec.label,

@@ -28,15 +28,13 @@ from numpy.typing import NDArray
 from sagin.atomic import copy_atomic
 from sagin.experiments.configs import config_differences, read_config
 from sagin.experiments.registry import RunSpec
-from sagin.experiments.runner import (
+from sagin.experiments.runfiles import (
     EVALUATION,
     FINAL_EVALUATION,
-    is_finished,
-    read_done,
     read_evaluation,
-    read_spec,
     read_training,
 )
+from sagin.experiments.runner import is_finished, read_done, read_spec
 
 __all__ = [
     "KEPT",

@@ -37,7 +37,10 @@ import heapq
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal, NamedTuple
+from pathlib import Path
+from typing import Any, Literal, NamedTuple, cast
+
+import yaml
 
 from sagin.env.missions import DEV_SEED, MISSION_BLOCKS
 from sagin.experiments import channel_points
@@ -45,7 +48,6 @@ from sagin.experiments import channel_points
 __all__ = [
     "AO_BUDGETS",
     "AO_VARIANTS",
-    "BASELINE_KINDS",
     "EXPERIMENTS",
     "EXTRA_ARMS",
     "PROFILES",
@@ -61,15 +63,9 @@ __all__ = [
     "register_arm",
 ]
 
-RunKind = Literal["learned", "ao", "greedy", "bound", "probe"]
-"""``learned``: ``train.py`` then ``sagin.evaluate``; ``ao``: ``sagin.baselines.ao`` (no
-training); ``greedy``: ``sagin.baselines.greedy`` (no training, no CSI); ``bound``:
-``sagin.baselines.bound`` along Greedy-CKM's paths (the best per-slot link and MA decisions
-known, perfect CSI); ``probe``: one random masked mission that only reads the CSI source's
-counters."""
-
-BASELINE_KINDS = ("ao", "greedy", "bound")
-"""Run kinds without training: one evaluation on the test missions."""
+RunKind = str
+"""The kind of a run: the key of the method that runs it (:mod:`sagin.experiments.methods`:
+``learned``, ``ao``, ``greedy``, ``bound``, ``probe``, or a plugin's)."""
 
 AO_VARIANTS = ("ao-joint-csi", "ao-fpa-csi", "ao-gn-csi", "ao-straight-csi")
 
@@ -94,28 +90,18 @@ COUNTER_SEED = 30_000
 from training, model selection and the final evaluations."""
 
 
-RELATIVE_COST = {
-    "learned": 1.0,
-    "ao": 0.5,
-    "greedy": 0.02,
-    "bound": 0.2,
-    "probe": 0.01,
-    "maddpg-csi-per-slot": 7.0,
-    "maddpg-csi-per-episode": 1.8,  # 2271-2276 s against MAPPO 1192-1251 s on swarm20
-    "maddpg-csi": 1.8,  # its default schedule is the per-episode one
-    # Variants that acquire CSI every slot, against MAPPO-RBHR-CKM's 1192-1251 s on swarm20:
-    "mappo-rbhr-csi": 1.5,  # 1758-1944 s
-    "mappo-rb-csi": 1.5,  # 1740-1907 s
-    "ippo-csi": 1.4,  # 1690-1807 s
-    "mappo-rbhr-csi-nolink": 1.2,  # 1145-1576 s
-    # results/ablation/swarm20, the same folder as MAPPO-RBHR-CSI's 1758-1944 s (x 1.5):
-    "mappo-hr-csi": 1.7,  # 1605-2839 s
-    "mappo-rbhr-csi-notra": 2.5,  # 2788-3387 s
-    "mappo-rbhr-csi-noma": 2.1,  # 2482-2980 s
-}
-"""Wall time of a run relative to a MAPPO-RBHR-CKM run on 2 busy cores, measured on the quick
-profile (MAPPO ~190 s, MADDPG ~1300 s, AO ~90 s) or on swarm20 where a comment says so: the
-longest runs are started first so that the last one does not run alone."""
+def _costs() -> dict[str, Any]:
+    """``costs.yaml`` beside this module: the measured relative costs (package data)."""
+    text = (Path(__file__).with_name("costs.yaml")).read_text(encoding="utf-8")
+    return cast(dict[str, Any], yaml.safe_load(text))
+
+
+_COSTS = _costs()
+
+RELATIVE_COST: dict[str, float] = dict(_COSTS["relative_cost"])
+"""Wall time of a run relative to a MAPPO-RBHR-CKM run on 2 busy cores, by arm label, variant
+or run kind (``costs.yaml``, which says where each was measured): the longest runs are
+started first so that the last one does not run alone."""
 
 
 def projected_wall_s(costs: Sequence[float], cores: int, unit_s: float) -> float:
@@ -134,15 +120,7 @@ def projected_wall_s(costs: Sequence[float], cores: int, unit_s: float) -> float
 
 
 PROFILE_RELATIVE_COST: dict[str, dict[str, float]] = {
-    # DDPG's per-slot MADDPG reads the whole swarm's joint observation at each of its 40
-    # gradient steps per mission, so its cost grows with U faster than MAPPO's.
-    "swarm20": {
-        "maddpg-csi-per-slot": 36.0,  # 14.8 s per mission beside one other job
-        # results/compare/swarm20-e3000 and swarm20: AO plans 10 missions, no training.
-        "ao": 0.08,  # AO-Joint-CSI 84-138 s, AO-FPA/GN/Straight-CSI 30-72 s
-        "greedy": 0.01,  # Greedy-CKM 8-9 s
-    },
-    "paper": {"maddpg-csi-per-slot": 14.5},  # 33 h alone against MAPPO's 8215 s
+    profile: dict(costs) for profile, costs in _COSTS["profile_relative_cost"].items()
 }
 """Where a profile's measured cost departs from :data:`RELATIVE_COST` (by arm, variant or
 kind)."""
@@ -153,14 +131,15 @@ _BUDGET = re.compile(r"^[a-z-]+:R(\d+)xI(\d+)")
 
 def budget_scale(label: str) -> float:
     """An AO budget arm's time relative to the default budget R x I = 2 x 3: proportional to
-    the restarts, and 1.26x from 3 to 10 iterations (most slots stop early; measured on
-    swarm20: 2x3 173 s, 2x10 218 s, 4x3 397 s, 8x10 1016 s per 10 missions). 1 for any other
-    label."""
+    the restarts, and a measured factor for more iterations (``costs.yaml``'s ``ao_budget``;
+    most slots stop early). 1 for any other label."""
     m = _BUDGET.match(label)
     if m is None:
         return 1.0
+    budget = _COSTS["ao_budget"]
     restarts, iterations = int(m.group(1)), int(m.group(2))
-    return restarts / 2 * (1.26 if iterations > 3 else 1.0)
+    more = budget["more_iterations_factor"] if iterations > budget["default_iterations"] else 1.0
+    return restarts / budget["default_restarts"] * more
 
 
 def expected_cost(spec: RunSpec) -> float:
@@ -189,14 +168,10 @@ class ExperimentProfile(NamedTuple):
 
 
 PROFILES: dict[str, ExperimentProfile] = {
-    # The quick configuration's own budget (3000 missions with the swarm-rank feature;
-    # MODEL.md). 600-680 s per run two at a time (results/compare/quick-rank-e3000).
-    "quick": ExperimentProfile("quick", (), 10, 650.0),
-    # 8215 s: the shipped model's run beside other work (results/paper).
-    "paper": ExperimentProfile("paper", (), 20, 8215.0),
-    # 20 UAVs as the paper at a 2-core budget (configs/swarm20.yaml); 1192-1251 s per run
-    # two at a time (results/compare/swarm20-e3000).
-    "swarm20": ExperimentProfile("swarm20", (), 10, 1250.0),
+    # mappo_run_s: costs.yaml, which says where each was measured.
+    "quick": ExperimentProfile("quick", (), 10, float(_COSTS["mappo_run_s"]["quick"])),
+    "paper": ExperimentProfile("paper", (), 20, float(_COSTS["mappo_run_s"]["paper"])),
+    "swarm20": ExperimentProfile("swarm20", (), 10, float(_COSTS["mappo_run_s"]["swarm20"])),
 }
 
 
