@@ -1,6 +1,7 @@
 """Fingerprints of what a refactor must not change: ``python benchmarks/identity.py OUT.json``.
 
-Run it before and after a change that should move code without changing behaviour, then
+Run it before and after a change that should move code without changing behaviour (it
+imports the checkout it sits in, not the one the environment was installed from), then
 compare the two files (``python benchmarks/identity.py --compare BEFORE.json AFTER.json``).
 Each entry is a SHA-256 over raw float64/int64 bytes, so "equal" means bit-identical:
 
@@ -35,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # this checkout's sagin, as the subprocesses (cwd=ROOT) import
 TRAINED = ("mappo-rbhr-ckm", "ippo-csi", "maddpg-csi")
 AO = ("ao-joint-csi", "ao-fpa-csi")
 
@@ -143,7 +145,8 @@ def main(argv: list[str] | None = None) -> int:
         differ = sorted(k for k in before.keys() | after.keys() if before.get(k) != after.get(k))
         for k in differ:
             print(f"DIFFERS {k}: {before.get(k)} -> {after.get(k)}")
-        print(f"{len(before.keys() & after.keys()) - len(differ)} equal, {len(differ)} differ")
+        equal = sum(before[k] == after[k] for k in before.keys() & after.keys())
+        print(f"{equal} equal, {len(differ)} differ or are missing on one side")
         return 1 if differ else 0
     if args.out is None:
         ap.error("give OUT.json or --compare BEFORE AFTER")

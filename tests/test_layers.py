@@ -1,9 +1,12 @@
-"""The package's layers: every import points down or sideways, never up, and the
-import graph has no cycle. Read from the source with ``ast`` (every import counts: top level,
-inside functions, under ``TYPE_CHECKING``), so a lazy import cannot hide a cycle.
+"""The package's layers, read from the folders: every import points down or sideways, never
+up, and the import graph has no cycle. Read from the source with ``ast`` (every import counts:
+top level, inside functions, under ``TYPE_CHECKING``), so a lazy import cannot hide a cycle.
 
-    config, stats, provenance, cli  ->  phy  ->  ckm  ->  env, variants  ->  plots
-        ->  policies  ->  baselines  ->  experiments, evaluate, plots CLI  ->  train.py, benchmarks
+    sagin (config/, registry, stats, ...)  ->  phy/  ->  ckm/  ->  env/, variants  ->  baselines/
+        ->  policies/  ->  experiments/, evaluate, plots/, every __main__  ->  train.py, benchmarks/
+
+A command-line module (``__main__.py``) sits on the top layer wherever its package is: it may
+load a trained model (``policies``) and draw figures (``sagin.plots``) for a lower layer.
 """
 
 from __future__ import annotations
@@ -16,15 +19,14 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("sagin", "sagin.config", "sagin.stats", "sagin.provenance", "sagin.cli"),
+    ("sagin",),  # the package's own modules: config/, registry, stats, provenance, cli, ...
     ("sagin.phy",),
     ("sagin.ckm",),
     ("sagin.env", "sagin.variants"),
-    ("sagin.plots",),
-    ("policies",),
     ("sagin.baselines",),
-    # the command lines sit on top: they may use every layer
-    ("sagin.experiments", "sagin.evaluate", "sagin.plots.__main__", "sagin.ckm.__main__"),
+    ("policies",),
+    # the top: what reads run folders, draws figures and parses a command line
+    ("sagin.experiments", "sagin.evaluate", "sagin.plots"),
     ("train", "benchmarks"),
 )
 """Bottom to top. A module belongs to the longest prefix listed."""
@@ -138,5 +140,6 @@ def test_the_checker_sees_lazy_imports_and_submodules() -> None:
     assert "sagin.plots.experiments" in GRAPH["sagin.experiments.aggregate"]
     assert layer_of("sagin.phy.link") < layer_of("sagin.ckm.csi") < layer_of("sagin.env.swarm")
     assert layer_of("sagin.env.missions") < layer_of("policies.factory")
-    assert layer_of("policies.factory") < layer_of("sagin.baselines.bound")
+    assert layer_of("sagin.baselines.bound") < layer_of("policies.factory")
+    assert layer_of("sagin.config.loading") == layer_of("sagin.registry") == layer_of("sagin")
     assert layer_of("sagin.baselines.bound.__main__") == layer_of("sagin.evaluate")

@@ -295,7 +295,7 @@ class AOMethod(StagedMethod):
         _echo("python -m sagin.baselines.ao", argv)
         cfg = ao_config(spec.profile, None, spec.overrides, spec.seed)
         run_ao(cfg, spec.variant, out, episodes=spec.eval_episodes, eval_seed=eval_seed(spec),
-               plots=False, profile=spec.profile, overrides=spec.overrides)  # fmt: skip
+               profile=spec.profile, overrides=spec.overrides)  # fmt: skip
         for name in ("config.yaml", "run.json", "evaluation/evaluation.csv", "counters.json"):
             if not (out / name).is_file():
                 raise FileNotFoundError(f"the AO run wrote no {name}")

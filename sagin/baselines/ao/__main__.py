@@ -49,10 +49,16 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         return cli.refuse(exc)
     out = cli.run_folder(args.out, "logs", args.variant, profile, f"s{cfg.ao.seed}")
-    run_ao(
+    res, _ = run_ao(
         cfg, args.variant, out, episodes=args.episodes, eval_seed=args.eval_seed,
-        plots=not args.no_plots, profile=profile, overrides=overrides, config_file=args.config,
+        profile=profile, overrides=overrides, config_file=args.config,
     )  # fmt: skip
+    if not args.no_plots:
+        from sagin.phy.scenario import build_scenario
+        from sagin.plots import render
+
+        sc = build_scenario(cfg.scenario)
+        render.plot_trajectories(sc, res.first_history, out / "evaluation" / "trajectories.png")
     return 0
 
 

@@ -42,7 +42,6 @@ def run_ao(
     *,
     episodes: int = 5,
     eval_seed: int = DEV_SEED,
-    plots: bool = True,
     profile: str = "",
     overrides: Sequence[str] = (),
     config_file: str | None = None,
@@ -50,7 +49,7 @@ def run_ao(
     """Fly missions ``eval_seed ..`` with the AO ``variant`` and write its run folder ``out``.
 
     :param profile: the profile ``cfg`` came from, with ``overrides`` and ``config_file``
-        (for ``run.json``).
+        (for ``run.json``). Figures are the command line's (``python -m sagin.baselines.ao``).
     :returns: the evaluation (:class:`sagin.env.missions.EvalResult`) and ``counters.json``.
     """
     out.mkdir(parents=True, exist_ok=True)
@@ -80,11 +79,5 @@ def run_ao(
         f"{summary['multiplications_per_slot']:.3g} multiplications; "
         f"{summary['acquisitions_per_mission']:.0f} CSI acquisitions per mission"
     )
-    if plots:
-        from sagin.phy.scenario import build_scenario
-        from sagin.plots import render
-
-        sc = build_scenario(cfg.scenario)
-        render.plot_trajectories(sc, res.first_history, out / "evaluation" / "trajectories.png")
     print(f"results in {out}/")
     return res, summary
