@@ -249,7 +249,12 @@ class MAPPO(MaskablePPO):
         return self.ent_coef_final + remaining * (start - self.ent_coef_final)
 
     def train(self) -> None:
-        """Update policy using the currently gathered rollout buffer."""
+        """Update policy using the currently gathered rollout buffer.
+
+        SB3's ``PPO.train`` copied, because no smaller hook reaches the loss, with every
+        departure marked ``MAPPO (n)``; it stays one function so that it reads side by side
+        with its parent (STYLE.md: copy only when no hook serves, and mark each change).
+        """
         self.policy.set_training_mode(True)
         # MAPPO (7): the samples of inactive sub-environments, found before the buffer's
         # first get() flattens its arrays to (n_envs * n_steps, ...).

@@ -3,9 +3,10 @@
 Layers, bottom to top (an import only points down): :mod:`sagin.config`; the physical world
 :mod:`sagin.phy` (Sec. II); what a UAV knows, :mod:`sagin.ckm` (the channel knowledge map and
 the CSI sources, Sec. III-A); the environment :mod:`sagin.env` (Sec. IV-B) and the learned
-variants :mod:`sagin.variants`; figures :mod:`sagin.plots`; the learner (the top-level package
-``policies``); the baselines :mod:`sagin.baselines`; the experiments :mod:`sagin.experiments`
-and :mod:`sagin.evaluate` (Sec. V).
+variants :mod:`sagin.variants`; the baselines :mod:`sagin.baselines`; the learner (the
+top-level package ``policies``); on top the experiments :mod:`sagin.experiments`, the
+evaluation :mod:`sagin.evaluate` and the figures :mod:`sagin.plots` (Sec. V), and every
+command line (``__main__``).
 
 Importing the package registers the Gymnasium id :data:`ENV_ID`, as other environment packages
 do, with a string entry point: ``gymnasium.make("sagin/Swarm-v0")`` then imports the

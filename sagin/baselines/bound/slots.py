@@ -219,6 +219,9 @@ def local_search_slot(
     feasible decision: a lower bound on the per-slot optimum where exhaustive search is out
     of reach. ``allow_unserved=False`` keeps every UAV served (the learned methods' action
     space, a link in B; problem P1 also allows none, eq. association_unique).
+
+    One function: the moves, the swaps and the memo of served sets are one search loop over
+    shared state, which reads best in one place.
     """
     sc = scenario
     u, b_count = len(positions_m), sc.num_bs
