@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 
 from sagin.env.missions import MISSION_BLOCKS
 from sagin.experiments import channel, stability, tables
-from sagin.experiments.methods import METHODS
+from sagin.experiments.methods import METHODS, trains
 from sagin.experiments.records import RunRecord, load_runs, mixed_configurations, write_csv
 from sagin.experiments.registry import Experiment, RunSpec
 from sagin.names import display_name, figure_name
@@ -134,7 +134,7 @@ def final_models(records: Sequence[RunRecord]) -> list[RunRecord] | None:
     model's (the others unchanged); None when no run evaluated its final model."""
     if not any(r.see_final_bpj is not None for r in records):
         return None
-    return [r._replace(see_bpj=r.see_final_bpj) if r.spec.kind == "learned" else r
+    return [r._replace(see_bpj=r.see_final_bpj) if trains(r.spec.kind) else r
             for r in records]  # fmt: skip
 
 

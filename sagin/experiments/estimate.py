@@ -28,7 +28,7 @@ import numpy as np
 
 from sagin.config import load_config
 from sagin.experiments.backends import Backend
-from sagin.experiments.methods import is_baseline
+from sagin.experiments.methods import is_baseline, trains
 from sagin.experiments.registry import PROFILES, Experiment, RunSpec
 from sagin.experiments.runfiles import read_scalars
 from sagin.experiments.runner import DONE, read_done
@@ -48,9 +48,7 @@ def estimate_specs(experiment: Experiment, profile: str, e1: int) -> list[RunSpe
         extra_overrides=(f"train.episodes={e1}", "train.episodes_per_update=1"),
         train_args=("--eval-every", str(10**9), "--eval-episodes", str(EVAL_MISSIONS)),
     )
-    return [
-        s._replace(eval_episodes=EVAL_MISSIONS if s.kind == "learned" else 1, seed=0) for s in specs
-    ]
+    return [s._replace(eval_episodes=EVAL_MISSIONS if trains(s.kind) else 1, seed=0) for s in specs]
 
 
 def _full_episodes(spec: RunSpec, e1: int) -> int:
@@ -79,7 +77,7 @@ def project(
             continue
         done = read_done(run_dir)
         ph = done["phases_s"]
-        if spec.kind == "learned":
+        if trains(spec.kind):
             _, _, wall = read_scalars(run_dir / "tb")["swarm/see_bpj"]
             # The second half only: an off-policy learner (MADDPG) does not update before
             # maddpg.learning_starts transitions, so its first missions are cheaper.

@@ -49,6 +49,7 @@ __all__ = [
     "get_method",
     "is_baseline",
     "register_method",
+    "trains",
 ]
 
 OFF_POLICY_CHECKPOINTS = 30
@@ -105,6 +106,13 @@ def get_method(kind: str) -> Method:
         return METHODS[kind]
     except KeyError:
         raise ValueError(f"unknown run kind {kind!r}") from None
+
+
+def trains(kind: str) -> bool:
+    """Whether runs of ``kind`` train a model (:attr:`Method.trains`); False for a kind no
+    method is registered for (a plugin's, not loaded)."""
+    method = METHODS.get(kind)
+    return method is not None and method.trains
 
 
 def is_baseline(kind: str) -> bool:

@@ -26,6 +26,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from sagin.experiments.methods import trains
 from sagin.experiments.records import RunRecord, write_csv
 from sagin.names import display_name
 from sagin.stats import moving_average
@@ -130,7 +131,7 @@ def stability_rows(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
     models were evaluated, the final model's gap below the selected one [%]."""
     rows = []
     for r in records:
-        if r.spec.kind != "learned" or r.training is None:
+        if not trains(r.spec.kind) or r.training is None:
             continue
         see = r.training.get("train_see_bpj")
         episodes = r.training.get("episode")
