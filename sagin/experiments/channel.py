@@ -170,15 +170,22 @@ def static_gain_rows(
                         "bs": name,
                         "gain": kind,
                         "positions": len(x),
-                        "q25_db": float(q[0]),
-                        "median_db": float(q[1]),
-                        "q75_db": float(q[2]),
-                        "q90_db": float(q[3]),
-                        "mean_db": float(x.mean()),
+                        "q25_db": _db(q[0]),
+                        "median_db": _db(q[1]),
+                        "q75_db": _db(q[2]),
+                        "q90_db": _db(q[3]),
+                        "mean_db": _db(x.mean()),
                         "share_above_1db": float(np.mean(x > 1.0)),
                     }
                 )
     return rows
+
+
+def _db(value: float) -> float:
+    """A gain statistic [dB] rounded to 1e-9 dB: below that it is roundoff, whose last digits
+    (e.g. a mean of 2601 gains of 0 dB, ~1e-16) change with numpy's summation order between
+    builds, and the committed table is compared byte for byte (``rebuild --check``)."""
+    return round(float(value), 9) + 0.0  # + 0.0: no -0.0
 
 
 _GAIN_WORDS = {
