@@ -2,7 +2,7 @@
 
     python -m examples.custom_reward --missions 4 --set scenario.uav.count=3
 
-The swarm's own reward is the hybrid SEE reward of :class:`sagin.env.swarm.SwarmEnv`, tuned by
+The swarm's own reward is the hybrid SEE reward (``hybrid`` in :mod:`sagin.env.reward`), tuned by
 ``train.reward_beta``, ``train.credit`` and ``train.reward_position``. Another reward is a
 wrapper that rewrites the rewards from the per-UAV metrics every step reports in ``infos``;
 here each UAV's secrecy spectral efficiency in the slot [bit/s/Hz], with the propulsion energy

@@ -195,7 +195,7 @@ class SwarmMetricsCallback(BaseCallback):
     secrecy rate [bit/s/Hz], energy [J], episode return (mean over UAVs), the share of UAV-slots
     on each BS, resolver overrides and constraint violations (always 0). They are computed on
     the channel the environment's ``info`` reports: the true channel, or the map's estimate when
-    the training env runs with ``true_metrics=False`` (CKM variants in ``train.py``).
+    the training env runs with ``true_metrics=False`` (CKM variants in training).
     """
 
     def __init__(self, verbose: int = 0) -> None:

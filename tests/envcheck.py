@@ -382,7 +382,7 @@ class Checker:
     def check_overrides(
         self, actions: np.ndarray, masks: np.ndarray, prev: np.ndarray, info: dict[str, object]
     ) -> None:
-        """Every change the resolver made to allowed ``actions`` is counted (actions.py)."""
+        """Every change the resolver made to allowed ``actions`` is counted (resolver.py)."""
         env, sc, opt = self.env, self.env.scenario, self.env.options
         a = np.asarray(actions)
         flat = np.concatenate([[0], np.cumsum(env.action_space.nvec)[:-1]]) + a

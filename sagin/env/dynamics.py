@@ -65,7 +65,8 @@ class SlotMasks(NamedTuple):
 
 
 class SlotPlan(NamedTuple):
-    """What one slot executes after the masks and the joint resolver (:meth:`SwarmEnv.preview`)."""
+    """What one slot executes after the masks and the joint resolver
+    (:meth:`~sagin.env.swarm.SwarmEnv.preview`)."""
 
     positions_m: NDArray[np.float64]
     """(U, 2) positions at the next slot instant [m]."""
@@ -308,7 +309,8 @@ class Dynamics:
         """Resolve checked actions ``a`` into the next slot's executed decisions.
 
         :param acquire: count the features at the new positions as the slot's CSI acquisition
-            (:meth:`SwarmEnv.step`), else read them without counting (:meth:`SwarmEnv.preview`).
+            (:meth:`~sagin.env.swarm.SwarmEnv.step`), else read them without counting
+            (:meth:`~sagin.env.swarm.SwarmEnv.preview`).
         """
         nxt, moved, heading_overrides = self._trajectory(s, m, a)
         flown = np.linalg.norm(nxt - s.positions_m, axis=-1)

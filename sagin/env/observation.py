@@ -166,7 +166,8 @@ class Observer:
         """(B, F) columns of ``local`` that describe BS ``b``: whether ``b`` is the UAV's
         current link, its candidate gain features of every rigid-body shift, with
         ``lookahead`` those at every heading's next position (heading-major), with
-        ``rank_feature`` its rank, and its load (:meth:`SwarmEnv.link_feature_columns`)."""
+        ``rank_feature`` its rank, and its load
+        (:meth:`~sagin.env.swarm.SwarmEnv.link_feature_columns`)."""
         nb, ns, nk = self.num_bs, self.num_shifts, self.layout.num_headings
         link0 = 2 + 2 + 2  # position, goal, slack, remaining slots
         gains0 = link0 + nb + 1

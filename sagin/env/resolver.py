@@ -211,7 +211,7 @@ def segment_safe_heading_masks(
     directions: NDArray[np.float64],
     min_separation_m: float,
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
-    """:func:`heading_masks` that also keep the swarm able to fly clear of itself
+    """:func:`~sagin.env.actions.heading_masks` that also keep the swarm able to fly clear of itself
     (``mission.collision_check: segment``).
 
     Heading ``k`` stays allowed for UAV ``i`` iff its move followed by its fallback path

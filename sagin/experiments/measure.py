@@ -73,7 +73,7 @@ def _config(run_dir: Path) -> Config:
 
 
 def _training_env(variant_name: str, cfg: Config) -> Any:
-    """The variant's training environment, as ``train.py`` builds it (for its counters)."""
+    """The variant's training environment, as training builds it (for its counters)."""
     from sagin.env.swarm import SwarmEnv
     from sagin.variants import get_variant
 

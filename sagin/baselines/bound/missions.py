@@ -226,7 +226,8 @@ def summary_table(root: Path) -> str:
 
 
 def resolve_method(method: str, num_uavs: int) -> str:
-    """``auto`` -> ``exhaustive`` for at most :data:`MAX_UAVS` UAVs, else ``relaxed``.
+    """``auto`` -> ``exhaustive`` for at most :data:`~sagin.baselines.bound.slots.MAX_UAVS`
+    UAVs, else ``relaxed``.
 
     :raises ValueError: ``exhaustive`` for a larger swarm, or an unknown method.
     """
