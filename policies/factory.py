@@ -20,6 +20,7 @@ from torch import nn
 from policies.extractors import LocalGlobalExtractor
 from policies.maddpg import MADDPG
 from policies.mappo import IPPO, MAPPO
+from sagin.config import ConfigError
 
 if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
@@ -172,6 +173,11 @@ def _make_ppo(cls: type[MAPPO]) -> Builder:
 def _make_maddpg(env: VecEnv, config: Config, opts: BuildOptions) -> BaseAlgorithm:
     """MADDPG-CSI from ``config.maddpg``, whose buffer and warm-up count swarm slots."""
     m, u = config.maddpg, env.num_envs
+    if config.scenario.mission.changing_swarm:
+        raise ConfigError(
+            "scenario.mission.late_joiners / early_leavers: MADDPG's replay buffer has no "
+            "inactive samples (a UAV on the ground); train a changing swarm with mappo or ippo"
+        )
     # Every sub-env starts and ends a mission together, so a mission is N VecEnv steps.
     slots_per_mission = config.scenario.mission.num_slots
     critic_layout = {} if opts.num_bs is None else {"num_bs": opts.num_bs}

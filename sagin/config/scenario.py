@@ -441,6 +441,18 @@ class MissionConfig:
     paper's check), or ``segment``, at every time, on the straight segments flown between
     them (the masks and the resolver keep every UAV able to fall back to its goal path,
     :func:`sagin.env.resolver.resolve_segment_collisions`; MODEL.md)."""
+    late_joiners: int = 0
+    """UAVs that take off after the mission has started (not in the paper: the whole swarm
+    flies every slot). Which UAVs, and each one's take-off slot, are drawn per mission from
+    its seed: the slot uniform over ``1 .. n_u``, ``n_u`` the last slot from which UAV ``u``
+    still reaches its goal in time; until then it waits on the ground at its start, takes no
+    BS slot, spends no energy and does not act (MODEL.md, "A changing swarm")."""
+    early_leavers: int = 0
+    """UAVs that land before the mission ends, where they are (a battery or a task that ends
+    early; not in the paper). Which UAVs, and each one's landing slot (uniform over
+    ``1 .. N - 1``), are drawn per mission from its seed; after landing a UAV takes no BS
+    slot, spends no energy, does not act and owes no arrival. Disjoint from the late
+    joiners."""
 
     @property
     def duration_s(self) -> float:
@@ -455,6 +467,27 @@ class MissionConfig:
             parse_epoch_utc(self.epoch_utc)
         except ValueError as exc:
             raise ConfigError(f"{key}.epoch_utc: {exc}") from None
+        _require(self.late_joiners >= 0, f"{key}.late_joiners", "must be >= 0")
+        _require(self.early_leavers >= 0, f"{key}.early_leavers", "must be >= 0")
+        churn = self.late_joiners + self.early_leavers
+        _require(
+            churn == 0 or self.collision_check == "instant",
+            f"{key}.late_joiners",
+            "a changing swarm (late_joiners, early_leavers) needs collision_check: instant "
+            "(the segment check plans every UAV's path to its goal)",
+        )
+        _require(
+            churn == 0 or self.num_slots >= 2,
+            f"{key}.early_leavers",
+            "a changing swarm needs num_slots >= 2 (a UAV joins or lands at a slot inside "
+            "the mission)",
+        )
+
+    @property
+    def changing_swarm(self) -> bool:
+        """Whether some UAVs join late or land early (:attr:`late_joiners`,
+        :attr:`early_leavers`)."""
+        return self.late_joiners + self.early_leavers > 0
 
 
 def parse_epoch_utc(text: str) -> datetime:
@@ -553,6 +586,12 @@ class ScenarioConfig:
                 f"{u.count} UAVs do not fit an edge of the area {gap:g} m apart "
                 "(mission.layout: random)",
             )
+        _require(
+            m.late_joiners + m.early_leavers <= u.count,
+            "scenario.mission.late_joiners",
+            f"late_joiners + early_leavers = {m.late_joiners + m.early_leavers} exceeds the "
+            f"{u.count} UAVs (scenario.uav.count); a UAV either joins late or lands early",
+        )
         for name, eve in self.eavesdroppers():
             ex, ey, _ = eve.position_m
             _require(

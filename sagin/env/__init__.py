@@ -4,7 +4,8 @@
 the masks of :mod:`sagin.env.actions`, kinematics and the joint resolver of
 :mod:`sagin.env.resolver`), the reward (:mod:`sagin.env.reward`, named functions) and the
 observation (:mod:`sagin.env.observation`) under its :class:`EnvOptions`
-(:mod:`sagin.env.options`); :mod:`sagin.env.parallel`, :mod:`sagin.env.vec` and
+(:mod:`sagin.env.options`), and with a changing swarm the roster of who flies when
+(:mod:`sagin.env.roster`); :mod:`sagin.env.parallel`, :mod:`sagin.env.vec` and
 :mod:`sagin.env.single` adapt it to PettingZoo, SB3 and Gymnasium.
 
 ``import sagin`` registers the single-agent Gymnasium view (:mod:`sagin.env.single`),

@@ -18,6 +18,7 @@ It holds no mission state (the environment does) and draws no randomness.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -49,6 +50,10 @@ class SwarmState(NamedTuple):
     """(U, 1) shift index or (U, M) grid indices of the MA configuration."""
     ma_positions_m: NDArray[np.float64]
     """(U, M, 2) MA positions [m]."""
+    active: NDArray[np.bool_] | None = None
+    """(U,) the UAVs that act in the slot that starts here; None: all of them (a changing
+    swarm, :mod:`sagin.env.roster`). One that does not act stays where it is, takes no BS
+    slot, keeps its MA configuration and is left out of the collision checks."""
 
 
 class SlotMasks(NamedTuple):
@@ -62,6 +67,10 @@ class SlotMasks(NamedTuple):
     """(U,) UAVs whose only allowed heading stands for the exact goal direction."""
     segment: rs.SegmentPaths | None
     """The slot's future paths when ``mission.collision_check`` is ``segment``."""
+    active: NDArray[np.bool_] | None = None
+    """(U,) :attr:`SwarmState.active` of the slot: the rows of :attr:`masks` of a UAV that
+    does not act allow nothing (an inactive sample, :func:`policies.mappo.active_samples`),
+    and its action is not executed."""
 
 
 class SlotPlan(NamedTuple):
@@ -132,7 +141,8 @@ class Dynamics:
         """(M,) grid point nearest each antenna's nominal position."""
         self.probe_configs = shifted
         """(S, M, 2) the candidate MA configurations of the gain features [m]."""
-        self._reserve_m = act.slack_reserve_m(s_cfg.uav.min_separation_m)
+        self.slack_reserve_m = act.slack_reserve_m(s_cfg.uav.min_separation_m)
+        """Slack the heading masks keep for the collision resolver [m]."""
         self.set_lines(sc.starts_m, sc.goals_m)
 
     @property
@@ -191,7 +201,11 @@ class Dynamics:
                     gm[:] = False
                     gm[:, self.nominal_grid[m]] = True
                 parts.append(gm)
-        return SlotMasks(np.concatenate(parts, axis=1), link_mask, fallback, segment)
+        masks = np.concatenate(parts, axis=1)
+        if s.active is not None:
+            masks[~s.active] = False
+            link_mask[~s.active] = False
+        return SlotMasks(masks, link_mask, fallback, segment, s.active)
 
     def _heading_masks(
         self, s: SwarmState
@@ -207,7 +221,7 @@ class Dynamics:
             self.area_lo,
             self.area_hi,
             self.directions,
-            self._reserve_m,
+            self.slack_reserve_m,
         )
         segment = None
         if sc.config.mission.collision_check == "segment":
@@ -247,6 +261,8 @@ class Dynamics:
         """
         offsets = self.layout.offsets
         allowed = m.masks[np.arange(len(a))[:, None], offsets[None] + a]
+        if m.active is not None:
+            allowed |= ~m.active[:, None]  # not executed: any value will do
         if np.all(allowed):
             return a, 0
         if self.options.invalid_action == "raise":
@@ -292,8 +308,13 @@ class Dynamics:
             forced = m.heading_fallback.copy()
             dirs = np.where(forced[:, None], goal_dir, dirs)
         if s.slot + 1 >= self.num_slots:  # the last move lands on the goal
-            return sc.goals_m.copy(), forced
-        return s.positions_m + self.step_m * dirs, forced
+            nxt = sc.goals_m.copy()
+        else:
+            nxt = s.positions_m + self.step_m * dirs
+        if s.active is not None:  # on the ground: no move
+            nxt[~s.active] = s.positions_m[~s.active]
+            forced = forced & s.active
+        return nxt, forced
 
     def lookahead_positions(self, s: SwarmState, m: SlotMasks) -> NDArray[np.float64]:
         """(U, K_dir, 2) position each heading leads to (before the collision resolver) [m]."""
@@ -315,6 +336,9 @@ class Dynamics:
         nxt, moved, heading_overrides = self._trajectory(s, m, a)
         flown = np.linalg.norm(nxt - s.positions_m, axis=-1)
         ma_index, ma_pos, ma_moved = self._ma_configuration(s, a)
+        if s.active is not None:  # a UAV on the ground keeps its array as it was
+            ma_index[~s.active] = s.ma_index[~s.active]
+            ma_pos[~s.active] = s.ma_positions_m[~s.active]
         feats_next, chosen_gain, links, link_changed = self._links(
             s, m, a, nxt, ma_index, ma_pos, acquire
         )
@@ -322,7 +346,7 @@ class Dynamics:
             heading_overrides,
             int(moved.sum()),
             int(link_changed.sum()),
-            int(np.sum(links < 0)),
+            int(np.sum(links < 0)) - (0 if s.active is None else int(np.sum(~s.active))),
             ma_moved,
             0,
         )
@@ -347,7 +371,22 @@ class Dynamics:
                 def allowed_dirs(i: int) -> NDArray[np.float64]:
                     return self.directions[self._ranked_allowed(m, i, int(chosen[i]))]
 
-            nxt, moved = rs.resolve_collisions(
+            nxt, moved = self._resolve_collisions(s, proposed, d_min, allowed_dirs)
+        heading_overrides = int(np.sum((forced & (opt.trajectory == "learned")) | moved))
+        return nxt, moved, heading_overrides
+
+    def _resolve_collisions(
+        self,
+        s: SwarmState,
+        proposed: NDArray[np.float64],
+        d_min: float,
+        allowed_dirs: Callable[[int], NDArray[np.float64]] | None,
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """:func:`~sagin.env.resolver.resolve_collisions` among the UAVs that act (the others
+        are on the ground, where they neither move nor keep ``d_min``)."""
+        sc = self.scenario
+        if s.active is None:
+            return rs.resolve_collisions(
                 s.positions_m,
                 proposed,
                 sc.goals_m,
@@ -359,8 +398,29 @@ class Dynamics:
                 self.area_hi,
                 allowed_dirs,
             )
-        heading_overrides = int(np.sum((forced & (opt.trajectory == "learned")) | moved))
-        return nxt, moved, heading_overrides
+        idx = np.flatnonzero(s.active)
+        sub_dirs = None
+        if allowed_dirs is not None:
+            full_dirs = allowed_dirs
+
+            def sub_dirs(i: int) -> NDArray[np.float64]:
+                return full_dirs(int(idx[i]))
+
+        sub, sub_moved = rs.resolve_collisions(
+            s.positions_m[idx],
+            proposed[idx],
+            sc.goals_m[idx],
+            s.slot,
+            self.num_slots,
+            self.step_m,
+            d_min,
+            self.area_lo,
+            self.area_hi,
+            sub_dirs,
+        )
+        nxt, moved = proposed.copy(), np.zeros(self.num_agents, bool)
+        nxt[idx], moved[idx] = sub, sub_moved
+        return nxt, moved
 
     def _segment_trajectory(
         self,
@@ -432,12 +492,17 @@ class Dynamics:
         feats_next = None
         if acquire or opt.ma_mode == "shift":
             # The observation's features at the new position: the slot's CSI acquisition.
+            # In a changing swarm the environment counts the UAVs in the air at the new
+            # slot instant itself (SwarmEnv.step): it knows who takes off and who lands.
+            counted: list[int] | None = None if s.active is None else []
             feats_next = self.csi.candidate_gains(
-                nxt, n_next, self.probe_configs, agents=None if acquire else []
+                nxt, n_next, self.probe_configs, agents=counted if acquire else []
             )  # (U, B, S)
         chosen_gain = self.config_gains(nxt, n_next, ma_index, ma_pos, feats_next)
         visible = self.visible_links(nxt, n_next)
         requested = np.full(self.num_agents, GBS, np.int64) if opt.link == "gbs" else a[:, 1]
+        if s.active is not None:  # a UAV on the ground asks for no link
+            requested = np.where(s.active, requested, -1)
         links, link_changed = rs.resolve_capacity(
             requested,
             s.links,
@@ -487,8 +552,10 @@ class Dynamics:
         p = s.positions_m
         tol = act.TOL_M
         out_of_area = ~np.all((p >= self.area_lo - tol) & (p <= self.area_hi + tol), axis=1)
-        d = np.linalg.norm(p[:, None] - p[None], axis=-1)
-        iu = np.triu_indices(self.num_agents, 1)
+        flying = np.ones(self.num_agents, bool) if s.active is None else s.active
+        pf = p[flying]  # d_min between the UAVs in the air; the goal owed by them
+        d = np.linalg.norm(pf[:, None] - pf[None], axis=-1)
+        iu = np.triu_indices(len(pf), 1)
         collisions = int(np.sum(d[iu] < sc.config.uav.min_separation_m - tol))
         load = np.bincount(s.links[s.links >= 0], minlength=sc.num_bs)
         ma = s.ma_positions_m
@@ -497,7 +564,7 @@ class Dynamics:
         im = np.triu_indices(ma.shape[1], 1)
         spacing = np.sum(dm[:, im[0], im[1]] < sc.ma_min_spacing_m - tol)
         remaining = (self.num_slots - s.slot) * self.step_m
-        unreachable = np.linalg.norm(p - sc.goals_m, axis=-1) > remaining + tol
+        unreachable = flying & (np.linalg.norm(p - sc.goals_m, axis=-1) > remaining + tol)
         return {
             "boundary": int(out_of_area.sum()),
             "collision": collisions,

@@ -212,9 +212,12 @@ class Observer:
         x = np.concatenate([pos, goal, slack[:, None], rem, link, feats, ma], axis=1)
         return x.astype(np.float32)
 
-    def neighbours(self, positions_m: NDArray[np.float64]) -> NDArray[np.float32]:
+    def neighbours(
+        self, positions_m: NDArray[np.float64], active: NDArray[np.bool_] | None = None
+    ) -> NDArray[np.float32]:
         """(U, 3 K_nb) the nearest UAVs within range: relative position over the range and a
-        present flag, nearest first, zero-padded."""
+        present flag, nearest first, zero-padded; a UAV on the ground (``active`` False, a
+        changing swarm) is nobody's neighbour."""
         k = self.options.num_neighbors
         u = self.num_agents
         out = np.zeros((u, k, 3), np.float32)
@@ -224,6 +227,8 @@ class Observer:
         rel = positions_m[None] - positions_m[:, None]  # (U, U, 2): j relative to i
         d = np.linalg.norm(rel, axis=-1)
         np.fill_diagonal(d, np.inf)
+        if active is not None:
+            d[:, ~active] = np.inf
         order = np.argsort(d, axis=1, kind="stable")[:, :k]
         dd = np.take_along_axis(d, order, 1)
         rr = rel[np.arange(u)[:, None], order] / rng_m
@@ -251,13 +256,27 @@ class Observer:
             assert f.eve is not None
             parts.append(f.eve / 10.0)  # bit/s/Hz, to O(1)
         if self.options.rank_feature:
-            parts.append(gain_ranks(f.gains))
-        parts += [self.neighbours(s.positions_m), np.broadcast_to(load, (u, load.size))]
+            if s.active is None:
+                parts.append(gain_ranks(f.gains))
+            else:  # ranks among the UAVs in the air
+                ranks = np.zeros((u, self.num_bs))
+                ranks[s.active] = gain_ranks(f.gains[s.active])
+                parts.append(ranks)
+        parts += [
+            self.neighbours(s.positions_m, s.active),
+            np.broadcast_to(load, (u, load.size)),
+        ]
         local = np.concatenate(parts, 1, dtype=np.float32)
         if not np.all(np.isfinite(local)):
             bad_u, d = np.argwhere(~np.isfinite(local))[0]
             raise FloatingPointError(
                 f"slot {s.slot}: UAV {bad_u}'s observation entry {d} is {local[bad_u, d]!r}"
             )
+        if s.active is not None:
+            # A UAV on the ground observes nothing and is absent from the global state: zeros
+            # (its samples are inactive, policies.mappo.active_samples).
+            local[~s.active] = 0.0
+            x = x.copy()
+            x[~s.active] = 0.0
         glob = np.concatenate([x.ravel(), load])
         return {"local": local, "global": np.broadcast_to(glob, (u, glob.size)).copy()}

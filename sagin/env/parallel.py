@@ -21,8 +21,13 @@ state                ``state()``: (D_global,) float32, the global state (``state
 reward (per agent)   ``beta SEE_u / SEE_ref + (1 - beta) mean_v SEE_v / SEE_ref``
                      (dimensionless; eq. reward_sec and the hybrid reward, see
                      :class:`~sagin.env.swarm.SwarmEnv`)
-termination          never; ``truncations`` are all True after the N-th slot, and then
-                     every agent leaves (``agents == []``)
+termination          never in the paper's swarm; ``truncations`` are all True after the
+                     N-th slot, and then every agent leaves (``agents == []``). In a
+                     changing swarm (``scenario.mission.late_joiners``, ``early_leavers``;
+                     :mod:`sagin.env.roster`) ``agents`` holds the UAVs in the air: one
+                     that lands early is ``terminated`` at its last slot, one that takes off
+                     late appears in ``agents`` (and in the step's dicts, reward 0) at the
+                     slot before its first action
 infos (per agent)    the slot's metrics of :class:`~sagin.env.swarm.SwarmEnv`, per-UAV arrays
                      replaced by the agent's entry (:func:`split_info`): ``see_per_uav_bpj``
                      [bit/J], ``secrecy_rate_bps_hz`` [bit/s/Hz], ``secrecy_bits`` [bit],
@@ -201,9 +206,9 @@ class SwarmParallelEnv(ParallelEnv):
     ) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
         """Start a mission; ``seed`` seeds the fast fading (None: continue the generator)."""
         obs, info = self.swarm.reset(seed=seed, options=options)
-        self.agents = self.possible_agents[:]
+        self.agents = self._in_the_air()
         self._obs = obs
-        return self._agent_obs(obs), self._agent_infos(info)
+        return self._agent_obs(obs, self.agents), self._agent_infos(info, self.agents)
 
     def step(
         self, actions: dict[str, Any]
@@ -217,18 +222,24 @@ class SwarmParallelEnv(ParallelEnv):
         """Execute one slot; ``actions`` must hold an action for every live agent."""
         if not self.agents:
             raise RuntimeError("no live agents: the mission is over, call reset()")
-        obs, rewards, terminated, truncated, info = self.swarm.step(self._joint_action(actions))
+        joint = self._joint_action(actions)
+        landing = self.swarm.roster.landing(self.swarm.slot)
+        obs, rewards, terminated, truncated, info = self.swarm.step(joint)
         self._obs = obs
-        agents = self.agents
+        over = bool(terminated or truncated)
+        # The agents that acted, then those that take off for the next slot (a changing
+        # swarm, sagin.env.roster): one that lands early is terminated, one that joins gets
+        # its first observation, reward 0 and no end.
+        nxt = [] if over else self._in_the_air()
+        keys = [a for a in self.possible_agents if a in set(self.agents) | set(nxt)]
         out = (
-            self._agent_obs(obs),
-            {a: float(rewards[self._index[a]]) for a in agents},
-            dict.fromkeys(agents, bool(terminated)),
-            dict.fromkeys(agents, bool(truncated)),
-            self._agent_infos(info),
+            self._agent_obs(obs, keys),
+            {a: float(rewards[self._index[a]]) for a in keys},
+            {a: bool(terminated) or bool(landing[self._index[a]]) for a in keys},
+            dict.fromkeys(keys, bool(truncated)),
+            self._agent_infos(info, keys),
         )
-        if terminated or truncated:
-            self.agents = []  # the mission is over for the whole swarm
+        self.agents = nxt  # at the end the mission is over for the whole swarm
         return out
 
     def state(self) -> NDArray[np.float32]:
@@ -256,8 +267,14 @@ class SwarmParallelEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ internals
 
+    def _in_the_air(self) -> list[str]:
+        """The agents that act in the current slot (all of them unless the swarm changes)."""
+        active = self.swarm.active
+        return [a for u, a in enumerate(self.possible_agents) if active[u]]
+
     def _joint_action(self, actions: dict[str, Any]) -> NDArray[np.int64]:
-        """``{agent: (len(nvec),)}`` -> the (U, len(nvec)) array of ``SwarmEnv.step``."""
+        """``{agent: (len(nvec),)}`` -> the (U, len(nvec)) array of ``SwarmEnv.step``; zeros
+        (not executed) for an agent on the ground."""
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise KeyError(f"no action for agent(s) {', '.join(missing)}")
@@ -267,16 +284,19 @@ class SwarmParallelEnv(ParallelEnv):
         k = len(self._mask_split) + 1
         rows = []
         for agent in self.possible_agents:
-            a = np.asarray(actions[agent])
+            a = np.asarray(actions[agent]) if agent in actions else np.zeros(k, np.int64)
             if a.shape != (k,):
                 raise InvalidActionError(f"{agent}: action must have shape ({k},), got {a.shape}")
             rows.append(a)
         return np.stack(rows)
 
-    def _agent_obs(self, obs: dict[str, NDArray[np.float32]]) -> dict[str, dict[str, Any]]:
+    def _agent_obs(
+        self, obs: dict[str, NDArray[np.float32]], agents: list[str]
+    ) -> dict[str, dict[str, Any]]:
         masks = self.swarm.action_masks().astype(np.int8)
         out = {}
-        for agent, u in self._index.items():
+        for agent in agents:
+            u = self._index[agent]
             out[agent] = {
                 "observation": {k: v[u] for k, v in obs.items()},
                 "action_mask": (
@@ -287,7 +307,7 @@ class SwarmParallelEnv(ParallelEnv):
             }
         return out
 
-    def _agent_infos(self, info: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    def _agent_infos(self, info: dict[str, Any], agents: list[str]) -> dict[str, dict[str, Any]]:
         per_agent = split_info(info, len(self.possible_agents))
         if self.flat_infos:
             # One schema for every step (libraries build their info specs from the reset's):
@@ -297,7 +317,7 @@ class SwarmParallelEnv(ParallelEnv):
                 self._info_schema = self._flat_info_schema()
             flat = [flatten_info(a) for a in per_agent]
             per_agent = [{k: f.get(k, math.nan) for k in self._info_schema} for f in flat]
-        return dict(zip(self.possible_agents, per_agent, strict=True))
+        return {a: per_agent[self._index[a]] for a in agents}
 
     def _flat_info_schema(self) -> tuple[str, ...]:
         """Every flat info key of a mission, from one mission of random masked actions on a

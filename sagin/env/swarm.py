@@ -59,6 +59,7 @@ from sagin.env.observation import Observer, SlotFeatures, eve_margins, gain_rank
 from sagin.env.options import EnvOptions
 from sagin.env.resolver import Overrides
 from sagin.env.reward import SlotOutcome, check_rewards, get_reward
+from sagin.env.roster import Roster, draw_roster, full_roster, latest_join_slots
 from sagin.phy import channel
 from sagin.phy.energy import propulsion_power_w
 from sagin.phy.link import SlotRates
@@ -144,6 +145,11 @@ class SwarmEnv:
         self._lookahead: NDArray[np.float64] | None = None
         self._eve: NDArray[np.float64] | None = None
         self._rng = np.random.default_rng()
+        self._rng_roster = np.random.default_rng()
+        self.roster: Roster = full_roster(self.num_agents, self.num_slots)
+        """Which UAVs act in which slots of the current mission (:mod:`sagin.env.roster`;
+        every UAV in every slot unless ``mission.late_joiners`` or ``early_leavers``)."""
+        self._active: NDArray[np.bool_] | None = None
         self._started = False
 
     @property
@@ -156,8 +162,22 @@ class SwarmEnv:
     def _state(self) -> SwarmState:
         """The swarm's state now, as the dynamics and the observation read it."""
         return SwarmState(
-            self.slot, self.positions, self.links, self.load, self.ma_index, self.ma_positions
+            self.slot,
+            self.positions,
+            self.links,
+            self.load,
+            self.ma_index,
+            self.ma_positions,
+            self._active,
         )
+
+    @property
+    def active(self) -> NDArray[np.bool_]:
+        """(U,) bool: the UAVs that act in the current slot (all of them unless the swarm
+        changes within the mission, :attr:`roster`). Read-only."""
+        out = np.ones(self.num_agents, bool) if self._active is None else self._active.copy()
+        out.flags.writeable = False
+        return out
 
     def link_feature_columns(self) -> NDArray[np.int64]:
         """(B, F) columns of ``obs["local"]`` that describe BS ``b``, the same kinds in the
@@ -187,9 +207,28 @@ class SwarmEnv:
             self._rng = np.random.default_rng(true_ss)
             self._rng_csi = np.random.default_rng(ckm_ss)
             self._rng_layout = np.random.default_rng(layout_ss)
+            # A fourth child: the first three, and so every other draw, stay as they were.
+            self._rng_roster = np.random.default_rng(ss.spawn(1)[0])
         self._draw_mission_layout()
         sc = self.scenario
         u = self.num_agents
+        self.roster = draw_roster(
+            self._rng_roster,
+            sc.config.mission,
+            sc.starts_m,
+            sc.goals_m,
+            self.step_m,
+            self.dynamics.slack_reserve_m,
+        )
+        self._active = self.roster.active(0) if self.roster.changes else None
+        if self._active is not None:
+            self._latest_join = latest_join_slots(
+                sc.starts_m,
+                sc.goals_m,
+                self.num_slots,
+                self.step_m,
+                self.dynamics.slack_reserve_m,
+            )
         self.slot = 0
         self.positions = sc.starts_m.copy()
         if sc.config.mission.collision_check == "segment":
@@ -257,9 +296,7 @@ class SwarmEnv:
         reward_rates, true_rates = self._slot_rates(plan)
         if isinstance(self.csi, RefreshedCKMCSI):
             self.csi.measure(plan.positions_m, plan.links, self._truth)
-        power = propulsion_power_w(
-            plan.flown_m / sc.config.mission.slot_s, sc.config.uav.propulsion
-        )
+        power = self.slot_power_w(plan)
         bw, dt = sc.config.uav.bandwidth_hz, sc.config.mission.slot_s
         r_true = true_rates.ergodic_rate()
         outcome = SlotOutcome(
@@ -271,18 +308,74 @@ class SwarmEnv:
             bw,
             self.see_ref_bpj,
         )
-        rewards = self._reward(outcome, self.options)
-        check_rewards(rewards, self.num_agents, self.slot + 1)
+        rewards = self._rewards(outcome)
         bits, joules = bw * r_true * dt, power * dt
         overrides = plan.overrides._replace(invalid=invalid)
+        acting = self._active  # this slot's; _commit moves on to the next slot's
         self._commit(plan, bits, joules, overrides, r_true)
         truncated = self.slot >= self.num_slots
+        if acting is not None:
+            # The features at the new slot instant, acquired by the UAVs in the air there: the
+            # next slot's (a UAV that takes off acquires at its start), or at the end this one's.
+            assert self._active is not None
+            self.csi.acquire(np.flatnonzero(acting if truncated else self._active))
         if not truncated:
             self._observe(feats=plan.features)
-        info = self._info(bits, joules, power, plan.links, overrides, true_rates.ergodic_rate())
+        info = self._info(
+            bits, joules, power, plan.links, overrides, true_rates.ergodic_rate(), acting
+        )
         if truncated:
             info["episode"] = self._episode_info()
         return self._obs(), rewards, False, truncated, info
+
+    def _hold_joiners_on_an_occupied_start(self) -> None:
+        """A UAV due to take off at the slot instant now reached waits one slot more while a
+        UAV in the air is within ``d_min`` of its start (eq. mobility_collision holds from
+        its first instant in the air), unless that is its last slot to still reach its goal
+        (:attr:`roster`'s ``join`` records when it took off)."""
+        r, n = self.roster, self.slot
+        due = np.flatnonzero(r.join == n)
+        if due.size == 0:
+            return
+        flying = r.active(n) & (r.join < n)
+        d_min = self.scenario.config.uav.min_separation_m
+        for u in due:
+            near = np.linalg.norm(self.positions[flying] - self.positions[u], axis=-1)
+            if np.any(near < d_min) and n < self._latest_join[u]:
+                r.join[u] += 1
+
+    def _rewards(self, outcome: SlotOutcome) -> NDArray[np.float64]:
+        """(U,) the reward function's rewards; in a changing swarm computed over the UAVs
+        that act (the team term is their mean) and 0 for the others."""
+        act = self._active
+        if act is None:
+            rewards = self._reward(outcome, self.options)
+            check_rewards(rewards, self.num_agents, self.slot + 1)
+            return rewards
+        rewards = np.zeros(self.num_agents)
+        if act.any():
+            o = outcome
+            sub = o._replace(
+                rate_bps_hz=o.rate_bps_hz[act],
+                power_w=o.power_w[act],
+                links=o.links[act],
+                config_gains=o.config_gains[act],
+            )
+            rewards[act] = self._reward(sub, self.options)
+            check_rewards(rewards[act], int(act.sum()), self.slot + 1)
+        return rewards
+
+    def slot_power_w(self, plan: SlotPlan) -> NDArray[np.float64]:
+        """(U,) propulsion power of each UAV in the slot ``plan`` executes [W] (eq. of the
+        rotary-wing power model at the flown speed); 0 for a UAV on the ground (one that has
+        not taken off yet or has landed, :attr:`roster`)."""
+        sc = self.scenario
+        power = propulsion_power_w(
+            plan.flown_m / sc.config.mission.slot_s, sc.config.uav.propulsion
+        )
+        if self._active is not None:
+            power = np.where(self._active, power, 0.0)
+        return power
 
     def _commit(
         self,
@@ -294,6 +387,9 @@ class SwarmEnv:
     ) -> None:
         """Make ``plan`` the new state and add the slot to the episode's totals and history."""
         self.positions, self.links, self.slot = plan.positions_m, plan.links, self.slot + 1
+        if self._active is not None:
+            self._hold_joiners_on_an_occupied_start()
+            self._active = self.roster.active(self.slot)
         self.load = np.bincount(plan.links[plan.links >= 0], minlength=self.scenario.num_bs)
         self.ma_index, self.ma_positions = plan.ma_index, plan.ma_positions_m
         assert plan.features is not None
@@ -403,8 +499,8 @@ class SwarmEnv:
             self.dynamics.probe_configs,
             agents=[],
         )
-        if acquire:
-            self.csi.acquire(None, count=k)
+        if acquire:  # by the UAVs in the air
+            self.csi.acquire(None if self._active is None else np.flatnonzero(self._active), k)
         return gains.reshape(u, k, *gains.shape[1:])
 
     def eve_margins(
@@ -481,7 +577,10 @@ class SwarmEnv:
     def _observe(self, feats: NDArray[np.float64] | None = None) -> None:
         """Masks and features of the current slot (CKM/CSI features at the current position)."""
         if feats is None:
-            feats = self.csi.candidate_gains(self.positions, self.slot, self.dynamics.probe_configs)
+            counted = None if self._active is None else np.flatnonzero(self._active)
+            feats = self.csi.candidate_gains(
+                self.positions, self.slot, self.dynamics.probe_configs, agents=counted
+            )
         self._feats = feats
         self._slot_masks: SlotMasks = self.dynamics.masks(self._state())
         """The current slot's masks (:meth:`Dynamics.masks`)."""
@@ -502,12 +601,15 @@ class SwarmEnv:
         links: NDArray[np.int64],
         overrides: Overrides,
         rate_true: NDArray[np.float64],
+        acting: NDArray[np.bool_] | None,
     ) -> dict[str, Any]:
         sc = self.scenario
-        shares = np.bincount(links + 1, minlength=sc.num_bs + 1) / self.num_agents
+        flying = links if acting is None else links[acting]
+        shares = np.bincount(flying + 1, minlength=sc.num_bs + 1) / max(len(flying), 1)
+        see_u = np.divide(bits, joules, out=np.zeros_like(bits), where=joules > 0)
         return {
             "slot": self.slot,
-            "see_per_uav_bpj": bits / joules,
+            "see_per_uav_bpj": see_u,
             "see_swarm_bpj": float(bits.sum() / joules.sum()),
             "secrecy_rate_bps_hz": rate_true,
             "secrecy_bits": bits,
@@ -526,8 +628,12 @@ class SwarmEnv:
             "see_per_uav_bpj": ep["bits"] / ep["joules"],
             "secrecy_bits_total": float(ep["bits"].sum()),
             "energy_j_total": float(ep["joules"].sum()),
-            "arrival_error_m": float(
-                np.max(np.linalg.norm(self.positions - self.scenario.goals_m, axis=-1))
+            "arrival_error_m": float(  # the UAVs that fly to the end (early leavers owe none)
+                np.max(
+                    np.linalg.norm(self.positions - self.scenario.goals_m, axis=-1),
+                    where=self.roster.leave >= self.num_slots,
+                    initial=0.0,
+                )
             ),
             "overrides": dict(zip(Overrides._fields, ep["overrides"].tolist(), strict=True)),
             "csi_acquisitions": self.csi.total_acquisitions,

@@ -24,6 +24,15 @@ and, at the end, ``infos[i]["episode"] = {"r": agent's return, "l": N, ...swarm 
 (SB3's logger reads ``r`` and ``l``; SB3's ``VecMonitor`` replaces the entry with its own
 ``{"r", "l", "t"}``).
 
+A changing swarm (``scenario.mission.late_joiners``, ``early_leavers``; :mod:`sagin.env.roster`).
+The VecEnv keeps its ``U`` sub-environments. One whose UAV is on the ground (not yet taken
+off, or landed) observes zeros, gets reward 0, has a mask that allows nothing and its action
+is not executed; MAPPO leaves such samples out of the update
+(:func:`policies.mappo.active_samples`). A UAV that lands early ends its own episode there:
+``dones[i] = True``, not truncated, with ``infos[i]["terminal_observation"]``; its
+``episode`` entry comes with the others' at the mission's end (``"l"`` its slots in the
+air).
+
 Seeding. Missions are seeded from a sequence ``s, s + 1, s + 2, ...``: ``seed(s)`` sets ``s``
 for the next ``reset()`` (SB3's convention: seeds take effect at the next reset); each
 auto-reset and each unseeded ``reset()`` continue with the next integer; an unseeded first
@@ -111,6 +120,8 @@ class SwarmVecEnv(VecEnv):
         if self._actions is None:
             raise RuntimeError("step_async() must be called before step_wait()")
         actions, self._actions = self._actions, None
+        roster = self.swarm.roster
+        landing = roster.landing(self.swarm.slot)  # early leavers whose last slot this is
         obs, rewards, terminated, truncated, info = self.swarm.step(actions)
         self._returns += rewards
         infos = split_info(info, self.num_envs)
@@ -118,18 +129,23 @@ class SwarmVecEnv(VecEnv):
         for agent_info in infos:
             # As DummyVecEnv: a time limit is a truncation, and SB3 bootstraps its value.
             agent_info["TimeLimit.truncated"] = bool(truncated and not terminated)
+        for i in np.flatnonzero(landing).tolist():
+            # A UAV that lands early ends its own episode (terminated: nothing follows, no
+            # bootstrap); its sub-environment stays, inactive, until the mission ends.
+            infos[i]["terminal_observation"] = {k: v[i].copy() for k, v in obs.items()}
         if done:
             self.last_mission = self.swarm.history()
+            flown = np.minimum(roster.leave, self.swarm.slot) - roster.join
             for i, agent_info in enumerate(infos):
                 agent_info["terminal_observation"] = {k: v[i].copy() for k, v in obs.items()}
                 agent_info["episode"] = {
                     "r": float(self._returns[i]),
-                    "l": int(self.swarm.slot),
+                    "l": int(flown[i]),
                     "seed": self.mission_seed,
                     **agent_info.get("episode", {}),
                 }
             obs = self._reset_mission(self._next_seed(), None)
-        dones = np.full(self.num_envs, done)
+        dones = np.full(self.num_envs, done) | landing
         return obs, rewards.astype(np.float32), dones, infos
 
     def action_masks(self) -> NDArray[np.bool_]:

@@ -28,6 +28,8 @@ Outputs in ``<experiment>/results/``:
                          (``sweep-size`` only, :mod:`.size`)
 ``map_age.*``            SEE against the share of scatterers moved since the map was measured
                          (``sweep-map-age`` only, :mod:`.map_age`)
+``churn.*``              SEE against the changing-swarm level, UAVs that join late and land
+                         early (``sweep-churn`` only, :mod:`.churn`)
 ``load.*``               each arm's SEE and the reward and critic claims' ratios at every BS
                          capacity (``sweep-load`` only, :mod:`.load`)
 =======================  ===================================================================
@@ -46,7 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sagin.env.missions import MISSION_BLOCKS
-from sagin.experiments import channel, load, map_age, size, stability, tables
+from sagin.experiments import channel, churn, load, map_age, size, stability, tables
 from sagin.experiments.methods import METHODS, trains
 from sagin.experiments.records import RunRecord, load_runs, mixed_configurations, write_csv
 from sagin.experiments.registry import Experiment, RunSpec
@@ -537,6 +539,8 @@ def aggregate(
         written += size.write_size(records, profile, out, figures)
     if experiment.output == "map_age":
         written += map_age.write_map_age(records, profile, out, figures)
+    if experiment.output == "churn":
+        written += churn.write_churn(records, profile, out, figures)
     if experiment.output == "load":
         written += load.write_load(records, profile, out)
     bands = curves(records)

@@ -21,6 +21,8 @@ sweep-size      (not a figure)   MAPPO-RBHR-CKM trained at the profile's U flown
                                  sizes, against a model trained at each size and AO-Joint-CSI
 sweep-map-age   (not a figure)   MAPPO-RBHR-CKM/CSI trained in the map's world flown after a share
                                  of the scatterers moved (old map and remapped), AO-Joint-CSI
+sweep-churn     (not a figure)   MAPPO-RBHR-CKM trained on the whole swarm flown with UAVs that
+                                 join late and land early, a model trained so, AO-Joint-CSI
 sweep-load      (not a figure)   MAPPO-RBHR-CSI, its RB variant, IPPO-CSI and AO-Joint-CSI with
                                  every BS capacity at the default and below the swarm's demand
 headline        Fig. fig4        MAPPO-RBHR-CKM and the CSI learners against AO-Joint-CSI at its
@@ -50,7 +52,7 @@ import numpy as np
 import yaml
 
 from sagin.env.missions import DEV_SEED, MISSION_BLOCKS
-from sagin.experiments import age_points, channel_points, load_points, size_points
+from sagin.experiments import age_points, channel_points, churn_points, load_points, size_points
 
 __all__ = [
     "AO_BUDGETS",
@@ -258,13 +260,15 @@ class Experiment:
         "size",
         "map_age",
         "load",
+        "churn",
     ]
     """What the aggregation draws: SEE curves and final-SEE bars, the training panels of
     Fig. fig3, one of the two tables, an optimizer's SEE against its per-slot time, the
     channel study's MA gains against the channel (:mod:`sagin.experiments.channel`), SEE
     against the swarm size (:mod:`sagin.experiments.size`), against the world's change since
-    the map was measured (:mod:`sagin.experiments.map_age`) or the reward and critic claims
-    against the BS capacities (:mod:`sagin.experiments.load`)."""
+    the map was measured (:mod:`sagin.experiments.map_age`), the reward and critic claims
+    against the BS capacities (:mod:`sagin.experiments.load`) or SEE against the UAVs that join
+    late and land early (:mod:`sagin.experiments.churn`)."""
     reference: str | None = None
     """The label relative gains are computed against."""
     one_seed: bool = False
@@ -421,6 +425,11 @@ def _size_arms(profile: str) -> tuple[Arm, ...]:
 def _age_arms(profile: str) -> tuple[Arm, ...]:
     """The arms of ``sweep-map-age`` (:func:`sagin.experiments.age_points.arm_specs`)."""
     return tuple(Arm(*spec) for spec in age_points.arm_specs(profile))
+
+
+def _churn_arms(profile: str) -> tuple[Arm, ...]:
+    """The arms of ``sweep-churn`` (:func:`sagin.experiments.churn_points.arm_specs`)."""
+    return tuple(Arm(*spec) for spec in churn_points.arm_specs(profile))
 
 
 def _load_arms(profile: str) -> tuple[Arm, ...]:
@@ -595,6 +604,24 @@ EXPERIMENTS: dict[str, Experiment] = {
             paper_notes={
                 _PROPOSED: "not in the paper (its future work): trained on the map, flown after "
                 "the world changed",
+            },
+        ),
+        Experiment(
+            "sweep-churn",
+            "Changing swarm",
+            "A changing swarm: UAVs that take off late or land early, the whole-swarm model "
+            "flown without retraining",
+            _churn_arms,
+            "churn",
+            reference=None,
+            transfers=churn_points.transfers,
+            transfer_labels=(
+                churn_points.WHOLE,
+                *(churn_points.trained_label(p) for p in sorted(set(churn_points.TRAINED_LEVEL))),
+            ),
+            paper_notes={
+                _PROPOSED: "not in the paper: trained on the whole swarm, flown with UAVs "
+                "joining and leaving",
             },
         ),
         Experiment(

@@ -368,3 +368,35 @@ def map_age_figure(rows: list[dict[str, Any]], path: Path) -> Path:
         out = style.save(fig, path)
         plt.close(fig)
     return out
+
+
+def churn_figure(rows: list[dict[str, Any]], trained_level: int, path: Path) -> Path:
+    """SEE against the changing-swarm level k (``sweep-churn``: k UAVs take off late and k
+    land early per mission): AO-Joint-CSI, MAPPO-RBHR-CKM trained on the whole swarm and
+    trained at ``trained_level`` (final models; mean, 95 % CI over seeds where there are
+    several)."""
+    series = (
+        ("ao", "AO-Joint-CSI", "o-"),
+        ("whole_final", "MAPPO-RBHR-CKM, trained on the whole swarm", "s-"),
+        ("trained_final", f"MAPPO-RBHR-CKM, trained at k = {trained_level}", "^--"),
+    )
+    with style.context():
+        fig, ax = plt.subplots(figsize=style.SINGLE_COLUMN)
+        for i, (name, label, fmt) in enumerate(series):
+            pts = [r for r in rows if r[f"{name}_seeds"]]
+            if not pts:
+                continue
+            half = [0.0 if math.isnan(r[f"{name}_ci95_bpj"]) else r[f"{name}_ci95_bpj"]
+                    for r in pts]  # fmt: skip
+            ax.errorbar([r["level"] for r in pts], [r[f"{name}_see_bpj"] for r in pts],
+                        yerr=half, fmt=fmt, capsize=3, color=style.color(i),
+                        label=label)  # fmt: skip
+        ax.set_xticks(sorted(r["level"] for r in rows))
+        ax.set_xlabel("UAVs that join late, and as many that land early, per mission")
+        ax.set_ylabel(SEE_LABEL)
+        style.si_ticks(ax.yaxis)
+        ax.legend(loc="best", fontsize=6)
+        ax.set_title("A changing swarm\n(final models; mean, 95 % CI over seeds)")
+        out = style.save(fig, path)
+        plt.close(fig)
+    return out

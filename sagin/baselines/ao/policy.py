@@ -56,7 +56,6 @@ from sagin.env.actions import random_masked_actions
 from sagin.env.missions import DEV_SEED, EvalResult, run_missions
 from sagin.env.swarm import EnvOptions, SlotPlan, SwarmEnv
 from sagin.phy import channel
-from sagin.phy.energy import propulsion_power_w
 from sagin.phy.link import (
     achievable_rate,
     satellite_elevations_deg,
@@ -273,8 +272,7 @@ class AOPolicy:
         ).ergodic_rate()
         served = np.bincount(plan.links[plan.links >= 0], minlength=sc.num_bs)
         self._mults += link_layer_multiplications(served, self._dims, self._reals)
-        speed = plan.flown_m / sc.config.mission.slot_s
-        power = propulsion_power_w(speed, sc.config.uav.propulsion)
+        power = env.slot_power_w(plan)  # 0 for a UAV on the ground (a changing swarm)
         bits_per_s = sc.config.uav.bandwidth_hz * rates.sum()
         if self.config.objective == "slot":
             return float(bits_per_s / power.sum())
@@ -287,7 +285,7 @@ class AOPolicy:
         (``R n_dir`` per UAV and slot); one per UAV and slot where the position is given (the
         straight line, the landing), however many restarts."""
         if not self.variant.heading or self.env.slot + 1 >= self.env.num_slots:
-            return self.env.num_agents if restart == 0 else 0
+            return int(self.env.active.sum()) if restart == 0 else 0
         return int(masks[:, : self._k_dir].sum())
 
     # ------------------------------------------------------------------ initializations
@@ -459,7 +457,10 @@ class AOPolicy:
                 m_b, n_b = self._dims[b]
                 self._mults += float(u * g * (m_b * n_b * self._paths + m_b**2 * n_b))
             val = np.where(ok, gains[rows, np.maximum(serving, 0)], -np.inf)
-            val[rows, idx[:, m]] += 1e-12 * np.abs(val[rows, idx[:, m]])  # ties keep the current
+            cur = val[rows, idx[:, m]]  # ties keep the current (-inf: a UAV on the ground)
+            fin = np.isfinite(cur)
+            cur[fin] += 1e-12 * np.abs(cur[fin])
+            val[rows, idx[:, m]] = cur
             idx[:, m] = np.where(a2g, np.argmax(val, axis=1), idx[:, m])
         cand_a = a.copy()
         cand_a[:, 2:] = idx
