@@ -210,8 +210,17 @@ class CentralCriticExtractor(BaseFeaturesExtractor):
         return self.features_dim - self.num_bs - self.local_dim
 
     def pool(self, states: th.Tensor) -> th.Tensor:
-        """(n, U * D_x) stacked agent states -> (n, encoder width), the mean of the encodings."""
-        return self.encoder(states.reshape(-1, self.num_agents, self.state_dim)).mean(dim=1)
+        """(n, U * D_x) stacked agent states -> (n, encoder width), the mean of the encodings
+        over the agents present: an all-zero state is an agent that is not there (a UAV on the
+        ground in a changing swarm, an agent a PettingZoo env has not got), left out of the
+        mean (the plain mean where every agent is present)."""
+        x = states.reshape(-1, self.num_agents, self.state_dim)
+        enc = self.encoder(x)
+        present = x.ne(0).any(dim=-1)  # (n, U)
+        if bool(present.all()):
+            return enc.mean(dim=1)
+        w = present.to(enc.dtype).unsqueeze(-1)
+        return (enc * w).sum(dim=1) / w.sum(dim=1).clamp(min=1.0)
 
 
 def unique_rows(x: th.Tensor) -> tuple[th.Tensor, th.Tensor] | None:

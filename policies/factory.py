@@ -128,6 +128,12 @@ def _make_ppo(cls: type[MAPPO]) -> Builder:
 
     def build(env: VecEnv, config: Config, opts: BuildOptions) -> BaseAlgorithm:
         train = config.train
+        if train.team_heads and config.scenario.mission.changing_swarm:
+            raise ConfigError(
+                "train.team_heads: the team's advantage averages every sub-environment, a UAV "
+                "on the ground too (scenario.mission.late_joiners / early_leavers); use "
+                "team_heads: false with a changing swarm"
+            )
         policy_kwargs: dict[str, Any] = {
             "net_arch": {"pi": list(train.actor_hidden), "vf": list(train.critic_hidden)},
             "activation_fn": _ACTIVATIONS[train.activation],

@@ -33,7 +33,8 @@ Policy = Callable[[dict[str, NDArray[np.float32]], NDArray[np.bool_]], NDArray[n
 
 
 class Demonstrations(NamedTuple):
-    """A teacher's missions, flattened over (slot, agent): ``n = missions * N * U`` rows."""
+    """A teacher's missions, flattened over (slot, agent): ``n = missions * N * U`` rows (in a
+    changing swarm only the UAV-slots in the air)."""
 
     local: NDArray[np.float32]
     """(n, D_local) local observations."""
@@ -90,12 +91,14 @@ def collect_demonstrations(
             g[n] = acc
         rewards.append(g)
         see.append(info["episode"]["see_swarm_bpj"])
+    all_masks = np.concatenate(masks)
+    acting = all_masks.any(axis=1)  # a UAV on the ground (a changing swarm) teaches nothing
     return Demonstrations(
-        np.concatenate(local).astype(np.float32),
-        np.concatenate(glob).astype(np.float32),
-        np.concatenate(masks),
-        np.concatenate(actions).astype(np.int64),
-        np.concatenate(rewards).reshape(-1).astype(np.float32),
+        np.concatenate(local).astype(np.float32)[acting],
+        np.concatenate(glob).astype(np.float32)[acting],
+        all_masks[acting],
+        np.concatenate(actions).astype(np.int64)[acting],
+        np.concatenate(rewards).reshape(-1).astype(np.float32)[acting],
         np.asarray(see),
     )
 

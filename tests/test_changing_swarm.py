@@ -199,16 +199,16 @@ def test_a_joiner_waits_while_its_start_is_occupied():
     join = int(r.join[u])
     env.slot = join  # the instant u is due to take off, with `other` 1 m from its start
     env.positions = env.positions.copy()
-    env.positions[other] = [*start, 1.0, 0.0]
+    env.positions[other] = start + np.array([1.0, 0.0])
     env._hold_joiners_on_an_occupied_start()
     assert r.join[u] == join + 1 and not r.active(join)[u]
     env.slot = join + 1  # the start is clear now: u takes off
-    env.positions[other] = [*start, 50.0, 0.0]
+    env.positions[other] = start + np.array([50.0, 0.0])
     env._hold_joiners_on_an_occupied_start()
     assert r.join[u] == join + 1 and r.active(join + 1)[u]
     latest = int(env._latest_join[u])  # at its last slot it goes, occupied or not
     r.join[u] = env.slot = latest
-    env.positions[other] = [*start, 1.0, 0.0]
+    env.positions[other] = start + np.array([1.0, 0.0])
     env._hold_joiners_on_an_occupied_start()
     assert r.join[u] == latest
 
@@ -310,3 +310,65 @@ def test_maddpg_refuses_a_changing_swarm_naming_the_keys():
     cfg = load_config("quick", overrides=[*CHURN, "scenario.channel.num_realizations=1"])
     with pytest.raises(ConfigError, match=r"scenario\.mission\.late_joiners"):
         make_model("maddpg", SwarmVecEnv(cfg, EnvOptions(csi="perfect")), cfg, device="cpu")
+
+
+def test_the_last_instant_keeps_the_uavs_that_flew_and_a_landed_uav_frees_its_slot():
+    env = make_env(*CHURN)
+    slots = _mission(env, seed=0)
+    r = env.roster
+    # after the last slot the UAVs that flew it observe and are checked, on their goals
+    np.testing.assert_array_equal(env.active, r.leave == env.num_slots)
+    last_obs = env._obs()
+    assert last_obs["local"][env.active].any(axis=1).all()
+    h = env.history()
+    for n in range(env.num_slots - 1):
+        landed = (r.leave <= n + 1) & (r.leave < env.num_slots)
+        # the next slot's loads (what the masks and the observation read) count no landed UAV
+        served = np.where(landed, -1, h["links"][n])
+        load = np.bincount(served[served >= 0], minlength=env.scenario.num_bs)
+        loads = slots[n + 1][2]["local"][slots[n + 1][0]][:, -env.scenario.num_bs :]
+        np.testing.assert_allclose(
+            loads, np.broadcast_to(load / env.scenario.capacity, loads.shape), rtol=1e-6
+        )
+
+
+def test_team_heads_bc_and_the_bound_refuse_or_skip_the_ground():
+    from policies.factory import make_model
+    from policies.imitation import collect_demonstrations
+    from sagin.baselines.bound.missions import mission_bound
+
+    cfg = load_config(
+        "quick", overrides=[*CHURN, "scenario.channel.num_realizations=1", "train.team_heads=true"]
+    )
+    vec = SwarmVecEnv(cfg, EnvOptions(csi="perfect"))
+    with pytest.raises(ConfigError, match=r"train\.team_heads"):
+        make_model("mappo", vec, cfg, device="cpu")
+    env = vec.swarm
+    teacher = lambda obs, m: _actions(env, np.random.default_rng(0))  # noqa: E731
+    demos = collect_demonstrations(env, teacher, [4], gamma=0.99)
+    assert demos.masks.any(axis=1).all()  # no row of a UAV on the ground
+    air = sum(int(env.roster.active(n).sum()) for n in range(env.num_slots))
+    assert len(demos.masks) == air
+    with pytest.raises(ConfigError, match=r"late_joiners"):
+        mission_bound(env, teacher, [0])
+
+
+def test_the_centralized_critic_pools_only_the_uavs_present():
+    import torch as th
+
+    from policies.extractors import CentralCriticExtractor
+
+    env = make_env(*CHURN)
+    obs, _ = env.reset(seed=4)
+    ext = CentralCriticExtractor(env.observation_space, env.num_agents, env.scenario.num_bs)
+    u, d = env.num_agents, env.observer.state_dim
+    states = th.as_tensor(obs["global"][:1, : u * d])
+    blocks = states.reshape(u, d)
+    present = blocks.ne(0).any(dim=1)
+    assert 0 < int(present.sum()) < u  # late joiners are absent at slot 0
+    with th.no_grad():
+        pooled = ext.pool(states)[0]
+        expected = ext.encoder(blocks[present]).mean(dim=0)
+        th.testing.assert_close(pooled, expected)
+        full = th.randn(3, u * d)  # every UAV present: the plain mean, as before
+        th.testing.assert_close(ext.pool(full), ext.encoder(full.reshape(3, u, d)).mean(dim=1))

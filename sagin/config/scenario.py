@@ -587,10 +587,11 @@ class ScenarioConfig:
                 "(mission.layout: random)",
             )
         _require(
-            m.late_joiners + m.early_leavers <= u.count,
+            m.late_joiners + m.early_leavers < u.count,
             "scenario.mission.late_joiners",
-            f"late_joiners + early_leavers = {m.late_joiners + m.early_leavers} exceeds the "
-            f"{u.count} UAVs (scenario.uav.count); a UAV either joins late or lands early",
+            f"late_joiners + early_leavers = {m.late_joiners + m.early_leavers} leaves none of "
+            f"the {u.count} UAVs (scenario.uav.count) flying the whole mission; a UAV either "
+            "joins late or lands early, and at least one flies every slot",
         )
         for name, eve in self.eavesdroppers():
             ex, ey, _ = eve.position_m

@@ -112,8 +112,9 @@ class SwarmGymEnv(gymnasium.Env[dict[str, NDArray[np.float32]], NDArray[np.int64
         size = self._shape[0] * self._shape[1]
         if a.shape != (size,):
             raise InvalidActionError(f"actions must have shape ({size},), got {a.shape}")
+        acting = self.swarm.active  # a changing swarm's team: the UAVs in the air
         obs, rewards, terminated, truncated, info = self.swarm.step(a.reshape(self._shape))
-        return self._flat(obs), float(np.mean(rewards)), terminated, truncated, info
+        return self._flat(obs), float(np.mean(rewards[acting])), terminated, truncated, info
 
     def action_masks(self) -> NDArray[np.bool_]:
         """``(U * sum(nvec),)`` bool: every UAV's masks, UAV-major (sb3-contrib's layout)."""

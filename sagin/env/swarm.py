@@ -389,8 +389,13 @@ class SwarmEnv:
         self.positions, self.links, self.slot = plan.positions_m, plan.links, self.slot + 1
         if self._active is not None:
             self._hold_joiners_on_an_occupied_start()
-            self._active = self.roster.active(self.slot)
-        self.load = np.bincount(plan.links[plan.links >= 0], minlength=self.scenario.num_bs)
+            # After the last slot the UAVs that flew it stay "in the air" for the final
+            # observation and checks (they are on their goals); nobody acts any more.
+            self._active = self.roster.active(min(self.slot, self.num_slots - 1))
+            r = self.roster
+            landed = (r.leave <= self.slot) & (r.leave < self.num_slots)
+            self.links = np.where(landed, -1, plan.links)  # a landed UAV frees its BS slot
+        self.load = np.bincount(self.links[self.links >= 0], minlength=self.scenario.num_bs)
         self.ma_index, self.ma_positions = plan.ma_index, plan.ma_positions_m
         assert plan.features is not None
         self._feats = plan.features

@@ -6,9 +6,9 @@ MODEL.md "A changing swarm"). MAPPO-RBHR-CKM trained on the whole swarm (the pap
 missions) flies its selected and final models at every level without retraining
 (``Experiment.transfers``); a second MAPPO-RBHR-CKM arm trains at the heavy level
 (:data:`TRAINED_LEVEL`) and flies at every other level too; AO-Joint-CSI flies each level as
-an arm of its own (the results: :mod:`.churn`). An arm's label is ``<method>:churn<k>`` (the whole swarm, ``k = 0``, is
-the method's plain label). This module imports nothing of the registry, which builds the arms
-from :func:`arm_specs`.
+an arm of its own (the results: :mod:`.churn`). An arm's label is ``<method>:churn<k>``
+(the whole swarm, ``k = 0``, is the method's plain label). This module imports nothing of
+the registry, which builds the arms from :func:`arm_specs`.
 """
 
 from __future__ import annotations

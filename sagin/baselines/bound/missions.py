@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from sagin.baselines.bound.slots import local_search_slot, relaxed_slot_bound, slot_bound
 from sagin.ckm.csi import PerfectCSI
+from sagin.config import ConfigError
 from sagin.env.missions import Policy
 from sagin.env.swarm import SwarmEnv
 from sagin.phy import channel
@@ -78,6 +79,11 @@ def mission_bound(
 
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if env.scenario.config.mission.changing_swarm:
+        raise ConfigError(
+            "scenario.mission.late_joiners / early_leavers: the per-slot bound serves every "
+            "UAV of the swarm; it does not cover UAVs on the ground"
+        )
     bound = slot_bound if method == "exhaustive" else relaxed_slot_bound
     sc = env.scenario
     bw, dt = sc.config.uav.bandwidth_hz, sc.config.mission.slot_s
