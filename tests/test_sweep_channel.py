@@ -4,11 +4,10 @@ on tiny fake runs."""
 from __future__ import annotations
 
 import csv
-import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from runfake import fake_run
 
 from sagin.baselines.ao.policy import AO_VARIANTS
 from sagin.config import load_config
@@ -16,7 +15,6 @@ from sagin.experiments import EXPERIMENTS
 from sagin.experiments import channel as study
 from sagin.experiments.aggregate import aggregate
 from sagin.experiments.channel_points import ChannelPoint, channel_points, parse_label
-from sagin.experiments.registry import RunSpec
 from sagin.phy.scenario import build_scenario
 
 EXP = EXPERIMENTS["sweep-channel"]
@@ -90,17 +88,6 @@ def test_static_gain_is_zero_for_one_path_and_positive_with_more(monkeypatch):
     assert grid.shape == (36, 2) and grid.min() == 0.0 and grid.max() == 500.0
 
 
-def _fake_run(root: Path, spec: RunSpec, see: list[float]) -> None:
-    run = root / spec.run_name
-    (run / "evaluation").mkdir(parents=True)
-    with open(run / "evaluation" / "evaluation.csv", "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["policy", "seed", "see_bpj", "secrecy_bits", "energy_j", "arrival_error_m"])
-        for k, x in enumerate(see):
-            w.writerow([spec.variant, 20_000 + k, x, 1.0, 1.0, 0.0])
-    (run / "done.json").write_text(json.dumps({"spec": spec._asdict(), "wall_s": 1.0}))
-
-
 def test_aggregation_pairs_the_arms_per_point(tmp_path, monkeypatch):
     monkeypatch.setattr(study, "GRID_STEP_M", 250.0)  # 3 x 3 positions
     monkeypatch.setattr(study, "REALIZATIONS", 2)
@@ -111,7 +98,7 @@ def test_aggregation_pairs_the_arms_per_point(tmp_path, monkeypatch):
             "ao-joint-csi:L10:K0:D4": [110.0, 220.0]}  # fmt: skip
     for s in specs:
         if s.label in fake:
-            _fake_run(tmp_path, s, fake[s.label])
+            fake_run(tmp_path, s, {"evaluation": fake[s.label]})
     written = aggregate(EXP, tmp_path, specs, "swarm20")
     out = tmp_path / "results"
     assert {out / "channel.csv", out / "channel.md", out / "static_gain.csv",

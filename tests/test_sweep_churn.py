@@ -4,10 +4,9 @@ ratios of the aggregation."""
 from __future__ import annotations
 
 import csv
-import json
-from pathlib import Path
 
 import pytest
+from runfake import fake_run
 
 from sagin.config import load_config
 from sagin.experiments import EXPERIMENTS
@@ -21,7 +20,6 @@ from sagin.experiments.churn_points import (
     trained_label,
     transfers,
 )
-from sagin.experiments.registry import RunSpec
 
 EXP = EXPERIMENTS["sweep-churn"]
 
@@ -65,24 +63,12 @@ def test_arms_labels_and_transfers():
     assert EXP.transfer_evaluations(ao, ["evaluation"]) == []
 
 
-def _fake_run(root: Path, spec: RunSpec, see: dict[str, list[float]]) -> None:
-    run = root / spec.run_name
-    for folder, values in see.items():
-        (run / folder).mkdir(parents=True, exist_ok=True)
-        with open(run / folder / "evaluation.csv", "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["policy", "seed", "see_bpj", "secrecy_bits", "energy_j", "arrival_error_m"])
-            for k, x in enumerate(values):
-                w.writerow([spec.variant, 20_000 + k, x, 1.0, 1.0, 0.0])
-    (run / "done.json").write_text(json.dumps({"spec": spec._asdict(), "wall_s": 1.0}))
-
-
 def test_aggregation_reads_each_arm_at_each_level(tmp_path):
     specs = [s._replace(eval_episodes=2) for s in EXP.runs("swarm20", 2)]
     for s in specs:
         k = 1.0 + 0.01 * s.seed
         if s.kind == "ao":
-            _fake_run(tmp_path, s, {"evaluation": [80.0 - level_of(s.label)] * 2})
+            fake_run(tmp_path, s, {"evaluation": [80.0 - level_of(s.label)] * 2})
             continue
         base = 100.0 if s.label == "mappo-rbhr-ckm" else 95.0
         folders = {"evaluation": [base * k + 5] * 2, "evaluation-final": [base * k] * 2}
@@ -90,7 +76,7 @@ def test_aggregation_reads_each_arm_at_each_level(tmp_path):
             lvl = int(suffix.removeprefix("churn"))
             folders[f"evaluation-{suffix}"] = [(base - lvl) * k + 5] * 2
             folders[f"evaluation-final-{suffix}"] = [(base - lvl) * k] * 2
-        _fake_run(tmp_path, s, folders)
+        fake_run(tmp_path, s, folders)
     written = aggregate(EXP, tmp_path, specs, "swarm20")
     out = tmp_path / "results"
     assert {out / "churn.csv", out / "churn.md"} <= set(written)

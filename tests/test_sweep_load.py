@@ -4,17 +4,15 @@ arms at each load, and the paired ratios of the aggregation."""
 from __future__ import annotations
 
 import csv
-import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from runfake import fake_run
 
 from sagin.config import load_config
 from sagin.experiments import EXPERIMENTS
 from sagin.experiments.aggregate import aggregate
 from sagin.experiments.load_points import LOADS, load_overrides, parse_label, slots
-from sagin.experiments.registry import RunSpec
 
 EXP = EXPERIMENTS["sweep-load"]
 
@@ -46,18 +44,6 @@ def test_arms_and_labels():
     assert "scenario.leo.capacity=4" in spec.overrides
 
 
-def _fake_run(root: Path, spec: RunSpec, see: dict[str, list[float]]) -> None:
-    run = root / spec.run_name
-    for folder, values in see.items():
-        (run / folder).mkdir(parents=True, exist_ok=True)
-        with open(run / folder / "evaluation.csv", "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["policy", "seed", "see_bpj", "secrecy_bits", "energy_j", "arrival_error_m"])
-            for k, x in enumerate(values):
-                w.writerow([spec.variant, 20_000 + k, x, 1.0, 1.0, 0.0])
-    (run / "done.json").write_text(json.dumps({"spec": spec._asdict(), "wall_s": 1.0}))
-
-
 def test_aggregation_pairs_the_claims_at_each_load(tmp_path):
     specs = [s._replace(eval_episodes=2) for s in EXP.runs("swarm20", 2, ("*:C4",))]
     assert len(specs) == 8
@@ -65,10 +51,10 @@ def test_aggregation_pairs_the_claims_at_each_load(tmp_path):
     for s in specs:
         k = 1.0 + 0.01 * s.seed
         if s.kind == "ao":
-            _fake_run(tmp_path, s, {"evaluation": [80.0, 80.0]})
+            fake_run(tmp_path, s, {"evaluation": [80.0, 80.0]})
         else:
             x = level[s.variant]
-            _fake_run(tmp_path, s, {"evaluation": [x * k + 5, x * k + 5],
+            fake_run(tmp_path, s, {"evaluation": [x * k + 5, x * k + 5],
                                     "evaluation-final": [x * k, x * k]})  # fmt: skip
     written = aggregate(EXP, tmp_path, specs, "swarm20")
     out = tmp_path / "results"
@@ -97,9 +83,9 @@ def test_a_seed_without_a_final_model_is_left_out_of_the_final_columns(tmp_path)
     """A learned seed that has no final evaluation adds nothing to the final columns (not its
     selected model's score); seeds on fewer missions are cut to the shared ones."""
     specs = [s._replace(eval_episodes=3) for s in EXP.runs("swarm20", 2, ("mappo-rbhr-csi:C4",))]
-    _fake_run(tmp_path, specs[0], {"evaluation": [120.0, 120.0, 120.0],
+    fake_run(tmp_path, specs[0], {"evaluation": [120.0, 120.0, 120.0],
                                    "evaluation-final": [100.0, 100.0, 100.0]})  # fmt: skip
-    _fake_run(tmp_path, specs[1], {"evaluation": [130.0, 130.0]})  # no final model
+    fake_run(tmp_path, specs[1], {"evaluation": [130.0, 130.0]})  # no final model
     aggregate(EXP, tmp_path, specs, "swarm20")
     rows = {int(r["capacity"]): r for r in csv.DictReader(open(tmp_path / "results" / "load.csv"))}
     r4 = rows[4]

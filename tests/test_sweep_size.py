@@ -4,18 +4,17 @@ flies its models at every size, and the aggregation pairs each size's arms."""
 from __future__ import annotations
 
 import csv
-import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from runfake import fake_run
 
 from sagin.config import load_config
 from sagin.experiments import EXPERIMENTS, LocalBackend, run_experiment
 from sagin.experiments import size as study
 from sagin.experiments.aggregate import aggregate
 from sagin.experiments.records import export_runs, load_runs
-from sagin.experiments.registry import RunSpec, expected_cost
+from sagin.experiments.registry import expected_cost
 from sagin.experiments.runfiles import read_evaluation
 from sagin.experiments.size_points import (
     SIZES,
@@ -75,22 +74,6 @@ def test_only_the_base_run_of_the_transferred_method_flies_other_sizes():
     assert EXPERIMENTS["compare"].transfer_evaluations(compare, folders) == []
 
 
-def _write_eval(folder: Path, policy: str, see: list[float]) -> None:
-    folder.mkdir(parents=True, exist_ok=True)
-    with open(folder / "evaluation.csv", "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["policy", "seed", "see_bpj", "secrecy_bits", "energy_j", "arrival_error_m"])
-        for k, x in enumerate(see):
-            w.writerow([policy, 20_000 + k, x, 1.0, 1.0, 0.0])
-
-
-def _fake_run(root: Path, spec: RunSpec, evaluations: dict[str, list[float]]) -> None:
-    run = root / spec.run_name
-    for folder, see in evaluations.items():
-        _write_eval(run / folder, spec.variant, see)
-    (run / "done.json").write_text(json.dumps({"spec": spec._asdict(), "wall_s": 1.0}))
-
-
 def test_aggregation_compares_each_size(tmp_path):
     specs = [
         s._replace(eval_episodes=2)
@@ -100,15 +83,15 @@ def test_aggregation_compares_each_size(tmp_path):
     for s in specs:
         k = 1.0 + 0.01 * s.seed
         if s.label == "mappo-rbhr-ckm":
-            _fake_run(tmp_path, s, {
+            fake_run(tmp_path, s, {
                 "evaluation": [110.0 * k, 110.0 * k], "evaluation-final": [100.0 * k, 100.0 * k],
                 "evaluation-U10": [99.0 * k, 99.0 * k], "evaluation-final-U10": [95.0 * k, 95.0],
             })  # fmt: skip
         elif s.label == "mappo-rbhr-ckm:U10":
-            _fake_run(tmp_path, s, {"evaluation": [105.0 * k, 105.0 * k],
+            fake_run(tmp_path, s, {"evaluation": [105.0 * k, 105.0 * k],
                                     "evaluation-final": [100.0 * k, 100.0 * k]})  # fmt: skip
         elif s.label == "ao-joint-csi:U10":
-            _fake_run(tmp_path, s, {"evaluation": [80.0, 80.0]})
+            fake_run(tmp_path, s, {"evaluation": [80.0, 80.0]})
         # AO at U0 not run
     written = aggregate(EXP, tmp_path, specs, "swarm20")
     out = tmp_path / "results"
@@ -133,7 +116,7 @@ def test_aggregation_compares_each_size(tmp_path):
 
 def test_export_keeps_the_evaluations_at_other_sizes(tmp_path):
     spec = EXP.runs("swarm20", 1, ("mappo-rbhr-ckm",))[0]
-    _fake_run(tmp_path / "root", spec, {"evaluation": [1.0], "evaluation-final": [1.0],
+    fake_run(tmp_path / "root", spec, {"evaluation": [1.0], "evaluation-final": [1.0],
                                         "evaluation-final-U50": [2.0]})  # fmt: skip
     export_runs(tmp_path / "root", tmp_path / "dest", [spec])
     copied = tmp_path / "dest" / spec.run_name / "evaluation-final-U50" / "evaluation.csv"

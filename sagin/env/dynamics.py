@@ -385,42 +385,34 @@ class Dynamics:
         """:func:`~sagin.env.resolver.resolve_collisions` among the UAVs that act (the others
         are on the ground, where they neither move nor keep ``d_min``)."""
         sc = self.scenario
-        if s.active is None:
-            return rs.resolve_collisions(
-                s.positions_m,
-                proposed,
-                sc.goals_m,
-                s.slot,
-                self.num_slots,
-                self.step_m,
-                d_min,
-                self.area_lo,
-                self.area_hi,
-                allowed_dirs,
-            )
-        idx = np.flatnonzero(s.active)
-        sub_dirs = None
-        if allowed_dirs is not None:
-            full_dirs = allowed_dirs
+        idx = None if s.active is None else np.flatnonzero(s.active)
+        dirs = allowed_dirs
+        if idx is not None and allowed_dirs is not None:
+            full_dirs, flying = allowed_dirs, idx
 
-            def sub_dirs(i: int) -> NDArray[np.float64]:
-                return full_dirs(int(idx[i]))
+            def dirs(i: int) -> NDArray[np.float64]:
+                return full_dirs(int(flying[i]))
 
-        sub, sub_moved = rs.resolve_collisions(
-            s.positions_m[idx],
-            proposed[idx],
-            sc.goals_m[idx],
+        def part(x: NDArray[np.float64]) -> NDArray[np.float64]:
+            return x if idx is None else x[idx]
+
+        nxt, moved = rs.resolve_collisions(
+            part(s.positions_m),
+            part(proposed),
+            part(sc.goals_m),
             s.slot,
             self.num_slots,
             self.step_m,
             d_min,
             self.area_lo,
             self.area_hi,
-            sub_dirs,
+            dirs,
         )
-        nxt, moved = proposed.copy(), np.zeros(self.num_agents, bool)
-        nxt[idx], moved[idx] = sub, sub_moved
-        return nxt, moved
+        if idx is None:
+            return nxt, moved
+        full, full_moved = proposed.copy(), np.zeros(self.num_agents, bool)
+        full[idx], full_moved[idx] = nxt, moved
+        return full, full_moved
 
     def _segment_trajectory(
         self,

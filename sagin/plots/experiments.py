@@ -10,7 +10,7 @@ bounds), drawn as horizontal levels. Legends and ticks use the paper's names
 from __future__ import annotations
 
 import math
-from collections.abc import Collection
+from collections.abc import Callable, Collection
 from pathlib import Path
 from typing import Any
 
@@ -306,36 +306,63 @@ def channel_figure(
     return out
 
 
-def size_figure(rows: list[dict[str, Any]], base_uavs: int, path: Path) -> Path:
-    """SEE against the swarm size U (``sweep-size``): AO-Joint-CSI, MAPPO-RBHR-CKM trained at
-    U and the model trained at ``base_uavs`` flown at U (final models), each the mean over
-    seeds with its 95 % CI where there are several."""
-    series = (
-        ("ao", "AO-Joint-CSI"),
-        ("at_u_final", "MAPPO-RBHR-CKM trained at U"),
-        ("moved_final", f"MAPPO-RBHR-CKM trained at U = {base_uavs}"),
-    )
+def _see_against(
+    rows: list[dict[str, Any]],
+    series: tuple[tuple[str, str, str], ...],
+    x_of: Callable[[dict[str, Any]], float],
+    path: Path,
+    xlabel: str,
+    title: str,
+    xticks: list[float] | None = None,
+    vline: float | None = None,
+) -> Path:
+    """SEE of each of ``series`` (``(row prefix, legend label, matplotlib fmt)``) against
+    ``x_of(row)``: the mean over seeds with its 95 % CI where there are several, the rows
+    without a seed of a series left out (the sweeps beyond the paper)."""
     with style.context():
         fig, ax = plt.subplots(figsize=style.SINGLE_COLUMN)
-        for i, (name, label) in enumerate(series):
+        for i, (name, label, fmt) in enumerate(series):
             pts = [r for r in rows if r[f"{name}_seeds"]]
             if not pts:
                 continue
             half = [0.0 if math.isnan(r[f"{name}_ci95_bpj"]) else r[f"{name}_ci95_bpj"]
                     for r in pts]  # fmt: skip
-            ax.errorbar([r["num_uavs"] for r in pts], [r[f"{name}_see_bpj"] for r in pts],
-                        yerr=half, fmt="o-", capsize=3, color=style.color(i),
+            ax.errorbar([x_of(r) for r in pts], [r[f"{name}_see_bpj"] for r in pts],
+                        yerr=half, fmt=fmt, capsize=3, color=style.color(i),
                         label=label)  # fmt: skip
-        ax.axvline(base_uavs, color="0.6", lw=0.6, ls=":")
-        ax.set_xticks(sorted(r["num_uavs"] for r in rows))
-        ax.set_xlabel("UAVs U (capacities scaled with U)")
+        if vline is not None:
+            ax.axvline(vline, color="0.6", lw=0.6, ls=":")
+        if xticks is not None:
+            ax.set_xticks(xticks)
+        ax.set_xlabel(xlabel)
         ax.set_ylabel(SEE_LABEL)
         style.si_ticks(ax.yaxis)
         ax.legend(loc="best", fontsize=6)
-        ax.set_title("One policy for any swarm size\n(final models; mean, 95 % CI over seeds)")
+        ax.set_title(title)
         out = style.save(fig, path)
         plt.close(fig)
     return out
+
+
+def size_figure(rows: list[dict[str, Any]], base_uavs: int, path: Path) -> Path:
+    """SEE against the swarm size U (``sweep-size``): AO-Joint-CSI, MAPPO-RBHR-CKM trained at
+    U and the model trained at ``base_uavs`` flown at U (final models), each the mean over
+    seeds with its 95 % CI where there are several."""
+    series = (
+        ("ao", "AO-Joint-CSI", "o-"),
+        ("at_u_final", "MAPPO-RBHR-CKM trained at U", "o-"),
+        ("moved_final", f"MAPPO-RBHR-CKM trained at U = {base_uavs}", "o-"),
+    )
+    return _see_against(
+        rows,
+        series,
+        lambda r: r["num_uavs"],
+        path,
+        "UAVs U (capacities scaled with U)",
+        "One policy for any swarm size\n(final models; mean, 95 % CI over seeds)",
+        xticks=sorted(r["num_uavs"] for r in rows),
+        vline=base_uavs,
+    )
 
 
 def map_age_figure(rows: list[dict[str, Any]], path: Path) -> Path:
@@ -349,25 +376,14 @@ def map_age_figure(rows: list[dict[str, Any]], path: Path) -> Path:
         ("ckm_remapped", "MAPPO-RBHR-CKM, remapped", "v--"),
         ("ckm_refreshed", "MAPPO-RBHR-CKM, online refresh", "D:"),
     )
-    with style.context():
-        fig, ax = plt.subplots(figsize=style.SINGLE_COLUMN)
-        for i, (name, label, fmt) in enumerate(series):
-            pts = [r for r in rows if r[f"{name}_seeds"]]
-            if not pts:
-                continue
-            half = [0.0 if math.isnan(r[f"{name}_ci95_bpj"]) else r[f"{name}_ci95_bpj"]
-                    for r in pts]  # fmt: skip
-            ax.errorbar([100 * r["moved_fraction"] for r in pts],
-                        [r[f"{name}_see_bpj"] for r in pts], yerr=half, fmt=fmt, capsize=3,
-                        color=style.color(i), label=label)  # fmt: skip
-        ax.set_xlabel("scatterers moved since the map was measured [%]")
-        ax.set_ylabel(SEE_LABEL)
-        style.si_ticks(ax.yaxis)
-        ax.legend(loc="best", fontsize=6)
-        ax.set_title("A map that ages\n(final models; mean, 95 % CI over seeds)")
-        out = style.save(fig, path)
-        plt.close(fig)
-    return out
+    return _see_against(
+        rows,
+        series,
+        lambda r: 100 * r["moved_fraction"],
+        path,
+        "scatterers moved since the map was measured [%]",
+        "A map that ages\n(final models; mean, 95 % CI over seeds)",
+    )
 
 
 def churn_figure(rows: list[dict[str, Any]], trained_level: int, path: Path) -> Path:
@@ -380,23 +396,12 @@ def churn_figure(rows: list[dict[str, Any]], trained_level: int, path: Path) -> 
         ("whole_final", "MAPPO-RBHR-CKM, trained on the whole swarm", "s-"),
         ("trained_final", f"MAPPO-RBHR-CKM, trained at k = {trained_level}", "^--"),
     )
-    with style.context():
-        fig, ax = plt.subplots(figsize=style.SINGLE_COLUMN)
-        for i, (name, label, fmt) in enumerate(series):
-            pts = [r for r in rows if r[f"{name}_seeds"]]
-            if not pts:
-                continue
-            half = [0.0 if math.isnan(r[f"{name}_ci95_bpj"]) else r[f"{name}_ci95_bpj"]
-                    for r in pts]  # fmt: skip
-            ax.errorbar([r["level"] for r in pts], [r[f"{name}_see_bpj"] for r in pts],
-                        yerr=half, fmt=fmt, capsize=3, color=style.color(i),
-                        label=label)  # fmt: skip
-        ax.set_xticks(sorted(r["level"] for r in rows))
-        ax.set_xlabel("UAVs that join late, and as many that land early, per mission")
-        ax.set_ylabel(SEE_LABEL)
-        style.si_ticks(ax.yaxis)
-        ax.legend(loc="best", fontsize=6)
-        ax.set_title("A changing swarm\n(final models; mean, 95 % CI over seeds)")
-        out = style.save(fig, path)
-        plt.close(fig)
-    return out
+    return _see_against(
+        rows,
+        series,
+        lambda r: r["level"],
+        path,
+        "UAVs that join late, and as many that land early, per mission",
+        "A changing swarm\n(final models; mean, 95 % CI over seeds)",
+        xticks=sorted(r["level"] for r in rows),
+    )
