@@ -235,7 +235,7 @@ def test_ao_flies_a_changing_swarm_within_the_constraints():
     env = SwarmEnv(cfg, variant.options)
     res = run_missions(env, AOPolicy(env, variant, cfg.ao), seeds=[3])
     assert np.isfinite(res.see_bpj).all() and res.see_bpj[0] > 0
-    assert sum(res.episodes[0]["overrides"].values()) >= 0
+    assert res.episodes[0]["arrival_error_m"] < 1e-6  # every UAV that flies to the end lands
     r, links = env.roster, res.first_history["links"]
     air = np.stack([r.active(n) for n in range(env.num_slots)])
     assert np.all(links[~air] == -1) and np.any(links[air] >= 0)
