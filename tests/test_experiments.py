@@ -222,6 +222,51 @@ def _fake_execute_with_config(calls: list[str]):
     return execute
 
 
+def test_a_run_is_reused_under_another_label_and_spelling_of_its_configuration(tmp_path):
+    """``sweep-channel``'s ``L10:K10:D4`` point and ``ablation --set num_paths=10`` train
+    the same model: the label and the overrides' spelling are not part of the run."""
+    point = ("scenario.channel.num_paths=4", "scenario.channel.rician_k_db=10")
+    first = _experiment(Arm("a:L4:K10", "mappo-rbhr-csi", "learned", point))
+    second = Experiment("other", "Fig. o", "other", lambda profile: (
+        Arm("a", "mappo-rbhr-csi", "learned"), Arm("b", "mappo-rb-csi", "learned")),
+        "curves")  # fmt: skip
+    calls: list[str] = []
+    execute = _fake_execute_with_config(calls)
+    run_experiment(
+        first, _specs(first), tmp_path / "tiny" / "quick", LocalBackend(0), "quick", execute,
+        False, experiments_dir=tmp_path,
+    )  # fmt: skip
+    extra = ("scenario.channel.num_paths=4",)
+    specs = [
+        s._replace(overrides=(*s.overrides, *extra))
+        for s in second.runs("quick", 1, extra_overrides=TINY, train_args=TRAIN_ARGS)
+    ]
+    specs = [s._replace(eval_episodes=2) for s in specs]
+    root = tmp_path / "other" / "quick-L4"
+    calls.clear()
+    run_experiment(second, specs, root, LocalBackend(0), "quick", execute, False,
+                   experiments_dir=tmp_path)  # fmt: skip
+    assert calls == ["b__s0"]  # "a" is the copy of "tiny"'s "a:L4:K10"
+    done = json.loads((root / "a__s0" / "done.json").read_text())
+    assert done["spec"]["label"] == "a" and done["reused_from"].endswith("a-L4-K10__s0")
+    # Another resolved value is another run: trained, not copied.
+    calls.clear()
+    other_root = tmp_path / "other" / "quick-L5"
+    five = [s._replace(overrides=(*s.overrides[:-1], "scenario.channel.num_paths=5"))
+            for s in specs]  # fmt: skip
+    run_experiment(second, five, other_root, LocalBackend(0), "quick", execute, False,
+                   experiments_dir=tmp_path)  # fmt: skip
+    assert sorted(calls) == ["a__s0", "b__s0"]
+    # Without its config.yaml a run spelled otherwise cannot show it is the same one.
+    (tmp_path / "tiny" / "quick" / "a-L4-K10__s0" / "config.yaml").unlink()
+    shutil.rmtree(root)
+    calls.clear()
+    third = tmp_path / "other" / "quick-L4b"
+    run_experiment(second, specs, third, LocalBackend(0), "quick", execute, False,
+                   experiments_dir=tmp_path)  # fmt: skip
+    assert sorted(calls) == ["a__s0", "b__s0"]
+
+
 def _as_if_run_under_older_defaults(run: Path, key: str, value) -> None:
     cfg = yaml.safe_load((run / "config.yaml").read_text())
     section, name = key.split(".")

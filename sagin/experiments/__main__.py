@@ -164,7 +164,9 @@ def main(argv: list[str] | None = None) -> int:
             make_backend(args.backend, workers, args.address),
             args.profile,
             progress=not args.no_progress,
-            experiments_dir=None if args.root or args.overrides else Path("logs/experiments"),
+            # A finished run of the same resolved configuration there is copied, whatever its
+            # experiment, folder, label or the spelling of its overrides (driver._same_run).
+            experiments_dir=Path("logs/experiments"),
         )
     except (ValueError, ConfigError, BackendError, MixedRunError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -95,20 +95,53 @@ def _check_same(spec: RunSpec, run_dir: Path) -> None:
         )
 
 
+def _same_run(spec: RunSpec, source: Path) -> bool:
+    """Whether the finished run in ``source`` is a run of ``spec``.
+
+    A run is its variant, kind, seed, profile, evaluation, ``train.py`` arguments and
+    evaluation block, and the configuration these resolve to. The experiment, the arm's label
+    and the spelling of the overrides are not part of it: ``ablation`` with ``--set
+    scenario.channel.num_paths=10`` and ``sweep-channel``'s ``L10:K10:D4`` point (which also
+    sets K, D and the largest shift to their defaults) train the same model. Where the
+    overrides are spelled differently, the folder's ``config.yaml`` must be there to show it.
+    """
+    try:
+        found = read_spec(source)
+    except (OSError, ValueError):
+        return False
+    if (
+        found._replace(experiment=spec.experiment, label=spec.label, overrides=spec.overrides)
+        != spec
+    ):
+        return False
+    if found.overrides != spec.overrides and not (source / "config.yaml").is_file():
+        return False
+    return not config_drift(spec, source)  # also: run under a profile's earlier defaults
+
+
+def _finished_elsewhere(spec: RunSpec, root: Path, experiments_dir: Path) -> list[Path]:
+    """The finished run folders of other experiments (or other roots) that may hold ``spec``'s
+    run: first those with its root's and run's name, then every other one, in name order."""
+    here = root.resolve()
+    same_name = sorted(experiments_dir.glob(f"*/{root.name}/{spec.run_name}"))
+    others = sorted(p for p in experiments_dir.glob(f"*/*/*__s{spec.seed}") if p not in same_name)
+    return [
+        p
+        for p in (*same_name, *others)
+        if p.is_dir() and p.parent.resolve() != here and is_finished(p)
+    ]
+
+
 def reuse_finished(spec: RunSpec, root: Path, experiments_dir: Path) -> Path | None:
     """Copy a finished run of the same spec from another experiment, if there is one.
 
     ``compare`` and ``ablation`` share MAPPO-RBHR-CSI: the same variant, seed, profile,
-    overrides and evaluation make the same run, so it is trained once. The copy is staged and
-    renamed into place, and its ``done.json`` says where it came from.
+    configuration and evaluation make the same run, so it is trained once (:func:`_same_run`;
+    the label and the spelling of the overrides may differ). The copy is staged and renamed
+    into place, and its ``done.json`` says where it came from.
     """
-    for other in sorted(p for p in experiments_dir.iterdir() if p.is_dir()):
-        source = other / root.name / spec.run_name
-        if other.name == spec.experiment or not is_finished(source):
-            continue
-        if read_spec(source)._replace(experiment=spec.experiment) != spec:
-            continue
-        if config_drift(spec, source):  # run under a profile's earlier defaults
+    for source in _finished_elsewhere(spec, root, experiments_dir):
+        if not _same_run(spec, source):
             continue
         staging = root / ".staging" / spec.run_name
         shutil.rmtree(staging, ignore_errors=True)
