@@ -90,17 +90,22 @@ def test_bad_changes_are_refused_by_key(key, value):
 
 def test_map_age_arms_and_transfers():
     from sagin.experiments import EXPERIMENTS
-    from sagin.experiments.age_points import parse_label
+    from sagin.experiments.age_points import Change, parse_label
 
     exp = EXPERIMENTS["sweep-map-age"]
     labels = [a.label for a in exp.arms("swarm20")]
     assert labels == ["mappo-rbhr-ckm", "mappo-rbhr-csi", "ao-joint-csi",
                       "ao-joint-csi:moved0.25", "ao-joint-csi:moved0.5",
-                      "ao-joint-csi:moved0.75", "ao-joint-csi:moved1"]  # fmt: skip
+                      "ao-joint-csi:moved0.75", "ao-joint-csi:moved1",
+                      "ao-joint-csi:blocked2", "ao-joint-csi:blocked4",
+                      "ao-joint-csi:blocked8", "ao-joint-csi:blocked16"]  # fmt: skip
     for arm in exp.arms("swarm20"):
-        load_config("swarm20", overrides=list(arm.overrides))  # each a valid configuration
-    assert parse_label("ao-joint-csi:moved0.75") == ("ao-joint-csi", 0.75)
-    assert parse_label("mappo-rbhr-ckm") == ("mappo-rbhr-ckm", 0.0)
+        cfg = load_config("swarm20", overrides=list(arm.overrides))  # each a valid one
+        build_scenario(cfg.scenario)  # the blockers fit the area
+    assert parse_label("ao-joint-csi:moved0.75") == ("ao-joint-csi", Change("moved", 0.75))
+    assert parse_label("ao-joint-csi:blocked8") == ("ao-joint-csi", Change("blocked", 8.0))
+    assert parse_label("mappo-rbhr-ckm") == ("mappo-rbhr-ckm", None)
+    assert parse_label("ao-joint-csi:L3") is None
     ckm, csi, ao = exp.runs("swarm20", 1)[:3]
     extra = dict(exp.transfer_evaluations(ckm, ["evaluation-final"]))
     assert extra["evaluation-final-moved0.5"] == ("scenario.world_change.moved_fraction=0.5",)
@@ -108,8 +113,11 @@ def test_map_age_arms_and_transfers():
     assert extra["evaluation-final-moved1-refresh"] == (
         "scenario.world_change.moved_fraction=1", "ckm.refresh.samples_per_slot=2",
     )  # fmt: skip
-    # the CKM arm: aged, remapped and refreshed at each share; the CSI arm: each share
-    assert len(extra) == 12 and len(exp.transfer_evaluations(csi, ["evaluation-final"])) == 4
+    assert extra["evaluation-final-blocked8-remap"] == (
+        "scenario.world_change.new_blockers=8", "scenario.world_change.remap=true",
+    )  # fmt: skip
+    # the CKM arm: aged, remapped and refreshed in each changed world; the CSI arm: each
+    assert len(extra) == 24 and len(exp.transfer_evaluations(csi, ["evaluation-final"])) == 8
     assert exp.transfer_evaluations(ao, ["evaluation"]) == []
 
 
@@ -141,26 +149,36 @@ def test_map_age_aggregation(tmp_path):
             write(run / "evaluation-final-moved0.5-refresh", [96.0, 96.0])
             acq = {"acquisitions_per_mission": [80, 78], "samples_per_slot": 2}
             (run / "evaluation-final-moved0.5-refresh" / "refresh.json").write_text(json.dumps(acq))
+            write(run / "evaluation-final-blocked8", [70.0, 70.0])
+            write(run / "evaluation-final-blocked8-remap", [95.0, 95.0])
         elif s.label == "ao-joint-csi:moved0.5":
             write(run / "evaluation", [80.0, 80.0])
             (run / "counters.json").write_text(json.dumps({"acquisitions_per_mission": 8000.0}))
+        elif s.label == "ao-joint-csi:blocked8":
+            write(run / "evaluation", [75.0, 75.0])
         else:
             continue
         (run / "done.json").write_text(json.dumps({"spec": s._asdict(), "wall_s": 1.0}))
     aggregate(exp, tmp_path, specs, "swarm20")
     out = tmp_path / "results"
-    rows = {float(r["moved_fraction"]): r for r in csv.DictReader(open(out / "map_age.csv"))}
-    assert sorted(rows) == [0.0, 0.25, 0.5, 0.75, 1.0]
-    half = rows[0.5]
+    rows = {r["change"]: r for r in csv.DictReader(open(out / "map_age.csv"))}
+    assert list(rows) == ["none", "moved0.25", "moved0.5", "moved0.75", "moved1",
+                          "blocked2", "blocked4", "blocked8", "blocked16"]  # fmt: skip
+    assert rows["blocked8"]["new_blockers"] == "8" and rows["blocked8"]["moved_fraction"] == "0.0"
+    assert float(rows["blocked8"]["aged_over_remapped"]) == pytest.approx(70.0 / 95.0)
+    assert float(rows["blocked8"]["aged_over_ao"]) == pytest.approx(70.0 / 75.0)
+    half = rows["moved0.5"]
     assert float(half["aged_over_remapped"]) == pytest.approx(90.0 / 99.0)
     assert float(half["aged_over_ao"]) == pytest.approx(90.0 / 80.0)
-    assert half["csi_seeds"] == "0" and rows[0.0]["ckm_aged_see_bpj"] == "100.0"
+    assert half["csi_seeds"] == "0" and rows["none"]["ckm_aged_see_bpj"] == "100.0"
     assert float(half["recovered"]) == pytest.approx(6.0 / 9.0)  # (96 - 90) / (99 - 90)
     assert float(half["refresh_acquisitions_per_mission"]) == 79.0
     md = (out / "map_age.md").read_text()
-    assert "| 50% | 80 (1) | not run | 90 (1) | 99 (1) | 96 (1) | 0.909" in md
+    assert "| 50% moved | 80 (1) | not run | 90 (1) | 99 (1) | 96 (1) | 0.909" in md
     assert "| 67% | 79 (8,000: 0.99%) |" in md
-    assert (out / "map_age.png").read_bytes()[:4] == b"\x89PNG"
+    assert "| 8 new blockers | 75 (1) | not run | 70 (1) | 95 (1) | not run | 0.737" in md
+    for png in ("map_age.png", "map_age_blockers.png"):
+        assert (out / png).read_bytes()[:4] == b"\x89PNG"
 
 
 # ---------------------------------------------------------------------------- online refresh

@@ -72,7 +72,8 @@ def map_inputs(scenario: Scenario) -> dict[str, Any]:
     altitude, each A2G BS's array position, wavelength and static scatterers as they were
     when the map was measured (which the scenario seed places; ``mapped_scatterers_m``), and
     the channel parameters of the path gains (the LoS probability
-    and the excess losses, eq. pathloss_A2G) and of the path count.
+    and the excess losses, eq. pathloss_A2G) and of the path count, and the blockers standing
+    when it was measured (none unless ``world_change.remap``).
 
     Nothing else enters the path features (:func:`sagin.phy.channel.a2g_paths`): the number of
     UAVs, their starts and goals, the mission, the eavesdropper, the satellites, the BS arrays
@@ -80,8 +81,13 @@ def map_inputs(scenario: Scenario) -> dict[str, Any]:
     """
     a = scenario.config.area
     ch = scenario.config.channel
-    # The propagation model, named only when it is not the paper's (keys of existing maps stay).
-    model = {} if ch.model == "paper" else {"model": ch.model}
+    # The propagation model, named only when it is not the paper's (keys of existing maps stay);
+    # so are blockers, named only when the map was measured with some (world_change.remap).
+    model: dict[str, Any] = {} if ch.model == "paper" else {"model": ch.model}
+    blockers = scenario.mapped_blockers_m
+    if len(blockers):
+        model["blockers_m"] = np.asarray(blockers, float).tolist()
+        model["blockage_loss_db"] = scenario.config.world_change.blockage_loss_db
     return {
         "area_m": [a.x_min_m, a.x_max_m, a.y_min_m, a.y_max_m],
         "uav_altitude_m": float(scenario.uav_altitude_m),

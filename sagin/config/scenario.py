@@ -378,9 +378,29 @@ class WorldChangeConfig:
     """The map is measured again after the change (the offline refresh): the reference an
     online refresh is measured against."""
     seed: int = 0
-    """Seed of the change: which scatterers move, and where."""
+    """Seed of the change: which scatterers move, and where, and where new blockers stand."""
+    new_blockers: int = 0
+    """Buildings put up since the map was measured (not in the paper): vertical cylinders of
+    ``blocker_radius_m`` and ``blocker_height_m``, centred uniformly over the area, clear of
+    every A2G BS and the fixed Eves. A BS's direct path to a receiver whose line of sight
+    passes through one loses ``blockage_loss_db`` (:mod:`sagin.phy.blockage`). 0: none."""
+    blocker_radius_m: float = 25.0
+    """Radius of a new blocker [m]."""
+    blocker_height_m: float = 60.0
+    """Height of a new blocker [m]; below the UAV altitude (the UAVs fly over them)."""
+    blockage_loss_db: float = 20.0
+    """What a blocker takes from the direct path's power [dB] (the scattered paths keep theirs:
+    single-bounce paths via scatterers are not traced through blockers)."""
 
     def _validate(self, key: str) -> None:
+        _require(
+            self.new_blockers >= 0,
+            f"{key}.new_blockers",
+            f"must be >= 0 (a count of buildings), got {self.new_blockers}",
+        )
+        _positive(f"{key}.blocker_radius_m", self.blocker_radius_m)
+        _positive(f"{key}.blocker_height_m", self.blocker_height_m)
+        _within(f"{key}.blockage_loss_db", self.blockage_loss_db, 0.0, 200.0, "dB")
         _finite(f"{key}.moved_fraction", self.moved_fraction)
         _require(
             0.0 <= self.moved_fraction <= 1.0,
@@ -593,6 +613,20 @@ class ScenarioConfig:
             f"the {u.count} UAVs (scenario.uav.count) flying the whole mission; a UAV either "
             "joins late or lands early, and at least one flies every slot",
         )
+        wc = self.world_change
+        if wc.new_blockers:
+            _require(
+                wc.blocker_height_m < u.altitude_m,
+                "scenario.world_change.blocker_height_m",
+                f"{wc.blocker_height_m} m must be below the UAV altitude {u.altitude_m} m "
+                "(scenario.uav.altitude_m): the UAVs fly over the blockers",
+            )
+            _require(
+                self.channel.model == "paper",
+                "scenario.world_change.new_blockers",
+                f"blocks the paper's direct path; scenario.channel.model {self.channel.model!r} "
+                "has its own paths",
+            )
         for name, eve in self.eavesdroppers():
             ex, ey, _ = eve.position_m
             _require(

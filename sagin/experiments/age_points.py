@@ -1,27 +1,32 @@
 """The changes of the world in ``sweep-map-age`` (a map that ages; :mod:`.map_age`).
 
 The learned arms train in the world the map was measured in, then fly their selected and
-final models after a share of the scatterers has moved (``scenario.world_change``): the
-CKM arm on its old map ("aged"), on a map measured again after the change ("remapped", the
+final models after the world changed (``scenario.world_change``): a share of the scatterers
+moved (``moved0.5``), or new buildings stand on some direct paths (``blocked8``). The CKM arm
+flies on its old map ("aged"), on a map measured again after the change ("remapped", the
 offline refresh) and on its old map corrected online by the swarm's own measurements
-("refreshed", ``ckm.refresh``), the CSI arm on the true channel as always. AO-Joint-CSI flies each
-changed world as an arm of its own (``ao-joint-csi:moved0.5``). This module imports nothing
-of the registry, which builds the arms from :func:`arm_specs`.
+("refreshed", ``ckm.refresh``), the CSI arm on the true channel as always. AO-Joint-CSI flies
+each changed world as an arm of its own (``ao-joint-csi:moved0.5``, ``ao-joint-csi:blocked8``).
+This module imports nothing of the registry, which builds the arms from :func:`arm_specs`.
 """
 
 from __future__ import annotations
 
 import re
+from typing import Literal, NamedTuple
 
 __all__ = [
     "AGED",
     "MOVED_FRACTIONS",
+    "NEW_BLOCKERS",
     "REFRESH",
     "REFRESH_OVERRIDES",
     "REFRESH_SAMPLES",
     "REMAP",
+    "Change",
     "arm_specs",
     "change_overrides",
+    "changes",
     "parse_label",
     "transfers",
 ]
@@ -42,8 +47,41 @@ REFRESH_SAMPLES = 2
 AO-Joint-CSI's 8 819 acquisitions per mission at its default budget (swarm20)."""
 REFRESH_OVERRIDES = (f"ckm.refresh.samples_per_slot={REFRESH_SAMPLES}",)
 
+NEW_BLOCKERS: tuple[int, ...] = (2, 4, 8, 16)
+"""Counts of buildings put up after the map was measured (``world_change.new_blockers``, each
+of the defaults' 25 m radius and 60 m height, 20 dB off the direct path). Nested: the first
+k of a larger count stand where the k of the smaller one do (the same seeded draws)."""
+
 _AO = "ao-joint-csi"
-_LABEL = re.compile(r"^(?P<method>[a-z0-9-]+):moved(?P<f>[0-9.]+)$")
+_LABEL = re.compile(r"^(?P<method>[a-z0-9-]+):(?P<kind>moved|blocked)(?P<x>[0-9.]+)$")
+
+
+class Change(NamedTuple):
+    """One changed world: ``moved`` (a share of the scatterers redrawn) or ``blocked`` (a
+    number of new blockers)."""
+
+    kind: Literal["moved", "blocked"]
+    amount: float
+    """The share moved, or the number of blockers."""
+
+    @property
+    def tag(self) -> str:
+        """``moved0.5`` / ``blocked8``: the change in an arm's label and an evaluation's."""
+        return f"{self.kind}{self.amount:g}"
+
+    def overrides(self, remap: bool = False) -> tuple[str, ...]:
+        """The change's ``key=value`` overrides; with ``remap`` the map measured again after."""
+        if self.kind == "moved":
+            return change_overrides(self.amount, remap)
+        sets = (f"scenario.world_change.new_blockers={int(self.amount)}",)
+        return sets + (("scenario.world_change.remap=true",) if remap else ())
+
+
+def changes() -> tuple[Change, ...]:
+    """Every changed world of the study: each share of :data:`MOVED_FRACTIONS`, then each
+    count of :data:`NEW_BLOCKERS`."""
+    return (*(Change("moved", f) for f in MOVED_FRACTIONS),
+            *(Change("blocked", n) for n in NEW_BLOCKERS))  # fmt: skip
 
 
 def change_overrides(fraction: float, remap: bool = False) -> tuple[str, ...]:
@@ -55,15 +93,15 @@ def change_overrides(fraction: float, remap: bool = False) -> tuple[str, ...]:
 
 def transfers(profile: str, label: str) -> tuple[tuple[str, tuple[str, ...]], ...]:
     """``(suffix, overrides)`` of the changed worlds the :data:`AGED` run ``label`` flies in:
-    each share of :data:`MOVED_FRACTIONS` (``moved0.5``); the CKM arm also on a map measured
+    each of :func:`changes` (``moved0.5``, ``blocked8``); the CKM arm also on a map measured
     again (``moved0.5-remap``) and with the online refresh (``moved0.5-refresh``,
     :data:`REFRESH_SAMPLES` measurements per slot)."""
     out: list[tuple[str, tuple[str, ...]]] = []
-    for f in MOVED_FRACTIONS:
-        out.append((f"moved{f:g}", change_overrides(f)))
+    for c in changes():
+        out.append((c.tag, c.overrides()))
         if label == AGED[0]:
-            out.append((f"moved{f:g}-{REMAP}", change_overrides(f, remap=True)))
-            out.append((f"moved{f:g}-{REFRESH}", (*change_overrides(f), *REFRESH_OVERRIDES)))
+            out.append((f"{c.tag}-{REMAP}", c.overrides(remap=True)))
+            out.append((f"{c.tag}-{REFRESH}", (*c.overrides(), *REFRESH_OVERRIDES)))
     return tuple(out)
 
 
@@ -71,15 +109,15 @@ def arm_specs(profile: str) -> tuple[tuple[str, str, str, tuple[str, ...]], ...]
     """``(label, variant, kind, overrides)``: the learned arms and AO-Joint-CSI in the map's
     world, then AO-Joint-CSI in each changed one."""
     base = (*((v, v, "learned", ()) for v in AGED), (_AO, _AO, "ao", ()))
-    return base + tuple(
-        (f"{_AO}:moved{f:g}", _AO, "ao", change_overrides(f)) for f in MOVED_FRACTIONS
-    )
+    return base + tuple((f"{_AO}:{c.tag}", _AO, "ao", c.overrides()) for c in changes())
 
 
-def parse_label(label: str) -> tuple[str, float] | None:
-    """``ao-joint-csi:moved0.5`` -> ``("ao-joint-csi", 0.5)``; an arm of the map's world ->
-    share 0; None for another label."""
+def parse_label(label: str) -> tuple[str, Change | None] | None:
+    """``ao-joint-csi:moved0.5`` -> ``("ao-joint-csi", Change("moved", 0.5))``; an arm of the
+    map's world -> ``(label, None)``; None for another label."""
     if label in (*AGED, _AO):
-        return label, 0.0
+        return label, None
     m = _LABEL.match(label)
-    return None if m is None else (m.group("method"), float(m.group("f")))
+    if m is None:
+        return None
+    return m.group("method"), Change(m.group("kind"), float(m.group("x")))  # type: ignore[arg-type]

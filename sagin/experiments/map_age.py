@@ -1,16 +1,16 @@
 """A map that ages (``sweep-map-age``): the results.
 
-A share of the scatterers moves after the channel knowledge map was measured
-(``scenario.world_change``, MODEL.md "A map that ages"). At each share: AO-Joint-CSI in the
-changed world; MAPPO-RBHR-CSI (trained in the old world, perfect CSI of the new one);
-MAPPO-RBHR-CKM trained in the old world on its old map ("aged"), on a map measured again
-("remapped", the offline refresh) and on its old map corrected online from the swarm's own
-measurements ("refreshed", ``ckm.refresh``, its acquisitions counted). The CKM arm's loss to
-the change is remapped minus aged; the online refresh recovers the share (refreshed - aged) /
-(remapped - aged) of it.
+The world changes after the channel knowledge map was measured (``scenario.world_change``,
+MODEL.md "A map that ages"): a share of the scatterers moves, or new buildings block some
+direct paths. In each changed world: AO-Joint-CSI there; MAPPO-RBHR-CSI (trained in the old
+world, perfect CSI of the new one); MAPPO-RBHR-CKM trained in the old world on its old map
+("aged"), on a map measured again ("remapped", the offline refresh) and on its old map
+corrected online from the swarm's own measurements ("refreshed", ``ckm.refresh``, its
+acquisitions counted). The CKM arm's loss to the change is remapped minus aged; the online
+refresh recovers the share (refreshed - aged) / (remapped - aged) of it.
 
-Outputs (``<experiment>/results/``, :func:`write_map_age`): ``map_age.csv`` / ``.md`` and
-``map_age.png``.
+Outputs (``<experiment>/results/``, :func:`write_map_age`): ``map_age.csv`` / ``.md``,
+``map_age.png`` (against the share moved) and ``map_age_blockers.png`` (against the blockers).
 """
 
 from __future__ import annotations
@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from sagin.experiments.age_points import MOVED_FRACTIONS, REFRESH, REMAP, parse_label
+from sagin.experiments.age_points import REFRESH, REMAP, Change, changes, parse_label
 from sagin.experiments.records import RunRecord, write_csv
 from sagin.experiments.runfiles import FINAL_EVALUATION, read_evaluation
 from sagin.experiments.tables import matrix_ratio, ratio_cell, see_cell, seed_mean
-from sagin.plots.experiments import map_age_figure
+from sagin.plots.experiments import map_age_blockers_figure, map_age_figure
 
 __all__ = ["map_age_rows", "write_map_age"]
 
@@ -49,8 +49,12 @@ def _flown(records: Sequence[RunRecord], label: str, suffix: str | None) -> np.n
     return np.array(rows) if rows else None
 
 
-def _ao(records: Sequence[RunRecord], fraction: float) -> np.ndarray | None:
-    label = _AO if fraction == 0 else f"{_AO}:moved{fraction:g}"
+def _ao_label(change: Change | None) -> str:
+    return _AO if change is None else f"{_AO}:{change.tag}"
+
+
+def _ao(records: Sequence[RunRecord], change: Change | None) -> np.ndarray | None:
+    label = _ao_label(change)
     rows = [r.see_bpj for r in records if r.spec.label == label and r.see_bpj is not None]
     return np.array(rows) if rows else None
 
@@ -68,33 +72,42 @@ def _acquisitions(records: Sequence[RunRecord], suffix: str) -> float:
     return float(np.mean(per)) if per else float("nan")
 
 
-def _ao_acquisitions(records: Sequence[RunRecord], fraction: float) -> float:
-    label = _AO if fraction == 0 else f"{_AO}:moved{fraction:g}"
+def _ao_acquisitions(records: Sequence[RunRecord], change: Change | None) -> float:
+    label = _ao_label(change)
     per = [r.counters["acquisitions_per_mission"] for r in records
            if r.spec.label == label and r.counters]  # fmt: skip
     return float(np.mean(per)) if per else float("nan")
 
 
+def _order(change: Change | None) -> tuple[int, float]:
+    return (-1, 0.0) if change is None else (0 if change.kind == "moved" else 1, change.amount)
+
+
 def map_age_rows(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
-    """One row per share moved (0 and :data:`MOVED_FRACTIONS`, and any other of an AO arm
-    run): each arm's SEE (final models for the learned ones) and the IQM ratios of the aged
-    CKM arm over the remapped one (what the change costs it), and over AO."""
-    fractions = {0.0, *MOVED_FRACTIONS}
+    """One row for the map's world, then one per changed world (:func:`changes`, and any
+    other of an AO arm run): each arm's SEE (final models for the learned ones) and the IQM
+    ratios of the aged CKM arm over the remapped one (what the change costs it), and over
+    AO. ``moved_fraction`` and ``new_blockers`` say the change (0 in the other family)."""
+    worlds: set[Change | None] = {None, *changes()}
     for rec in records:
         parsed = parse_label(rec.spec.label)
         if parsed is not None:
-            fractions.add(parsed[1])
+            worlds.add(parsed[1])
     rows = []
-    for f in sorted(fractions):
-        suffix = None if f == 0 else f"moved{f:g}"
+    for c in sorted(worlds, key=_order):
+        suffix = None if c is None else c.tag
         series = {
-            "ao": _ao(records, f),
+            "ao": _ao(records, c),
             "csi": _flown(records, _CSI, suffix),
             "ckm_aged": _flown(records, _CKM, suffix),
-            "ckm_remapped": _flown(records, _CKM, None if f == 0 else f"{suffix}-{REMAP}"),
-            "ckm_refreshed": _flown(records, _CKM, None if f == 0 else f"{suffix}-{REFRESH}"),
+            "ckm_remapped": _flown(records, _CKM, None if c is None else f"{suffix}-{REMAP}"),
+            "ckm_refreshed": _flown(records, _CKM, None if c is None else f"{suffix}-{REFRESH}"),
         }
-        row: dict[str, Any] = {"moved_fraction": f}
+        row: dict[str, Any] = {
+            "change": "none" if c is None else c.tag,
+            "moved_fraction": c.amount if c is not None and c.kind == "moved" else 0.0,
+            "new_blockers": int(c.amount) if c is not None and c.kind == "blocked" else 0,
+        }
         for name, x in series.items():
             m, h, n = seed_mean(x)
             row[f"{name}_see_bpj"], row[f"{name}_ci95_bpj"], row[f"{name}_seeds"] = m, h, n
@@ -107,11 +120,18 @@ def map_age_rows(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
         # The share of the aged map's loss that the online refresh wins back (of the means).
         lost = row["ckm_remapped_see_bpj"] - row["ckm_aged_see_bpj"]
         won = row["ckm_refreshed_see_bpj"] - row["ckm_aged_see_bpj"]
-        row["recovered"] = won / lost if f > 0 and lost > 0 else float("nan")
+        row["recovered"] = won / lost if c is not None and lost > 0 else float("nan")
         row["refresh_acquisitions_per_mission"] = _acquisitions(records, f"{suffix}-{REFRESH}")
-        row["ao_acquisitions_per_mission"] = _ao_acquisitions(records, f)
+        row["ao_acquisitions_per_mission"] = _ao_acquisitions(records, c)
         rows.append(row)
     return rows
+
+
+def _change_text(row: dict[str, Any]) -> str:
+    if row["new_blockers"]:
+        n = row["new_blockers"]
+        return f"{n} new blocker{'s' if n > 1 else ''}"
+    return f"{row['moved_fraction']:.0%} moved"
 
 
 def write_map_age(
@@ -124,8 +144,9 @@ def write_map_age(
     md = [
         f"# sweep-map-age: a map that ages, profile {profile}",
         "",
-        "A share of the A2G scatterers redrawn after the map was measured "
-        "(`scenario.world_change.moved_fraction`). The learned arms trained in the map's "
+        "The world changed after the map was measured: a share of the A2G scatterers redrawn "
+        "(`scenario.world_change.moved_fraction`), or new buildings on some direct paths "
+        "(`new_blockers`). The learned arms trained in the map's "
         "world; their final models fly the changed one on the same evaluation missions: "
         "MAPPO-RBHR-CKM on its old map (aged), on a map measured again after the change "
         "(remapped, the offline refresh) and on its old map with the online refresh "
@@ -133,7 +154,7 @@ def write_map_age(
         "seeds of each seed's mean over missions, Student-t 95 % CI, (seeds). Ratios: IQM "
         "of the per-mission SEE, hierarchical bootstrap 95 % CI (`sagin.stats.iqm_ratio`).",
         "",
-        "| moved | AO-Joint-CSI | MAPPO-RBHR-CSI | MAPPO-RBHR-CKM, aged map | MAPPO-RBHR-CKM, "
+        "| change | AO-Joint-CSI | MAPPO-RBHR-CSI | MAPPO-RBHR-CKM, aged map | MAPPO-RBHR-CKM, "
         "remapped | MAPPO-RBHR-CKM, refreshed | aged / remapped | refreshed / remapped | "
         "loss recovered by the refresh | its acquisitions per mission (AO's) | aged / AO | "
         "MAPPO-RBHR-CSI / AO |",
@@ -149,7 +170,7 @@ def write_map_age(
             + ("" if np.isnan(ao_acq) else f" ({ao_acq:,.0f}: {acq / ao_acq:.2%})")
         )
         md.append(
-            f"| {r['moved_fraction']:.0%} | {see_cell(r, 'ao')} | {see_cell(r, 'csi')} | "
+            f"| {_change_text(r)} | {see_cell(r, 'ao')} | {see_cell(r, 'csi')} | "
             f"{see_cell(r, 'ckm_aged')} | {see_cell(r, 'ckm_remapped')} | "
             f"{see_cell(r, 'ckm_refreshed')} | "
             f"{ratio_cell(r, 'aged_over_remapped')} | "
@@ -159,6 +180,11 @@ def write_map_age(
     path = out / "map_age.md"
     path.write_text("\n".join(md) + "\n")
     written.append(path)
-    if figures and any(r[f"{n}_seeds"] for r in rows for n in ("ao", "csi", "ckm_aged")):
-        written.append(map_age_figure(rows, out / "map_age.png"))
+    # one figure per family of changes, each with the map's world (the first row) at 0
+    for other, figure, name in (("new_blockers", map_age_figure, "map_age.png"),
+                                ("moved_fraction", map_age_blockers_figure,
+                                 "map_age_blockers.png")):  # fmt: skip
+        family = [r for r in rows if not r[other]]
+        if figures and any(r[f"{n}_seeds"] for r in family[1:] for n in ("ao", "csi", "ckm_aged")):
+            written.append(figure(family, out / name))
     return written

@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sagin.phy import arrays, kernels, linalg
+from sagin.phy.blockage import direct_path_power_factor
 from sagin.phy.channel_models import A2GPaths, PaperChannel, channel_model
 from sagin.phy.fading import FastFading
 from sagin.phy.lowrank import LowRankChannels
@@ -320,6 +321,15 @@ def _eve_static(
         geo = a2g_path_geometry(position, scenario.a2g_positions_m[bs], scenario.scatterers_m[bs])
         beta = large_scale_gain(a2g_path_loss_db(geo.distance_m, geo.elevation_deg, wl, ch))
         static = np.sqrt(beta) * static_path_gains(geo, wl, ch)  # (L,)
+        if len(scenario.blockers_m):  # a new building between the GBS and Eve (world_change)
+            static[0] *= np.sqrt(
+                direct_path_power_factor(
+                    position,
+                    scenario.a2g_positions_m[bs],
+                    scenario.blockers_m,
+                    scenario.config.world_change.blockage_loss_db,
+                )
+            )
         tx_dirs = geo.tx_directions
     else:  # any model: its paths at Eve's position (single antenna: a_r = 1)
         paths = model.a2g_paths(scenario, bs, np.asarray(position, np.float64))

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sagin.config import CHANNEL_MODELS, ConfigError
+from sagin.phy.blockage import direct_path_power_factor
 from sagin.phy.fading import rician_fading
 from sagin.phy.multipath import a2g_path_geometry, path_power_fractions
 from sagin.phy.pathloss import a2g_path_loss_db, large_scale_gain
@@ -83,6 +84,13 @@ class PaperChannel:
         )
         beta = large_scale_gain(a2g_path_loss_db(geo.distance_m, geo.elevation_deg, wl, ch))
         power = beta[..., None] * path_power_fractions(geo.elevation_deg, ch)
+        if len(scenario.blockers_m):  # new buildings on the direct path (world_change)
+            power[..., 0] *= direct_path_power_factor(
+                rx_positions_m,
+                scenario.a2g_positions_m[bs],
+                scenario.blockers_m,
+                scenario.config.world_change.blockage_loss_db,
+            )
         return A2GPaths(power, geo.path_length_m, geo.tx_directions, geo.rx_directions)
 
     def fast_fading(

@@ -23,6 +23,18 @@ def _steer(u: NDArray[np.float64], pos: NDArray[np.float64], wl: float) -> NDArr
     return np.array([np.exp(-2j * math.pi / wl * float(u @ t)) for t in pos])
 
 
+def _blocked(
+    tx: NDArray[np.float64], rx: NDArray[np.float64], blockers: NDArray[np.float64]
+) -> bool:
+    """Whether the segment tx-rx passes through a blocker cylinder, by sampling it finely (the
+    batched code solves the intersection in closed form)."""
+    points = tx + np.linspace(0.0, 1.0, 4001)[:, None] * (rx - tx)  # 4001 points on it
+    for x, y, r, h in blockers:
+        if np.any((np.hypot(points[:, 0] - x, points[:, 1] - y) <= r) & (points[:, 2] <= h)):
+            return True
+    return False
+
+
 def _a2g_matrix(
     scenario: Scenario,
     b: int,
@@ -50,6 +62,8 @@ def _a2g_matrix(
             u_t = (rx - tx) / d
             u_r = u_t
             power = p_los if len(paths) > 1 else 1.0
+            if _blocked(tx, rx, scenario.blockers_m):  # world_change.new_blockers
+                power *= 10 ** (-scenario.config.world_change.blockage_loss_db / 10)
         else:
             u_t = (via_tx - tx) / np.linalg.norm(via_tx - tx)
             u_r = (rx - via_rx) / np.linalg.norm(rx - via_rx)

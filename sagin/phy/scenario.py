@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from sagin.config import ScenarioConfig, TerrestrialBSConfig, to_dict
 from sagin.config.scenario import RANDOM_LAYOUT_GAP
 from sagin.phy import arrays
+from sagin.phy.blockage import new_blockers_m
 from sagin.phy.ephemeris import ecef_to_enu_m, scenario_ephemeris_enu_m
 from sagin.phy.units import dbm_to_w, linear_to_db, wavelength_m
 
@@ -47,6 +48,10 @@ ABS = 1
 """Index of the aerial base station in the paper's scenario (one GBS)."""
 LEO0 = 2
 """Index of the first LEO satellite in the paper's scenario (one GBS, one ABS)."""
+
+
+_NO_BLOCKERS = np.zeros((0, 4))
+_NO_BLOCKERS.setflags(write=False)
 
 
 def scenario_hash(cfg: ScenarioConfig) -> str:
@@ -93,6 +98,13 @@ class Scenario:
     mapped_scatterers_m: NDArray[np.float64]
     """(A, L-1, 3) the scatterers when the channel knowledge map was measured: ``scatterers_m``
     unless the world changed since (``scenario.world_change``, :func:`changed_scatterers_m`)."""
+    blockers_m: NDArray[np.float64]
+    """(n, 4) blockers ``(x, y, radius, height)`` [m] the true channel's direct paths see
+    (``scenario.world_change.new_blockers``, :mod:`sagin.phy.blockage`); (0, 4) in the
+    paper's world."""
+    mapped_blockers_m: NDArray[np.float64]
+    """(n, 4) the blockers when the map was measured: none, unless it was measured again
+    after the change (``world_change.remap``)."""
     sat_positions_m: NDArray[np.float64]
     """(S, N+1, 3) satellite positions at the slot instants, local ENU [m]."""
     sat_elements_m: NDArray[np.float64]
@@ -131,10 +143,16 @@ class Scenario:
 
     def as_mapped(self) -> Scenario:
         """This scenario in the world the channel knowledge map was measured in (its
-        scatterers ``mapped_scatterers_m``): itself unless the world changed since."""
-        if self.mapped_scatterers_m is self.scatterers_m:
+        scatterers ``mapped_scatterers_m`` and blockers ``mapped_blockers_m``): itself unless
+        the world changed since."""
+        if (
+            self.mapped_scatterers_m is self.scatterers_m
+            and self.mapped_blockers_m is self.blockers_m
+        ):
             return self
-        return dataclasses.replace(self, scatterers_m=self.mapped_scatterers_m)
+        return dataclasses.replace(
+            self, scatterers_m=self.mapped_scatterers_m, blockers_m=self.mapped_blockers_m
+        )
 
     @property
     def num_a2g(self) -> int:
@@ -337,6 +355,7 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
     eves = cfg.eavesdroppers()
     mapped = _scatterers_m(cfg)
     changed = changed_scatterers_m(mapped, cfg)
+    blockers = new_blockers_m(cfg) if cfg.world_change.new_blockers else _NO_BLOCKERS
     scen = Scenario(
         config=cfg,
         names=names,
@@ -350,6 +369,8 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
         a2g_elements_m=a2g_elements,
         scatterers_m=changed,
         mapped_scatterers_m=changed if cfg.world_change.remap else mapped,
+        blockers_m=blockers,
+        mapped_blockers_m=blockers if cfg.world_change.remap else _NO_BLOCKERS,
         sat_positions_m=sat_pos,
         sat_elements_m=sat_elements,
         eve_positions_m=np.array([e.position_m for _k, e in eves], dtype=np.float64),

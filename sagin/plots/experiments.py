@@ -365,24 +365,40 @@ def size_figure(rows: list[dict[str, Any]], base_uavs: int, path: Path) -> Path:
     )
 
 
+_MAP_AGE_SERIES = (
+    ("ao", "AO-Joint-CSI", "o-"),
+    ("csi", "MAPPO-RBHR-CSI", "s-"),
+    ("ckm_aged", "MAPPO-RBHR-CKM, aged map", "^-"),
+    ("ckm_remapped", "MAPPO-RBHR-CKM, remapped", "v--"),
+    ("ckm_refreshed", "MAPPO-RBHR-CKM, online refresh", "D:"),
+)
+
+
 def map_age_figure(rows: list[dict[str, Any]], path: Path) -> Path:
     """SEE against the share of scatterers moved since the map was measured
     (``sweep-map-age``): AO-Joint-CSI, MAPPO-RBHR-CSI, and MAPPO-RBHR-CKM on its old map and
     on a map measured again (final models; mean, 95 % CI over seeds where there are several)."""
-    series = (
-        ("ao", "AO-Joint-CSI", "o-"),
-        ("csi", "MAPPO-RBHR-CSI", "s-"),
-        ("ckm_aged", "MAPPO-RBHR-CKM, aged map", "^-"),
-        ("ckm_remapped", "MAPPO-RBHR-CKM, remapped", "v--"),
-        ("ckm_refreshed", "MAPPO-RBHR-CKM, online refresh", "D:"),
-    )
     return _see_against(
         rows,
-        series,
+        _MAP_AGE_SERIES,
         lambda r: 100 * r["moved_fraction"],
         path,
         "scatterers moved since the map was measured [%]",
         "A map that ages\n(final models; mean, 95 % CI over seeds)",
+    )
+
+
+def map_age_blockers_figure(rows: list[dict[str, Any]], path: Path) -> Path:
+    """SEE against the number of buildings put up since the map was measured
+    (``sweep-map-age``, ``world_change.new_blockers``): the series of :func:`map_age_figure`."""
+    return _see_against(
+        rows,
+        _MAP_AGE_SERIES,
+        lambda r: r["new_blockers"],
+        path,
+        "new blockers since the map was measured",
+        "A map that ages: new buildings\n(final models; mean, 95 % CI over seeds)",
+        xticks=sorted(r["new_blockers"] for r in rows),
     )
 
 
