@@ -276,3 +276,63 @@ def test_an_env_with_the_refresh_counts_its_measurements_per_mission(tmp_path):
         per_mission = info["episode"]["csi_acquisitions"]
         assert 0 < per_mission <= env.num_slots  # at most one per slot, reset per mission
     assert env.csi.measurements >= per_mission
+
+
+def test_the_surprise_is_the_gap_between_achieved_and_predicted_link_rates():
+    from sagin.ckm.refresh import rate_surprise
+    from sagin.phy.link import SlotRates
+
+    zero = np.zeros((2, 3))
+    predicted = SlotRates(zero, np.array([[1.0, 3.0, 0.0], [3.0, 3.0, 0.0]]), zero)
+    achieved = SlotRates(zero, np.array([[1.0, 0.0, 0.0], [3.0, 1.0, 0.0]]), zero)
+    # UAV 0: the same; UAV 1: log2(4) against (log2(1) + log2(2)) / 2 = 0.5; UAV 2 unserved
+    np.testing.assert_allclose(rate_surprise(predicted, achieved), [0.0, 1.5, 0.0])
+    assert rate_surprise(predicted, predicted) is None  # no achieved rates this slot
+
+
+def test_surprise_selection_measures_the_served_uavs_the_map_got_most_wrong():
+    from sagin.ckm.csi import PerfectCSI
+    from sagin.ckm.refresh import RefreshedCKMCSI
+
+    cfg = load_config("quick", overrides=[
+        "scenario.world_change.new_blockers=4", "ckm.refresh.samples_per_slot=2",
+        "ckm.refresh.selection=surprise",
+    ])  # fmt: skip
+    sc = build_scenario(cfg.scenario)
+    fresh = RefreshedCKMCSI(sc, _old_world_map(sc), cfg.ckm)
+    pos = np.array([[120.0, 130.0], [300.0, 260.0], [60.0, 440.0], [480.0, 20.0], [250.0, 200.0]])
+    links = np.array([0, 0, 1, -1, 2])  # UAV 3 unserved, UAV 4 on a satellite
+    surprise = np.array([0.1, 0.7, 0.4, 9.0, 9.0])  # the largest are not on an A2G link
+    assert fresh.measure(pos, links, PerfectCSI(sc), surprise) == 2
+    np.testing.assert_array_equal(fresh.acquisitions, [0, 1, 1, 0, 0])
+    with pytest.raises(ValueError, match="selection"):
+        fresh.measure(pos, links, PerfectCSI(sc))
+    with pytest.raises(ConfigError, match=r"ckm\.refresh\.selection"):
+        load_config("quick", overrides=["ckm.refresh.selection=best"])
+
+
+def test_an_env_choosing_by_surprise_reads_the_achieved_rates_even_without_true_metrics(
+    tmp_path, monkeypatch
+):
+    from sagin.ckm.refresh import RefreshedCKMCSI
+    from sagin.env.swarm import SwarmEnv
+    from sagin.variants import get_variant
+
+    cfg = load_config("quick", overrides=[
+        "scenario.uav.count=3", "scenario.channel.num_realizations=2", "ckm.spacing_m=50",
+        "ckm.map_spacing_m=25", f"ckm.cache_dir={tmp_path}", "ckm.refresh.samples_per_slot=1",
+        "ckm.refresh.selection=surprise", "scenario.world_change.new_blockers=4",
+    ])  # fmt: skip
+    env = SwarmEnv(cfg, get_variant("mappo-rbhr-ckm").env_options(cfg, true_metrics=False))
+    assert isinstance(env.csi, RefreshedCKMCSI)
+    seen = []
+    measure = env.csi.measure
+    monkeypatch.setattr(env.csi, "measure", lambda *a: seen.append(a[3]) or measure(*a))
+    env.reset(seed=20_000)
+    cuts = np.cumsum(env.layout.nvec)[:-1]
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        acts = np.stack([[rng.choice(np.flatnonzero(m)) for m in np.split(row, cuts)]
+                         for row in env.action_masks()])  # fmt: skip
+        env.step(acts)
+    assert len(seen) == 3 and all(s is not None and s.shape == (3,) for s in seen)

@@ -29,9 +29,10 @@ from sagin.ckm.kriging import measurement_noise_std
 from sagin.ckm.map import ChannelKnowledgeMap
 from sagin.config import CKMConfig
 from sagin.phy.channel import A2GPaths
+from sagin.phy.link import SlotRates
 from sagin.phy.scenario import Scenario
 
-__all__ = ["RefreshedCKMCSI", "residual_field"]
+__all__ = ["RefreshedCKMCSI", "rate_surprise", "residual_field"]
 
 
 def residual_field(
@@ -46,6 +47,19 @@ def residual_field(
     d2 = ((queries_m[:, None, :] - samples_m[None, :, :]) ** 2).sum(axis=-1)  # (n, m)
     w = np.exp(-0.5 * d2 / bandwidth_m**2)
     return (w @ residuals) / (prior_weight + w.sum(axis=1, keepdims=True))
+
+
+def rate_surprise(predicted: SlotRates, achieved: SlotRates) -> NDArray[np.float64] | None:
+    """(U,) how far each UAV's achieved link rate departs from the predicted one:
+    ``|E_f log2(1 + SINR_achieved) - E_f log2(1 + SINR_predicted)|`` [bit/s/Hz], the mean over
+    each one's realizations. What a served UAV learns every slot without a CSI acquisition (its
+    link adaptation reports the SINR it decoded at). None when the slot computed no achieved
+    rates (the two are the same object: the true channel was not evaluated)."""
+    if achieved is predicted:
+        return None
+    return np.abs(
+        np.log2(1.0 + achieved.sinr).mean(axis=0) - np.log2(1.0 + predicted.sinr).mean(axis=0)
+    )
 
 
 class RefreshedCKMCSI(CKMCSI):
@@ -93,17 +107,34 @@ class RefreshedCKMCSI(CKMCSI):
             out[b] = paths_from_features(f, self.ckm.num_paths)
         return out
 
-    def measure(self, uav_positions_m: ArrayLike, links: ArrayLike, truth: CSISource) -> int:
+    def measure(
+        self,
+        uav_positions_m: ArrayLike,
+        links: ArrayLike,
+        truth: CSISource,
+        surprise: ArrayLike | None = None,
+    ) -> int:
         """The slot's measurements: up to ``samples_per_slot`` of the UAVs served by an A2G BS
         (``links``, (U,) BS index or -1) measure that link's path features at their positions
         on the true channel ``truth``, with the campaign's noise; returns how many measured.
+
+        :param surprise: (U,) how far each UAV's achieved rate departed from the map's
+            prediction; with ``selection: surprise`` the served UAVs with the largest measure
+            (required then), else a uniform draw among them.
         """
         k = self.refresh.samples_per_slot
         links = np.asarray(links, dtype=np.int64)
         served = np.flatnonzero((links >= 0) & (links < self.scenario.num_a2g))
         if k == 0 or served.size == 0:
             return 0
-        chosen = np.sort(self._rng.choice(served, size=min(k, served.size), replace=False))
+        n = min(k, served.size)
+        if self.refresh.selection == "surprise":
+            if surprise is None:
+                raise ValueError("ckm.refresh.selection: surprise needs the achieved rates")
+            gap = np.asarray(surprise, dtype=np.float64)[served]
+            chosen = np.sort(served[np.argsort(-gap, kind="stable")[:n]])
+        else:
+            chosen = np.sort(self._rng.choice(served, size=n, replace=False))
         pos = np.asarray(uav_positions_m, dtype=np.float64)
         for b in np.unique(links[chosen]):
             who = chosen[links[chosen] == b]

@@ -198,8 +198,17 @@ class RefreshConfig:
     """Most recent measurements kept per A2G station (older ones are forgotten)."""
     seed: int = 0
     """Seed of which served UAVs measure and of their measurement noise."""
+    selection: Literal["random", "surprise"] = "random"
+    """Which served UAVs measure: ``random`` (uniformly among them) or ``surprise`` (those
+    whose achieved SINR, which link adaptation reports every slot anyway, departs most from
+    the one the map predicted, in bit/s/Hz of log2(1 + SINR); MODEL.md "A map that ages")."""
 
     def __post_init__(self) -> None:
+        _require(
+            self.selection in ("random", "surprise"),
+            "ckm.refresh.selection",
+            f"must be 'random' or 'surprise', got {self.selection!r}",
+        )
         _require(self.samples_per_slot >= 0, "ckm.refresh.samples_per_slot", "must be >= 0")
         _positive("ckm.refresh.bandwidth_m", self.bandwidth_m)
         _positive("ckm.refresh.prior_weight", self.prior_weight)

@@ -52,7 +52,7 @@ from numpy.typing import NDArray
 
 from sagin.ckm.csi import CKMCSI, CSISource, MissionWorld, PerfectCSI
 from sagin.ckm.map import ChannelKnowledgeMap, load_or_build
-from sagin.ckm.refresh import RefreshedCKMCSI
+from sagin.ckm.refresh import RefreshedCKMCSI, rate_surprise
 from sagin.config import Config
 from sagin.env.dynamics import Dynamics, SlotMasks, SlotPlan, SwarmState
 from sagin.env.observation import Observer, SlotFeatures, eve_margins, gain_ranks
@@ -110,11 +110,14 @@ class SwarmEnv:
         self._base_scenario = sc
         self.csi: CSISource
         self.ckm: ChannelKnowledgeMap | None
+        self._needs_achieved = False
         if self.options.csi == "ckm":
             self.ckm = ckm or load_or_build(sc, config.ckm, progress=False)
             if config.ckm.refresh.samples_per_slot > 0:
                 # the map's online refresh from the served UAVs' measurements (ckm.refresh)
                 self.csi = RefreshedCKMCSI(self.world, self.ckm, config.ckm)
+                # choosing who measures by surprise reads the achieved rates every slot
+                self._needs_achieved = config.ckm.refresh.selection == "surprise"
             else:
                 self.csi = CKMCSI(self.world, self.ckm)
         else:
@@ -295,7 +298,9 @@ class SwarmEnv:
         assert plan.features is not None
         reward_rates, true_rates = self._slot_rates(plan)
         if isinstance(self.csi, RefreshedCKMCSI):
-            self.csi.measure(plan.positions_m, plan.links, self._truth)
+            self.csi.measure(
+                plan.positions_m, plan.links, self._truth, rate_surprise(reward_rates, true_rates)
+            )
         power = self.slot_power_w(plan)
         bw, dt = sc.config.uav.bandwidth_hz, sc.config.mission.slot_s
         r_true = true_rates.ergodic_rate()
@@ -433,7 +438,7 @@ class SwarmEnv:
             return self.csi.slot_rates(at, links, ma_pos, at_slot, fading), true_rates
         fading_csi = channel.draw_fast_fading(self._rng_csi, sc)
         reward_rates = self.csi.slot_rates(at, links, ma_pos, at_slot, fading_csi)
-        if not opt.true_metrics:
+        if not opt.true_metrics and not self._needs_achieved:
             return reward_rates, reward_rates
         fading = channel.draw_fast_fading(self._rng, sc)
         return reward_rates, self._truth.slot_rates(nxt, links, ma_pos, n_next, fading)
