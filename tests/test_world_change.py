@@ -112,6 +112,7 @@ def test_map_age_arms_and_transfers():
     assert extra["evaluation-final-moved0.5-remap"][-1] == "scenario.world_change.remap=true"
     assert extra["evaluation-final-moved1-refresh"] == (
         "scenario.world_change.moved_fraction=1", "ckm.refresh.samples_per_slot=2",
+        "ckm.refresh.change_threshold=3", "ckm.refresh.prior_weight=0.1",
     )  # fmt: skip
     assert extra["evaluation-final-blocked8-remap"] == (
         "scenario.world_change.new_blockers=8", "scenario.world_change.remap=true",
@@ -336,3 +337,31 @@ def test_an_env_choosing_by_surprise_reads_the_achieved_rates_even_without_true_
                          for row in env.action_masks()])  # fmt: skip
         env.step(acts)
     assert len(seen) == 3 and all(s is not None and s.shape == (3,) for s in seen)
+
+
+def test_the_change_test_keeps_a_blocked_path_and_drops_the_noise():
+    from sagin.ckm.csi import PerfectCSI
+    from sagin.ckm.refresh import RefreshedCKMCSI
+    from sagin.phy.blockage import direct_path_blocked
+
+    cfg = load_config("quick", overrides=[
+        "scenario.world_change.new_blockers=8", "ckm.refresh.samples_per_slot=2",
+        "ckm.refresh.change_threshold=3",
+    ])  # fmt: skip
+    sc = build_scenario(cfg.scenario)
+    g = np.linspace(10.0, 490.0, 25)
+    grid = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    shadow = direct_path_blocked(sc.uav_positions_3d(grid), sc.a2g_positions_m[0], sc.blockers_m)
+    drop_db = 10 * np.log10(channel.a2g_paths(sc, 0, grid).power.sum(-1)
+                            / channel.a2g_paths(sc.as_mapped(), 0, grid).power.sum(-1))  # fmt: skip
+    np.testing.assert_array_equal(drop_db[~shadow], 0.0)
+    deepest = np.argmin(np.where(shadow, drop_db, 0.0))
+    pos = np.stack([grid[deepest], grid[~shadow][0]])  # deep in a shadow of the GBS; clear
+    fresh = RefreshedCKMCSI(sc, _old_world_map(sc), cfg.ckm)
+    assert fresh.measure(pos, np.array([0, 0]), PerfectCSI(sc)) == 2
+    gain = fresh._residuals[0][:, 0]  # the total gain [dB], the first feature
+    np.testing.assert_allclose(gain[0], drop_db[deepest], atol=4 * cfg.ckm.gain_noise_db)
+    assert gain[0] < -3 * cfg.ckm.gain_noise_db  # kept: a change
+    assert gain[1] == 0.0  # within the noise band: dropped
+    with pytest.raises(ConfigError, match=r"ckm\.refresh\.change_threshold"):
+        load_config("quick", overrides=["ckm.refresh.change_threshold=-1"])

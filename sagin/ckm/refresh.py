@@ -142,6 +142,8 @@ class RefreshedCKMCSI(CKMCSI):
             true = path_features(truth.a2g_paths(int(b), p))
             measured = true + self._rng.standard_normal(true.shape) * self._std
             residual = measured - self.ckm.query_features(int(b), p)
+            # a departure within the change test's noise band is noise, not a change
+            residual[np.abs(residual) <= self.refresh.change_threshold * self._std] = 0.0
             keep = self.refresh.memory
             self._samples[b] = np.concatenate([self._samples[b], p])[-keep:]
             self._residuals[b] = np.concatenate([self._residuals[b], residual])[-keep:]

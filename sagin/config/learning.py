@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from sagin.config.validation import (
+    _finite,
     _non_negative,
     _positive,
     _require,
@@ -198,6 +199,10 @@ class RefreshConfig:
     """Most recent measurements kept per A2G station (older ones are forgotten)."""
     seed: int = 0
     """Seed of which served UAVs measure and of their measurement noise."""
+    change_threshold: float = 0.0
+    """A measured residual within this many measurement-noise stds of 0 (each feature's own,
+    ``ckm.*_noise``) is taken as noise and kept as 0: only a significant departure from the
+    map corrects it (a change test). 0 keeps every residual as measured."""
     selection: Literal["random", "surprise"] = "random"
     """Which served UAVs measure: ``random`` (uniformly among them) or ``surprise`` (those
     whose achieved SINR, which link adaptation reports every slot anyway, departs most from
@@ -210,6 +215,8 @@ class RefreshConfig:
             f"must be 'random' or 'surprise', got {self.selection!r}",
         )
         _require(self.samples_per_slot >= 0, "ckm.refresh.samples_per_slot", "must be >= 0")
+        _finite("ckm.refresh.change_threshold", self.change_threshold)
+        _non_negative("ckm.refresh.change_threshold", self.change_threshold)
         _positive("ckm.refresh.bandwidth_m", self.bandwidth_m)
         _positive("ckm.refresh.prior_weight", self.prior_weight)
         _require(self.memory >= 1, "ckm.refresh.memory", f"must be >= 1, got {self.memory}")

@@ -45,7 +45,15 @@ REFRESH = "refresh"
 REFRESH_SAMPLES = 2
 """Measurements per slot of the online refresh: 80 per 40-slot mission, under 1 % of
 AO-Joint-CSI's 8 819 acquisitions per mission at its default budget (swarm20)."""
-REFRESH_OVERRIDES = (f"ckm.refresh.samples_per_slot={REFRESH_SAMPLES}",)
+REFRESH_OVERRIDES = (
+    f"ckm.refresh.samples_per_slot={REFRESH_SAMPLES}",
+    "ckm.refresh.change_threshold=3",
+    "ckm.refresh.prior_weight=0.1",
+)
+"""The refresh of the study: 2 measurements per slot; a residual within 3 noise stds is noise
+(the change test); the map's prior weight 0.1 against a measurement's 1. Chosen on
+development missions 20000-20005 with the shipped paper model and 8 new blockers (MODEL.md,
+"A map that ages"); the claim's table flies the sealed test block (``--missions test``)."""
 
 NEW_BLOCKERS: tuple[int, ...] = (2, 4, 8, 16)
 """Counts of buildings put up after the map was measured (``world_change.new_blockers``, each
