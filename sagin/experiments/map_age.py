@@ -25,7 +25,7 @@ from sagin.experiments.age_points import REFRESH, REMAP, Change, changes, parse_
 from sagin.experiments.records import RunRecord, write_csv
 from sagin.experiments.runfiles import FINAL_EVALUATION, read_evaluation
 from sagin.experiments.tables import matrix_ratio, ratio_cell, see_cell, seed_mean
-from sagin.plots.experiments import map_age_blockers_figure, map_age_figure
+from sagin.plots.experiments import map_age_figure
 
 __all__ = ["map_age_rows", "write_map_age"]
 
@@ -181,10 +181,11 @@ def write_map_age(
     path.write_text("\n".join(md) + "\n")
     written.append(path)
     # one figure per family of changes, each with the map's world (the first row) at 0
-    for other, figure, name in (("new_blockers", map_age_figure, "map_age.png"),
-                                ("moved_fraction", map_age_blockers_figure,
-                                 "map_age_blockers.png")):  # fmt: skip
+    for axis, other, name in (
+        ("moved_fraction", "new_blockers", "map_age.png"),
+        ("new_blockers", "moved_fraction", "map_age_blockers.png"),
+    ):
         family = [r for r in rows if not r[other]]
         if figures and any(r[f"{n}_seeds"] for r in family[1:] for n in ("ao", "csi", "ckm_aged")):
-            written.append(figure(family, out / name))
+            written.append(map_age_figure(family, out / name, axis))
     return written

@@ -374,32 +374,20 @@ _MAP_AGE_SERIES = (
 )
 
 
-def map_age_figure(rows: list[dict[str, Any]], path: Path) -> Path:
-    """SEE against the share of scatterers moved since the map was measured
-    (``sweep-map-age``): AO-Joint-CSI, MAPPO-RBHR-CSI, and MAPPO-RBHR-CKM on its old map and
-    on a map measured again (final models; mean, 95 % CI over seeds where there are several)."""
-    return _see_against(
-        rows,
-        _MAP_AGE_SERIES,
-        lambda r: 100 * r["moved_fraction"],
-        path,
-        "scatterers moved since the map was measured [%]",
-        "A map that ages\n(final models; mean, 95 % CI over seeds)",
-    )
-
-
-def map_age_blockers_figure(rows: list[dict[str, Any]], path: Path) -> Path:
-    """SEE against the number of buildings put up since the map was measured
-    (``sweep-map-age``, ``world_change.new_blockers``): the series of :func:`map_age_figure`."""
-    return _see_against(
-        rows,
-        _MAP_AGE_SERIES,
-        lambda r: r["new_blockers"],
-        path,
-        "new blockers since the map was measured",
-        "A map that ages: new buildings\n(final models; mean, 95 % CI over seeds)",
-        xticks=sorted(r["new_blockers"] for r in rows),
-    )
+def map_age_figure(rows: list[dict[str, Any]], path: Path, axis: str = "moved_fraction") -> Path:
+    """SEE against the change since the map was measured (``sweep-map-age``): the share of
+    scatterers moved (``axis="moved_fraction"``) or the number of new blockers
+    (``"new_blockers"``); AO-Joint-CSI, MAPPO-RBHR-CSI, and MAPPO-RBHR-CKM on its old map, on
+    a map measured again and with the online refresh (final models; mean, 95 % CI over seeds
+    where there are several)."""
+    if axis == "new_blockers":
+        return _see_against(rows, _MAP_AGE_SERIES, lambda r: r["new_blockers"], path,
+                            "new blockers since the map was measured",
+                            "A map that ages: new buildings\n(final models; mean, 95 % CI over "
+                            "seeds)", xticks=sorted(r["new_blockers"] for r in rows))  # fmt: skip
+    return _see_against(rows, _MAP_AGE_SERIES, lambda r: 100 * r["moved_fraction"], path,
+                        "scatterers moved since the map was measured [%]",
+                        "A map that ages\n(final models; mean, 95 % CI over seeds)")  # fmt: skip
 
 
 def churn_figure(rows: list[dict[str, Any]], trained_level: int, path: Path) -> Path:
