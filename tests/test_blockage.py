@@ -53,6 +53,8 @@ def test_blockage_is_batched_over_receivers_and_any_blocker_blocks():
     np.testing.assert_allclose(f, [0.01, 0.01, 1.0])
     # receivers straight above the BS: the line never leaves the BS's column
     assert not direct_path_blocked(np.array([0.0, 0.0, 100.0]), TX, b)
+    around = np.array([[0.0, 0.0, 10.0, 70.0]])  # a BS inside a blocker: its roof is above
+    assert direct_path_blocked(np.array([0.0, 0.0, 100.0]), TX, around)
 
 
 # --------------------------------------------------------------- the world and the map

@@ -209,6 +209,40 @@ def test_identical_runs_are_reused_across_experiments(tmp_path):
     assert done["spec"]["experiment"] == "other" and done["reused_from"].endswith("a__s0")
 
 
+def test_a_run_with_its_own_timings_or_extra_evaluations_is_not_reused(tmp_path):
+    """What the configuration does not show refuses a copy: a serial experiment's timings,
+    and a run's extra (transfer) evaluation folders, on either side."""
+    arm = Arm("a", "mappo-rbhr-csi", "probe")
+
+    def experiment(name: str, **kw) -> Experiment:
+        return Experiment(name, "Fig. x", name, lambda profile: (arm,), "curves", **kw)
+
+    calls: list[str] = []
+    execute = _fake_execute(calls)
+
+    def run(exp: Experiment, root: str) -> None:
+        run_experiment(exp, _specs(exp), tmp_path / exp.name / root, LocalBackend(0), "quick",
+                       execute, False, experiments_dir=tmp_path)  # fmt: skip
+
+    run(experiment("first"), "quick")
+    run(experiment("timed", serial=True), "quick")  # its timings are its own: trained
+    run(experiment("plain"), "quick")  # a copy of first's
+    assert calls == ["a__s0", "a__s0"]
+    source = tmp_path / "first" / "quick" / "a__s0"
+    (source / "evaluation-final-moved0.5").mkdir()  # a transfer of first's experiment
+    shutil.rmtree(tmp_path / "timed")
+    shutil.rmtree(tmp_path / "plain")
+    calls.clear()
+    run(experiment("plain"), "quick")  # would bring first's foreign evaluation: trained
+    assert calls == ["a__s0"]
+    # an experiment whose arm flies transfers needs them in its own run: trained
+    calls.clear()
+    moved = experiment("aged", transfers=lambda p, label: (("moved1", ()),),
+                       transfer_labels=("a",))  # fmt: skip
+    run(moved, "quick")
+    assert calls == ["a__s0"]
+
+
 def _fake_execute_with_config(calls: list[str]):
     """A fake runner that, as the real one, writes the configuration the spec resolves to."""
     plain = _fake_execute(calls)

@@ -79,6 +79,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         config=False,
         set_help="override for every run (changes the runs: use another --root)",
     )
+    ap.add_argument(
+        "--no-reuse",
+        action="store_true",
+        help="train every run here, even one whose identical finished run (same variant, seed, "
+        "profile, evaluation and resolved configuration) is in another folder under "
+        "logs/experiments (by default it is copied)",
+    )
     ap.add_argument("--dry-run", action="store_true", help="list the runs and their status")
     ap.add_argument("--aggregate-only", action="store_true", help="only rebuild the results")
     ap.add_argument(
@@ -166,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
             progress=not args.no_progress,
             # A finished run of the same resolved configuration there is copied, whatever its
             # experiment, folder, label or the spelling of its overrides (driver._same_run).
-            experiments_dir=Path("logs/experiments"),
+            experiments_dir=None if args.no_reuse else Path("logs/experiments"),
         )
     except (ValueError, ConfigError, BackendError, MixedRunError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -13,7 +13,8 @@ from typing import NamedTuple
 from sagin.experiments.backends import Backend, Execute
 from sagin.experiments.configs import config_drift
 from sagin.experiments.methods import METHODS
-from sagin.experiments.registry import Experiment, RunSpec, expected_cost
+from sagin.experiments.registry import EXPERIMENTS, Experiment, RunSpec, expected_cost
+from sagin.experiments.runfiles import EVALUATION, FINAL_EVALUATION, LAST_ITERATE_EVALUATION
 from sagin.experiments.runner import (
     DONE,
     LockedError,
@@ -95,8 +96,8 @@ def _check_same(spec: RunSpec, run_dir: Path) -> None:
         )
 
 
-def _same_run(spec: RunSpec, source: Path) -> bool:
-    """Whether the finished run in ``source`` is a run of ``spec``.
+def _same_run(spec: RunSpec, source: Path, target: Experiment | None = None) -> bool:
+    """Whether the finished run in ``source`` is a run of ``spec``, and may stand for it.
 
     A run is its variant, kind, seed, profile, evaluation, ``train.py`` arguments and
     evaluation block, and the configuration these resolve to. The experiment, the arm's label
@@ -104,19 +105,38 @@ def _same_run(spec: RunSpec, source: Path) -> bool:
     scenario.channel.num_paths=10`` and ``sweep-channel``'s ``L10:K10:D4`` point (which also
     sets K, D and the largest shift to their defaults) train the same model. Where the
     overrides are spelled differently, the folder's ``config.yaml`` must be there to show it.
+
+    What the configuration does not show, and so refuses a copy: a run of an experiment that
+    times its runs one at a time (``Experiment.serial``: its timings are its own) on either
+    side, and a run that flew extra evaluations (an experiment's transfers, its
+    ``evaluation-<suffix>`` folders) on either side: the copy would lack the target's or
+    bring the source's, whose settings no file records.
+
+    :param target: the experiment ``spec`` is a run of (default: the registry's of its name).
     """
     try:
         found = read_spec(source)
     except (OSError, ValueError):
         return False
-    if (
-        found._replace(experiment=spec.experiment, label=spec.label, overrides=spec.overrides)
-        != spec
-    ):
+    unnamed = found._replace(experiment=spec.experiment, label=spec.label, overrides=spec.overrides)
+    if unnamed != spec:
         return False
     if found.overrides != spec.overrides and not (source / "config.yaml").is_file():
         return False
+    target = target or EXPERIMENTS.get(spec.experiment)
+    if (target is not None and target.serial) or getattr(
+        EXPERIMENTS.get(found.experiment), "serial", False
+    ):
+        return False
+    if target is not None and target.transfer_evaluations(spec, [EVALUATION, FINAL_EVALUATION]):
+        return False
+    if any(p.is_dir() and p.name not in _OWN_EVALUATIONS for p in source.glob("evaluation*")):
+        return False
     return not config_drift(spec, source)  # also: run under a profile's earlier defaults
+
+
+_OWN_EVALUATIONS = (EVALUATION, FINAL_EVALUATION, LAST_ITERATE_EVALUATION)
+"""Every run's own evaluation folders (its selected, final and last-iterate models)."""
 
 
 def _finished_elsewhere(spec: RunSpec, root: Path, experiments_dir: Path) -> list[Path]:
@@ -132,7 +152,9 @@ def _finished_elsewhere(spec: RunSpec, root: Path, experiments_dir: Path) -> lis
     ]
 
 
-def reuse_finished(spec: RunSpec, root: Path, experiments_dir: Path) -> Path | None:
+def reuse_finished(
+    spec: RunSpec, root: Path, experiments_dir: Path, experiment: Experiment | None = None
+) -> Path | None:
     """Copy a finished run of the same spec from another experiment, if there is one.
 
     ``compare`` and ``ablation`` share MAPPO-RBHR-CSI: the same variant, seed, profile,
@@ -141,7 +163,7 @@ def reuse_finished(spec: RunSpec, root: Path, experiments_dir: Path) -> Path | N
     into place, and its ``done.json`` says where it came from.
     """
     for source in _finished_elsewhere(spec, root, experiments_dir):
-        if not _same_run(spec, source):
+        if not _same_run(spec, source, experiment):
             continue
         staging = root / ".staging" / spec.run_name
         shutil.rmtree(staging, ignore_errors=True)
@@ -292,7 +314,7 @@ def _run_owned(
         elif (
             experiments_dir is not None
             and experiments_dir.is_dir()
-            and (source := reuse_finished(spec, root, experiments_dir))
+            and (source := reuse_finished(spec, root, experiments_dir, experiment))
         ):
             print(f"reused {source} for {spec.run_name}", flush=True)
             skipped.append(spec)

@@ -82,10 +82,14 @@ def direct_path_blocked(
         t0 = np.clip((-qb - root) / (2.0 * qa), 0.0, 1.0)
         t1 = np.clip((-qb + root) / (2.0 * qa), 0.0, 1.0)
     enters = (disc >= 0) & (qa > 0) & ((-qb + root) >= 0) & ((-qb - root) <= 2.0 * qa)
+    # a receiver straight above the BS: the segment is vertical, inside a disc all along if
+    # the BS stands in it (new_blockers_m keeps them apart; another caller may not)
+    vertical = (qa == 0) & (qc <= 0)
+    t0, t1 = np.where(vertical, 0.0, t0), np.where(vertical, 1.0, t1)
     z0 = tx[2] + t0 * d[..., None, 2]
     z1 = tx[2] + t1 * d[..., None, 2]
     under = np.minimum(z0, z1) <= b[:, 3]
-    return np.any(enters & under, axis=-1)
+    return np.any((enters | vertical) & under, axis=-1)
 
 
 def direct_path_power_factor(
