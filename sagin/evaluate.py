@@ -96,6 +96,7 @@ def evaluate_run(
         write_json_atomic(folder / "refresh.json", {
             "acquisitions_per_mission": [int(ep["csi_acquisitions"]) for ep in flown],
             "samples_per_slot": run.config.ckm.refresh.samples_per_slot,
+            "refresh": to_dict(run.config.ckm.refresh),  # every setting it flew with
         })  # fmt: skip
     for name, res in rows:
         m, h = res.mean_ci

@@ -496,3 +496,27 @@ def test_weight_averaging_is_a_ppo_option_and_maddpg_says_it_keeps_its_last_iter
     assert "train.average_from=0.5 applies to the PPO arms" in proc.stdout, proc.stdout
     (run,) = (tmp_path / "runs").iterdir()
     assert (run / "final_model.zip").is_file() and not (run / "last_iterate_model.zip").exists()
+
+
+@pytest.mark.slow
+def test_an_evaluation_with_the_refresh_records_every_refresh_setting(tmp_path):
+    """``refresh.json`` beside a refreshed evaluation names every ``ckm.refresh`` setting it
+    flew with (a transfer folder's only record of them)."""
+    logdir = tmp_path / "logs"
+    cache = ["--set", f"ckm.cache_dir={tmp_path / 'ckm'}", "--set", "ckm.spacing_m=50",
+             "--set", "ckm.map_spacing_m=25"]  # fmt: skip
+    proc = _run([str(ROOT / "train.py"), "--algo", "mappo-rbhr-ckm", *TINY, *cache,
+                 "--episodes", "1", "--eval-every", "1", "--eval-episodes", "1",
+                 "--logdir", str(logdir), "--no-progress"], tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    (run,) = logdir.iterdir()
+    out = tmp_path / "eval"
+    proc = _run(["-m", "sagin.evaluate", str(run), "--episodes", "2", "--no-plots",
+                 "--out", str(out), *cache, "--set", "ckm.refresh.samples_per_slot=1",
+                 "--set", "ckm.refresh.change_threshold=3",
+                 "--set", "scenario.world_change.new_blockers=2"], tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    record = json.loads((out / "refresh.json").read_text())
+    assert len(record["acquisitions_per_mission"]) == 2 and record["samples_per_slot"] == 1
+    assert record["refresh"]["change_threshold"] == 3.0
+    assert record["refresh"]["selection"] == "random"
