@@ -96,7 +96,7 @@ def _check_same(spec: RunSpec, run_dir: Path) -> None:
         )
 
 
-def _same_run(spec: RunSpec, source: Path, target: Experiment | None = None) -> bool:
+def _same_run(spec: RunSpec, source: Path) -> bool:
     """Whether the finished run in ``source`` is a run of ``spec``, and may stand for it.
 
     A run is its variant, kind, seed, profile, evaluation, ``train.py`` arguments and
@@ -110,9 +110,8 @@ def _same_run(spec: RunSpec, source: Path, target: Experiment | None = None) -> 
     times its runs one at a time (``Experiment.serial``: its timings are its own) on either
     side, and a run that flew extra evaluations (an experiment's transfers, its
     ``evaluation-<suffix>`` folders) on either side: the copy would lack the target's or
-    bring the source's, whose settings no file records.
-
-    :param target: the experiment ``spec`` is a run of (default: the registry's of its name).
+    bring the source's, whose settings no file records. (The target's side is checked once,
+    by :func:`reuse_finished`.)
     """
     try:
         found = read_spec(source)
@@ -123,12 +122,7 @@ def _same_run(spec: RunSpec, source: Path, target: Experiment | None = None) -> 
         return False
     if found.overrides != spec.overrides and not (source / "config.yaml").is_file():
         return False
-    target = target or EXPERIMENTS.get(spec.experiment)
-    if (target is not None and target.serial) or getattr(
-        EXPERIMENTS.get(found.experiment), "serial", False
-    ):
-        return False
-    if target is not None and target.transfer_evaluations(spec, [EVALUATION, FINAL_EVALUATION]):
+    if getattr(EXPERIMENTS.get(found.experiment), "serial", False):
         return False
     if any(p.is_dir() and p.name not in _OWN_EVALUATIONS for p in source.glob("evaluation*")):
         return False
@@ -162,8 +156,13 @@ def reuse_finished(
     the label and the spelling of the overrides may differ). The copy is staged and renamed
     into place, and its ``done.json`` says where it came from.
     """
+    wanted = experiment or EXPERIMENTS.get(spec.experiment)
+    if wanted is not None and (
+        wanted.serial or wanted.transfer_evaluations(spec, [EVALUATION, FINAL_EVALUATION])
+    ):
+        return None  # its own timings, or transfers a copy would lack (_same_run)
     for source in _finished_elsewhere(spec, root, experiments_dir):
-        if not _same_run(spec, source, experiment):
+        if not _same_run(spec, source):
             continue
         staging = root / ".staging" / spec.run_name
         shutil.rmtree(staging, ignore_errors=True)
