@@ -10,7 +10,7 @@ from sagin.ckm.csi import PerfectCSI
 from sagin.ckm.map import map_key
 from sagin.config import ConfigError, load_config
 from sagin.phy import channel
-from sagin.phy.blockage import direct_path_blocked, direct_path_power_factor
+from sagin.phy.blockage import direct_path_blocked, direct_path_power_factor, shadowed_share
 from sagin.phy.reference import slot_secrecy_rates_loop
 from sagin.phy.scenario import build_scenario
 
@@ -157,3 +157,35 @@ def test_no_room_for_the_blockers_is_refused_by_key():
     ).scenario
     with pytest.raises(ValueError, match=r"scenario\.world_change\.blocker_radius_m"):
         build_scenario(cfg)
+
+
+def test_the_shadowed_share_of_one_blocker_against_its_polar_closed_form():
+    """A BS at the area's corner, on the ground; one blocker as tall as the flight altitude,
+    centred on the diagonal at d: the shadow at the altitude is the wedge of half-angle
+    asin(r / d) around the diagonal beyond the disc's near edge rho(phi) = d cos(phi) -
+    sqrt(r^2 - d^2 sin^2(phi)). In the square [0, L]^2 the wedge covers L^2 (1 - tan(45 deg -
+    alpha)); the near part is the polar integral of rho^2 / 2."""
+    from scipy.integrate import quad
+
+    sets = ["scenario.gbs.position_m=[0.0, 0.0, 0.0]", "scenario.uav.altitude_m=100"]
+    cfg = load_config("quick", overrides=sets).scenario
+    side, d, r = cfg.area.x_max_m - cfg.area.x_min_m, 200.0, 25.0
+    assert cfg.area.x_min_m == cfg.area.y_min_m == 0.0 and cfg.area.y_max_m == side
+    blocker = [[d / np.sqrt(2), d / np.sqrt(2), r, 100.0]]
+    alpha = np.arcsin(r / d)
+    near, _err = quad(lambda p: 0.5 * (d * np.cos(p) - np.sqrt(r * r - (d * np.sin(p)) ** 2)) ** 2,
+                      -alpha, alpha)  # fmt: skip
+    expected = (side**2 * (1 - np.tan(np.pi / 4 - alpha)) - near) / side**2
+    share = shadowed_share(cfg, grid_points=401, blockers_m=blocker)
+    assert share[0] == pytest.approx(expected, rel=0.002)
+    assert 0.0 <= share[1] < share[0]  # the ABS, elsewhere, sees less of it
+
+
+def test_the_shadowed_share_grows_with_nested_blockers_and_is_zero_without():
+    shares = []
+    for n in (0, 2, 8, 32):
+        cfg = load_config("swarm20", overrides=[f"scenario.world_change.new_blockers={n}"])
+        shares.append(shadowed_share(cfg.scenario, grid_points=41))
+    assert np.all(shares[0] == 0.0) and len(shares[0]) == 2  # the GBS and the ABS
+    assert np.all(np.diff(np.array(shares), axis=0) >= 0)  # the draws are nested
+    assert np.all(shares[-1] <= 1.0) and np.all(shares[-1] > shares[1])

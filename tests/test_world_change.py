@@ -97,13 +97,14 @@ def test_map_age_arms_and_transfers():
     assert labels == ["mappo-rbhr-ckm", "mappo-rbhr-csi", "ao-joint-csi",
                       "ao-joint-csi:moved0.25", "ao-joint-csi:moved0.5",
                       "ao-joint-csi:moved0.75", "ao-joint-csi:moved1",
-                      "ao-joint-csi:blocked2", "ao-joint-csi:blocked4",
-                      "ao-joint-csi:blocked8", "ao-joint-csi:blocked16"]  # fmt: skip
+                      *(f"ao-joint-csi:blocked{n}w{w}" for n in (4, 8, 16, 32)
+                        for w in (0, 1, 2))]  # fmt: skip
     for arm in exp.arms("swarm20"):
         cfg = load_config("swarm20", overrides=list(arm.overrides))  # each a valid one
         build_scenario(cfg.scenario)  # the blockers fit the area
     assert parse_label("ao-joint-csi:moved0.75") == ("ao-joint-csi", Change("moved", 0.75))
-    assert parse_label("ao-joint-csi:blocked8") == ("ao-joint-csi", Change("blocked", 8.0))
+    assert parse_label("ao-joint-csi:blocked8w1") == ("ao-joint-csi", Change("blocked", 8.0, 1))
+    assert parse_label("ao-joint-csi:blocked8") == ("ao-joint-csi", Change("blocked", 8.0, 0))
     assert parse_label("mappo-rbhr-ckm") == ("mappo-rbhr-ckm", None)
     assert parse_label("ao-joint-csi:L3") is None
     ckm, csi, ao = exp.runs("swarm20", 1)[:3]
@@ -114,17 +115,21 @@ def test_map_age_arms_and_transfers():
         "scenario.world_change.moved_fraction=1", "ckm.refresh.samples_per_slot=2",
         "ckm.refresh.change_threshold=3", "ckm.refresh.prior_weight=0.1",
     )  # fmt: skip
-    assert extra["evaluation-final-blocked8-remap"] == (
+    assert extra["evaluation-final-blocked8w0-remap"] == (
         "scenario.world_change.new_blockers=8", "scenario.world_change.remap=true",
     )  # fmt: skip
+    assert extra["evaluation-final-blocked8w2"] == (
+        "scenario.world_change.new_blockers=8", "scenario.world_change.seed=2",
+    )  # fmt: skip
     # the CKM arm: aged, remapped and refreshed in each changed world; the CSI arm: each
-    assert len(extra) == 24 and len(exp.transfer_evaluations(csi, ["evaluation-final"])) == 8
+    assert len(extra) == 3 * 16 and len(exp.transfer_evaluations(csi, ["evaluation-final"])) == 16
     assert exp.transfer_evaluations(ao, ["evaluation"]) == []
 
 
 def test_map_age_aggregation(tmp_path):
     import csv
     import json
+    import re
 
     from sagin.experiments import EXPERIMENTS
     from sagin.experiments.aggregate import aggregate
@@ -150,12 +155,14 @@ def test_map_age_aggregation(tmp_path):
             write(run / "evaluation-final-moved0.5-refresh", [96.0, 96.0])
             acq = {"acquisitions_per_mission": [80, 78], "samples_per_slot": 2}
             (run / "evaluation-final-moved0.5-refresh" / "refresh.json").write_text(json.dumps(acq))
-            write(run / "evaluation-final-blocked8", [70.0, 70.0])
-            write(run / "evaluation-final-blocked8-remap", [95.0, 95.0])
+            for w, aged in enumerate((70.0, 60.0, 80.0)):  # 8 blockers in each of 3 worlds
+                write(run / f"evaluation-final-blocked8w{w}", [aged, aged])
+                write(run / f"evaluation-final-blocked8w{w}-remap", [95.0, 95.0])
+            write(run / "evaluation-final-blocked4w0", [90.0, 90.0])  # one world of three
         elif s.label == "ao-joint-csi:moved0.5":
             write(run / "evaluation", [80.0, 80.0])
             (run / "counters.json").write_text(json.dumps({"acquisitions_per_mission": 8000.0}))
-        elif s.label == "ao-joint-csi:blocked8":
+        elif s.label.startswith("ao-joint-csi:blocked8w"):
             write(run / "evaluation", [75.0, 75.0])
         else:
             continue
@@ -163,11 +170,24 @@ def test_map_age_aggregation(tmp_path):
     aggregate(exp, tmp_path, specs, "swarm20")
     out = tmp_path / "results"
     rows = {r["change"]: r for r in csv.DictReader(open(out / "map_age.csv"))}
-    assert list(rows) == ["none", "moved0.25", "moved0.5", "moved0.75", "moved1",
-                          "blocked2", "blocked4", "blocked8", "blocked16"]  # fmt: skip
-    assert rows["blocked8"]["new_blockers"] == "8" and rows["blocked8"]["moved_fraction"] == "0.0"
-    assert float(rows["blocked8"]["aged_over_remapped"]) == pytest.approx(70.0 / 95.0)
-    assert float(rows["blocked8"]["aged_over_ao"]) == pytest.approx(70.0 / 75.0)
+    blocked = [x for n in (4, 8, 16, 32) for x in (*(f"blocked{n}w{w}" for w in (0, 1, 2)),
+                                                   f"blocked{n}")]  # fmt: skip
+    assert list(rows) == ["none", "moved0.25", "moved0.5", "moved0.75", "moved1", *blocked]
+    pooled, one = rows["blocked8"], rows["blocked8w1"]
+    assert pooled["world"] == "all" and one["world"] == "1" and pooled["new_blockers"] == "8"
+    assert pooled["moved_fraction"] == "0.0"
+    assert float(one["aged_over_remapped"]) == pytest.approx(60.0 / 95.0)
+    # pooled over the 3 worlds' missions: IQM of (70, 70, 60, 60, 80, 80) over 95 and 75
+    assert float(pooled["aged_over_remapped"]) == pytest.approx(70.0 / 95.0)
+    assert float(pooled["aged_over_ao"]) == pytest.approx(70.0 / 75.0)
+    assert pooled["ckm_aged_see_bpj"] == "70.0" and pooled["ckm_aged_seeds"] == "1"
+    # the shadowed share: nested blockers, the pooled row the mean of its worlds'
+    share = [float(rows[f"blocked8w{w}"]["shadowed_share"]) for w in (0, 1, 2)]
+    assert float(pooled["shadowed_share"]) == pytest.approx(np.mean(share))
+    assert 0 < float(rows["blocked4w1"]["shadowed_share"]) <= share[1] < 1
+    assert float(rows["moved0.5"]["shadowed_share"]) == 0.0
+    # a level with one world of three run is not pooled
+    assert rows["blocked4"]["ckm_aged_seeds"] == "0" and rows["blocked4w0"]["ckm_aged_seeds"] == "1"
     half = rows["moved0.5"]
     assert float(half["aged_over_remapped"]) == pytest.approx(90.0 / 99.0)
     assert float(half["aged_over_ao"]) == pytest.approx(90.0 / 80.0)
@@ -175,9 +195,13 @@ def test_map_age_aggregation(tmp_path):
     assert float(half["recovered"]) == pytest.approx(6.0 / 9.0)  # (96 - 90) / (99 - 90)
     assert float(half["refresh_acquisitions_per_mission"]) == 79.0
     md = (out / "map_age.md").read_text()
-    assert "| 50% moved | 80 (1) | not run | 90 (1) | 99 (1) | 96 (1) | 0.909" in md
+    assert "| 50% moved | 0% | 80 (1) | not run | 90 (1) | 99 (1) | 96 (1) | 0.909" in md
     assert "| 67% | 79 (8,000: 0.99%) |" in md
-    assert "| 8 new blockers | 75 (1) | not run | 70 (1) | 95 (1) | not run | 0.737" in md
+    pct = r"\| [0-9]+% \|"  # the shadowed share
+    assert re.search(r"\| 8 new blockers " + pct + r" 75 \(1\) \| not run \| 70 \(1\) \| 95 \(1\) "
+                     r"\| not run \| 0\.737", md)  # fmt: skip
+    assert re.search(r"\| 8 new blockers, world 1 " + pct + r" 75 \(1\) \| 60 \(1\) \| 95 \(1\) "
+                     r"\| not run \| 0\.632", md)  # fmt: skip
     for png in ("map_age.png", "map_age_blockers.png"):
         assert (out / png).read_bytes()[:4] == b"\x89PNG"
 

@@ -2,11 +2,11 @@
 
 The learned arms train in the world the map was measured in, then fly their selected and
 final models after the world changed (``scenario.world_change``): a share of the scatterers
-moved (``moved0.5``), or new buildings stand on some direct paths (``blocked8``). The CKM arm
+moved (``moved0.5``), or new buildings stand on some direct paths (``blocked8w1``). The CKM arm
 flies on its old map ("aged"), on a map measured again after the change ("remapped", the
 offline refresh) and on its old map corrected online by the swarm's own measurements
 ("refreshed", ``ckm.refresh``), the CSI arm on the true channel as always. AO-Joint-CSI flies
-each changed world as an arm of its own (``ao-joint-csi:moved0.5``, ``ao-joint-csi:blocked8``).
+each changed world as an arm of its own (``ao-joint-csi:moved0.5``, ``ao-joint-csi:blocked8w1``).
 This module imports nothing of the registry, which builds the arms from :func:`arm_specs`.
 """
 
@@ -17,6 +17,7 @@ from typing import Literal, NamedTuple
 
 __all__ = [
     "AGED",
+    "BLOCKER_WORLDS",
     "MOVED_FRACTIONS",
     "NEW_BLOCKERS",
     "REFRESH",
@@ -55,41 +56,63 @@ REFRESH_OVERRIDES = (
 development missions 20000-20005 with the shipped paper model and 8 new blockers (MODEL.md,
 "A map that ages"); the claim's table flies the sealed test block (``--missions test``)."""
 
-NEW_BLOCKERS: tuple[int, ...] = (2, 4, 8, 16)
+NEW_BLOCKERS: tuple[int, ...] = (4, 8, 16, 32)
 """Counts of buildings put up after the map was measured (``world_change.new_blockers``, each
-of the defaults' 25 m radius and 60 m height, 20 dB off the direct path). Nested: the first
-k of a larger count stand where the k of the smaller one do (the same seeded draws)."""
+of the defaults' 25 m radius and 60 m height, 20 dB off the direct path). Nested within a
+world: the first k of a larger count stand where the k of the smaller one do (the same
+seeded draws)."""
+
+BLOCKER_WORLDS: tuple[int, ...] = (0, 1, 2)
+"""The change seeds (``world_change.seed``) each count of :data:`NEW_BLOCKERS` is flown
+with: where the blockers stand. The share of the area a count shadows depends on where its
+first draws fall far more than on the count (with world 0, one blocker 28 m from the GBS
+shadows half the area from 2 blockers on; with world 1, 2 to 16 blockers shadow 6 to 41 %),
+so one layout gives no graded change; the study pools each count over these worlds."""
 
 _AO = "ao-joint-csi"
-_LABEL = re.compile(r"^(?P<method>[a-z0-9-]+):(?P<kind>moved|blocked)(?P<x>[0-9.]+)$")
+_LABEL = re.compile(
+    r"^(?P<method>[a-z0-9-]+):(?P<kind>moved|blocked)(?P<x>[0-9.]+)(?:w(?P<w>[0-9]+))?$"
+)
 
 
 class Change(NamedTuple):
     """One changed world: ``moved`` (a share of the scatterers redrawn) or ``blocked`` (a
-    number of new blockers)."""
+    number of new blockers), with the change's seed ``world``."""
 
     kind: Literal["moved", "blocked"]
     amount: float
     """The share moved, or the number of blockers."""
+    world: int = 0
+    """The change's seed (``world_change.seed``): which scatterers move and where to, or where
+    the blockers stand."""
 
     @property
     def tag(self) -> str:
-        """``moved0.5`` / ``blocked8``: the change in an arm's label and an evaluation's."""
-        return f"{self.kind}{self.amount:g}"
+        """``moved0.5`` / ``blocked8w1``: the change in an arm's label and an evaluation's (a
+        blocked world always names its seed; a moved one only where it is not 0)."""
+        world = f"w{self.world}" if self.kind == "blocked" or self.world else ""
+        return f"{self.kind}{self.amount:g}{world}"
+
+    @property
+    def level(self) -> tuple[str, float]:
+        """``(kind, amount)``: the change without its seed, what the study pools over worlds."""
+        return self.kind, self.amount
 
     def overrides(self, remap: bool = False) -> tuple[str, ...]:
         """The change's ``key=value`` overrides; with ``remap`` the map measured again after."""
         if self.kind == "moved":
-            return change_overrides(self.amount, remap)
-        sets = (f"scenario.world_change.new_blockers={int(self.amount)}",)
+            sets = change_overrides(self.amount)
+        else:
+            sets = (f"scenario.world_change.new_blockers={int(self.amount)}",)
+        sets += (f"scenario.world_change.seed={self.world}",) if self.world else ()
         return sets + (("scenario.world_change.remap=true",) if remap else ())
 
 
 def changes() -> tuple[Change, ...]:
-    """Every changed world of the study: each share of :data:`MOVED_FRACTIONS`, then each
-    count of :data:`NEW_BLOCKERS`."""
+    """Every changed world of the study: each share of :data:`MOVED_FRACTIONS` (one world),
+    then each count of :data:`NEW_BLOCKERS` in each of :data:`BLOCKER_WORLDS`."""
     return (*(Change("moved", f) for f in MOVED_FRACTIONS),
-            *(Change("blocked", n) for n in NEW_BLOCKERS))  # fmt: skip
+            *(Change("blocked", n, w) for n in NEW_BLOCKERS for w in BLOCKER_WORLDS))  # fmt: skip
 
 
 def change_overrides(fraction: float, remap: bool = False) -> tuple[str, ...]:
@@ -101,7 +124,7 @@ def change_overrides(fraction: float, remap: bool = False) -> tuple[str, ...]:
 
 def transfers(profile: str, label: str) -> tuple[tuple[str, tuple[str, ...]], ...]:
     """``(suffix, overrides)`` of the changed worlds the :data:`AGED` run ``label`` flies in:
-    each of :func:`changes` (``moved0.5``, ``blocked8``); the CKM arm also on a map measured
+    each of :func:`changes` (``moved0.5``, ``blocked8w1``); the CKM arm also on a map measured
     again (``moved0.5-remap``) and with the online refresh (``moved0.5-refresh``,
     :data:`REFRESH_SAMPLES` measurements per slot)."""
     out: list[tuple[str, tuple[str, ...]]] = []
@@ -121,11 +144,12 @@ def arm_specs(profile: str) -> tuple[tuple[str, str, str, tuple[str, ...]], ...]
 
 
 def parse_label(label: str) -> tuple[str, Change | None] | None:
-    """``ao-joint-csi:moved0.5`` -> ``("ao-joint-csi", Change("moved", 0.5))``; an arm of the
-    map's world -> ``(label, None)``; None for another label."""
+    """``ao-joint-csi:blocked8w1`` -> ``("ao-joint-csi", Change("blocked", 8.0, 1))``; an arm
+    of the map's world -> ``(label, None)``; None for another label."""
     if label in (*AGED, _AO):
         return label, None
     m = _LABEL.match(label)
     if m is None:
         return None
-    return m.group("method"), Change(m.group("kind"), float(m.group("x")))  # type: ignore[arg-type]
+    kind, world = m.group("kind"), int(m.group("w") or 0)
+    return m.group("method"), Change(kind, float(m.group("x")), world)  # type: ignore[arg-type]

@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sagin.config import ScenarioConfig
 
-__all__ = ["direct_path_blocked", "direct_path_power_factor", "new_blockers_m"]
+__all__ = ["direct_path_blocked", "direct_path_power_factor", "new_blockers_m", "shadowed_share"]
 
 _CLEARANCE_M = 1.0
 """A blocker stands at least this far (plus its radius) from every A2G BS and fixed Eve."""
@@ -99,3 +99,28 @@ def direct_path_power_factor(
     (:func:`direct_path_blocked`), 1 elsewhere; (...,)."""
     blocked = direct_path_blocked(rx_positions_m, tx_position_m, blockers_m)
     return np.where(blocked, 10.0 ** (-loss_db / 10.0), 1.0)
+
+
+def shadowed_share(
+    cfg: ScenarioConfig, grid_points: int = 101, blockers_m: ArrayLike | None = None
+) -> NDArray[np.float64]:
+    """The share of the service area, at the UAVs' flight altitude, where each A2G BS's direct
+    path is blocked by ``cfg.world_change``'s new blockers (:func:`direct_path_blocked`;
+    ``blockers_m`` (n, 4) instead, where given), in
+    BS-index order (the GBSs, then the ABSs): the size of the change a map that ages sees.
+    A ``grid_points`` x ``grid_points`` grid over the area, the midpoint rule; all zeros
+    when there are no blockers.
+
+    :return: (num_a2g_bs,) shares in [0, 1].
+    """
+    a = cfg.area
+    step_x = (a.x_max_m - a.x_min_m) / grid_points
+    step_y = (a.y_max_m - a.y_min_m) / grid_points
+    xs = a.x_min_m + step_x * (np.arange(grid_points) + 0.5)
+    ys = a.y_min_m + step_y * (np.arange(grid_points) + 0.5)
+    x, y = np.meshgrid(xs, ys)
+    rx = np.stack([x, y, np.full_like(x, cfg.uav.altitude_m)], -1)
+    blockers = new_blockers_m(cfg) if blockers_m is None else blockers_m
+    return np.array(
+        [direct_path_blocked(rx, bs.position_m, blockers).mean() for _k, bs in cfg.a2g_stations()]
+    )

@@ -315,6 +315,7 @@ def _see_against(
     title: str,
     xticks: list[float] | None = None,
     vline: float | None = None,
+    xticklabels: list[str] | None = None,
 ) -> Path:
     """SEE of each of ``series`` (``(row prefix, legend label, matplotlib fmt)``) against
     ``x_of(row)``: the mean over seeds with its 95 % CI where there are several, the rows
@@ -333,7 +334,7 @@ def _see_against(
         if vline is not None:
             ax.axvline(vline, color="0.6", lw=0.6, ls=":")
         if xticks is not None:
-            ax.set_xticks(xticks)
+            ax.set_xticks(xticks, labels=xticklabels)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(SEE_LABEL)
         style.si_ticks(ax.yaxis)
@@ -376,15 +377,18 @@ _MAP_AGE_SERIES = (
 
 def map_age_figure(rows: list[dict[str, Any]], path: Path, axis: str = "moved_fraction") -> Path:
     """SEE against the change since the map was measured (``sweep-map-age``): the share of
-    scatterers moved (``axis="moved_fraction"``) or the number of new blockers
-    (``"new_blockers"``); AO-Joint-CSI, MAPPO-RBHR-CSI, and MAPPO-RBHR-CKM on its old map, on
-    a map measured again and with the online refresh (final models; mean, 95 % CI over seeds
-    where there are several)."""
+    scatterers moved (``axis="moved_fraction"``) or new blockers (``"new_blockers"``: against
+    the share of the area they newly shadow, ``shadowed_share``, each tick also naming the
+    count); AO-Joint-CSI, MAPPO-RBHR-CSI, and MAPPO-RBHR-CKM on its old map, on a map
+    measured again and with the online refresh (final models; mean, 95 % CI over seeds where
+    there are several)."""
     if axis == "new_blockers":
-        return _see_against(rows, _MAP_AGE_SERIES, lambda r: r["new_blockers"], path,
-                            "new blockers since the map was measured",
+        ticks = sorted((100 * r["shadowed_share"], r["new_blockers"]) for r in rows)
+        return _see_against(rows, _MAP_AGE_SERIES, lambda r: 100 * r["shadowed_share"], path,
+                            "area newly shadowed [%] (new blockers)",
                             "A map that ages: new buildings\n(final models; mean, 95 % CI over "
-                            "seeds)", xticks=sorted(r["new_blockers"] for r in rows))  # fmt: skip
+                            "seeds)", xticks=[t for t, _n in ticks],
+                            xticklabels=[f"{t:.0f}\n({n})" for t, n in ticks])  # fmt: skip
     return _see_against(rows, _MAP_AGE_SERIES, lambda r: 100 * r["moved_fraction"], path,
                         "scatterers moved since the map was measured [%]",
                         "A map that ages\n(final models; mean, 95 % CI over seeds)")  # fmt: skip
