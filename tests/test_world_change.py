@@ -121,8 +121,14 @@ def test_map_age_arms_and_transfers():
     assert extra["evaluation-final-blocked8w2"] == (
         "scenario.world_change.new_blockers=8", "scenario.world_change.seed=2",
     )  # fmt: skip
-    # the CKM arm: aged, remapped and refreshed in each changed world; the CSI arm: each
-    assert len(extra) == 3 * 16 and len(exp.transfer_evaluations(csi, ["evaluation-final"])) == 16
+    assert extra["evaluation-final-perfect"] == ("ckm.perfect=true",)
+    assert extra["evaluation-final-blocked8w1-perfect"] == (
+        "scenario.world_change.new_blockers=8", "scenario.world_change.seed=1", "ckm.perfect=true",
+    )  # fmt: skip
+    # the CKM arm: aged, remapped, refreshed and on a map without error in each changed
+    # world, and without error in its own; the CSI arm: each changed world
+    assert len(extra) == 1 + 4 * 16
+    assert len(exp.transfer_evaluations(csi, ["evaluation-final"])) == 16
     assert exp.transfer_evaluations(ao, ["evaluation"]) == []
 
 
@@ -153,6 +159,8 @@ def test_map_age_aggregation(tmp_path):
             write(run / "evaluation-final-moved0.5", [90.0, 90.0])
             write(run / "evaluation-final-moved0.5-remap", [99.0, 99.0])
             write(run / "evaluation-final-moved0.5-refresh", [96.0, 96.0])
+            write(run / "evaluation-final-moved0.5-perfect", [92.0, 92.0])
+            write(run / "evaluation-final-perfect", [101.0, 101.0])
             acq = {"acquisitions_per_mission": [80, 78], "samples_per_slot": 2}
             (run / "evaluation-final-moved0.5-refresh" / "refresh.json").write_text(json.dumps(acq))
             for w, aged in enumerate((70.0, 60.0, 80.0)):  # 8 blockers in each of 3 worlds
@@ -193,15 +201,18 @@ def test_map_age_aggregation(tmp_path):
     assert float(half["aged_over_ao"]) == pytest.approx(90.0 / 80.0)
     assert half["csi_seeds"] == "0" and rows["none"]["ckm_aged_see_bpj"] == "100.0"
     assert float(half["recovered"]) == pytest.approx(6.0 / 9.0)  # (96 - 90) / (99 - 90)
+    assert float(half["recovered_of_perfect"]) == pytest.approx(6.0 / 2.0)  # / (92 - 90)
+    assert float(half["aged_over_perfect"]) == pytest.approx(90.0 / 92.0)
+    assert rows["none"]["ckm_perfect_see_bpj"] == "101.0"
     assert float(half["refresh_acquisitions_per_mission"]) == 79.0
     md = (out / "map_age.md").read_text()
-    assert "| 50% moved | 0% | 80 (1) | not run | 90 (1) | 99 (1) | 96 (1) | 0.909" in md
-    assert "| 67% | 79 (8,000: 0.99%) |" in md
+    assert "| 50% moved | 0% | 80 (1) | not run | 90 (1) | 99 (1) | 96 (1) | 92 (1) | 0.909" in md
+    assert "| 67% / 300% | 79 (8,000: 0.99%) |" in md
     pct = r"\| [0-9]+% \|"  # the shadowed share
     assert re.search(r"\| 8 new blockers " + pct + r" 75 \(1\) \| not run \| 70 \(1\) \| 95 \(1\) "
-                     r"\| not run \| 0\.737", md)  # fmt: skip
+                     r"\| not run \| not run \| 0\.737", md)  # fmt: skip
     assert re.search(r"\| 8 new blockers, world 1 " + pct + r" 75 \(1\) \| 60 \(1\) \| 95 \(1\) "
-                     r"\| not run \| 0\.632", md)  # fmt: skip
+                     r"\| not run \| not run \| 0\.632", md)  # fmt: skip
     for png in ("map_age.png", "map_age_blockers.png"):
         assert (out / png).read_bytes()[:4] == b"\x89PNG"
 
@@ -352,7 +363,7 @@ def test_an_env_choosing_by_surprise_reads_the_achieved_rates_even_without_true_
     assert isinstance(env.csi, RefreshedCKMCSI)
     seen = []
     measure = env.csi.measure
-    monkeypatch.setattr(env.csi, "measure", lambda *a: seen.append(a[3]) or measure(*a))
+    monkeypatch.setattr(env.csi, "measure", lambda *a, **k: seen.append(a[3]) or measure(*a, **k))
     env.reset(seed=20_000)
     cuts = np.cumsum(env.layout.nvec)[:-1]
     rng = np.random.default_rng(0)
@@ -389,3 +400,120 @@ def test_the_change_test_keeps_a_blocked_path_and_drops_the_noise():
     assert gain[1] == 0.0  # within the noise band: dropped
     with pytest.raises(ConfigError, match=r"ckm\.refresh\.change_threshold"):
         load_config("quick", overrides=["ckm.refresh.change_threshold=-1"])
+
+
+def test_the_nearest_residual_is_piecewise_constant_within_its_radius():
+    from sagin.ckm.refresh import nearest_residual
+
+    samples = np.array([[0.0, 0.0], [40.0, 0.0]])
+    residuals = np.array([[-10.0, 1.0], [0.0, 2.0]])
+    q = np.array([[19.0, 0.0], [21.0, 0.0], [0.0, 25.0], [0.0, 31.0]])
+    r = nearest_residual(q, samples, residuals, radius_m=30.0)
+    # either side of the two samples' bisector at x = 20 m; within 30 m of (0, 0); beyond it
+    np.testing.assert_array_equal(r, [[-10.0, 1.0], [0.0, 2.0], [-10.0, 1.0], [0.0, 0.0]])
+
+
+def _refresh_cfg(*sets: str):
+    return load_config("quick", overrides=[
+        "scenario.world_change.new_blockers=8", "ckm.refresh.samples_per_slot=2", *sets,
+    ])  # fmt: skip
+
+
+def test_any_link_may_be_measured_by_a_uav_in_the_air_and_each_is_an_acquisition():
+    from sagin.ckm.csi import PerfectCSI
+    from sagin.ckm.refresh import RefreshedCKMCSI
+
+    cfg = _refresh_cfg("ckm.refresh.links=any", "ckm.refresh.samples_per_slot=6")
+    sc = build_scenario(cfg.scenario)
+    fresh = RefreshedCKMCSI(sc, _old_world_map(sc), cfg.ckm)
+    pos = np.array([[120.0, 130.0], [300.0, 260.0], [60.0, 440.0], [480.0, 20.0], [250.0, 200.0]])
+    links = np.array([-1, -1, -1, 2, 2])  # nobody on an A2G link
+    in_air = np.array([True, True, True, False, True])  # UAV 3 on the ground
+    # 4 UAVs in the air x 2 A2G BSs = 8 candidates, 6 measured
+    assert fresh.measure(pos, links, PerfectCSI(sc), in_air=in_air) == 6
+    assert fresh.acquisitions[3] == 0 and fresh.acquisitions.sum() == 6
+    assert fresh.acquisitions.max() <= 2  # a UAV measures each A2G BS at most once a slot
+    assert fresh.kept(0) + fresh.kept(1) == 6
+    # serving links only (the default): nobody is served by an A2G BS, nothing to measure
+    plain = RefreshedCKMCSI(sc, _old_world_map(sc), _refresh_cfg().ckm)
+    assert plain.measure(pos, links, PerfectCSI(sc), in_air=in_air) == 0
+
+
+def test_coverage_selection_measures_where_that_bs_has_measured_least():
+    from sagin.ckm.csi import PerfectCSI
+    from sagin.ckm.refresh import RefreshedCKMCSI
+
+    cfg = _refresh_cfg("ckm.refresh.links=any", "ckm.refresh.selection=coverage",
+                       "ckm.refresh.samples_per_slot=1")  # fmt: skip
+    sc = build_scenario(cfg.scenario)
+    fresh = RefreshedCKMCSI(sc, _old_world_map(sc), cfg.ckm)
+    truth = PerfectCSI(sc)
+    here = np.array([[100.0, 100.0]])
+    assert fresh.measure(here, np.array([-1]), truth) == 1  # one of the two BSs, at random
+    first = 0 if fresh.kept(0) else 1
+    assert fresh.coverage(first, here)[0] == pytest.approx(1.0)  # a sample right here
+    assert fresh.measure(here, np.array([-1]), truth) == 1  # the other BS now: none there
+    assert fresh.kept(0) == fresh.kept(1) == 1
+    # two UAVs side by side and one far away, both BSs covered at the pair: the far one
+    # (two measurements a slot now: a copy of the source with its samples)
+    pos = np.array([[100.0, 100.0], [101.0, 100.0], [400.0, 400.0]])
+    cfg2 = _refresh_cfg("ckm.refresh.links=any", "ckm.refresh.selection=coverage")
+    fresh2 = RefreshedCKMCSI(sc, _old_world_map(sc), cfg2.ckm)
+    fresh2._samples = [s.copy() for s in fresh._samples]
+    fresh2._residuals = [r.copy() for r in fresh._residuals]
+    assert fresh2.measure(pos, np.array([-1, -1, -1]), truth) == 2
+    np.testing.assert_array_equal(fresh2.acquisitions[:3], [0, 0, 2])  # both BSs, far away
+
+
+def test_a_nearest_estimator_predicts_a_measured_position_as_measured():
+    from sagin.ckm.csi import PerfectCSI
+    from sagin.ckm.refresh import RefreshedCKMCSI
+
+    noise = ["ckm.gain_noise_db=0", "ckm.fraction_noise=0", "ckm.length_noise_m=0",
+             "ckm.direction_noise=0"]  # fmt: skip
+    cfg = _refresh_cfg("ckm.refresh.estimator=nearest", "ckm.refresh.bandwidth_m=10", *noise)
+    sc = build_scenario(cfg.scenario)
+    fresh = RefreshedCKMCSI(sc, _old_world_map(sc), cfg.ckm)
+    pos = np.array([[120.0, 130.0], [300.0, 260.0]])
+    assert fresh.measure(pos, np.array([0, 0]), PerfectCSI(sc)) == 2
+    got, want = fresh.paths(0, pos), channel.a2g_paths(sc, 0, pos)
+    np.testing.assert_allclose(got.power, want.power, rtol=1e-6)
+    away = pos + np.array([[11.0, 0.0], [0.0, 11.0]])  # beyond the radius: the map's prediction
+    np.testing.assert_allclose(fresh.paths(0, away).power,
+                               _old_world_map(sc).paths(0, away).power)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("sets", "key"),
+    [
+        (["ckm.refresh.links=all"], "links"),
+        (["ckm.refresh.estimator=median"], "estimator"),
+        (["ckm.refresh.links=any", "ckm.refresh.selection=surprise"], "selection"),
+    ],
+)
+def test_bad_refresh_options_are_refused_by_key(sets, key):
+    with pytest.raises(ConfigError, match=rf"ckm\.refresh\.{key}"):
+        load_config("quick", overrides=sets)
+
+
+def test_a_map_without_error_reads_the_true_channel_at_no_acquisition(tmp_path):
+    from sagin.ckm.csi import PerfectCSI, PerfectMapCSI
+    from sagin.ckm.map import ckm_hash
+    from sagin.env.swarm import SwarmEnv
+    from sagin.variants import get_variant
+
+    cfg = load_config("quick", overrides=[
+        "scenario.uav.count=3", "scenario.channel.num_realizations=2",
+        "scenario.world_change.new_blockers=8", "ckm.perfect=true", f"ckm.cache_dir={tmp_path}",
+    ])  # fmt: skip
+    env = SwarmEnv(cfg, get_variant("mappo-rbhr-ckm").env_options(cfg, true_metrics=True))
+    assert isinstance(env.csi, PerfectMapCSI) and env.csi.name == "ckm"
+    assert not list(tmp_path.iterdir())  # no map was built
+    env.reset(seed=20_000)
+    truth = PerfectCSI(env.scenario)  # the changed world's channel, blockers included
+    want = truth.candidate_gains(env.positions, 0, env.dynamics.probe_configs)
+    np.testing.assert_array_equal(env.candidate_gains, want)
+    assert env.csi.total_acquisitions == 0
+    assert ckm_hash(cfg.ckm) == ckm_hash(load_config("quick").ckm)  # not in the map's hash
+    with pytest.raises(ConfigError, match=r"ckm\.perfect"):
+        load_config("quick", overrides=["ckm.perfect=true", "ckm.refresh.samples_per_slot=1"])

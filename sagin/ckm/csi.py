@@ -36,7 +36,7 @@ from sagin.phy import channel, link
 from sagin.phy.channel import A2GPaths, FastFading, LowRankChannels
 from sagin.phy.scenario import Scenario
 
-__all__ = ["CKMCSI", "CSISource", "MissionWorld", "PerfectCSI"]
+__all__ = ["CKMCSI", "CSISource", "MissionWorld", "PerfectCSI", "PerfectMapCSI"]
 
 
 class MissionWorld:
@@ -243,6 +243,16 @@ class PerfectCSI(CSISource):
 
     def a2g_paths(self, bs: int, uav_positions_m: ArrayLike) -> A2GPaths:
         return channel.a2g_paths(self.scenario, bs, uav_positions_m)
+
+
+class PerfectMapCSI(PerfectCSI):
+    """A channel knowledge map without error (``ckm.perfect``, for evaluations; not in the
+    paper): its queries read the true channel of the world in force, and, as a map's, cost no
+    acquisition. What a CKM-trained policy does when its map knows the world exactly, a
+    changed one included (MODEL.md, "A map that ages")."""
+
+    name = "ckm"
+    counts_acquisitions = False
 
 
 class CKMCSI(CSISource):

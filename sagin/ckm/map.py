@@ -119,8 +119,9 @@ def map_key(scenario: Scenario) -> str:
 
 def ckm_hash(cfg: CKMConfig) -> str:
     """SHA-256 (16 hex chars) of the CKM settings that change the map (not ``cache_dir``, nor
-    the online ``refresh`` of its predictions)."""
-    data = {k: v for k, v in to_dict(cfg).items() if k not in ("cache_dir", "refresh")}
+    the online ``refresh`` of its predictions, nor ``perfect``, which replaces them)."""
+    skip = ("cache_dir", "refresh", "perfect")
+    data = {k: v for k, v in to_dict(cfg).items() if k not in skip}
     text = json.dumps(data, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 

@@ -32,7 +32,7 @@ from sagin.phy.channel import A2GPaths
 from sagin.phy.link import SlotRates
 from sagin.phy.scenario import Scenario
 
-__all__ = ["RefreshedCKMCSI", "rate_surprise", "residual_field"]
+__all__ = ["RefreshedCKMCSI", "nearest_residual", "rate_surprise", "residual_field"]
 
 
 def residual_field(
@@ -47,6 +47,22 @@ def residual_field(
     d2 = ((queries_m[:, None, :] - samples_m[None, :, :]) ** 2).sum(axis=-1)  # (n, m)
     w = np.exp(-0.5 * d2 / bandwidth_m**2)
     return (w @ residuals) / (prior_weight + w.sum(axis=1, keepdims=True))
+
+
+def nearest_residual(
+    queries_m: NDArray[np.float64],
+    samples_m: NDArray[np.float64],
+    residuals: NDArray[np.float64],
+    radius_m: float,
+) -> NDArray[np.float64]:
+    """(n, F) the residual of the nearest of the (m, 2) ``samples_m`` to each of the (n, 2)
+    ``queries_m``, 0 where none is within ``radius_m``: a piecewise-constant field whose
+    edges are the samples' Voronoi boundaries (a shadow's edge stays sharp; a kernel average
+    spreads it to both sides)."""
+    d2 = ((queries_m[:, None, :] - samples_m[None, :, :]) ** 2).sum(axis=-1)  # (n, m)
+    j = np.argmin(d2, axis=1)
+    near = d2[np.arange(len(j)), j] <= radius_m**2
+    return np.where(near[:, None], residuals[j], 0.0)
 
 
 def rate_surprise(predicted: SlotRates, achieved: SlotRates) -> NDArray[np.float64] | None:
@@ -101,11 +117,57 @@ class RefreshedCKMCSI(CKMCSI):
         for b in range(self.scenario.num_a2g):
             f = feats[b]
             if len(self._samples[b]):
-                r = residual_field(flat, self._samples[b], self._residuals[b],
-                                   self.refresh.bandwidth_m, self.refresh.prior_weight)  # fmt: skip
-                f = f + r.reshape(f.shape)
+                f = f + self._correction(b, flat).reshape(f.shape)
             out[b] = paths_from_features(f, self.ckm.num_paths)
         return out
+
+    def _correction(self, b: int, flat: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(n, F) the correction at (n, 2) positions from station ``b``'s kept residuals."""
+        h = self.refresh.bandwidth_m
+        if self.refresh.estimator == "nearest":
+            return nearest_residual(flat, self._samples[b], self._residuals[b], h)
+        w = self.refresh.prior_weight
+        return residual_field(flat, self._samples[b], self._residuals[b], h, w)
+
+    def coverage(self, bs: int, positions_m: ArrayLike) -> NDArray[np.float64]:
+        """(n,) the kernel weight of the kept measurements of A2G station ``bs`` at (n, 2)
+        ``positions_m``: how much the correction there rests on measurements (0 where none is
+        near; ``prior_weight`` is the map's)."""
+        q = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)
+        if not len(self._samples[bs]):
+            return np.zeros(len(q))
+        d2 = ((q[:, None, :] - self._samples[bs][None, :, :]) ** 2).sum(axis=-1)
+        return np.exp(-0.5 * d2 / self.refresh.bandwidth_m**2).sum(axis=1)
+
+    def _candidates(
+        self, links: NDArray[np.int64], in_air: NDArray[np.bool_] | None
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """``(uavs, stations)`` of the links that may be measured this slot (``links``)."""
+        a = self.scenario.num_a2g
+        if self.refresh.links == "serving":
+            served = np.flatnonzero((links >= 0) & (links < a))
+            return served, links[served]
+        air = np.arange(len(links)) if in_air is None else np.flatnonzero(in_air)
+        return np.repeat(air, a), np.tile(np.arange(a), len(air))
+
+    def _by_coverage(
+        self, pos: NDArray[np.float64], uavs: NDArray[np.int64], bss: NDArray[np.int64], n: int
+    ) -> NDArray[np.int64]:
+        """Indices of ``n`` candidates picked one at a time where that BS's measurements are
+        sparsest (the least :meth:`coverage`), each pick counted for the next; ties at random."""
+        w = np.empty(len(uavs))
+        for b in np.unique(bss):
+            w[bss == b] = self.coverage(int(b), pos[uavs[bss == b]])
+        h2 = 2.0 * self.refresh.bandwidth_m**2
+        order = self._rng.permutation(len(uavs))  # ties broken at random
+        picked: list[int] = []
+        for _ in range(n):
+            free = order[~np.isin(order, picked)]
+            i = int(free[np.argmin(w[free])])  # the first of equals: random order
+            picked.append(i)
+            same = bss == bss[i]
+            w[same] += np.exp(-((pos[uavs[same]] - pos[uavs[i]]) ** 2).sum(axis=-1) / h2)
+        return np.array(picked, dtype=np.int64)
 
     def measure(
         self,
@@ -113,31 +175,40 @@ class RefreshedCKMCSI(CKMCSI):
         links: ArrayLike,
         truth: CSISource,
         surprise: ArrayLike | None = None,
+        in_air: ArrayLike | None = None,
     ) -> int:
-        """The slot's measurements: up to ``samples_per_slot`` of the UAVs served by an A2G BS
-        (``links``, (U,) BS index or -1) measure that link's path features at their positions
-        on the true channel ``truth``, with the campaign's noise; returns how many measured.
+        """The slot's measurements: up to ``samples_per_slot`` candidate links (``ckm.refresh.
+        links``: the UAVs served by an A2G BS, ``links`` (U,) BS index or -1, on that link; or
+        every UAV in the air on every A2G BS) measure that link's path features at the UAV's
+        position on the true channel ``truth``, with the campaign's noise; returns how many
+        were measured (one acquisition each, counted for the UAV).
 
         :param surprise: (U,) how far each UAV's achieved rate departed from the map's
             prediction; with ``selection: surprise`` the served UAVs with the largest measure
-            (required then), else a uniform draw among them.
+            (required then).
+        :param in_air: (U,) the UAVs in the air (``links: any``; default all).
         """
         k = self.refresh.samples_per_slot
         links = np.asarray(links, dtype=np.int64)
-        served = np.flatnonzero((links >= 0) & (links < self.scenario.num_a2g))
-        if k == 0 or served.size == 0:
+        air = None if in_air is None else np.asarray(in_air, dtype=bool)
+        uavs, bss = self._candidates(links, air)
+        if k == 0 or uavs.size == 0:
             return 0
-        n = min(k, served.size)
+        n = min(k, uavs.size)
+        pos = np.asarray(uav_positions_m, dtype=np.float64)
         if self.refresh.selection == "surprise":
             if surprise is None:
                 raise ValueError("ckm.refresh.selection: surprise needs the achieved rates")
-            gap = np.asarray(surprise, dtype=np.float64)[served]
-            chosen = np.sort(served[np.argsort(-gap, kind="stable")[:n]])
+            gap = np.asarray(surprise, dtype=np.float64)[uavs]
+            pick = np.argsort(-gap, kind="stable")[:n]
+        elif self.refresh.selection == "coverage":
+            pick = self._by_coverage(pos, uavs, bss, n)
         else:
-            chosen = np.sort(self._rng.choice(served, size=n, replace=False))
-        pos = np.asarray(uav_positions_m, dtype=np.float64)
-        for b in np.unique(links[chosen]):
-            who = chosen[links[chosen] == b]
+            pick = self._rng.choice(uavs.size, size=n, replace=False)
+        pick = np.sort(pick)
+        uavs, bss = uavs[pick], bss[pick]
+        for b in np.unique(bss):
+            who = uavs[bss == b]
             p = pos[who]
             true = path_features(truth.a2g_paths(int(b), p))
             measured = true + self._rng.standard_normal(true.shape) * self._std
@@ -147,7 +218,7 @@ class RefreshedCKMCSI(CKMCSI):
             keep = self.refresh.memory
             self._samples[b] = np.concatenate([self._samples[b], p])[-keep:]
             self._residuals[b] = np.concatenate([self._residuals[b], residual])[-keep:]
-        np.add.at(self.acquisitions, chosen, 1)
-        self.measurements += len(chosen)
+        np.add.at(self.acquisitions, uavs, 1)
+        self.measurements += len(uavs)
         self._paths_memo.clear()  # the corrected predictions changed
-        return len(chosen)
+        return len(uavs)

@@ -188,8 +188,8 @@ class RefreshConfig:
     It does not change the map itself (not in the map's hash)."""
 
     samples_per_slot: int = 0
-    """UAVs served by an A2G BS that measure their channel each slot (at most; one CSI
-    acquisition each, counted); 0 turns the refresh off."""
+    """Links measured each slot (at most; one CSI acquisition each, counted; ``links`` says
+    which are candidates); 0 turns the refresh off."""
     bandwidth_m: float = 25.0
     """Width of the Gaussian kernel that spreads a measured residual over space [m]."""
     prior_weight: float = 1.0
@@ -198,21 +198,48 @@ class RefreshConfig:
     memory: int = 2000
     """Most recent measurements kept per A2G station (older ones are forgotten)."""
     seed: int = 0
-    """Seed of which served UAVs measure and of their measurement noise."""
+    """Seed of which links are measured and of their measurement noise."""
     change_threshold: float = 0.0
     """A measured residual within this many measurement-noise stds of 0 (each feature's own,
     ``ckm.*_noise``) is taken as noise and kept as 0: only a significant departure from the
     map corrects it (a change test). 0 keeps every residual as measured."""
-    selection: Literal["random", "surprise"] = "random"
-    """Which served UAVs measure: ``random`` (uniformly among them) or ``surprise`` (those
-    whose achieved SINR, which link adaptation reports every slot anyway, departs most from
-    the one the map predicted, in bit/s/Hz of log2(1 + SINR); MODEL.md "A map that ages")."""
+    selection: Literal["random", "surprise", "coverage"] = "random"
+    """Which links are measured: ``random`` (uniformly among the candidates), ``surprise``
+    (the served UAVs whose achieved SINR, which link adaptation reports every slot anyway,
+    departs most from the one the map predicted, in bit/s/Hz of log2(1 + SINR)) or
+    ``coverage`` (the candidates where the kept measurements of that BS are sparsest: the
+    least kernel weight at the UAV's position; MODEL.md "A map that ages")."""
+    estimator: Literal["kernel", "nearest"] = "kernel"
+    """How the kept residuals correct a query: ``kernel`` (their Gaussian-kernel average of
+    width ``bandwidth_m``, shrunk by ``prior_weight``) or ``nearest`` (the nearest one's
+    residual where it is within ``bandwidth_m``, else none: a shadow's edge stays sharp)."""
+    links: Literal["serving", "any"] = "serving"
+    """The candidate links: ``serving`` (a UAV served by an A2G BS measures that link) or
+    ``any`` (a UAV in the air measures any A2G BS's link from its reference signals, as a
+    cellular user measures its neighbour cells); one CSI acquisition per link measured
+    either way."""
 
     def __post_init__(self) -> None:
         _require(
-            self.selection in ("random", "surprise"),
+            self.selection in ("random", "surprise", "coverage"),
             "ckm.refresh.selection",
-            f"must be 'random' or 'surprise', got {self.selection!r}",
+            f"must be 'random', 'surprise' or 'coverage', got {self.selection!r}",
+        )
+        _require(
+            self.estimator in ("kernel", "nearest"),
+            "ckm.refresh.estimator",
+            f"must be 'kernel' or 'nearest', got {self.estimator!r}",
+        )
+        _require(
+            self.links in ("serving", "any"),
+            "ckm.refresh.links",
+            f"must be 'serving' or 'any', got {self.links!r}",
+        )
+        _require(
+            not (self.selection == "surprise" and self.links == "any"),
+            "ckm.refresh.selection",
+            "surprise reads the achieved rate of a served link; with links: any use random "
+            "or coverage",
         )
         _require(self.samples_per_slot >= 0, "ckm.refresh.samples_per_slot", "must be >= 0")
         _finite("ckm.refresh.change_threshold", self.change_threshold)
@@ -253,8 +280,18 @@ class CKMConfig:
     """Seed of the measurement noise and random layouts."""
     refresh: RefreshConfig = field(default_factory=RefreshConfig)
     """The online refresh of the map's predictions (off by default)."""
+    perfect: bool = False
+    """A map without error, for evaluations (not in the paper; not in the map's hash): a
+    CKM arm's queries read the true channel of the world in force, at no acquisition
+    (:class:`sagin.ckm.csi.PerfectMapCSI`): what the map's knowledge of the world is worth
+    to the policy. Not with the online refresh (nothing to correct)."""
 
     def __post_init__(self) -> None:
+        _require(
+            not (self.perfect and self.refresh.samples_per_slot > 0),
+            "ckm.perfect",
+            "a map without error has nothing to refresh: set ckm.refresh.samples_per_slot=0",
+        )
         _positive("ckm.spacing_m", self.spacing_m)
         _require(self.num_random_points >= 4, "ckm.num_random_points", "must be >= 4")
         _non_negative("ckm.gain_noise_db", self.gain_noise_db)

@@ -50,7 +50,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from sagin.ckm.csi import CKMCSI, CSISource, MissionWorld, PerfectCSI
+from sagin.ckm.csi import CKMCSI, CSISource, MissionWorld, PerfectCSI, PerfectMapCSI
 from sagin.ckm.map import ChannelKnowledgeMap, load_or_build
 from sagin.ckm.refresh import RefreshedCKMCSI, rate_surprise
 from sagin.config import Config
@@ -111,7 +111,11 @@ class SwarmEnv:
         self.csi: CSISource
         self.ckm: ChannelKnowledgeMap | None
         self._needs_achieved = False
-        if self.options.csi == "ckm":
+        if self.options.csi == "ckm" and config.ckm.perfect:
+            # a map without error (an evaluation bound): the true channel, no acquisitions
+            self.ckm = ckm
+            self.csi = PerfectMapCSI(self.world)
+        elif self.options.csi == "ckm":
             self.ckm = ckm or load_or_build(sc, config.ckm, progress=False)
             if config.ckm.refresh.samples_per_slot > 0:
                 # the map's online refresh from the served UAVs' measurements (ckm.refresh)
@@ -299,7 +303,11 @@ class SwarmEnv:
         reward_rates, true_rates = self._slot_rates(plan)
         if isinstance(self.csi, RefreshedCKMCSI):
             self.csi.measure(
-                plan.positions_m, plan.links, self._truth, rate_surprise(reward_rates, true_rates)
+                plan.positions_m,
+                plan.links,
+                self._truth,
+                rate_surprise(reward_rates, true_rates),
+                in_air=self._active,  # None: every UAV is in the air
             )
         power = self.slot_power_w(plan)
         bw, dt = sc.config.uav.bandwidth_hz, sc.config.mission.slot_s

@@ -20,6 +20,7 @@ __all__ = [
     "BLOCKER_WORLDS",
     "MOVED_FRACTIONS",
     "NEW_BLOCKERS",
+    "PERFECT",
     "REFRESH",
     "REFRESH_OVERRIDES",
     "REFRESH_SAMPLES",
@@ -42,6 +43,10 @@ AGED = ("mappo-rbhr-ckm", "mappo-rbhr-csi")
 REMAP = "remap"
 """The suffix of the evaluations on a map measured again after the change."""
 REFRESH = "refresh"
+PERFECT = "perfect"
+"""The suffix of the evaluations on a map without error (``ckm.perfect``): what knowing the
+world exactly is worth to the CKM arm's policy, in the map's world (``perfect``) and in
+each changed one (``moved0.5-perfect``)."""
 """The suffix of the evaluations with the map's online refresh (``ckm.refresh``)."""
 REFRESH_SAMPLES = 2
 """Measurements per slot of the online refresh: 80 per 40-slot mission, under 1 % of
@@ -125,14 +130,17 @@ def change_overrides(fraction: float, remap: bool = False) -> tuple[str, ...]:
 def transfers(profile: str, label: str) -> tuple[tuple[str, tuple[str, ...]], ...]:
     """``(suffix, overrides)`` of the changed worlds the :data:`AGED` run ``label`` flies in:
     each of :func:`changes` (``moved0.5``, ``blocked8w1``); the CKM arm also on a map measured
-    again (``moved0.5-remap``) and with the online refresh (``moved0.5-refresh``,
-    :data:`REFRESH_SAMPLES` measurements per slot)."""
-    out: list[tuple[str, tuple[str, ...]]] = []
+    again (``moved0.5-remap``), with the online refresh (``moved0.5-refresh``,
+    :data:`REFRESH_SAMPLES` measurements per slot) and on a map without error
+    (``moved0.5-perfect``, and ``perfect`` in the map's own world)."""
+    perfect = ("ckm.perfect=true",)
+    out: list[tuple[str, tuple[str, ...]]] = [(PERFECT, perfect)] if label == AGED[0] else []
     for c in changes():
         out.append((c.tag, c.overrides()))
         if label == AGED[0]:
             out.append((f"{c.tag}-{REMAP}", c.overrides(remap=True)))
             out.append((f"{c.tag}-{REFRESH}", (*c.overrides(), *REFRESH_OVERRIDES)))
+            out.append((f"{c.tag}-{PERFECT}", (*c.overrides(), *perfect)))
     return tuple(out)
 
 

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from sagin.experiments.age_points import REFRESH, REMAP, Change, changes, parse_label
+from sagin.experiments.age_points import PERFECT, REFRESH, REMAP, Change, changes, parse_label
 from sagin.experiments.records import RunRecord, write_csv
 from sagin.experiments.runfiles import FINAL_EVALUATION, read_evaluation
 from sagin.experiments.tables import matrix_ratio, ratio_cell, see_cell, seed_mean
@@ -114,7 +114,7 @@ def _order(change: Change | None) -> tuple[int, float, int]:
     return (0 if change.kind == "moved" else 1, change.amount, change.world)
 
 
-_SERIES = ("ao", "csi", "ckm_aged", "ckm_remapped", "ckm_refreshed")
+_SERIES = ("ao", "csi", "ckm_aged", "ckm_remapped", "ckm_refreshed", "ckm_perfect")
 
 
 def _world_series(records: Sequence[RunRecord], c: Change | None) -> dict[str, Any]:
@@ -125,6 +125,7 @@ def _world_series(records: Sequence[RunRecord], c: Change | None) -> dict[str, A
         "ckm_aged": _flown(records, _CKM, suffix),
         "ckm_remapped": _flown(records, _CKM, None if c is None else f"{suffix}-{REMAP}"),
         "ckm_refreshed": _flown(records, _CKM, None if c is None else f"{suffix}-{REFRESH}"),
+        "ckm_perfect": _flown(records, _CKM, PERFECT if c is None else f"{suffix}-{PERFECT}"),
         "refresh_acq": [] if c is None else _acquisitions(records, f"{suffix}-{REFRESH}"),
         "ao_acq": _ao_acquisitions(records, c),
     }
@@ -159,6 +160,8 @@ def _row(change: str, level: tuple[float, int], world: int | str, share: float,
         row[f"{name}_see_bpj"], row[f"{name}_ci95_bpj"], row[f"{name}_seeds"] = m, h, n
     for name, (a, b) in (("aged_over_remapped", ("ckm_aged", "ckm_remapped")),
                          ("refreshed_over_remapped", ("ckm_refreshed", "ckm_remapped")),
+                         ("aged_over_perfect", ("ckm_aged", "ckm_perfect")),
+                         ("refreshed_over_perfect", ("ckm_refreshed", "ckm_perfect")),
                          ("aged_over_ao", ("ckm_aged", "ao")),
                          ("csi_over_ao", ("csi", "ao"))):  # fmt: skip
         est, lo, hi = matrix_ratio(series[a], series[b])
@@ -167,6 +170,9 @@ def _row(change: str, level: tuple[float, int], world: int | str, share: float,
     lost = row["ckm_remapped_see_bpj"] - row["ckm_aged_see_bpj"]
     won = row["ckm_refreshed_see_bpj"] - row["ckm_aged_see_bpj"]
     row["recovered"] = won / lost if c is not None and lost > 0 else float("nan")
+    # ... and of its loss against a map without error (what knowing the world is worth)
+    lost_k = row["ckm_perfect_see_bpj"] - row["ckm_aged_see_bpj"]
+    row["recovered_of_perfect"] = won / lost_k if c is not None and lost_k > 0 else float("nan")
     acq, ao_acq = series["refresh_acq"], series["ao_acq"]
     row["refresh_acquisitions_per_mission"] = float(np.mean(acq)) if acq else float("nan")
     row["ao_acquisitions_per_mission"] = float(np.mean(ao_acq)) if ao_acq else float("nan")
@@ -232,7 +238,10 @@ def _acq_text(r: dict[str, Any]) -> str:
 
 
 def _recovered_text(r: dict[str, Any]) -> str:
-    return "n/a" if np.isnan(r["recovered"]) else f"{r['recovered']:.0%}"
+    """``49% / 120%``: the share of the aged map's loss the refresh wins back, against the
+    map measured again and against the map without error."""
+    return " / ".join("n/a" if np.isnan(r[k]) else f"{r[k]:.0%}"
+                      for k in ("recovered", "recovered_of_perfect"))  # fmt: skip
 
 
 def write_map_age(
@@ -255,25 +264,30 @@ def write_map_age(
         "trained in the map's world; their final models fly the changed one on the same "
         "evaluation missions: MAPPO-RBHR-CKM on its old map (aged), on a map measured again "
         "after the change (remapped, the offline refresh) and on its old map with the online "
-        "refresh (refreshed: served UAVs measure their link, `ckm.refresh`). Shadowed: the "
+        "refresh (refreshed: served UAVs measure their link, `ckm.refresh`), and on a map "
+        "without error (`ckm.perfect`: the true channel of the changed world, what knowing it "
+        "exactly is worth to the policy). The loss recovered by the refresh is "
+        "(refreshed - aged) / (remapped - aged), then / (without error - aged). Shadowed: the "
         "share of the area, at the flight altitude, where an A2G BS's direct path is newly "
         "blocked (mean over the A2G BSs). SEE [bit/J]: mean over seeds of each seed's mean "
         "over missions, Student-t 95 % CI, (seeds). Ratios: IQM of the per-mission SEE, "
         "hierarchical bootstrap 95 % CI (`sagin.stats.iqm_ratio`).",
         "",
         "| change | shadowed | AO-Joint-CSI | MAPPO-RBHR-CSI | MAPPO-RBHR-CKM, aged map | "
-        "MAPPO-RBHR-CKM, remapped | MAPPO-RBHR-CKM, refreshed | aged / remapped | "
-        "refreshed / remapped | loss recovered by the refresh | its acquisitions per "
-        "mission (AO's) | aged / AO | MAPPO-RBHR-CSI / AO |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "MAPPO-RBHR-CKM, remapped | MAPPO-RBHR-CKM, refreshed | MAPPO-RBHR-CKM, map without "
+        "error | aged / remapped | refreshed / remapped | aged / without error | loss "
+        "recovered by the refresh (of the remap's / of the error-free map's) | its "
+        "acquisitions per mission (AO's) | aged / AO | MAPPO-RBHR-CSI / AO |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in curve:
         md.append(
             f"| {_change_text(r)} | {r['shadowed_share']:.0%} | {see_cell(r, 'ao')} | "
             f"{see_cell(r, 'csi')} | {see_cell(r, 'ckm_aged')} | "
             f"{see_cell(r, 'ckm_remapped')} | {see_cell(r, 'ckm_refreshed')} | "
-            f"{ratio_cell(r, 'aged_over_remapped')} | "
-            f"{ratio_cell(r, 'refreshed_over_remapped')} | {_recovered_text(r)} | "
+            f"{see_cell(r, 'ckm_perfect')} | {ratio_cell(r, 'aged_over_remapped')} | "
+            f"{ratio_cell(r, 'refreshed_over_remapped')} | "
+            f"{ratio_cell(r, 'aged_over_perfect')} | {_recovered_text(r)} | "
             f"{_acq_text(r)} | {ratio_cell(r, 'aged_over_ao')} | {ratio_cell(r, 'csi_over_ao')} |"
         )
     in_curve = {id(r) for r in curve}
@@ -284,16 +298,17 @@ def write_map_age(
             "Each world of the pooled levels:",
             "",
             "| change | shadowed | AO-Joint-CSI | MAPPO-RBHR-CKM, aged map | MAPPO-RBHR-CKM, "
-            "remapped | MAPPO-RBHR-CKM, refreshed | aged / remapped | loss recovered by the "
-            "refresh |",
-            "|---|---|---|---|---|---|---|---|",
+            "remapped | MAPPO-RBHR-CKM, refreshed | MAPPO-RBHR-CKM, map without error | "
+            "aged / remapped | loss recovered by the refresh (of the remap's / of the "
+            "error-free map's) |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for r in each:
             md.append(
                 f"| {_change_text(r)} | {r['shadowed_share']:.0%} | {see_cell(r, 'ao')} | "
                 f"{see_cell(r, 'ckm_aged')} | {see_cell(r, 'ckm_remapped')} | "
-                f"{see_cell(r, 'ckm_refreshed')} | {ratio_cell(r, 'aged_over_remapped')} | "
-                f"{_recovered_text(r)} |"
+                f"{see_cell(r, 'ckm_refreshed')} | {see_cell(r, 'ckm_perfect')} | "
+                f"{ratio_cell(r, 'aged_over_remapped')} | {_recovered_text(r)} |"
             )
     path = out / "map_age.md"
     path.write_text("\n".join(md) + "\n")

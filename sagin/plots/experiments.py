@@ -372,6 +372,7 @@ _MAP_AGE_SERIES = (
     ("ckm_aged", "MAPPO-RBHR-CKM, aged map", "^-"),
     ("ckm_remapped", "MAPPO-RBHR-CKM, remapped", "v--"),
     ("ckm_refreshed", "MAPPO-RBHR-CKM, online refresh", "D:"),
+    ("ckm_perfect", "MAPPO-RBHR-CKM, map without error", "x-."),
 )
 
 
