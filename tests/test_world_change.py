@@ -151,11 +151,18 @@ def test_map_age_aggregation(tmp_path):
             for k, x in enumerate(see):
                 w.writerow(["p", 20_000 + k, x, 1.0, 1.0, 0.0])
 
+    import yaml
+
+    from sagin.config import to_dict
+    from sagin.phy.blockage import shadowed_share
+
+    flown = load_config("swarm20", overrides=["scenario.uav.altitude_m=150"])  # the run's own
     for s in specs:
         run = tmp_path / s.run_name
         if s.label == "mappo-rbhr-ckm":
             for f in ("evaluation", "evaluation-final"):
                 write(run / f, [100.0, 100.0])
+            (run / "config.yaml").write_text(yaml.safe_dump(to_dict(flown)))
             write(run / "evaluation-final-moved0.5", [90.0, 90.0])
             write(run / "evaluation-final-moved0.5-remap", [99.0, 99.0])
             write(run / "evaluation-final-moved0.5-refresh", [96.0, 96.0])
@@ -194,6 +201,15 @@ def test_map_age_aggregation(tmp_path):
     assert float(pooled["shadowed_share"]) == pytest.approx(np.mean(share))
     assert 0 < float(rows["blocked4w1"]["shadowed_share"]) <= share[1] < 1
     assert float(rows["moved0.5"]["shadowed_share"]) == 0.0
+    # read from the runs' configuration (flown at 150 m), the change's overrides on top
+    changed = load_config("swarm20", overrides=["scenario.uav.altitude_m=150",
+                                                "scenario.world_change.new_blockers=8",
+                                                "scenario.world_change.seed=1"])  # fmt: skip
+    want = float(np.mean(shadowed_share(changed.scenario)))
+    assert float(one["shadowed_share"]) == pytest.approx(want)
+    at_100 = load_config("swarm20", overrides=["scenario.world_change.new_blockers=8",
+                                               "scenario.world_change.seed=1"])  # fmt: skip
+    assert want != pytest.approx(float(np.mean(shadowed_share(at_100.scenario))))
     # a level with one world of three run is not pooled
     assert rows["blocked4"]["ckm_aged_seeds"] == "0" and rows["blocked4w0"]["ckm_aged_seeds"] == "1"
     half = rows["moved0.5"]

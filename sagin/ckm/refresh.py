@@ -13,7 +13,10 @@ weight ``prior_weight`` of a virtual zero residual (MODEL.md, "A map that ages")
 
 Near fresh measurements the features are the measured ones; far from all of them, the map's.
 Measurements persist across missions (the same world), the oldest forgotten beyond
-``memory`` per station.
+``memory`` per station. Options: the nearest kept residual within ``bandwidth_m`` instead of
+the kernel average (``estimator: nearest``, :func:`nearest_residual`); any A2G link of a UAV
+in the air, not only its serving one (``links: any``); and where that station has measured
+least (``selection: coverage``, :meth:`RefreshedCKMCSI.coverage`).
 """
 
 from __future__ import annotations

@@ -89,8 +89,14 @@ def _shadowed_share(records: Sequence[RunRecord], profile: str, change: Change |
     change's overrides. 0 where the change adds no blockers."""
     if change is None or change.kind != "blocked":
         return 0.0
-    from sagin.config import Config
-    from sagin.config.loading import apply_overrides, from_dict, load_config, to_dict
+    from sagin.config import (
+        Config,
+        apply_overrides,
+        from_dict,
+        load_config,
+        load_config_file,
+        to_dict,
+    )
     from sagin.phy.blockage import shadowed_share
 
     sets = [*change.overrides(), f"scenario.world_change.seed={change.world}"]
@@ -100,11 +106,7 @@ def _shadowed_share(records: Sequence[RunRecord], profile: str, change: Change |
     if base is None:
         cfg = load_config(profile, overrides=sets)
     else:
-        import yaml
-
-        data = yaml.safe_load(base.read_text())
-        data = to_dict(from_dict(Config, data))  # completes a partial file with defaults
-        cfg = from_dict(Config, apply_overrides(data, sets))
+        cfg = from_dict(Config, apply_overrides(to_dict(load_config_file(base)), sets))
     return float(np.mean(shadowed_share(cfg.scenario)))
 
 
