@@ -23,3 +23,10 @@ $PY -m sagin.evaluate $M $E $B $R --set ckm.refresh.estimator=nearest --out $OUT
 # residual within 12 m: the map right along the flown paths
 $PY -m sagin.evaluate $M $E $B --set ckm.refresh.samples_per_slot=40 --set ckm.refresh.links=any --set ckm.refresh.change_threshold=3 --set ckm.refresh.estimator=nearest --set ckm.refresh.bandwidth_m=12 --out $OUT/perfect-refresh-oracle
 echo PROBE DONE
+# the largest change of sweep-map-age in another world: 32 blockers at world_change.seed 1
+B32="--set scenario.world_change.new_blockers=32 --set scenario.world_change.seed=1"
+$PY -m sagin.evaluate $M $E $B32 --out $OUT/perfect-b32w1-aged
+$PY -m sagin.evaluate $M $E $B32 --set ckm.perfect=true --out $OUT/perfect-b32w1-perfect
+$PY -m sagin.evaluate $M $E $B32 --set scenario.world_change.remap=true --out $OUT/perfect-b32w1-remap
+$PY -m sagin.evaluate $M $E $B32 $R --out $OUT/perfect-b32w1-refresh
+echo PROBE B32 DONE
