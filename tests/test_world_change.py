@@ -109,14 +109,18 @@ def test_map_age_arms_and_transfers():
     assert parse_label("ao-joint-csi:L3") is None
     ckm, csi, ao = exp.runs("swarm20", 1)[:3]
     extra = dict(exp.transfer_evaluations(ckm, ["evaluation-final"]))
-    assert extra["evaluation-final-moved0.5"] == ("scenario.world_change.moved_fraction=0.5",)
+    assert extra["evaluation-final-moved0.5"] == (
+        "scenario.world_change.moved_fraction=0.5", "scenario.world_change.seed=0",
+    )  # fmt: skip
     assert extra["evaluation-final-moved0.5-remap"][-1] == "scenario.world_change.remap=true"
     assert extra["evaluation-final-moved1-refresh"] == (
-        "scenario.world_change.moved_fraction=1", "ckm.refresh.samples_per_slot=2",
+        "scenario.world_change.moved_fraction=1", "scenario.world_change.seed=0",
+        "ckm.refresh.samples_per_slot=2",
         "ckm.refresh.change_threshold=3", "ckm.refresh.prior_weight=0.1",
     )  # fmt: skip
     assert extra["evaluation-final-blocked8w0-remap"] == (
-        "scenario.world_change.new_blockers=8", "scenario.world_change.remap=true",
+        "scenario.world_change.new_blockers=8", "scenario.world_change.seed=0",
+        "scenario.world_change.remap=true",
     )  # fmt: skip
     assert extra["evaluation-final-blocked8w2"] == (
         "scenario.world_change.new_blockers=8", "scenario.world_change.seed=2",
@@ -129,6 +133,14 @@ def test_map_age_arms_and_transfers():
     # world, and without error in its own; the CSI arm: each changed world
     assert len(extra) == 1 + 4 * 16
     assert len(exp.transfer_evaluations(csi, ["evaluation-final"])) == 16
+    assert exp.transfer_evaluations(ckm, ["evaluation"]) == []  # the final models fly them
+    # an experiment-wide seed of the change cannot turn world 0 into another world
+    ckm_set = exp.runs("swarm20", 1, extra_overrides=("scenario.world_change.seed=5",))[0]
+    w0 = dict(exp.transfer_evaluations(ckm_set, ["evaluation-final"]))[
+        "evaluation-final-blocked8w0"
+    ]
+    cfg = load_config("swarm20", overrides=[*ckm_set.overrides, *w0])
+    assert cfg.scenario.world_change.seed == 0
     assert exp.transfer_evaluations(ao, ["evaluation"]) == []
 
 
@@ -170,7 +182,7 @@ def test_map_age_aggregation(tmp_path):
             write(run / "evaluation-final-perfect", [101.0, 101.0])
             acq = {"acquisitions_per_mission": [80, 78], "samples_per_slot": 2}
             (run / "evaluation-final-moved0.5-refresh" / "refresh.json").write_text(json.dumps(acq))
-            for w, aged in enumerate((70.0, 60.0, 80.0)):  # 8 blockers in each of 3 worlds
+            for w, aged in enumerate((70.0, 60.0, 95.0)):  # 8 blockers in each of 3 worlds
                 write(run / f"evaluation-final-blocked8w{w}", [aged, aged])
                 write(run / f"evaluation-final-blocked8w{w}-remap", [95.0, 95.0])
             write(run / "evaluation-final-blocked4w0", [90.0, 90.0])  # one world of three
@@ -192,10 +204,12 @@ def test_map_age_aggregation(tmp_path):
     assert pooled["world"] == "all" and one["world"] == "1" and pooled["new_blockers"] == "8"
     assert pooled["moved_fraction"] == "0.0"
     assert float(one["aged_over_remapped"]) == pytest.approx(60.0 / 95.0)
-    # pooled over the 3 worlds' missions: IQM of (70, 70, 60, 60, 80, 80) over 95 and 75
-    assert float(pooled["aged_over_remapped"]) == pytest.approx(70.0 / 95.0)
-    assert float(pooled["aged_over_ao"]) == pytest.approx(70.0 / 75.0)
-    assert pooled["ckm_aged_see_bpj"] == "70.0" and pooled["ckm_aged_seeds"] == "1"
+    # pooled over the 3 worlds' missions (70, 70, 60, 60, 95, 95): its IQM drops one of each
+    # end (60, 70, 70, 95), its mean all six
+    assert float(pooled["aged_over_remapped"]) == pytest.approx(73.75 / 95.0)
+    assert float(pooled["aged_over_ao"]) == pytest.approx(73.75 / 75.0)
+    assert float(pooled["ckm_aged_see_bpj"]) == pytest.approx(75.0)
+    assert pooled["ckm_aged_seeds"] == "1"
     # the shadowed share: nested blockers, the pooled row the mean of its worlds'
     share = [float(rows[f"blocked8w{w}"]["shadowed_share"]) for w in (0, 1, 2)]
     assert float(pooled["shadowed_share"]) == pytest.approx(np.mean(share))
@@ -225,8 +239,8 @@ def test_map_age_aggregation(tmp_path):
     assert "| 50% moved | 0% | 80 (1) | not run | 90 (1) | 99 (1) | 96 (1) | 92 (1) | 0.909" in md
     assert "| 67% / 300% | 79 (8,000: 0.99%) |" in md
     pct = r"\| [0-9]+% \|"  # the shadowed share
-    assert re.search(r"\| 8 new blockers " + pct + r" 75 \(1\) \| not run \| 70 \(1\) \| 95 \(1\) "
-                     r"\| not run \| not run \| 0\.737", md)  # fmt: skip
+    assert re.search(r"\| 8 new blockers " + pct + r" 75 \(1\) \| not run \| 75 \(1\) \| 95 \(1\) "
+                     r"\| not run \| not run \| 0\.776", md)  # fmt: skip
     assert re.search(r"\| 8 new blockers, world 1 " + pct + r" 75 \(1\) \| 60 \(1\) \| 95 \(1\) "
                      r"\| not run \| not run \| 0\.632", md)  # fmt: skip
     for png in ("map_age.png", "map_age_blockers.png"):
@@ -533,3 +547,22 @@ def test_a_map_without_error_reads_the_true_channel_at_no_acquisition(tmp_path):
     assert ckm_hash(cfg.ckm) == ckm_hash(load_config("quick").ckm)  # not in the map's hash
     with pytest.raises(ConfigError, match=r"ckm\.perfect"):
         load_config("quick", overrides=["ckm.perfect=true", "ckm.refresh.samples_per_slot=1"])
+
+
+def test_worlds_pool_only_the_same_seeds():
+    from sagin.experiments.map_age import _SERIES, _pool
+
+    def part(seeds, see):
+        mat = np.full((len(seeds), 2), see)
+        series = {n: (tuple(seeds), mat) for n in _SERIES}
+        return {**series, "refresh_acq": [80.0], "ao_acq": []}
+
+    same = _pool([part([0, 1], 70.0), part([0, 1], 60.0)])
+    seeds, mat = same["ckm_aged"]
+    assert seeds == (0, 1) and mat.shape == (2, 4) and mat[0].tolist() == [70, 70, 60, 60]
+    assert same["refresh_acq"] == [80.0, 80.0]
+    # a world that flew seeds 0 and 2 does not pool with one that flew 0 and 1
+    assert _pool([part([0, 1], 70.0), part([0, 2], 60.0)])["ckm_aged"] is None
+    missing = part([0, 1], 60.0)
+    missing["ao"] = None
+    assert _pool([part([0, 1], 70.0), missing])["ao"] is None

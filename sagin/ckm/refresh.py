@@ -189,7 +189,8 @@ class RefreshedCKMCSI(CKMCSI):
         :param surprise: (U,) how far each UAV's achieved rate departed from the map's
             prediction; with ``selection: surprise`` the served UAVs with the largest measure
             (required then).
-        :param in_air: (U,) the UAVs in the air (``links: any``; default all).
+        :param in_air: (U,) the UAVs flying this slot (``links: any``; default all): one that
+            lands at its end still measures, at its landing point, as a served one does.
         """
         k = self.refresh.samples_per_slot
         links = np.asarray(links, dtype=np.int64)

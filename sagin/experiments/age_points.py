@@ -43,11 +43,11 @@ AGED = ("mappo-rbhr-ckm", "mappo-rbhr-csi")
 REMAP = "remap"
 """The suffix of the evaluations on a map measured again after the change."""
 REFRESH = "refresh"
+"""The suffix of the evaluations with the map's online refresh (``ckm.refresh``)."""
 PERFECT = "perfect"
 """The suffix of the evaluations on a map without error (``ckm.perfect``): what knowing the
 world exactly is worth to the CKM arm's policy, in the map's world (``perfect``) and in
 each changed one (``moved0.5-perfect``)."""
-"""The suffix of the evaluations with the map's online refresh (``ckm.refresh``)."""
 REFRESH_SAMPLES = 2
 """Measurements per slot of the online refresh: 80 per 40-slot mission, under 1 % of
 AO-Joint-CSI's 8 819 acquisitions per mission at its default budget (swarm20)."""
@@ -109,7 +109,9 @@ class Change(NamedTuple):
             sets = change_overrides(self.amount)
         else:
             sets = (f"scenario.world_change.new_blockers={int(self.amount)}",)
-        sets += (f"scenario.world_change.seed={self.world}",) if self.world else ()
+        # the change's seed always, so that an experiment-wide --set of it cannot make world 0
+        # another world
+        sets += (f"scenario.world_change.seed={self.world}",)
         return sets + (("scenario.world_change.remap=true",) if remap else ())
 
 

@@ -35,32 +35,39 @@ __all__ = ["curve_rows", "map_age_rows", "write_map_age"]
 _CKM, _CSI, _AO = "mappo-rbhr-ckm", "mappo-rbhr-csi", "ao-joint-csi"
 
 
-def _flown(records: Sequence[RunRecord], label: str, suffix: str | None) -> np.ndarray | None:
-    """(S, K) SEE of the final models of ``label``'s runs in the changed world ``suffix``
-    (None: their own evaluation), in seed order."""
-    rows = []
+def _flown(
+    records: Sequence[RunRecord], label: str, suffix: str | None
+) -> tuple[tuple[int, ...], np.ndarray] | None:
+    """``(seeds, (S, K) SEE)`` of the final models of ``label``'s runs in the changed world
+    ``suffix`` (None: their own evaluation), in seed order; None where none flew it."""
+    seeds, rows = [], []
     for rec in sorted(records, key=lambda r: r.spec.seed):
         if rec.spec.label != label:
             continue
         if suffix is None:
-            if rec.see_final_bpj is not None:
-                rows.append(rec.see_final_bpj)
-            continue
-        path = rec.run_dir / f"{FINAL_EVALUATION}-{suffix}" / "evaluation.csv"
-        if path.is_file():
-            rows.append(read_evaluation(path))
-    return np.array(rows) if rows else None
+            see = rec.see_final_bpj
+        else:
+            path = rec.run_dir / f"{FINAL_EVALUATION}-{suffix}" / "evaluation.csv"
+            see = read_evaluation(path) if path.is_file() else None
+        if see is not None:
+            seeds.append(rec.spec.seed)
+            rows.append(see)
+    return (tuple(seeds), np.array(rows)) if rows else None
 
 
 def _ao_label(change: Change | None) -> str:
     return _AO if change is None else f"{_AO}:{change.tag}"
 
 
-def _ao(records: Sequence[RunRecord], change: Change | None) -> np.ndarray | None:
+def _ao(
+    records: Sequence[RunRecord], change: Change | None
+) -> tuple[tuple[int, ...], np.ndarray] | None:
     label = _ao_label(change)
-    rows = [r.see_bpj for r in sorted(records, key=lambda r: r.spec.seed)
+    done = [r for r in sorted(records, key=lambda r: r.spec.seed)
             if r.spec.label == label and r.see_bpj is not None]  # fmt: skip
-    return np.array(rows) if rows else None
+    if not done:
+        return None
+    return tuple(r.spec.seed for r in done), np.array([r.see_bpj for r in done])
 
 
 def _acquisitions(records: Sequence[RunRecord], suffix: str) -> list[float]:
@@ -99,7 +106,7 @@ def _shadowed_share(records: Sequence[RunRecord], profile: str, change: Change |
     )
     from sagin.phy.blockage import shadowed_share
 
-    sets = [*change.overrides(), f"scenario.world_change.seed={change.world}"]
+    sets = list(change.overrides())
     base = next((r.run_dir / "config.yaml" for r in records
                  if r.spec.label in (_CKM, _CSI, _AO) and (r.run_dir / "config.yaml").is_file()),
                 None)  # fmt: skip
@@ -135,13 +142,14 @@ def _world_series(records: Sequence[RunRecord], c: Change | None) -> dict[str, A
 
 def _pool(parts: list[dict[str, Any]]) -> dict[str, Any]:
     """One level's series pooled over its worlds: each arm's (S, K) matrices side by side,
-    (S, W K), the missions of every world together; None where a world lacks the arm or its
-    seeds differ in number (a pooled figure over some of the worlds would mislead)."""
+    (S, W K), the missions of every world together, row i one seed in every world; None
+    where a world lacks the arm or flew other seeds (a pooled figure over some of the worlds
+    or seeds would mislead)."""
     out: dict[str, Any] = {}
     for name in _SERIES:
-        mats = [p[name] for p in parts]
-        ok = all(m is not None for m in mats) and len({m.shape[0] for m in mats}) == 1
-        out[name] = np.hstack(mats) if ok else None
+        got = [p[name] for p in parts]
+        ok = all(g is not None for g in got) and len({g[0] for g in got}) == 1
+        out[name] = (got[0][0], np.hstack([g[1] for g in got])) if ok else None
     for name in ("refresh_acq", "ao_acq"):
         out[name] = [x for p in parts for x in p[name]]
     return out
@@ -157,8 +165,9 @@ def _row(change: str, level: tuple[float, int], world: int | str, share: float,
         "world": world,
         "shadowed_share": share,
     }
+    mats = {name: None if series[name] is None else series[name][1] for name in _SERIES}
     for name in _SERIES:
-        m, h, n = seed_mean(series[name])
+        m, h, n = seed_mean(mats[name])
         row[f"{name}_see_bpj"], row[f"{name}_ci95_bpj"], row[f"{name}_seeds"] = m, h, n
     for name, (a, b) in (("aged_over_remapped", ("ckm_aged", "ckm_remapped")),
                          ("refreshed_over_remapped", ("ckm_refreshed", "ckm_remapped")),
@@ -166,7 +175,7 @@ def _row(change: str, level: tuple[float, int], world: int | str, share: float,
                          ("refreshed_over_perfect", ("ckm_refreshed", "ckm_perfect")),
                          ("aged_over_ao", ("ckm_aged", "ao")),
                          ("csi_over_ao", ("csi", "ao"))):  # fmt: skip
-        est, lo, hi = matrix_ratio(series[a], series[b])
+        est, lo, hi = matrix_ratio(mats[a], mats[b])
         row[name], row[f"{name}_low"], row[f"{name}_high"] = est, lo, hi
     # The share of the aged map's loss that the online refresh wins back (of the means).
     lost = row["ckm_remapped_see_bpj"] - row["ckm_aged_see_bpj"]

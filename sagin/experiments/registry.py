@@ -288,6 +288,10 @@ class Experiment:
     overrides added (``sweep-size``: the U0 model at every other swarm size)."""
     transfer_labels: tuple[str, ...] = ()
     """The arms whose runs do the :attr:`transfers` evaluations."""
+    transfer_from: tuple[str, ...] = ()
+    """The evaluation folders whose models fly the :attr:`transfers` (``evaluation-final``:
+    the final model only, where the experiment's tables read no other); every model's
+    where empty."""
 
     def transfer_evaluations(
         self, spec: RunSpec, folders: Sequence[str]
@@ -301,6 +305,7 @@ class Experiment:
             (f"{folder}-{suffix}", sets)
             for suffix, sets in self.transfers(spec.profile, spec.label)
             for folder in folders
+            if not self.transfer_from or folder in self.transfer_from
         ]
 
     def all_arms(self, profile: str) -> tuple[Arm, ...]:
@@ -601,6 +606,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             reference=None,
             transfers=age_points.transfers,
             transfer_labels=age_points.AGED,
+            transfer_from=("evaluation-final",),  # map_age.md reads the final models only
             paper_notes={
                 _PROPOSED: "not in the paper (its future work): trained on the map, flown after "
                 "the world changed",
