@@ -35,7 +35,28 @@ from sagin.phy.channel import A2GPaths
 from sagin.phy.link import SlotRates
 from sagin.phy.scenario import Scenario
 
-__all__ = ["RefreshedCKMCSI", "nearest_residual", "rate_surprise", "residual_field"]
+__all__ = [
+    "RefreshedCKMCSI",
+    "kernel_weights",
+    "nearest_residual",
+    "rate_surprise",
+    "residual_field",
+]
+
+
+def _squared_distances(
+    queries_m: NDArray[np.float64], samples_m: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """(n, m) squared horizontal distances between (n, 2) queries and (m, 2) samples [m^2]."""
+    return ((queries_m[:, None, :] - samples_m[None, :, :]) ** 2).sum(axis=-1)
+
+
+def kernel_weights(
+    queries_m: NDArray[np.float64], samples_m: NDArray[np.float64], bandwidth_m: float
+) -> NDArray[np.float64]:
+    """(n, m) Gaussian kernel weights ``exp(-|q - p|^2 / 2h^2)`` of (m, 2) samples at (n, 2)
+    queries (module docstring)."""
+    return np.exp(-0.5 * _squared_distances(queries_m, samples_m) / bandwidth_m**2)
 
 
 def residual_field(
@@ -47,8 +68,7 @@ def residual_field(
 ) -> NDArray[np.float64]:
     """(n, F) kernel average at (n, 2) ``queries_m`` of the (m, F) ``residuals`` measured at
     (m, 2) ``samples_m``, shrunk towards 0 by ``prior_weight`` (module docstring)."""
-    d2 = ((queries_m[:, None, :] - samples_m[None, :, :]) ** 2).sum(axis=-1)  # (n, m)
-    w = np.exp(-0.5 * d2 / bandwidth_m**2)
+    w = kernel_weights(queries_m, samples_m, bandwidth_m)
     return (w @ residuals) / (prior_weight + w.sum(axis=1, keepdims=True))
 
 
@@ -62,7 +82,7 @@ def nearest_residual(
     ``queries_m``, 0 where none is within ``radius_m``: a piecewise-constant field whose
     edges are the samples' Voronoi boundaries (a shadow's edge stays sharp; a kernel average
     spreads it to both sides)."""
-    d2 = ((queries_m[:, None, :] - samples_m[None, :, :]) ** 2).sum(axis=-1)  # (n, m)
+    d2 = _squared_distances(queries_m, samples_m)
     j = np.argmin(d2, axis=1)
     near = d2[np.arange(len(j)), j] <= radius_m**2
     return np.where(near[:, None], residuals[j], 0.0)
@@ -139,8 +159,7 @@ class RefreshedCKMCSI(CKMCSI):
         q = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)
         if not len(self._samples[bs]):
             return np.zeros(len(q))
-        d2 = ((q[:, None, :] - self._samples[bs][None, :, :]) ** 2).sum(axis=-1)
-        return np.exp(-0.5 * d2 / self.refresh.bandwidth_m**2).sum(axis=1)
+        return kernel_weights(q, self._samples[bs], self.refresh.bandwidth_m).sum(axis=1)
 
     def _candidates(
         self, links: NDArray[np.int64], in_air: NDArray[np.bool_] | None
@@ -161,7 +180,6 @@ class RefreshedCKMCSI(CKMCSI):
         w = np.empty(len(uavs))
         for b in np.unique(bss):
             w[bss == b] = self.coverage(int(b), pos[uavs[bss == b]])
-        h2 = 2.0 * self.refresh.bandwidth_m**2
         order = self._rng.permutation(len(uavs))  # ties broken at random
         picked: list[int] = []
         for _ in range(n):
@@ -169,7 +187,9 @@ class RefreshedCKMCSI(CKMCSI):
             i = int(free[np.argmin(w[free])])  # the first of equals: random order
             picked.append(i)
             same = bss == bss[i]
-            w[same] += np.exp(-((pos[uavs[same]] - pos[uavs[i]]) ** 2).sum(axis=-1) / h2)
+            w[same] += kernel_weights(
+                pos[uavs[same]], pos[uavs[i]][None], self.refresh.bandwidth_m
+            )[:, 0]
         return np.array(picked, dtype=np.int64)
 
     def measure(

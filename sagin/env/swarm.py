@@ -112,7 +112,7 @@ class SwarmEnv:
         self.ckm: ChannelKnowledgeMap | None
         self._needs_achieved = False
         if self.options.csi == "ckm" and config.ckm.perfect:
-            # a map without error (an evaluation bound): the true channel, no acquisitions
+            # a map without error (for evaluations): the true channel, no acquisitions
             self.ckm = ckm
             self.csi = PerfectMapCSI(self.world)
         elif self.options.csi == "ckm":
