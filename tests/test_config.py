@@ -61,6 +61,18 @@ def test_quick_profile_is_smaller():
     assert q.train.episodes < p.train.episodes
 
 
+def test_derived_profile_is_its_base_with_its_overrides():
+    # swarm20-L10: swarm20 at the channel study's rich-multipath point, L = 10 paths
+    rich = load_config("swarm20-L10")
+    assert rich == load_config("swarm20", overrides=["scenario.channel.num_paths=10"])
+    assert rich.scenario.channel.num_paths == 10
+    assert load_config("swarm20").scenario.channel.num_paths == 3  # the paper's L stays
+    assert profile_dict("swarm20-L10")["train"] == profile_dict("swarm20")["train"]
+    # a --set comes after the derived profile's own overrides
+    six = load_config("swarm20-L10", overrides=["scenario.channel.num_paths=6"])
+    assert six.scenario.channel.num_paths == 6
+
+
 def test_configs_are_frozen():
     cfg = load_config("paper")
     with pytest.raises(dataclasses.FrozenInstanceError):

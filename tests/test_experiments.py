@@ -564,6 +564,25 @@ def test_cli_lists_and_dry_runs(tmp_path, capsys):
     assert cli(["compare", "--only", "nope", "--root", str(tmp_path)]) == 2
 
 
+def test_derived_profile_runs_the_same_runs_as_its_base_with_set(tmp_path, capsys, monkeypatch):
+    from sagin.experiments.__main__ import parse_args
+
+    args = parse_args(["ablation", "--profile", "swarm20-L10", "--set", "train.gamma=0.9"])
+    assert args.profile == "swarm20" and args.root_name == "swarm20-L10"
+    assert args.overrides == ["scenario.channel.num_paths=10", "train.gamma=0.9"]
+    same = parse_args(["ablation", "--profile", "swarm20", "--set",
+                       "scenario.channel.num_paths=10", "--set", "train.gamma=0.9"])  # fmt: skip
+    exp = EXPERIMENTS["ablation"]
+    assert exp.runs(args.profile, 2, (), tuple(args.overrides)) == exp.runs(
+        same.profile, 2, (), tuple(same.overrides)
+    )
+    # its own default folder, never the base profile's
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+    assert cli(["ablation", "--profile", "swarm20-L10", "--seeds", "1", "--dry-run"]) == 0
+    assert "folder logs/experiments/ablation/swarm20-L10\n" in capsys.readouterr().out
+
+
 @pytest.mark.slow
 def test_cost_estimate_from_a_measured_fraction(tmp_path):
     from sagin.experiments.estimate import run_estimate

@@ -157,8 +157,24 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
     return out
 
 
-PROFILES = ("paper", "quick", "swarm20")
-"""The embedded configuration profiles (``sagin/configs/<name>.yaml``)."""
+DERIVED_PROFILES: dict[str, tuple[str, tuple[str, ...]]] = {
+    "swarm20-L10": ("swarm20", ("scenario.channel.num_paths=10",)),
+}
+"""Named points of an embedded profile, ``name: (profile, overrides)``: the profile with these
+``key=value`` overrides applied before any ``--config`` or ``--set``. ``swarm20-L10`` is the
+channel study's rich-multipath point (L = 10 paths, K = 10 dB, D = 4 lambda; docs/MODEL.md
+"paths"), where the mechanism rows of docs/RESULTS.md were measured beside the default L = 3;
+the paper's own L = 3 stays the default."""
+
+PROFILES = ("paper", "quick", "swarm20", *DERIVED_PROFILES)
+"""The configuration profiles: embedded (``sagin/configs/<name>.yaml``), then derived
+(:data:`DERIVED_PROFILES`)."""
+
+
+def split_profile(name: str) -> tuple[str, tuple[str, ...]]:
+    """``(embedded profile, overrides)`` of a profile name: a derived profile's base and its
+    overrides, an embedded one with none."""
+    return DERIVED_PROFILES.get(name, (name, ()))
 
 
 class _Loader(yaml.SafeLoader):
@@ -245,11 +261,13 @@ def load_config_file(path: str | Path) -> Config:
 
 
 def profile_dict(name: str) -> dict[str, Any]:
-    """The nested mapping of an embedded profile (one of :data:`PROFILES`)."""
+    """The nested mapping of a profile (one of :data:`PROFILES`; a derived one with its
+    overrides applied)."""
     if name not in PROFILES:
         raise ConfigError(f"profile: unknown profile {name!r} (choose from {list(PROFILES)})")
-    text = resources.files("sagin.configs").joinpath(f"{name}.yaml").read_text()
-    return _read_yaml(text, f"profile {name}")
+    base, overrides = split_profile(name)
+    text = resources.files("sagin.configs").joinpath(f"{base}.yaml").read_text()
+    return apply_overrides(_read_yaml(text, f"profile {base}"), list(overrides))
 
 
 def load_config(
@@ -259,7 +277,7 @@ def load_config(
 ) -> Config:
     """Resolve a run's configuration: embedded profile, then a YAML file, then ``key=value``s.
 
-    :param profile: embedded profile, one of :data:`PROFILES`.
+    :param profile: a profile, one of :data:`PROFILES` (embedded or derived).
     :param config_file: optional YAML file whose keys override the profile's.
     :param overrides: optional ``dotted.key=value`` strings applied last.
     """

@@ -27,6 +27,7 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from sagin import cli  # noqa: E402
+from sagin.config.loading import split_profile  # noqa: E402
 from sagin.env.missions import MISSION_BLOCKS  # noqa: E402
 from sagin.experiments.registry import (  # noqa: E402
     EXPERIMENTS,
@@ -112,6 +113,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     args = ap.parse_args(argv)
     args.given = cli.given_config_flags(args)  # before the defaults fill them in
     args.profile, args.overrides = cli.profile_of(args, "quick"), cli.overrides_of(args)
+    # A derived profile runs as its embedded one with its overrides first among the --set ones:
+    # its runs are the same runs (reused, rebuilt) as `--profile swarm20 --set ...`; only the
+    # default folder keeps its name.
+    args.root_name = args.profile
+    args.profile, derived = split_profile(args.profile)
+    args.overrides = [*derived, *args.overrides]
     return args
 
 
@@ -132,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     from sagin.experiments.driver import MixedRunError, default_root, run_experiment
 
     experiment = get_experiment(args.name)
-    root = Path(args.root) if args.root else default_root(args.name, args.profile)
+    root = Path(args.root) if args.root else default_root(args.name, args.root_name)
     workers = args.workers
     if workers is None:
         workers = 1 if experiment.serial else min(2, os.cpu_count() or 1)
@@ -232,6 +239,7 @@ def _dry_run(specs: list[RunSpec], root: Path, profile: str, workers: int) -> No
     from sagin.experiments.driver import available
     from sagin.experiments.runner import is_finished
 
+    print(f"folder {root}")
     todo = 0.0
     for s in specs:
         why = available(s)
