@@ -125,6 +125,11 @@ def new_run(
     from sagin.env.missions import training_seeds, validation_seeds
 
     check_updates(algo, cfg)  # before any folder
+    if cfg.ckm.perfect:
+        raise ConfigError(
+            "ckm.perfect: a map without error is for evaluations (python -m sagin.evaluate); "
+            "a policy trained on the true channel is a CSI arm, whose acquisitions are counted"
+        )
     validation_seeds(seed, cfg.train.episodes, eval_episodes)
     run_dir = cli.run_folder(None, logdir, algo, profile, f"s{seed}")
     missions = training_seeds(seed, cfg.train.episodes)

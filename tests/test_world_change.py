@@ -3,6 +3,8 @@ The map keeps the world it was measured in, the true channel sees the changed on
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -519,6 +521,8 @@ def test_a_nearest_estimator_predicts_a_measured_position_as_measured():
         (["ckm.refresh.links=all"], "links"),
         (["ckm.refresh.estimator=median"], "estimator"),
         (["ckm.refresh.links=any", "ckm.refresh.selection=surprise"], "selection"),
+        # the nearest estimator has no prior to shrink to: a prior_weight would be ignored
+        (["ckm.refresh.estimator=nearest", "ckm.refresh.prior_weight=0.1"], "prior_weight"),
     ],
 )
 def test_bad_refresh_options_are_refused_by_key(sets, key):
@@ -547,6 +551,19 @@ def test_a_map_without_error_reads_the_true_channel_at_no_acquisition(tmp_path):
     assert ckm_hash(cfg.ckm) == ckm_hash(load_config("quick").ckm)  # not in the map's hash
     with pytest.raises(ConfigError, match=r"ckm\.perfect"):
         load_config("quick", overrides=["ckm.perfect=true", "ckm.refresh.samples_per_slot=1"])
+    # no map to measure again
+    with pytest.raises(ConfigError, match=r"ckm\.perfect: .*remap"):
+        load_config("quick", overrides=["ckm.perfect=true", "scenario.world_change.remap=true",
+                                        "scenario.world_change.new_blockers=8"])  # fmt: skip
+
+
+def test_a_map_without_error_is_not_trained_on(tmp_path):
+    from policies.runs import new_run
+
+    cfg = load_config("quick", overrides=["ckm.perfect=true"])
+    with pytest.raises(ConfigError, match=r"ckm\.perfect: .*for evaluations"):
+        new_run(cfg, "mappo-rbhr-ckm", "quick", 0, tmp_path, eval_episodes=2)
+    assert not list(tmp_path.iterdir())  # no run folder
 
 
 def test_worlds_pool_only_the_same_seeds():
@@ -566,3 +583,29 @@ def test_worlds_pool_only_the_same_seeds():
     missing = part([0, 1], 60.0)
     missing["ao"] = None
     assert _pool([part([0, 1], 70.0), missing])["ao"] is None
+    # a count pools with its series: no acquisitions beside a refreshed SEE that is not pooled
+    lopsided = part([0, 1], 60.0)
+    lopsided["ckm_refreshed"] = None
+    assert _pool([part([0, 1], 70.0), lopsided])["refresh_acq"] == []
+
+
+def test_the_recovered_share_is_paired_by_seed():
+    from sagin.experiments.age_points import Change
+    from sagin.experiments.map_age import _SERIES, _row
+
+    def s(seeds, see):
+        return tuple(seeds), np.array([[x, x] for x in see], dtype=float)
+
+    series = {n: None for n in _SERIES} | {"refresh_acq": [], "ao_acq": []}
+    # seed 2's refreshed evaluation is missing: the share is taken over seeds 0 and 1 only
+    series |= {
+        "ckm_aged": s([0, 1, 2], [60, 60, 90]),
+        "ckm_remapped": s([0, 1, 2], [70, 70, 90]),
+        "ckm_refreshed": s([0, 1], [68, 68]),
+        "ckm_perfect": s([0, 1, 2], [65, 65, 95]),
+    }
+    row = _row("blocked8w0", (0.0, 8), 0, 0.1, Change("blocked", 8, 0), series)
+    assert row["recovered"] == pytest.approx(0.8)  # (68 - 60) / (70 - 60)
+    assert row["recovered_of_perfect"] == pytest.approx(1.6)  # (68 - 60) / (65 - 60)
+    series["ckm_refreshed"] = s([3], [95])  # no seed in common: no share
+    assert math.isnan(_row("b", (0.0, 8), 0, 0.1, Change("blocked", 8, 0), series)["recovered"])

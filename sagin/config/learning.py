@@ -183,7 +183,7 @@ class TrainConfig:
 @dataclass(frozen=True)
 class RefreshConfig:
     """The map's online refresh (not in the paper; :class:`sagin.ckm.refresh.RefreshedCKMCSI`):
-    served UAVs measure their link's path features during the missions, and the map's
+    UAVs measure A2G links' path features during the missions (``links``), and the map's
     predictions are corrected by the measured residuals (MODEL.md, "A map that ages").
     It does not change the map itself (not in the map's hash)."""
 
@@ -246,6 +246,12 @@ class RefreshConfig:
         _non_negative("ckm.refresh.change_threshold", self.change_threshold)
         _positive("ckm.refresh.bandwidth_m", self.bandwidth_m)
         _positive("ckm.refresh.prior_weight", self.prior_weight)
+        _require(
+            self.estimator == "kernel" or self.prior_weight == 1.0,
+            "ckm.refresh.prior_weight",
+            f"shrinks the kernel average only; estimator {self.estimator!r} has no prior "
+            "(leave it at 1.0)",
+        )
         _require(self.memory >= 1, "ckm.refresh.memory", f"must be >= 1, got {self.memory}")
         _require(self.seed >= 0, "ckm.refresh.seed", f"must be >= 0, got {self.seed}")
 

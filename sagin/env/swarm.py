@@ -118,7 +118,7 @@ class SwarmEnv:
         elif self.options.csi == "ckm":
             self.ckm = ckm or load_or_build(sc, config.ckm, progress=False)
             if config.ckm.refresh.samples_per_slot > 0:
-                # the map's online refresh from the served UAVs' measurements (ckm.refresh)
+                # the map's online refresh from the UAVs' measurements (ckm.refresh)
                 self.csi = RefreshedCKMCSI(self.world, self.ckm, config.ckm)
                 # choosing who measures by surprise reads the achieved rates every slot
                 self._needs_achieved = config.ckm.refresh.selection == "surprise"

@@ -110,8 +110,9 @@ def _shadowed_share(records: Sequence[RunRecord], profile: str, change: Change |
     base = next((r.run_dir / "config.yaml" for r in records
                  if r.spec.label in (_CKM, _CSI, _AO) and (r.run_dir / "config.yaml").is_file()),
                 None)  # fmt: skip
-    if base is None:
-        cfg = load_config(profile, overrides=sets)
+    if base is None:  # the runs' own overrides (the experiment's --set), then the change's
+        spec = next((r.spec for r in records if r.spec.label in (_CKM, _CSI, _AO)), None)
+        cfg = load_config(profile, overrides=[*(spec.overrides if spec else ()), *sets])
     else:
         cfg = from_dict(Config, apply_overrides(to_dict(load_config_file(base)), sets))
     return float(np.mean(shadowed_share(cfg.scenario)))
@@ -150,9 +151,23 @@ def _pool(parts: list[dict[str, Any]]) -> dict[str, Any]:
         got = [p[name] for p in parts]
         ok = all(g is not None for g in got) and len({g[0] for g in got}) == 1
         out[name] = (got[0][0], np.hstack([g[1] for g in got])) if ok else None
-    for name in ("refresh_acq", "ao_acq"):
-        out[name] = [x for p in parts for x in p[name]]
+    # a count pools with its SEE series: where that is not pooled (a world lacks it or flew
+    # other seeds), neither is the count
+    for name, series in (("refresh_acq", "ckm_refreshed"), ("ao_acq", "ao")):
+        out[name] = [x for p in parts for x in p[name]] if out[series] is not None else []
     return out
+
+
+def _paired_means(series: dict[str, Any], names: tuple[str, ...]) -> tuple[float, ...]:
+    """The seed means of the series ``names`` over the seeds they all flew (a difference of
+    them is paired by seed); NaNs where one is missing or they share no seed."""
+    got = [series[n] for n in names]
+    if any(g is None for g in got):
+        return tuple(float("nan") for _ in names)
+    common = sorted(set.intersection(*(set(g[0]) for g in got)))
+    if not common:
+        return tuple(float("nan") for _ in names)
+    return tuple(seed_mean(g[1][[g[0].index(s) for s in common]])[0] for g in got)
 
 
 def _row(change: str, level: tuple[float, int], world: int | str, share: float,
@@ -177,13 +192,13 @@ def _row(change: str, level: tuple[float, int], world: int | str, share: float,
                          ("csi_over_ao", ("csi", "ao"))):  # fmt: skip
         est, lo, hi = matrix_ratio(mats[a], mats[b])
         row[name], row[f"{name}_low"], row[f"{name}_high"] = est, lo, hi
-    # The share of the aged map's loss that the online refresh wins back (of the means).
-    lost = row["ckm_remapped_see_bpj"] - row["ckm_aged_see_bpj"]
-    won = row["ckm_refreshed_see_bpj"] - row["ckm_aged_see_bpj"]
-    row["recovered"] = won / lost if c is not None and lost > 0 else float("nan")
-    # ... and of its loss against a map without error (what knowing the world is worth)
-    lost_k = row["ckm_perfect_see_bpj"] - row["ckm_aged_see_bpj"]
-    row["recovered_of_perfect"] = won / lost_k if c is not None and lost_k > 0 else float("nan")
+    # The share of the aged map's loss that the online refresh wins back (of the means over
+    # the seeds all three flew), and of its loss against a map without error (what knowing
+    # the world is worth).
+    for name, ref in (("recovered", "ckm_remapped"), ("recovered_of_perfect", "ckm_perfect")):
+        aged, refreshed, best = _paired_means(series, ("ckm_aged", "ckm_refreshed", ref))
+        lost, won = best - aged, refreshed - aged
+        row[name] = won / lost if c is not None and lost > 0 else float("nan")
     acq, ao_acq = series["refresh_acq"], series["ao_acq"]
     row["refresh_acquisitions_per_mission"] = float(np.mean(acq)) if acq else float("nan")
     row["ao_acquisitions_per_mission"] = float(np.mean(ao_acq)) if ao_acq else float("nan")

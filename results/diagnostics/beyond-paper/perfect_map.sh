@@ -18,7 +18,10 @@ $PY -m sagin.evaluate $M $E $B --set ckm.perfect=true --out $OUT/perfect-ckm-blo
 # measured least (coverage), the nearest residual instead of the kernel average
 $PY -m sagin.evaluate $M $E $B $R --set ckm.refresh.links=any --out $OUT/perfect-refresh-any
 $PY -m sagin.evaluate $M $E $B $R --set ckm.refresh.links=any --set ckm.refresh.selection=coverage --out $OUT/perfect-refresh-any-coverage
-$PY -m sagin.evaluate $M $E $B $R --set ckm.refresh.estimator=nearest --out $OUT/perfect-refresh-nearest
+# (flown with $R's prior_weight=0.1, which the nearest estimator never read: it is refused
+# with it since, and the SEE is the same without it)
+RN="--set ckm.refresh.samples_per_slot=2 --set ckm.refresh.change_threshold=3"
+$PY -m sagin.evaluate $M $E $B $RN --set ckm.refresh.estimator=nearest --out $OUT/perfect-refresh-nearest
 # a measurement oracle: every A2G link of every UAV every slot (40 x 2 a slot), the nearest
 # residual within 12 m: the map right along the flown paths
 $PY -m sagin.evaluate $M $E $B --set ckm.refresh.samples_per_slot=40 --set ckm.refresh.links=any --set ckm.refresh.change_threshold=3 --set ckm.refresh.estimator=nearest --set ckm.refresh.bandwidth_m=12 --out $OUT/perfect-refresh-oracle
