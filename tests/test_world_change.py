@@ -515,6 +515,61 @@ def test_a_nearest_estimator_predicts_a_measured_position_as_measured():
                                _old_world_map(sc).paths(0, away).power)  # fmt: skip
 
 
+def test_a_shadow_is_cast_outward_along_the_ray_and_a_clear_path_inward():
+    from sagin.ckm.refresh import shadow_factor
+
+    bs = np.array([0.0, 0.0])
+    dark = np.array([[200.0, 0.0]])  # a measured shadow, 20 dB down, 200 m out on the x axis
+    f = shadow_factor(np.array([[300.0, 0.0], [100.0, 0.0], [200.0, 100.0], [450.0, 0.0]]),
+                      bs, dark, np.array([-20.0]), 6.0, 25.0, 0.1)  # fmt: skip
+    p = 1.0 / 1.1  # one measurement of full weight against the map's prior 0.1
+    assert f[0] == pytest.approx(1 - p + p * 0.01)  # beyond it on its ray: in its shadow
+    assert f[3] == pytest.approx(f[0])  # however far
+    assert f[1] == pytest.approx(1.0, abs=1e-2)  # 100 m before it: the ray is not shadowed
+    assert f[2] == pytest.approx(1.0, abs=1e-2)  # beside it (26.6 deg off a 7.1 deg wedge)
+    # a clear measurement clears the ray before it, and says nothing beyond it
+    clear = shadow_factor(np.array([[300.0, 0.0]]), bs, np.array([[200.0, 0.0], [400.0, 0.0]]),
+                          np.array([-20.0, -0.3]), 6.0, 25.0, 0.1)  # fmt: skip
+    assert clear[0] == pytest.approx(1 - 1 / 2.1 + 0.01 / 2.1)  # one vote each, and the map's
+    beyond = shadow_factor(np.array([[300.0, 0.0]]), bs, np.array([[100.0, 0.0]]),
+                           np.array([-0.3]), 6.0, 25.0, 0.1)  # fmt: skip
+    assert beyond[0] == 1.0  # no shadow measured
+    # a loss within the threshold is no shadow; nothing measured leaves the map
+    assert shadow_factor(np.array([[300.0, 0.0]]), bs, dark, np.array([-5.0]), 6.0, 25.0,
+                         0.1)[0] == 1.0  # fmt: skip
+    np.testing.assert_array_equal(
+        shadow_factor(np.ones((3, 2)), bs, np.empty((0, 2)), np.empty(0), 6.0, 25.0, 0.1), 1.0
+    )
+
+
+def test_the_shadow_refresh_finds_the_new_buildings_shadows():
+    """Measured on the true channel of a world with 16 new blockers, 400 random measurements
+    of the GBS's link (80 slots of 5 UAVs): the shadow refresh places most of the area
+    correctly in or out of a shadow, where the aged map places every shadowed point wrong."""
+    from sagin.ckm.csi import PerfectCSI
+    from sagin.ckm.refresh import RefreshedCKMCSI
+    from sagin.phy.blockage import direct_path_blocked
+
+    cfg = _refresh_cfg("scenario.world_change.new_blockers=16", "ckm.refresh.estimator=shadow",
+                       "ckm.refresh.prior_weight=0.1", "ckm.refresh.samples_per_slot=5",
+                       "ckm.refresh.memory=5000")  # fmt: skip
+    sc = build_scenario(cfg.scenario)
+    fresh = RefreshedCKMCSI(sc, _old_world_map(sc), cfg.ckm)
+    rng = np.random.default_rng(3)
+    for _ in range(80):  # 80 slots of the 5 UAVs, served by the GBS at random places
+        fresh.measure(rng.uniform(0.0, 500.0, (5, 2)), np.zeros(5, int), PerfectCSI(sc))
+    assert fresh.kept(0) == 400 and fresh.total_acquisitions == 400
+    g = np.linspace(5.0, 495.0, 50)
+    grid = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    truth = direct_path_blocked(sc.uav_positions_3d(grid), sc.a2g_positions_m[0], sc.blockers_m)
+    assert 0.1 < truth.mean() < 0.9  # a world with shadows and clear ground
+    old = _old_world_map(sc).paths(0, grid).power[:, 0]
+    predicted = fresh.paths(0, grid).power[:, 0] / old < 10 ** (-3 / 10)  # 3 dB or more down
+    assert (predicted == truth).mean() > 0.9  # 0.94; the aged map's 0.49 (every shadow missed)
+    assert predicted[truth].mean() > 0.9  # shadows found (0.97)
+    assert predicted[~truth].mean() < 0.15  # and few false ones (0.09)
+
+
 @pytest.mark.parametrize(
     ("sets", "key"),
     [
@@ -523,6 +578,12 @@ def test_a_nearest_estimator_predicts_a_measured_position_as_measured():
         (["ckm.refresh.links=any", "ckm.refresh.selection=surprise"], "selection"),
         # the nearest estimator has no prior to shrink to: a prior_weight would be ignored
         (["ckm.refresh.estimator=nearest", "ckm.refresh.prior_weight=0.1"], "prior_weight"),
+        (["ckm.refresh.shadow_threshold_db=3"], "shadow_threshold_db"),  # not the shadow's
+        (
+            ["ckm.refresh.estimator=shadow", "ckm.refresh.shadow_threshold_db=0"],
+            "shadow_threshold_db",
+        ),
+        (["ckm.refresh.estimator=shadow", "ckm.refresh.change_threshold=3"], "change_threshold"),
     ],
 )
 def test_bad_refresh_options_are_refused_by_key(sets, key):

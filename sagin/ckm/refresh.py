@@ -14,9 +14,21 @@ weight ``prior_weight`` of a virtual zero residual (MODEL.md, "A map that ages")
 Near fresh measurements the features are the measured ones; far from all of them, the map's.
 Measurements persist across missions (the same world), the oldest forgotten beyond
 ``memory`` per station. Options: the nearest kept residual within ``bandwidth_m`` instead of
-the kernel average (``estimator: nearest``, :func:`nearest_residual`); any A2G link of a UAV
-in the air, not only its serving one (``links: any``); and where that station has measured
-least (``selection: coverage``, :meth:`RefreshedCKMCSI.coverage`).
+the kernel average (``estimator: nearest``, :func:`nearest_residual`); the shadows of new
+buildings, cast along the station's rays (``estimator: shadow``, :func:`shadow_factor`); any
+A2G link of a UAV in the air, not only its serving one (``links: any``); and where that
+station has measured least (``selection: coverage``, :meth:`RefreshedCKMCSI.coverage`).
+
+The shadow estimator rests on one fact of the geometry: with the station below the flight
+altitude (every A2G station is: the scenario refuses one at or above it) and buildings
+standing on the ground, a UAV farther out along the same ray from the
+station sees its line of sight cross every building between them lower (its height at
+horizontal distance d is ``h_bs + (H - h_bs) d / rho``, falling with the UAV's range
+``rho``). So a direct path blocked at range ``rho`` is blocked at every larger range on that
+ray, and one clear at ``rho`` is clear at every smaller one. A measurement whose direct path
+arrives ``shadow_threshold_db`` or more below the map's is a shadow's: it darkens the ray
+beyond it; any other clears the ray before it. Only the direct path's power is corrected
+(a building's loss, as measured); the map keeps everything else.
 """
 
 from __future__ import annotations
@@ -37,10 +49,12 @@ from sagin.phy.scenario import Scenario
 
 __all__ = [
     "RefreshedCKMCSI",
+    "direct_path_loss_db",
     "kernel_weights",
     "nearest_residual",
     "rate_surprise",
     "residual_field",
+    "shadow_factor",
 ]
 
 
@@ -88,6 +102,62 @@ def nearest_residual(
     return np.where(near[:, None], residuals[j], 0.0)
 
 
+def _polar(
+    points_m: NDArray[np.float64], origin_m: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(range, azimuth)`` [m, rad] of (n, 2) points seen from the (2,) ``origin_m``."""
+    d = points_m - origin_m
+    return np.hypot(d[:, 0], d[:, 1]), np.arctan2(d[:, 1], d[:, 0])
+
+
+def shadow_factor(
+    queries_m: NDArray[np.float64],
+    station_m: NDArray[np.float64],
+    samples_m: NDArray[np.float64],
+    loss_db: NDArray[np.float64],
+    threshold_db: float,
+    bandwidth_m: float,
+    prior_weight: float,
+) -> NDArray[np.float64]:
+    """(n,) the factor on the direct path's power at (n, 2) ``queries_m`` of a station at
+    (2,) ``station_m``, from its (m, 2) kept measurements and each one's direct-path loss
+    against the map ``loss_db`` (m,) [dB] (module docstring).
+
+    A measurement at range ``rho_i`` and azimuth ``phi_i`` is a shadow's where
+    ``loss_db <= -threshold_db``. Its weight at a query is
+    ``exp(-dphi^2 / 2 delta_i^2)`` in azimuth, ``delta_i = atan(h / rho_i)`` (a lateral
+    ``h = bandwidth_m`` at its range: a shadow is a wedge), times 1 along the ray where the
+    geometry carries it (a shadow's beyond it, a clear one's before it) and
+    ``exp(-drho^2 / 2 h^2)`` the other way. With ``B`` and ``C`` the summed weights of the
+    shadow and clear measurements, the query is in a shadow with the weight
+    ``p = B / (B + C + prior_weight)`` (the map, measured before the change, votes clear) and
+    the factor is ``1 - p + p 10^(l / 10)``, ``l`` the shadow measurements' weighted mean
+    loss: 1 where nothing was measured, the measured loss deep in a measured shadow.
+    """
+    if not len(samples_m):
+        return np.ones(len(queries_m))
+    rq, aq = _polar(queries_m, station_m)
+    rs, as_ = _polar(samples_m, station_m)
+    dphi = np.angle(np.exp(1j * (aq[:, None] - as_[None, :])))  # wrapped to (-pi, pi]
+    k = np.exp(-0.5 * (dphi / np.arctan2(bandwidth_m, rs)) ** 2)
+    gap = (rq[:, None] - rs[None, :]) / bandwidth_m  # > 0: the query lies beyond the sample
+    dark = loss_db <= -threshold_db
+    w_dark = np.where(dark, k * np.exp(-0.5 * np.minimum(gap, 0.0) ** 2), 0.0)
+    w_clear = np.where(dark, 0.0, k * np.exp(-0.5 * np.maximum(gap, 0.0) ** 2))
+    b, c = w_dark.sum(axis=1), w_clear.sum(axis=1)
+    p = b / (b + c + prior_weight)
+    loss = (w_dark @ np.where(dark, loss_db, 0.0)) / np.maximum(b, 1e-300)
+    return 1.0 - p + p * 10.0 ** (loss / 10.0)
+
+
+def direct_path_loss_db(measured: A2GPaths, mapped: A2GPaths) -> NDArray[np.float64]:
+    """(n,) how far the measured direct path's power lies below the map's [dB] (negative:
+    weaker than the map says)."""
+    return 10.0 * np.log10(
+        np.maximum(measured.power[..., 0], 1e-300) / np.maximum(mapped.power[..., 0], 1e-300)
+    )
+
+
 def rate_surprise(predicted: SlotRates, achieved: SlotRates) -> NDArray[np.float64] | None:
     """(U,) how far each UAV's achieved link rate departs from the predicted one:
     ``|E_f log2(1 + SINR_achieved) - E_f log2(1 + SINR_predicted)|`` [bit/s/Hz], the mean over
@@ -123,6 +193,7 @@ class RefreshedCKMCSI(CKMCSI):
         self._std = measurement_noise_std(ckm.feature_names, cfg)
         self._samples = [np.empty((0, 2)) for _ in range(a)]
         self._residuals = [np.empty((0, f)) for _ in range(a)]
+        self._loss_db = [np.empty(0) for _ in range(a)]  # direct-path loss (estimator: shadow)
         self._rng = np.random.default_rng(np.random.SeedSequence([cfg.refresh.seed, 0x4EF5]))
         self.measurements = 0
         """Measurements made since the source was built (all missions)."""
@@ -139,10 +210,23 @@ class RefreshedCKMCSI(CKMCSI):
         flat = positions_m.reshape(-1, 2)
         for b in range(self.scenario.num_a2g):
             f = feats[b]
-            if len(self._samples[b]):
+            if len(self._samples[b]) and self.refresh.estimator != "shadow":
                 f = f + self._correction(b, flat).reshape(f.shape)
             out[b] = paths_from_features(f, self.ckm.num_paths)
+            if len(self._samples[b]) and self.refresh.estimator == "shadow":
+                out[b] = self._shadowed(b, flat, out[b])
         return out
+
+    def _shadowed(self, b: int, flat: NDArray[np.float64], paths: A2GPaths) -> A2GPaths:
+        """The map's ``paths`` of station ``b`` with the direct path's power times
+        :func:`shadow_factor` at the (n, 2) positions ``flat``."""
+        r = self.refresh
+        g = shadow_factor(flat, self.scenario.a2g_positions_m[b, :2], self._samples[b],
+                          self._loss_db[b], r.shadow_threshold_db, r.bandwidth_m,
+                          r.prior_weight)  # fmt: skip
+        power = paths.power.copy()
+        power[..., 0] *= g.reshape(power.shape[:-1])
+        return paths._replace(power=power)
 
     def _correction(self, b: int, flat: NDArray[np.float64]) -> NDArray[np.float64]:
         """(n, F) the correction at (n, 2) positions from station ``b``'s kept residuals."""
@@ -236,12 +320,16 @@ class RefreshedCKMCSI(CKMCSI):
             p = pos[who]
             true = path_features(truth.a2g_paths(int(b), p))
             measured = true + self._rng.standard_normal(true.shape) * self._std
-            residual = measured - self.ckm.query_features(int(b), p)
+            mapped = self.ckm.query_features(int(b), p)
+            residual = measured - mapped
+            loss = direct_path_loss_db(paths_from_features(measured, self.ckm.num_paths),
+                                       paths_from_features(mapped, self.ckm.num_paths))  # fmt: skip
             # a departure within the change test's noise band is noise, not a change
             residual[np.abs(residual) <= self.refresh.change_threshold * self._std] = 0.0
             keep = self.refresh.memory
             self._samples[b] = np.concatenate([self._samples[b], p])[-keep:]
             self._residuals[b] = np.concatenate([self._residuals[b], residual])[-keep:]
+            self._loss_db[b] = np.concatenate([self._loss_db[b], loss])[-keep:]
         np.add.at(self.acquisitions, uavs, 1)
         self.measurements += len(uavs)
         self._paths_memo.clear()  # the corrected predictions changed

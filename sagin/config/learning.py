@@ -209,10 +209,18 @@ class RefreshConfig:
     departs most from the one the map predicted, in bit/s/Hz of log2(1 + SINR)) or
     ``coverage`` (the candidates where the kept measurements of that BS are sparsest: the
     least kernel weight at the UAV's position; MODEL.md "A map that ages")."""
-    estimator: Literal["kernel", "nearest"] = "kernel"
-    """How the kept residuals correct a query: ``kernel`` (their Gaussian-kernel average of
-    width ``bandwidth_m``, shrunk by ``prior_weight``) or ``nearest`` (the nearest one's
-    residual where it is within ``bandwidth_m``, else none: a shadow's edge stays sharp)."""
+    estimator: Literal["kernel", "nearest", "shadow"] = "kernel"
+    """How the kept measurements correct a query: ``kernel`` (the residuals' Gaussian-kernel
+    average of width ``bandwidth_m``, shrunk by ``prior_weight``), ``nearest`` (the nearest
+    one's residual where it is within ``bandwidth_m``, else none: a shadow's edge stays
+    sharp) or ``shadow`` (new buildings' shadows cast along the station's rays: a direct path
+    measured ``shadow_threshold_db`` below the map's darkens the ray beyond it, any other
+    clears the ray before it; only the direct path's power is corrected;
+    :func:`sagin.ckm.refresh.shadow_factor`)."""
+    shadow_threshold_db: float = 6.0
+    """``estimator: shadow``: how far below the map's a measured direct path must arrive to be
+    in a shadow [dB] (6 dB: far beyond the 0.5 dB measurement noise, well below a building's
+    10-30 dB)."""
     links: Literal["serving", "any"] = "serving"
     """The candidate links: ``serving`` (a UAV served by an A2G BS measures that link) or
     ``any`` (a UAV in the air measures any A2G BS's link from its reference signals, as a
@@ -226,9 +234,9 @@ class RefreshConfig:
             f"must be 'random', 'surprise' or 'coverage', got {self.selection!r}",
         )
         _require(
-            self.estimator in ("kernel", "nearest"),
+            self.estimator in ("kernel", "nearest", "shadow"),
             "ckm.refresh.estimator",
-            f"must be 'kernel' or 'nearest', got {self.estimator!r}",
+            f"must be 'kernel', 'nearest' or 'shadow', got {self.estimator!r}",
         )
         _require(
             self.links in ("serving", "any"),
@@ -247,10 +255,21 @@ class RefreshConfig:
         _positive("ckm.refresh.bandwidth_m", self.bandwidth_m)
         _positive("ckm.refresh.prior_weight", self.prior_weight)
         _require(
-            self.estimator == "kernel" or self.prior_weight == 1.0,
+            self.estimator != "nearest" or self.prior_weight == 1.0,
             "ckm.refresh.prior_weight",
-            f"shrinks the kernel average only; estimator {self.estimator!r} has no prior "
-            "(leave it at 1.0)",
+            "the nearest estimator has no prior (leave it at 1.0)",
+        )
+        _positive("ckm.refresh.shadow_threshold_db", self.shadow_threshold_db)
+        _require(
+            self.estimator == "shadow" or self.shadow_threshold_db == 6.0,
+            "ckm.refresh.shadow_threshold_db",
+            f"only with estimator: shadow (it is {self.estimator!r})",
+        )
+        _require(
+            self.estimator != "shadow" or self.change_threshold == 0.0,
+            "ckm.refresh.change_threshold",
+            "tests residuals, which the shadow estimator does not keep (it has "
+            "shadow_threshold_db)",
         )
         _require(self.memory >= 1, "ckm.refresh.memory", f"must be >= 1, got {self.memory}")
         _require(self.seed >= 0, "ckm.refresh.seed", f"must be >= 0, got {self.seed}")
