@@ -4,6 +4,7 @@ The map keeps the world it was measured in, the true channel sees the changed on
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -670,3 +671,23 @@ def test_the_recovered_share_is_paired_by_seed():
     assert row["recovered_of_perfect"] == pytest.approx(1.6)  # (68 - 60) / (65 - 60)
     series["ckm_refreshed"] = s([3], [95])  # no seed in common: no share
     assert math.isnan(_row("b", (0.0, 8), 0, 0.1, Change("blocked", 8, 0), series)["recovered"])
+
+
+def test_an_ao_arm_is_found_by_its_world_whatever_the_label_spells():
+    from sagin.experiments.age_points import Change
+    from sagin.experiments.map_age import _ao, _ao_acquisitions
+    from sagin.experiments.records import RunRecord
+    from sagin.experiments.registry import RunSpec
+
+    def rec(label, seed, see):
+        spec = RunSpec("sweep-map-age", label, "ao-joint-csi", "ao", seed, "quick", (), 2)
+        counters = {"acquisitions_per_mission": 100.0 + seed}
+        return RunRecord(spec, Path("."), {}, np.array([see, see]), None, counters)
+
+    # "blocked8" (world 0 by default) and "blocked8w0" name the same world; w1 another
+    records = [rec("ao-joint-csi:blocked8", 0, 5.0), rec("ao-joint-csi:blocked8w0", 1, 6.0),
+               rec("ao-joint-csi:blocked8w1", 0, 7.0), rec("ao-joint-csi", 0, 8.0)]  # fmt: skip
+    seeds, mat = _ao(records, Change("blocked", 8, 0))
+    assert seeds == (0, 1) and mat[:, 0].tolist() == [5.0, 6.0]
+    assert _ao_acquisitions(records, Change("blocked", 8, 0)) == [100.0, 101.0]
+    assert _ao(records, None)[1][:, 0].tolist() == [8.0]

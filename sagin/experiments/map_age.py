@@ -55,16 +55,18 @@ def _flown(
     return (tuple(seeds), np.array(rows)) if rows else None
 
 
-def _ao_label(change: Change | None) -> str:
-    return _AO if change is None else f"{_AO}:{change.tag}"
+def _is_ao_in(rec: RunRecord, change: Change | None) -> bool:
+    """Whether ``rec`` is an AO-Joint-CSI run in the world of ``change`` (None: the map's),
+    by its parsed label: ``ao-joint-csi:blocked8`` and ``ao-joint-csi:blocked8w0`` are the
+    same world."""
+    return parse_label(rec.spec.label) == (_AO, change)
 
 
 def _ao(
     records: Sequence[RunRecord], change: Change | None
 ) -> tuple[tuple[int, ...], np.ndarray] | None:
-    label = _ao_label(change)
     done = [r for r in sorted(records, key=lambda r: r.spec.seed)
-            if r.spec.label == label and r.see_bpj is not None]  # fmt: skip
+            if _is_ao_in(r, change) and r.see_bpj is not None]  # fmt: skip
     if not done:
         return None
     return tuple(r.spec.seed for r in done), np.array([r.see_bpj for r in done])
@@ -84,9 +86,8 @@ def _acquisitions(records: Sequence[RunRecord], suffix: str) -> list[float]:
 
 
 def _ao_acquisitions(records: Sequence[RunRecord], change: Change | None) -> list[float]:
-    label = _ao_label(change)
     return [r.counters["acquisitions_per_mission"] for r in records
-            if r.spec.label == label and r.counters]  # fmt: skip
+            if _is_ao_in(r, change) and r.counters]  # fmt: skip
 
 
 def _shadowed_share(records: Sequence[RunRecord], profile: str, change: Change | None) -> float:
