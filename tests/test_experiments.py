@@ -243,6 +243,25 @@ def test_a_run_with_its_own_timings_or_extra_evaluations_is_not_reused(tmp_path)
     assert calls == ["a__s0"]
 
 
+def test_a_transfer_that_cannot_resolve_is_refused_before_any_training(tmp_path):
+    from sagin.config import ConfigError
+
+    arm = Arm("a", "mappo-rbhr-ckm", "probe")
+    exp = Experiment("aged", "Fig. x", "aged", lambda profile: (arm,), "curves",
+                     transfers=lambda p, label: (("perfect", ("ckm.perfect=true",)),),
+                     transfer_labels=("a",))  # fmt: skip
+    # an experiment-wide --set the transfer's map without error refuses
+    specs = exp.runs("quick", 1, extra_overrides=(*TINY, "ckm.refresh.samples_per_slot=2"))
+    calls: list[str] = []
+    with pytest.raises(ConfigError, match=r"a__s0's evaluation evaluation-perfect .*ckm\.perfect"):
+        run_experiment(exp, specs, tmp_path, LocalBackend(0), "quick", _fake_execute(calls), False)
+    assert calls == [] and not (tmp_path / "a__s0").exists()
+    # without it the same experiment runs
+    run_experiment(exp, _specs(exp), tmp_path, LocalBackend(0), "quick", _fake_execute(calls),
+                   False)  # fmt: skip
+    assert calls == ["a__s0"]
+
+
 def _fake_execute_with_config(calls: list[str]):
     """A fake runner that, as the real one, writes the configuration the spec resolves to."""
     plain = _fake_execute(calls)

@@ -280,6 +280,31 @@ def _parallel_runs(backend: Backend) -> int:
     return 1
 
 
+def _check_transfers(experiment: Experiment, specs: Sequence[RunSpec]) -> None:
+    """Refuse a run whose extra evaluations (the experiment's transfers, flown after its
+    training) would not resolve to a valid configuration with its overrides, e.g. an
+    experiment-wide ``--set ckm.refresh.samples_per_slot=2`` under a transfer to a map
+    without error: the error names the run, the evaluation and the key, before any run starts.
+
+    :raises ConfigError: naming the run, its evaluation folder and the key.
+    """
+    from sagin.config import ConfigError, load_config
+
+    for spec in specs:
+        seen: set[tuple[str, ...]] = set()
+        for folder, sets in experiment.transfer_evaluations(spec, [EVALUATION, FINAL_EVALUATION]):
+            if sets in seen:
+                continue
+            seen.add(sets)
+            try:
+                load_config(spec.profile, None, [*spec.overrides, *sets])
+            except ConfigError as exc:
+                raise ConfigError(
+                    f"{spec.run_name}'s evaluation {folder} (--set {' --set '.join(sets)}) "
+                    f"would fail after training: {exc}"
+                ) from None
+
+
 def _run_owned(
     experiment: Experiment,
     specs: Sequence[RunSpec],
@@ -320,6 +345,7 @@ def _run_owned(
         else:
             todo.append(spec)
     todo.sort(key=expected_cost, reverse=True)  # stable: the registry's order among equals
+    _check_transfers(experiment, todo)  # before any training, not after it
     for label, why in unavailable.items():
         print(f"warning: {experiment.name}: skipping {label}: {why}", file=sys.stderr)
     print(
