@@ -180,6 +180,10 @@ class TrainConfig:
         _require(self.credit in REWARDS, "train.credit", REWARDS.unknown(self.credit))
 
 
+SHADOW_THRESHOLD_DB = 6.0
+"""Default of ``ckm.refresh.shadow_threshold_db`` [dB] (the shadow estimator's test)."""
+
+
 @dataclass(frozen=True)
 class RefreshConfig:
     """The map's online refresh (not in the paper; :class:`sagin.ckm.refresh.RefreshedCKMCSI`):
@@ -217,7 +221,7 @@ class RefreshConfig:
     measured ``shadow_threshold_db`` below the map's darkens the ray beyond it, any other
     clears the ray before it; only the direct path's power is corrected;
     :func:`sagin.ckm.refresh.shadow_factor`)."""
-    shadow_threshold_db: float = 6.0
+    shadow_threshold_db: float = SHADOW_THRESHOLD_DB
     """``estimator: shadow``: how far below the map's a measured direct path must arrive to be
     in a shadow [dB] (6 dB: far beyond the 0.5 dB measurement noise, well below a building's
     10-30 dB)."""
@@ -261,7 +265,7 @@ class RefreshConfig:
         )
         _positive("ckm.refresh.shadow_threshold_db", self.shadow_threshold_db)
         _require(
-            self.estimator == "shadow" or self.shadow_threshold_db == 6.0,
+            self.estimator == "shadow" or self.shadow_threshold_db == SHADOW_THRESHOLD_DB,
             "ckm.refresh.shadow_threshold_db",
             f"only with estimator: shadow (it is {self.estimator!r})",
         )
